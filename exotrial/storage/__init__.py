@@ -1,0 +1,1 @@
+"""exotrial.storage"""
