@@ -42,7 +42,7 @@ controller:
   cutoff_hz: 4.0
   filter_order: 4
   torque_limit_Nm: 20.0
-  angle_min_rad: -0.6
+  angle_min_rad: -1.0
   angle_max_rad: 1.4
   velocity_limit_rad_s: 12.0
   I_c_limit_kgm2: -0.20

@@ -179,7 +179,7 @@ class ControllerSettings(_Model):
     torque_limit_Nm: float = Field(
         20.0, gt=0, le=20, description="Torque limit, N·m; the rig's own limit caps it."
     )
-    angle_min_rad: float = Field(-0.6, description="Soft angle limit (flexion side), rad.")
+    angle_min_rad: float = Field(-1.0, description="Soft angle limit (flexion side), rad.")
     angle_max_rad: float = Field(1.4, description="Soft angle limit (extension side), rad.")
     velocity_limit_rad_s: float = Field(12.0, gt=0, description="Velocity limit, rad/s.")
     I_c_limit_kgm2: float = Field(

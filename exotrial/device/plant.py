@@ -1,0 +1,129 @@
+"""Mechanics of the simulated rig: motor, cable drive, torque sensor, arm, ankle brace, leg.
+
+Bodies (angles about the knee axis, arm angle θ, 0 = hanging):
+
+* motor rotor reflected to the arm, θ_m, inertia J_m, viscous b_m, driven by τ_m;
+* cable drive ``τ_t = k_t (θ_m - θ) + b_t (θ̇_m - θ̇)`` (the actuator/sensor non-collocation);
+* output drum J_p rigidly joined through the torque sensor (port S) to the arm I_arm, which has
+  damping b_arm and gravity ``k_arm sin θ``; the sensor reads
+  ``τ_s = τ_b - b_arm θ̇ - k_arm sin θ - I_arm θ̈`` (torque of the user side on the drive side);
+* ankle brace ``τ_b = k_b (θ_h - θ) + b_b (θ̇_h - θ̇)`` to the leg θ_h (port P);
+* leg ``I_h θ̈_h = τ_mus - τ_b - b_h θ̇_h - k_h θ_h - k_grav sin θ_h``.
+
+Uncoupled, only the leg moves (the drive is disabled and the brace open). Integration is
+semi-implicit (symplectic) Euler with substeps, stable and energy-neutral for the stiff cable
+mode (~100 Hz) at 1 kHz / 4 substeps.
+"""
+
+from __future__ import annotations
+
+import math
+
+from .params import DriveParams, LegParams
+
+KNEE_EXTENSION_LIMIT, KNEE_FLEXION_LIMIT, K_LIMIT = 1.45, -1.2, 60.0  # rad, rad, N·m/rad
+
+
+def _joint_limit(th_h: float) -> float:
+    """Passive torque of the knee's anatomical limits (full extension, the chair behind)."""
+    if th_h > KNEE_EXTENSION_LIMIT:
+        return -K_LIMIT * (th_h - KNEE_EXTENSION_LIMIT)
+    if th_h < KNEE_FLEXION_LIMIT:
+        return -K_LIMIT * (th_h - KNEE_FLEXION_LIMIT)
+    return 0.0
+
+
+class Mechanics:
+    __slots__ = (
+        "dr",
+        "leg",
+        "coupled",
+        "substeps",
+        "port_imposed",
+        "th_m",
+        "om_m",
+        "th",
+        "om",
+        "th_h",
+        "om_h",
+        "acc",
+        "acc_h",
+        "tau_s",
+        "tau_b",
+    )
+
+    def __init__(self, drive: DriveParams, leg: LegParams, coupled: bool, substeps: int = 4):
+        self.dr, self.leg, self.coupled, self.substeps = drive, leg, coupled, substeps
+        self.port_imposed = False  # True: θ_h, θ̇_h are set from outside (impedance measurement)
+        self.th_m = self.om_m = self.th = self.om = self.th_h = self.om_h = 0.0
+        self.acc = self.acc_h = self.tau_s = self.tau_b = 0.0
+
+    def set_state(self, theta: float, omega: float) -> None:
+        """Put the leg (and, coupled, the exoskeleton with it) at (θ, θ̇), springs relaxed."""
+        self.th_h = self.th = self.th_m = theta
+        self.om_h = self.om = self.om_m = omega
+
+    def step(self, tau_m: float, tau_mus: float, dt: float) -> None:
+        """Advance by dt with motor torque τ_m (at the arm) and muscle torque held constant."""
+        if not self.coupled:
+            self._step_leg(tau_mus, dt)
+            return
+        d, lg = self.dr, self.leg
+        h = dt / self.substeps
+        J_out = d.J_p + d.I_arm
+        th_m, om_m, th, om, th_h, om_h = (
+            self.th_m,
+            self.om_m,
+            self.th,
+            self.om,
+            self.th_h,
+            self.om_h,
+        )
+        for _ in range(self.substeps):
+            tau_t = d.k_t * (th_m - th) + d.b_t * (om_m - om)
+            tau_b = d.k_b * (th_h - th) + d.b_b * (om_h - om)
+            grav = d.k_arm * math.sin(th)
+            acc_m = (tau_m - tau_t - d.b_m * om_m) / d.J_m
+            acc = (tau_t + tau_b - d.b_arm * om - grav) / J_out
+            acc_h = (
+                tau_mus
+                - tau_b
+                - lg.b_h * om_h
+                - lg.k_h * th_h
+                - lg.k_grav * math.sin(th_h)
+                + _joint_limit(th_h)
+            ) / lg.I_h
+            om_m += h * acc_m
+            om += h * acc
+            th_m += h * om_m
+            th += h * om
+            if not self.port_imposed:
+                om_h += h * acc_h
+            th_h += h * om_h  # imposed: the port moves at the velocity it was given
+        self.th_m, self.om_m, self.th, self.om, self.th_h, self.om_h = (
+            th_m,
+            om_m,
+            th,
+            om,
+            th_h,
+            om_h,
+        )
+        self.acc, self.acc_h, self.tau_b = acc, acc_h, tau_b
+        self.tau_s = tau_b - d.b_arm * om - grav - d.I_arm * acc
+
+    def _step_leg(self, tau_mus: float, dt: float) -> None:
+        lg = self.leg
+        h = dt / self.substeps
+        th_h, om_h = self.th_h, self.om_h
+        for _ in range(self.substeps):
+            acc_h = (
+                tau_mus
+                - lg.b_h * om_h
+                - lg.k_h * th_h
+                - lg.k_grav * math.sin(th_h)
+                + _joint_limit(th_h)
+            ) / lg.I_h
+            om_h += h * acc_h
+            th_h += h * om_h
+        self.th_h, self.om_h, self.acc_h = th_h, om_h, acc_h
+        self.tau_b = self.tau_s = 0.0

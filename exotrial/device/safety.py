@@ -1,0 +1,127 @@
+"""Safety inside the control loop: limits, instability trip, latched stop.
+
+Applied to every torque command before it reaches the drive, every tick:
+
+* non-finite command or sensor values -> trip (``NONFINITE``);
+* torque saturated at the rig limit (a ceiling a config can lower, never raise);
+* angle soft limits: torque pushing further into a limit is zeroed (``ANGLE_LIMIT`` flag);
+* velocity beyond the limit -> trip (``VELOCITY``);
+* instability trip for the deliberately non-passive ASSIST controller (§4.1):
+  - passivity observer on the one active element, the inertia compensator: the energy it put
+    into the arm over the last 2 s, ``E = Σ tau_ic·θ̇·dt``, above a budget (``ENERGY``). In
+    normal swings this is the reversible ``|I_c|·Δ(θ̇²/2)`` plus the negative damping (Re Z < 0,
+    §2.2.3), up to ~17 W in a sprint; a divergence grows it exponentially. The budget (70 J in
+    2 s) is 2x the largest value seen over 8 simulated subjects sprinting at I_c down to -0.15;
+  - oscillation power above the voluntary band: RMS of the torque command's content above
+    ~6 Hz over 0.25 s (``OSCILLATION``), which catches a growing brace/cable-mode oscillation;
+* an operator stop (``OPERATOR``) latches like any trip until :meth:`reset`.
+
+Once tripped, the command is 0 until reset. Every trip records what, when and the values.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+NONFINITE, VELOCITY, ENERGY, OSCILLATION, OPERATOR, WATCHDOG, DEADLINE = (1, 2, 4, 8, 16, 32, 64)
+ANGLE_LIMIT, SATURATED = 256, 512
+TRIP_NAMES = {NONFINITE: "non-finite value", VELOCITY: "velocity limit", ENERGY: "energy budget "
+              "(passivity observer)", OSCILLATION: "oscillation above the voluntary band",
+              OPERATOR: "operator stop", WATCHDOG: "watchdog", DEADLINE: "deadline misses"}
+
+
+@dataclass
+class SafetyLimits:
+    torque_limit: float = 20.0  # N·m
+    angle_min: float = -1.0  # rad
+    angle_max: float = 1.4  # rad
+    velocity_limit: float = 12.0  # rad/s
+    energy_window_s: float = 2.0
+    energy_budget_J: float = 70.0
+    osc_cutoff_hz: float = 6.0
+    osc_window_s: float = 0.25
+    osc_rms_Nm: float = 2.5
+
+
+@dataclass
+class Trip:
+    code: int
+    t: float
+    values: dict = field(default_factory=dict)
+
+    @property
+    def reason(self) -> str:
+        return TRIP_NAMES.get(self.code, f"fault {self.code}")
+
+    def __str__(self) -> str:
+        vals = ", ".join(f"{k}={v:.3g}" for k, v in self.values.items())
+        return f"{self.reason} at t={self.t:.3f} s ({vals})"
+
+
+class Safety:
+    __slots__ = ("lim", "dt", "tripped", "flags", "_e_buf", "_e_i", "_e_sum", "_lp", "_a",
+                 "_osc_ms", "_k_osc", "peak_energy_J", "peak_osc_Nm")
+
+    def __init__(self, limits: SafetyLimits, dt: float):
+        self.lim, self.dt = limits, dt
+        n = max(1, round(limits.energy_window_s / dt))
+        self._e_buf = [0.0] * n
+        self._a = 1.0 - math.exp(-2 * math.pi * limits.osc_cutoff_hz * dt)
+        self._k_osc = dt / limits.osc_window_s
+        self.reset()
+
+    def reset(self) -> None:
+        """Clear a latched trip (explicit operator action) and the detectors' memory."""
+        self.tripped: Trip | None = None
+        self.flags = 0
+        self._e_buf = [0.0] * len(self._e_buf)
+        self._e_i = 0
+        self._e_sum = 0.0
+        self._lp = 0.0
+        self._osc_ms = 0.0
+        self.peak_energy_J = self.peak_osc_Nm = 0.0  # detector peaks, for setting budgets
+
+    def trip(self, code: int, t: float, **values: float) -> None:
+        if self.tripped is None:
+            self.tripped = Trip(code, t, values)
+        self.flags |= code
+
+    def check(self, t: float, tau: float, theta: float, omega: float, tau_s: float,
+              tau_ic: float, dt: float) -> float:
+        """Return the torque that may be sent (0 once tripped). ``dt`` is the real elapsed time."""
+        lim = self.lim
+        self.flags &= ~(ANGLE_LIMIT | SATURATED)
+        if not (math.isfinite(tau) and math.isfinite(theta) and math.isfinite(omega)
+                and math.isfinite(tau_s)):
+            self.trip(NONFINITE, t, tau=tau, theta=theta, omega=omega, tau_s=tau_s)
+            return 0.0
+        if abs(omega) > lim.velocity_limit:
+            self.trip(VELOCITY, t, omega=omega)
+        # passivity observer over a sliding window (energy the exo delivers to the user)
+        e = tau_ic * omega * dt
+        i = self._e_i
+        self._e_sum += e - self._e_buf[i]
+        self._e_buf[i] = e
+        self._e_i = (i + 1) % len(self._e_buf)
+        if self._e_sum > self.peak_energy_J:
+            self.peak_energy_J = self._e_sum
+        if self._e_sum > lim.energy_budget_J:
+            self.trip(ENERGY, t, energy_J=self._e_sum)
+        # oscillation above the voluntary band
+        self._lp += self._a * (tau - self._lp)
+        hp = tau - self._lp
+        self._osc_ms += self._k_osc * (hp * hp - self._osc_ms)
+        if self._osc_ms > self.peak_osc_Nm**2:
+            self.peak_osc_Nm = math.sqrt(self._osc_ms)
+        if self._osc_ms > lim.osc_rms_Nm**2:
+            self.trip(OSCILLATION, t, rms_Nm=math.sqrt(self._osc_ms))
+        if self.tripped is not None:
+            return 0.0
+        if tau > lim.torque_limit:
+            tau, self.flags = lim.torque_limit, self.flags | SATURATED
+        elif tau < -lim.torque_limit:
+            tau, self.flags = -lim.torque_limit, self.flags | SATURATED
+        if (theta > lim.angle_max and tau > 0) or (theta < lim.angle_min and tau < 0):
+            tau, self.flags = 0.0, self.flags | ANGLE_LIMIT
+        return tau

@@ -1,0 +1,97 @@
+"""The simulated rig backend: mechanics, sensors and the simulated subject in one object.
+
+It offers the same three calls a real rig does (read the sensors, write the torque command,
+let time pass) plus ``show``, which puts the cursors in front of the simulated subject the way
+the subject display puts them in front of a person.
+
+Sensors: encoder quantised to 131 072 counts/rev; IMU sampled and held at 200 Hz with noise and
+bias (on the arm when coupled; on the ankle when uncoupled, where its gyroscope gives the leg's
+angular velocity, §2.3.1); torque sensor with noise. All noise from one seeded generator.
+"""
+
+from __future__ import annotations
+
+import math
+import random
+
+from .params import DriveParams
+from .plant import Mechanics
+from .subject import Subject, SubjectParams
+
+
+class SimRig:
+    __slots__ = (
+        "drive",
+        "subject_params",
+        "dt",
+        "seed",
+        "mech",
+        "subject",
+        "rng",
+        "q",
+        "imu_every",
+        "_k",
+        "acc_held",
+        "gyro_held",
+        "tau_cmd",
+        "enabled",
+        "trial_count",
+    )
+
+    name = "sim"
+
+    def __init__(self, drive: DriveParams, subject: SubjectParams, dt: float, seed: int):
+        self.drive, self.subject_params, self.dt, self.seed = drive, subject, dt, seed
+        self.rng = random.Random(seed * 7919 + 1)
+        self.subject = Subject(subject, dt, seed)
+        self.q = 2 * math.pi / drive.counts_per_rev
+        self.imu_every = max(1, round(1.0 / (drive.imu_rate_hz * dt)))
+        self.trial_count = 0
+        self.start_trial(coupled=True, sprint=False)
+
+    def start_trial(self, coupled: bool, sprint: bool) -> None:
+        """Leg at rest hanging; the drive enabled only when coupled."""
+        self.mech = Mechanics(self.drive, self.subject_params.leg, coupled)
+        self.subject.start_trial(sprint)
+        self._k = 0
+        self.acc_held = self.gyro_held = 0.0
+        self.tau_cmd = 0.0
+        self.enabled = coupled
+        self.trial_count += 1
+
+    def read(self) -> tuple[float, float, float, float]:
+        """(encoder angle rad, sensor torque N·m, IMU acceleration rad/s², IMU gyro rad/s)."""
+        m, d, g = self.mech, self.drive, self.rng.gauss
+        if self._k % self.imu_every == 0:
+            if m.coupled:
+                self.acc_held = m.acc + d.imu_acc_bias + g(0.0, d.imu_acc_noise)
+                self.gyro_held = m.om + g(0.0, d.imu_gyro_noise)
+            else:
+                self.acc_held = m.acc_h + d.imu_acc_bias + g(0.0, d.imu_acc_noise)
+                self.gyro_held = m.om_h + g(0.0, d.imu_gyro_noise)
+        theta = round(m.th / self.q) * self.q
+        tau_s = m.tau_s + g(0.0, d.torque_noise) if m.coupled else 0.0
+        return theta, tau_s, self.acc_held, self.gyro_held
+
+    def write(self, tau: float) -> None:
+        """Torque command at the arm (N·m); ignored while the drive is disabled."""
+        self.tau_cmd = tau if self.enabled else 0.0
+
+    def disable(self) -> None:
+        self.enabled = False
+        self.tau_cmd = 0.0
+
+    def show(self, e_x: float, cursor_speed: float, target_speed: float) -> None:
+        self.subject.see(e_x, cursor_speed, target_speed)
+
+    def advance(self) -> None:
+        """Let one period pass: the subject acts, the mechanics move."""
+        m = self.mech
+        tau_mus = self.subject.step(m.th_h, m.om_h, m.tau_b)
+        m.step(self.tau_cmd, tau_mus, self.dt)
+        self._k += 1
+
+    @property
+    def difficulty(self) -> bool:
+        """The simulated subject's report of difficulty reversing the leg (calibration)."""
+        return self.subject.difficulty

@@ -1,0 +1,136 @@
+"""A simulated subject: a leg pendulum driven by a small sensorimotor model.
+
+What it senses, like a person: its own leg (angle, velocity, the muscle torque it produces,
+the strap force of the brace on the shank) and, in sprint trials, the two cursors on the
+screen (seen with a visual delay). It never reads the condition, I_c or any exoskeleton
+parameter: every difference between conditions comes out of the physics in ``plant.py``.
+
+Model (ours; the paper has none):
+
+* Rhythm generator: muscle torque in phase with the leg's velocity,
+  ``τ = a · s(θ, θ̇)``, ``s = tanh(θ̇/w) + (1-|tanh(θ̇/w)|)·(-sign θ)``. Velocity feedback is the
+  simplest oscillator that locks to the leg's own natural frequency (so more inertia means
+  slower swings, §3.1); the second term pushes toward the centre at each reversal and starts
+  the swing from rest.
+* Effort ``a`` (N·m) regulates swing vigour: in sprint trials to make the subject's cursor speed
+  ``Omega_h`` follow ``Omega_ref + K_e·e_x`` (catch up, then hold); in free swing to keep a
+  comfortable RMS velocity felt through proprioception. A PI law, saturated at ``a_max`` for
+  pushing and ``-a_brake`` for braking, with a force-velocity factor, activation dynamics
+  (40 ms) and signal-dependent motor noise.
+* Amplitude: past a comfortable angle the subject stops pushing outward (people keep the foot
+  clear of the chair and the knee short of full extension), so vigour must come partly from
+  frequency, as in the paper (Figure 9).
+* Perceived difficulty reversing the leg (calibration, §2.3.1): the share of muscle power spent
+  braking, averaged over ~2 s. As I_c grows more negative the exoskeleton's negative damping
+  (Re Z < 0, §2.2.3) outgrows the leg's own, the subject must brake to hold the amplitude, and
+  it reports difficulty when that share passes its threshold for 1 s.
+"""
+
+from __future__ import annotations
+
+import math
+import random
+from dataclasses import dataclass
+
+from .params import LegParams
+
+
+@dataclass(frozen=True)
+class SubjectParams:
+    leg: LegParams
+    a_max: float = 5.0  # largest swing effort, N·m
+    a_brake: float = 3.0  # largest braking effort, N·m
+    v_max: float = 14.0  # unloaded knee velocity, rad/s (force-velocity)
+    w: float = 0.3  # velocity scale of the rhythm generator, rad/s
+    Omega_comfort: float = 2.0  # preferred RMS velocity in free swing, rad/s
+    K_e: float = 0.6  # gap closing gain, 1/s: desired speed = Omega_ref + K_e e_x
+    K_p: float = 1.5  # effort per speed error, N·m per rad/s
+    K_i: float = 1.0  # integral effort gain, N·m per rad
+    visual_delay_s: float = 0.15
+    noise: float = 0.05  # relative motor noise
+    brake_threshold: float = 0.30  # braking share of muscle power that feels "hard to reverse"
+    A_comfort: float = 0.8  # beyond this angle (rad) the subject stops pushing outward
+
+    @staticmethod
+    def draw(seed: int) -> SubjectParams:
+        """Per-subject parameters from a seed (ranges from the paper and the literature)."""
+        r = random.Random(seed)
+        leg = LegParams(I_h=r.uniform(0.33, 0.44), k_grav=r.uniform(8.5, 11.5),
+                        b_h=r.uniform(0.2, 0.32), k_h=r.uniform(0.3, 0.8))
+        return SubjectParams(leg=leg, a_max=r.uniform(2.5, 3.5), a_brake=r.uniform(2.5, 3.5),
+                             Omega_comfort=r.uniform(1.7, 2.3), K_e=r.uniform(0.5, 0.8),
+                             visual_delay_s=r.uniform(0.12, 0.2),
+                             brake_threshold=r.uniform(0.26, 0.34),
+                             A_comfort=r.uniform(0.7, 0.9))
+
+
+class Subject:
+    """Muscle torque each tick from what the subject senses; see the module docstring."""
+
+    __slots__ = ("p", "rng", "dt", "effort", "integ", "tau", "noise_state", "prop_ms",
+                 "p_brake", "p_total", "hard_time", "difficulty", "_vis", "_vi", "_nvis",
+                 "sprint", "Omega_ref_seen")
+
+    def __init__(self, params: SubjectParams, dt: float, seed: int):
+        self.p, self.dt = params, dt
+        self.rng = random.Random(seed)
+        self._nvis = max(1, round(params.visual_delay_s / dt))
+        self.start_trial(sprint=False)
+
+    def start_trial(self, sprint: bool) -> None:
+        """Begin a trial at rest: sprint (watch the cursors) or free swing (comfortable)."""
+        self.sprint = sprint
+        self.effort = self.integ = self.tau = self.noise_state = 0.0
+        self.prop_ms = 0.0  # proprioceptive mean square velocity
+        self.p_brake = self.p_total = 0.0
+        self.hard_time = 0.0
+        self.difficulty = False
+        self._vis = [(0.0, 0.0)] * self._nvis  # delayed (e_x, own-cursor speed)
+        self._vi = 0
+        self.Omega_ref_seen = 0.0
+
+    def see(self, e_x: float, cursor_speed: float, target_speed: float) -> None:
+        """What is on the screen now (the subject acts on it after the visual delay)."""
+        self._vis[self._vi] = (e_x, cursor_speed)
+        self._vi = (self._vi + 1) % self._nvis
+        self.Omega_ref_seen = target_speed
+
+    def step(self, theta: float, omega: float, strap: float) -> float:
+        """Muscle torque (N·m) for the next tick from the leg's angle, velocity, strap force."""
+        p, dt = self.p, self.dt
+        k = dt / 1.0  # 1 s proprioceptive averaging
+        self.prop_ms += k * (omega * omega - self.prop_ms)
+        if self.sprint:
+            e_seen, v_seen = self._vis[self._vi]  # oldest sample = delayed view
+            err = self.Omega_ref_seen + p.K_e * e_seen - v_seen
+        else:
+            err = p.Omega_comfort - math.sqrt(self.prop_ms)
+        self.integ += dt * err
+        a = p.K_p * err + p.K_i * self.integ
+        if a > p.a_max:
+            a, self.integ = p.a_max, min(self.integ, p.a_max / p.K_i)
+        elif a < -p.a_brake:
+            a, self.integ = -p.a_brake, max(self.integ, -p.a_brake / p.K_i)
+        self.effort = a
+        th_ = math.tanh(omega / p.w)
+        s = th_ + (1.0 - abs(th_)) * (-1.0 if theta > 0.02 else 1.0)
+        cmd = a * s
+        if cmd * omega > 0:  # concentric: force-velocity, and no outward push past A_comfort
+            cmd *= max(0.0, 1.0 - abs(omega) / p.v_max)
+            if theta * omega > 0:
+                cmd *= max(0.0, 1.0 - max(0.0, abs(theta) - p.A_comfort) / 0.3)
+        self.noise_state += 0.1 * (self.rng.gauss(0.0, 1.0) - self.noise_state)
+        cmd *= 1.0 + p.noise * 3.0 * self.noise_state
+        self.tau += (dt / 0.04) * (cmd - self.tau)  # activation dynamics
+        self._perceive_difficulty(omega)
+        return self.tau
+
+    def _perceive_difficulty(self, omega: float) -> None:
+        power = self.tau * omega
+        k = self.dt / 2.0
+        self.p_brake += k * (max(0.0, -power) - self.p_brake)
+        self.p_total += k * (abs(power) - self.p_total)
+        share = self.p_brake / self.p_total if self.p_total > 1e-3 else 0.0
+        self.hard_time = self.hard_time + self.dt if share > self.p.brake_threshold else 0.0
+        if self.hard_time >= 1.0:
+            self.difficulty = True

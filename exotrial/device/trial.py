@@ -1,0 +1,98 @@
+"""One trial of the control loop: sensors -> controller -> safety -> drive, plus the task.
+
+The same :meth:`TrialLoop.tick` runs under the real-time clock of the worker and in the
+as-fast-as-possible mode of headless simulation. Each tick produces one sample row of
+:data:`CHANNELS`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..taskmath import SprintTask
+from .controller import Controller
+from .safety import Safety
+
+#: (name, unit) of every sampled channel, in row order.
+CHANNELS: tuple[tuple[str, str], ...] = (
+    ("t", "s"), ("theta", "rad"), ("omega", "rad/s"), ("acc", "rad/s^2"), ("tau_s", "N m"),
+    ("tau_cmd", "N m"), ("tau_ic", "N m"), ("I_c", "kg m^2"), ("Omega_h", "rad/s"),
+    ("x_ref", "rad"), ("x_h", "rad"), ("e_x", "rad"), ("theta_ref", "rad"), ("safety", "flags"),
+    ("period", "s"),
+)
+CH = {name: i for i, (name, _) in enumerate(CHANNELS)}
+
+
+@dataclass(frozen=True)
+class TrialSpec:
+    """What the worker needs to run one trial (resolved from a TrialPlan by the session)."""
+
+    duration_s: float
+    coupled: bool
+    sprint: bool
+    ic_profile: tuple[tuple[float, float], ...]  # (t_start_s, I_c) pairs
+    Omega_ref: float  # rad/s; 0 in free swing
+    rms_window_s: float
+
+
+class TrialLoop:
+    """State of one running trial; ``tick()`` once per control period."""
+
+    def __init__(self, spec: TrialSpec, rig, controller: Controller, safety: Safety, dt: float):
+        self.spec, self.rig, self.ctl, self.safety, self.dt = spec, rig, controller, safety, dt
+        self.n = round(spec.duration_s / dt)
+        self.k = 0
+        self.t = 0.0
+        self.task = SprintTask(spec.Omega_ref, spec.rms_window_s, dt)
+        self._switch = list(spec.ic_profile[1:])  # pending I_c switches
+        self.I_c = spec.ic_profile[0][1]
+        self.events: list[tuple[int, str, float]] = []  # (sample index, what, value)
+        rig.start_trial(spec.coupled, spec.sprint)
+        th, tau_s, _acc, _gyro = rig.read()
+        controller.reset(th, 0.0, tau_s)
+        controller.I_c = self.I_c if spec.coupled else 0.0
+
+    @property
+    def done(self) -> bool:
+        return self.k >= self.n
+
+    def tick(self, period: float | None = None) -> tuple:
+        """One control period; ``period`` is the real elapsed time since the last tick."""
+        dt = self.dt if period is None else period
+        t = self.k * self.dt
+        if self._switch and t >= self._switch[0][0] - 1e-9:
+            self.I_c = self._switch.pop(0)[1]
+            self.events.append((self.k, "I_c", self.I_c))
+        rig, ctl = self.rig, self.ctl
+        theta, tau_s, acc, gyro = rig.read()
+        if self.spec.coupled:
+            ctl.I_c = self.I_c
+            tau = ctl.step(theta, tau_s, acc)
+            omega, tau_ic = ctl.omega_hat, ctl.tau_ic
+        else:  # UNCOUPLED: the drive stays off; the IMU on the ankle measures the leg
+            tau, omega, tau_ic = 0.0, gyro, 0.0
+        sent = self.safety.check(t, tau, theta, omega, tau_s, tau_ic, dt)
+        if sent != tau and self.spec.coupled:
+            ctl.resync()
+        tau = sent
+        rig.write(tau)
+        task = self.task
+        Om = task.step(omega)
+        rig.show(task.e_x, Om, self.spec.Omega_ref)
+        rig.advance()
+        self.k += 1
+        self.t = t
+        return (t, theta, omega, acc, tau_s, tau, tau_ic,
+                self.I_c, Om, task.x_ref, task.x_h, task.e_x, ctl.adm.theta, self.safety.flags,
+                dt)
+
+    def run_fast(self, stop_when=None) -> np.ndarray:
+        """Run to the end (or until ``stop_when()`` is true) as fast as possible."""
+        rows = []
+        while not self.done:
+            rows.append(self.tick())
+            if self.safety.tripped is not None or (stop_when is not None and stop_when()):
+                break
+        return np.array(rows, dtype=float).reshape(-1, len(CHANNELS))
