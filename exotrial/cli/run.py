@@ -1,13 +1,15 @@
-"""`exotrial-run`: headless sessions, protocol checks and the protocol JSON Schema."""
+"""`exotrial-run`: headless sessions with the simulated subject, protocol checks, the schema."""
 
 from __future__ import annotations
 
 import argparse
 import json
 import sys
+import time
 from pathlib import Path
 
 from ..protocol import ProtocolError, expand, expected_duration_s, load_protocol, protocol_schema
+from ..storage import StorageError
 from ._common import EXIT_INVALID, EXIT_OK, EXIT_USAGE
 
 
@@ -15,6 +17,17 @@ def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="exotrial-run", description=__doc__)
     ap.add_argument("--schema", action="store_true", help="print the protocol JSON Schema")
     ap.add_argument("--check", nargs="+", metavar="FILE", help="validate protocol files")
+    ap.add_argument("--protocol", help="protocol YAML to run")
+    ap.add_argument("--subject", default="sim01", help="subject id (default sim01)")
+    ap.add_argument("--operator", default="", help="operator name")
+    ap.add_argument("--rig", default="rigs/sim.yaml", help="rig file (default rigs/sim.yaml)")
+    ap.add_argument("--seed", type=int, default=1, help="simulated subject seed")
+    ap.add_argument("--out", default="data", help="data folder (default data/)")
+    ap.add_argument("--subjects", type=int, default=0,
+                    help="run N simulated subjects (seeds seed..seed+N-1) into --out")
+    ap.add_argument("--resume", metavar="SESSION", help="continue an interrupted session")
+    ap.add_argument("--realtime", action="store_true",
+                    help="run at wall-clock speed (needs the worker process, issue #4)")
     return ap
 
 
@@ -50,6 +63,41 @@ def summary(f: str, p) -> str:
     return "\n".join(lines)
 
 
+def progress(runner, label: str = "") -> None:
+    """Print a progress bar and one line per finished trial."""
+    total = len(runner.s.plans)
+
+    def on(what: str, info: dict) -> None:
+        if what == "trial_ended":
+            done = info["done"]
+            bar = "#" * (20 * done // total)
+            t_c = "-" if info["t_c"] is None else f"{info['t_c']:.2f} s"
+            print(f"{label}[{bar:<20}] {done:>3}/{total} {info['plan']:<16} "
+                  f"t_c={t_c:<8} {info['outcome']}", flush=True)
+        elif what == "calibrated":
+            print(f"{label}  calibrated I_c = {info['I_c']:.3f} kg m^2 ({info['why']})",
+                  flush=True)
+        elif what == "fault":
+            print(f"{label}  FAULT: {info['reason']}", flush=True)
+
+    runner.listeners.append(on)
+
+
+def run_one(args, seed: int, subject: str, out: str) -> int:
+    from ..session.setup import new_session, resume_session
+
+    runner = (resume_session(args.resume) if args.resume
+              else new_session(args.protocol, args.rig, subject, out, seed, args.operator))
+    progress(runner, f"{subject} " if args.subjects else "")
+    t0 = time.perf_counter()
+    runner.run_all()
+    wall = time.perf_counter() - t0
+    size = sum(f.stat().st_size for f in runner.s.store.folder.iterdir())
+    print(f"{subject}: {len(runner.results)} trials in {wall:.1f} s wall, "
+          f"{size / 2**20:.1f} MB -> {runner.s.store.folder}")
+    return EXIT_OK
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = build_parser()
     args = ap.parse_args(argv)
@@ -62,9 +110,27 @@ def main(argv: list[str] | None = None) -> int:
             print(f"exotrial-run: no such file: {', '.join(missing)}", file=sys.stderr)
             return EXIT_USAGE
         return check(args.check)
-    ap.print_usage(sys.stderr)
-    print("exotrial-run: give --check FILE..., --schema, or a session to run", file=sys.stderr)
-    return EXIT_USAGE
+    if args.realtime:
+        print("exotrial-run: --realtime needs the device worker process (issue #4), not built "
+              "yet; run without it (simulated time)", file=sys.stderr)
+        return EXIT_USAGE
+    if not (args.protocol or args.resume):
+        ap.print_usage(sys.stderr)
+        print("exotrial-run: give --protocol P, --resume SESSION, --check FILE... or --schema",
+              file=sys.stderr)
+        return EXIT_USAGE
+    try:
+        if args.subjects:
+            for i in range(args.subjects):
+                run_one(args, args.seed + i, f"sim{args.seed + i:02d}", args.out)
+            return EXIT_OK
+        return run_one(args, args.seed, args.subject, args.out)
+    except ProtocolError as e:
+        print(f"exotrial-run: invalid input:\n{e}", file=sys.stderr)
+        return EXIT_INVALID
+    except StorageError as e:
+        print(f"exotrial-run: {e}", file=sys.stderr)
+        return EXIT_INVALID
 
 
 if __name__ == "__main__":

@@ -1,0 +1,309 @@
+"""Session runner: executes a schedule, trial by trial, with operator actions (no Qt).
+
+The state machine is data (:data:`ALLOWED`): every change goes through :meth:`_set_state`, and an
+operator action not allowed in the current state raises :class:`ActionRefused` with the reason.
+Events go to subscribers (the CLI's progress line, the GUI, tests).
+"""
+
+from __future__ import annotations
+
+import subprocess
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from enum import StrEnum
+from pathlib import Path
+
+import numpy as np
+
+from ..device.controller import Controller
+from ..device.params import ControllerParams
+from ..device.rigfile import RigFile
+from ..device.safety import Safety, SafetyLimits
+from ..device.simrig import SimRig
+from ..device.subject import SubjectParams
+from ..device.trial import CH, CHANNELS, TrialLoop, TrialSpec
+from ..protocol import Condition, Protocol, TrialPlan, expand, ic_at
+from ..storage import SessionStore
+from ..taskmath import time_to_zero_error
+
+
+class State(StrEnum):
+    READY = "READY"  # between trials, waiting for "start next"
+    RUNNING = "RUNNING"
+    PAUSED = "PAUSED"
+    FAULT = "FAULT"
+    DONE = "DONE"
+
+
+ALLOWED: dict[State, set[State]] = {
+    State.READY: {State.RUNNING, State.PAUSED, State.FAULT, State.DONE},
+    State.RUNNING: {State.READY, State.FAULT, State.DONE},
+    State.PAUSED: {State.READY, State.FAULT},
+    State.FAULT: {State.READY},
+    State.DONE: set(),
+}
+
+#: operator action -> states where it is allowed
+ACTIONS: dict[str, set[State]] = {
+    "start_next": {State.READY}, "pause": {State.READY, State.RUNNING},
+    "resume": {State.PAUSED}, "skip": {State.READY}, "repeat": {State.READY},
+    "stop": {State.READY, State.RUNNING, State.PAUSED}, "reset": {State.FAULT},
+    "mark_difficulty": {State.RUNNING}, "note": set(State),
+}
+
+
+class ActionRefused(RuntimeError):  # noqa: N818 (reads as the event it is)
+    """An operator action that is not allowed now; ``str()`` says why."""
+
+
+@dataclass
+class TrialResult:
+    plan: TrialPlan
+    outcome: str  # complete | aborted | incomplete
+    t_c: float | None
+    path: Path | None
+    fault: str = ""
+
+
+@dataclass
+class Session:
+    protocol: Protocol
+    protocol_text: str
+    rig: RigFile
+    store: SessionStore
+    seed: int = 1
+    plans: tuple[TrialPlan, ...] = field(init=False)
+
+    def __post_init__(self) -> None:
+        self.plans = expand(self.protocol)
+
+
+class SessionRunner:
+    """Runs a session's schedule on the simulated rig (fast mode), headless or under a GUI."""
+
+    def __init__(self, session: Session):
+        self.s = session
+        self.state = State.READY
+        self.next_index = 0
+        self.results: list[TrialResult] = []
+        self.listeners: list[Callable[[str, dict], None]] = []
+        self.Omega_ref: float | None = None
+        self.I_c_calibrated: float | None = None
+        self._difficulty = False
+        self._pause_requested = False
+        self.notes: list[str] = []
+        p = session.protocol.controller
+        self.ctl_params = ControllerParams(I_e_d=p.I_e_d_kgm2, cutoff_hz=p.cutoff_hz,
+                                           filter_order=p.filter_order)
+        drive = session.rig.drive
+        self.limits = SafetyLimits(torque_limit=min(p.torque_limit_Nm, drive.torque_limit),
+                                   angle_min=p.angle_min_rad, angle_max=p.angle_max_rad,
+                                   velocity_limit=p.velocity_limit_rad_s)
+        self.controller = Controller(drive, self.ctl_params, self.limits.torque_limit)
+        self.rig = SimRig(drive, SubjectParams.draw(session.seed), self.ctl_params.dt,
+                          session.seed)
+        self._restore_values()
+
+    # ---- events and state ---------------------------------------------------------------
+    def emit(self, what: str, **info) -> None:
+        for fn in self.listeners:
+            fn(what, info)
+
+    def _set_state(self, new: State) -> None:
+        if new not in ALLOWED[self.state] and new != self.state:
+            raise RuntimeError(f"internal: {self.state} -> {new} is not in the table")
+        old, self.state = self.state, new
+        self.emit("state", old=old.value, new=new.value)
+
+    def check(self, action: str) -> str | None:
+        """None if the action is allowed now, else the reason it is not."""
+        if self.state not in ACTIONS[action]:
+            return f"'{action}' is not allowed while {self.state.value}"
+        if action == "mark_difficulty" and self._current_condition() is not Condition.CALIBRATION:
+            return "'mark_difficulty' is only for calibration trials"
+        if action in ("start_next", "skip") and self.next_index >= len(self.s.plans):
+            return "the schedule is complete"
+        if action == "repeat" and not self.results:
+            return "no trial to repeat yet"
+        return None
+
+    def _require(self, action: str) -> None:
+        reason = self.check(action)
+        if reason:
+            raise ActionRefused(reason)
+
+    # ---- operator actions ---------------------------------------------------------------
+    def pause(self) -> None:
+        """Takes effect between trials (the safe default with a subject on the rig)."""
+        self._require("pause")
+        if self.state is State.RUNNING:
+            self._pause_requested = True
+        else:
+            self._set_state(State.PAUSED)
+
+    def resume(self) -> None:
+        self._require("resume")
+        self._set_state(State.READY)
+
+    def skip(self) -> None:
+        self._require("skip")
+        self.emit("skipped", plan=self.s.plans[self.next_index].label)
+        self.next_index += 1
+
+    def repeat(self) -> None:
+        self._require("repeat")
+        self.next_index = self.results[-1].plan.seq
+
+    def mark_difficulty(self) -> None:
+        self._require("mark_difficulty")
+        self._difficulty = True
+
+    def note(self, text: str) -> None:
+        self.notes.append(text)
+        self.s.store.manifest.setdefault("notes", []).append(text)
+        self.s.store.save_manifest()
+
+    def stop(self) -> None:
+        """Operator stop: torque to zero, latched until reset."""
+        self._require("stop")
+        self.rig.disable()
+        self._set_state(State.FAULT)
+        self.emit("fault", reason="operator stop")
+
+    def reset(self) -> None:
+        self._require("reset")
+        self._set_state(State.READY)
+
+    # ---- running trials -----------------------------------------------------------------
+    def _current_condition(self) -> Condition | None:
+        return self._running.condition if getattr(self, "_running", None) else None
+
+    def start_next(self) -> TrialResult:
+        """Run the next planned trial to its end (fast mode) and record it."""
+        self._require("start_next")
+        plan = self.s.plans[self.next_index]
+        self._running = plan
+        self._set_state(State.RUNNING)
+        self.emit("trial_started", plan=plan.label, seq=plan.seq)
+        result = self._run(plan)
+        self._running = None
+        self.results.append(result)
+        self.next_index = self._after(plan, result)
+        self.emit("trial_ended", plan=plan.label, outcome=result.outcome, t_c=result.t_c,
+                  done=self.next_index, total=len(self.s.plans))
+        if result.fault:
+            self._set_state(State.FAULT)
+        elif self.next_index >= len(self.s.plans):
+            self._set_state(State.DONE)
+        else:
+            self._set_state(State.READY)
+            if self._pause_requested:
+                self._pause_requested = False
+                self._set_state(State.PAUSED)
+        return result
+
+    def run_all(self) -> list[TrialResult]:
+        """Headless: start every trial in turn (resetting after a fault), until done."""
+        while self.state is not State.DONE:
+            if self.state is State.FAULT:
+                self.reset()
+            self.start_next()
+        return self.results
+
+    def _spec(self, plan: TrialPlan) -> TrialSpec:
+        task = self.s.protocol.task
+        Omega_ref = 0.0
+        if plan.task == "sprint":
+            if self.Omega_ref is None:
+                raise RuntimeError("Omega_ref is not set: the preferred-velocity step must run")
+            Omega_ref = self.Omega_ref
+        return TrialSpec(plan.duration_s, plan.coupled, plan.task == "sprint",
+                         plan.ic_profile(self.I_c_calibrated), Omega_ref, task.rms_window_s)
+
+    def _run(self, plan: TrialPlan) -> TrialResult:
+        spec = self._spec(plan)
+        safety = Safety(self.limits, self.ctl_params.dt)
+        loop = TrialLoop(spec, self.rig, self.controller, safety, self.ctl_params.dt)
+        self._difficulty = False
+        calib = plan.condition is Condition.CALIBRATION
+        data = loop.run_fast(stop_when=(lambda: self._difficulty or self.rig.difficulty)
+                             if calib else None)
+        difficulty = calib and (self._difficulty or self.rig.difficulty)
+        outcome = "complete" if loop.done or difficulty else "aborted"
+        fault = str(safety.tripped) if safety.tripped else ""
+        t_c = (time_to_zero_error(data[:, CH["t"]], data[:, CH["e_x"]])
+               if plan.task == "sprint" else None)
+        attrs = {"outcome": outcome, "planned_duration_s": plan.duration_s,
+                 "actual_duration_s": len(data) * self.ctl_params.dt,
+                 "Omega_ref": spec.Omega_ref, "I_c_profile": np.array(spec.ic_profile),
+                 "fault": fault, "t_c": np.nan if t_c is None else t_c,
+                 "rms_window_s": spec.rms_window_s, "dt": self.ctl_params.dt,
+                 "period_median_s": self.ctl_params.dt, "missed_deadlines": 0,
+                 "clock": "fast (simulated time)", "difficulty_reported": bool(difficulty)}
+        path = self.s.store.write_trial(_plan_attrs(plan), CHANNELS, data, attrs, loop.events)
+        if plan.condition is Condition.PREFERRED and outcome == "complete":
+            self._set_omega_ref(plan, data)
+        if calib and difficulty:
+            t = data[-1, CH["t"]]
+            self._set_ic(ic_at(spec.ic_profile, t), plan, t, "subject reported difficulty")
+        return TrialResult(plan, outcome, t_c, path, fault)
+
+    def _after(self, plan: TrialPlan, result: TrialResult) -> int:
+        """Index of the next trial: calibration ends at the first report of difficulty."""
+        nxt = plan.seq + 1
+        if plan.condition is Condition.CALIBRATION:
+            rest = [p for p in self.s.plans[nxt:] if p.condition is Condition.CALIBRATION]
+            if self.I_c_calibrated is not None:
+                nxt += len(rest)
+            elif not rest:  # ramp ended without a report: its limit is the value
+                last = plan.ic_profile(None)[-1][1]
+                self._set_ic(last, plan, plan.duration_s, "ramp limit reached, no report")
+        return nxt
+
+    def _set_omega_ref(self, plan: TrialPlan, data: np.ndarray) -> None:
+        pv, task = self.s.protocol.preferred_velocity, self.s.protocol.task
+        t, Om = data[:, CH["t"]], data[:, CH["Omega_h"]]
+        tail = Om[t >= pv.discard_initial_s]
+        pref = float(np.mean(tail) if pv.statistic == "mean" else np.median(tail))
+        self.Omega_ref = task.target_speed_factor * pref
+        self.s.store.set_value("Omega_pref", pref, {"trial": plan.seq, "how": pv.statistic})
+        self.s.store.set_value("Omega_ref", self.Omega_ref,
+                               {"trial": plan.seq, "factor": task.target_speed_factor})
+
+    def _set_ic(self, value: float, plan: TrialPlan, t: float, why: str) -> None:
+        self.I_c_calibrated = float(value)
+        self.s.store.set_value("I_c_calibrated", self.I_c_calibrated,
+                               {"trial": plan.seq, "t_s": float(t), "set_by": why})
+        self.emit("calibrated", I_c=self.I_c_calibrated, why=why)
+
+    def _restore_values(self) -> None:
+        """Resume: values and position from the manifest of an interrupted session."""
+        m = self.s.store.manifest
+        v = m.get("values", {})
+        self.Omega_ref = v.get("Omega_ref", {}).get("value")
+        self.I_c_calibrated = v.get("I_c_calibrated", {}).get("value")
+        done = [t["seq"] for t in m.get("trials", [])]
+        if done:
+            last = self.s.plans[max(done)]
+            self.next_index = max(done) + 1
+            if last.condition is Condition.CALIBRATION and self.I_c_calibrated is not None:
+                self.next_index = next((p.seq for p in self.s.plans[self.next_index:]
+                                        if p.condition is not Condition.CALIBRATION),
+                                       len(self.s.plans))
+        if self.next_index >= len(self.s.plans):
+            self.state = State.DONE
+
+
+def _plan_attrs(plan: TrialPlan) -> dict:
+    return {"seq": plan.seq, "block": plan.block, "condition": plan.condition.value,
+            "index": plan.index, "catch": plan.catch.value if plan.catch else "",
+            "dropped": plan.dropped, "coupled": plan.coupled, "task": plan.task}
+
+
+def git_commit() -> str:
+    try:
+        out = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True,
+                             cwd=Path(__file__).parent, timeout=5)
+        return out.stdout.strip() or "unknown"
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"

@@ -1,0 +1,146 @@
+"""Durable session storage.
+
+Design (chosen over SWMR for simplicity and crash-safety): each trial is one HDF5 file, written
+to ``<name>.tmp``, flushed, fsynced and renamed; the session manifest ``session.json`` is
+rewritten the same way after every trial. A crash at any moment leaves every completed trial
+intact and at worst a ``.tmp`` file that is never read. Existing files are never overwritten.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import hashlib
+import json
+import os
+import shutil
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from .. import __version__
+
+MIN_FREE_BYTES = 200 * 1024 * 1024  # a trial is ~2 MB; refuse to start with < 200 MB free
+FORMAT = "exotrial-trial/1"
+
+
+class StorageError(RuntimeError):
+    """A file that cannot be read or written, named with the problem and the fix."""
+
+
+def _atomic_write_bytes(path: Path, data: bytes) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "wb") as f:
+        f.write(data)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+    _fsync_dir(path.parent)
+
+
+def _fsync_dir(d: Path) -> None:
+    fd = os.open(d, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+class SessionStore:
+    """A session folder: manifest + one HDF5 file per trial."""
+
+    def __init__(self, folder: Path, manifest: dict):
+        self.folder, self.manifest = Path(folder), manifest
+
+    @classmethod
+    def create(cls, root: Path, subject: str, meta: dict) -> SessionStore:
+        stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
+        folder = Path(root) / subject / stamp
+        n = 1
+        while folder.exists():  # never reuse a folder
+            n += 1
+            folder = Path(root) / subject / f"{stamp}-{n}"
+        folder.mkdir(parents=True)
+        manifest = {"format": "exotrial-session/1", "subject": subject, "created": stamp,
+                    "software_version": __version__, **meta, "values": {}, "trials": []}
+        store = cls(folder, manifest)
+        store.save_manifest()
+        return store
+
+    def save_manifest(self) -> None:
+        data = json.dumps(self.manifest, indent=2, default=str).encode()
+        _atomic_write_bytes(self.folder / "session.json", data)
+
+    def set_value(self, name: str, value: float, provenance: dict) -> None:
+        """A session value (Omega_ref, I_c calibrated) with where it came from."""
+        self.manifest["values"][name] = {"value": value, **provenance}
+        self.save_manifest()
+
+    def write_trial(self, plan_attrs: dict, channels: tuple, data: np.ndarray,
+                    attrs: dict, events: list) -> Path:
+        """Write one trial durably; return its path. Refuses to overwrite."""
+        free = shutil.disk_usage(self.folder).free
+        if free < MIN_FREE_BYTES:
+            raise StorageError(f"{self.folder}: only {free // 2**20} MB free; free some disk "
+                               "space before the next trial")
+        name = (f"trial-{plan_attrs['seq']:04d}-{plan_attrs['condition']}-"
+                f"{plan_attrs['index']}.h5")
+        path = self.folder / name
+        if path.exists():
+            raise StorageError(f"{path}: already exists; exotrial never overwrites a trial")
+        tmp = path.with_name(name + ".tmp")
+        with h5py.File(tmp, "w") as f:
+            f.attrs["format"] = FORMAT
+            for k, v in {**plan_attrs, **attrs}.items():
+                f.attrs[k] = "" if v is None else v
+            g = f.create_group("channels")
+            for i, (ch, unit) in enumerate(channels):
+                ds = g.create_dataset(ch, data=data[:, i], compression="gzip",
+                                      compression_opts=1, shuffle=True)
+                ds.attrs["unit"] = unit
+            ev = np.array([(k, str(w).encode(), v) for k, w, v in events],
+                          dtype=[("sample", "i8"), ("what", "S16"), ("value", "f8")])
+            f.create_dataset("events", data=ev)
+            f.flush()
+            os.fsync(f.id.get_vfd_handle())
+        os.replace(tmp, path)
+        _fsync_dir(self.folder)
+        self.manifest["trials"].append({"file": name, **plan_attrs,
+                                        "outcome": attrs.get("outcome")})
+        self.save_manifest()
+        return path
+
+
+def open_session(folder: str | Path) -> SessionStore:
+    """Open an existing session folder (for resume or analysis) with clear errors."""
+    folder = Path(folder)
+    mf = folder / "session.json"
+    if not mf.exists():
+        raise StorageError(f"{folder}: not a session folder (no session.json)")
+    try:
+        manifest = json.loads(mf.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise StorageError(f"{mf}: corrupt manifest ({e}); the trial files are intact") from e
+    if manifest.get("format") != "exotrial-session/1":
+        raise StorageError(f"{mf}: not an exotrial session manifest")
+    return SessionStore(folder, manifest)
+
+
+def read_trial(path: str | Path) -> tuple[dict, dict[str, np.ndarray]]:
+    """(attributes, channels) of one trial file; StorageError names the file and the problem."""
+    path = Path(path)
+    try:
+        with h5py.File(path, "r") as f:
+            if f.attrs.get("format") != FORMAT:
+                raise StorageError(f"{path}: not an exotrial trial file (format "
+                                   f"{f.attrs.get('format')!r})")
+            attrs = {k: (v.item() if getattr(v, "size", 0) == 1 else v)
+                     for k, v in f.attrs.items()}
+            chans = {k: f["channels"][k][()] for k in f["channels"]}
+    except OSError as e:
+        raise StorageError(f"{path}: cannot be read as HDF5 ({e}); it may be truncated") from e
+    return attrs, chans
+
+
+def file_sha256(path: Path) -> str:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()

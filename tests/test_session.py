@@ -1,0 +1,141 @@
+"""Session runner + storage end to end on the simulated rig, actions, resume, crash safety."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from exotrial.protocol import Condition
+from exotrial.session.runner import ActionRefused, State
+from exotrial.session.setup import new_session, resume_session
+from exotrial.storage import StorageError, open_session, read_trial
+from tests.conftest import DEMO_PROTOCOL, ROOT
+
+RIG = ROOT / "rigs" / "sim.yaml"
+
+
+@pytest.fixture
+def runner(tmp_path):
+    return new_session(DEMO_PROTOCOL, RIG, "s1", tmp_path, seed=3)
+
+
+def test_demo_session_end_to_end(runner):
+    events = []
+    runner.listeners.append(lambda what, info: events.append(what))
+    results = runner.run_all()
+    assert runner.state is State.DONE
+    assert [r.outcome for r in results] == ["complete"] * len(results)
+    m = open_session(runner.s.store.folder).manifest
+    assert m["values"]["Omega_ref"]["value"] == pytest.approx(
+        1.2 * m["values"]["Omega_pref"]["value"])
+    ic = m["values"]["I_c_calibrated"]
+    assert -0.2 < ic["value"] < 0 and ic["set_by"] == "subject reported difficulty"
+    assert m["protocol_sha256"] and "blocks" in m["protocol_text"]
+    for t in m["trials"]:
+        attrs, ch = read_trial(runner.s.store.folder / t["file"])
+        assert attrs["outcome"] == "complete" and len(ch["t"]) > 1000
+        assert set(ch) >= {"theta", "Omega_h", "e_x", "tau_cmd", "I_c", "tau_s"}
+    catch = [r for r in results if r.plan.catch]
+    assert {r.plan.catch.value for r in catch} == {"ic_off_window", "ic_off"}
+    window = next(r for r in catch if r.plan.catch.value == "ic_off_window")
+    _, ch = read_trial(window.path)
+    t, I_c = ch["t"], ch["I_c"]
+    assert np.all(I_c[(t > 5.01) & (t < 7.99)] == 0) and np.all(I_c[t < 4.99] == ic["value"])
+    assert "trial_ended" in events and "calibrated" in events
+
+
+def test_actions_refused_with_reasons(runner):
+    with pytest.raises(ActionRefused, match="not allowed while READY"):
+        runner.resume()
+    with pytest.raises(ActionRefused, match="no trial to repeat"):
+        runner.repeat()
+    with pytest.raises(ActionRefused, match="not allowed while READY"):
+        runner.mark_difficulty()
+    runner.pause()
+    assert runner.state is State.PAUSED
+    with pytest.raises(ActionRefused):
+        runner.start_next()
+    runner.resume()
+    runner.start_next()
+    runner.repeat()
+    assert runner.next_index == 0
+    runner.stop()
+    assert runner.state is State.FAULT
+    with pytest.raises(ActionRefused):
+        runner.start_next()
+    runner.reset()
+    runner.skip()
+    assert runner.next_index == 1
+
+
+def test_resume_continues_with_values(runner):
+    for _ in range(4):  # PREFERRED, UNCOUPLED, BASELINE, CALIBRATION
+        runner.start_next()
+    folder = runner.s.store.folder
+    again = resume_session(folder)
+    assert again.Omega_ref == runner.Omega_ref
+    assert again.I_c_calibrated == runner.I_c_calibrated
+    assert again.s.plans[again.next_index].condition is Condition.ASSIST
+    again.run_all()
+    assert len(open_session(folder).manifest["trials"]) == len(runner.s.plans)
+
+
+def test_never_overwrites(runner):
+    runner.start_next()
+    store = runner.s.store
+    plan = runner.results[0].plan
+    from exotrial.session.runner import _plan_attrs
+
+    with pytest.raises(StorageError, match="never overwrites"):
+        store.write_trial(_plan_attrs(plan), (("t", "s"),), np.zeros((3, 1)), {}, [])
+
+
+def test_bad_files_get_clear_errors(tmp_path):
+    with pytest.raises(StorageError, match="not a session folder"):
+        open_session(tmp_path)
+    (tmp_path / "session.json").write_text("{not json")
+    with pytest.raises(StorageError, match="corrupt manifest"):
+        open_session(tmp_path)
+    bad = tmp_path / "x.h5"
+    bad.write_bytes(b"\x89HDF\r\n garbage")
+    with pytest.raises(StorageError, match="cannot be read as HDF5"):
+        read_trial(bad)
+
+
+def test_disk_full_refused(runner, monkeypatch):
+    import shutil
+
+    from exotrial.storage import store as store_mod
+
+    monkeypatch.setattr(store_mod.shutil, "disk_usage",
+                        lambda p: shutil._ntuple_diskusage(10, 10, 1024))
+    with pytest.raises(StorageError, match="MB free"):
+        runner.start_next()
+
+
+@pytest.mark.parametrize("delay", [0.0, 0.15, 0.35])
+def test_sigkill_mid_session_leaves_completed_trials_readable(tmp_path, delay):
+    proc = subprocess.Popen([sys.executable, "-m", "exotrial.cli.run", "--protocol",
+                             str(DEMO_PROTOCOL), "--rig", str(RIG), "--out", str(tmp_path)],
+                            cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 30
+    while not list(tmp_path.glob("*/*/session.json")) and time.monotonic() < deadline:
+        time.sleep(0.01)
+    time.sleep(delay)  # then kill at some moment inside the trials
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    folder = next(tmp_path.glob("*/*"))
+    m = json.loads((folder / "session.json").read_text())
+    for t in m["trials"]:
+        attrs, ch = read_trial(folder / t["file"])
+        assert attrs["outcome"] == "complete" and len(ch["t"]) > 0
+    assert not [p for p in folder.iterdir() if p.suffix == ".h5" and p.name not in
+                {t["file"] for t in m["trials"]}]  # no listed-less finished files
+    again = resume_session(folder)
+    again.run_all()
+    assert len(open_session(folder).manifest["trials"]) == len(again.s.plans)
