@@ -23,7 +23,8 @@ Model (ours; the paper has none):
 * Perceived difficulty reversing the leg (calibration, §2.3.1): the share of muscle power spent
   braking, averaged over ~2 s. As I_c grows more negative the exoskeleton's negative damping
   (Re Z < 0, §2.2.3) outgrows the leg's own, the subject must brake to hold the amplitude, and
-  it reports difficulty when that share passes its threshold for 1 s.
+  it reports difficulty when that share passes its threshold for 1 s, judged only after the
+  first 5 s of a trial (the start-up from rest needs braking whatever I_c is).
 """
 
 from __future__ import annotations
@@ -69,7 +70,7 @@ class Subject:
 
     __slots__ = ("p", "rng", "dt", "effort", "integ", "tau", "noise_state", "prop_ms",
                  "p_brake", "p_total", "hard_time", "difficulty", "_vis", "_vi", "_nvis",
-                 "sprint", "Omega_ref_seen")
+                 "sprint", "Omega_ref_seen", "t")
 
     def __init__(self, params: SubjectParams, dt: float, seed: int):
         self.p, self.dt = params, dt
@@ -88,6 +89,7 @@ class Subject:
         self._vis = [(0.0, 0.0)] * self._nvis  # delayed (e_x, own-cursor speed)
         self._vi = 0
         self.Omega_ref_seen = 0.0
+        self.t = 0.0
 
     def see(self, e_x: float, cursor_speed: float, target_speed: float) -> None:
         """What is on the screen now (the subject acts on it after the visual delay)."""
@@ -126,11 +128,14 @@ class Subject:
         return self.tau
 
     def _perceive_difficulty(self, omega: float) -> None:
+        self.t += self.dt
         power = self.tau * omega
         k = self.dt / 2.0
         self.p_brake += k * (max(0.0, -power) - self.p_brake)
         self.p_total += k * (abs(power) - self.p_total)
         share = self.p_brake / self.p_total if self.p_total > 1e-3 else 0.0
-        self.hard_time = self.hard_time + self.dt if share > self.p.brake_threshold else 0.0
+        settled = self.t > 5.0  # judged once the swing has settled, not in the start-up
+        hard = settled and share > self.p.brake_threshold
+        self.hard_time = self.hard_time + self.dt if hard else 0.0
         if self.hard_time >= 1.0:
             self.difficulty = True
