@@ -5,7 +5,7 @@ import math
 from hypothesis import given
 from hypothesis import strategies as st
 
-from exotrial.device import safety as S
+import exotrial.device.safety as sm
 from exotrial.device.safety import Safety, SafetyLimits
 
 DT = 1e-3
@@ -19,7 +19,7 @@ def test_nonfinite_values_trip_the_same_tick():
     for bad in (math.nan, math.inf, -math.inf):
         s = fresh()
         assert s.check(0.0, bad, 0.0, 0.0, 0.0, 0.0, DT) == 0.0
-        assert s.tripped.code == S.NONFINITE
+        assert s.tripped.code == sm.NONFINITE
         s2 = fresh()
         assert s2.check(0.0, 1.0, bad, 0.0, 0.0, 0.0, DT) == 0.0 and s2.tripped
 
@@ -35,12 +35,12 @@ def test_trip_latches_until_reset():
 def test_velocity_limit_trips():
     s = fresh(velocity_limit=12.0)
     assert s.check(0.0, 3.0, 0.0, 12.5, 0.0, 0.0, DT) == 0.0
-    assert s.tripped.code == S.VELOCITY and "velocity" in str(s.tripped)
+    assert s.tripped.code == sm.VELOCITY and "velocity" in str(s.tripped)
 
 
 def test_angle_limit_zeroes_only_torque_pushing_further():
     s = fresh(angle_max=1.4, angle_min=-1.0)
-    assert s.check(0.0, 2.0, 1.5, 0.0, 0.0, 0.0, DT) == 0.0 and s.flags & S.ANGLE_LIMIT
+    assert s.check(0.0, 2.0, 1.5, 0.0, 0.0, 0.0, DT) == 0.0 and s.flags & sm.ANGLE_LIMIT
     assert s.check(0.0, -2.0, 1.5, 0.0, 0.0, 0.0, DT) == -2.0  # back toward the range: allowed
     assert s.check(0.0, -2.0, -1.1, 0.0, 0.0, 0.0, DT) == 0.0
     assert s.tripped is None
@@ -62,7 +62,7 @@ def test_runaway_energy_from_the_compensator_trips():
         if s.tripped:
             tripped_at = k * DT
             break
-    assert s.tripped.code == S.ENERGY and tripped_at < 5.0
+    assert s.tripped.code == sm.ENERGY and tripped_at < 5.0
 
 
 def test_injected_10hz_oscillation_trips():
@@ -72,7 +72,7 @@ def test_injected_10hz_oscillation_trips():
         s.check(k * DT, tau, 0.0, 0.0, 0.0, 0.0, DT)
         if s.tripped:
             break
-    assert s.tripped is not None and s.tripped.code == S.OSCILLATION
+    assert s.tripped is not None and s.tripped.code == sm.OSCILLATION
 
 
 def test_normal_1hz_swing_torque_does_not_trip():

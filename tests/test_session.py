@@ -118,7 +118,7 @@ def test_disk_full_refused(runner, monkeypatch):
         runner.start_next()
 
 
-@pytest.mark.parametrize("delay", [0.0, 0.15, 0.35])
+@pytest.mark.parametrize("delay", [0.0, 0.1, 0.2, 0.35])
 def test_sigkill_mid_session_leaves_completed_trials_readable(tmp_path, delay):
     proc = subprocess.Popen([sys.executable, "-m", "exotrial.cli.run", "--protocol",
                              str(DEMO_PROTOCOL), "--rig", str(RIG), "--out", str(tmp_path)],
@@ -130,6 +130,7 @@ def test_sigkill_mid_session_leaves_completed_trials_readable(tmp_path, delay):
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait()
     folder = next(tmp_path.glob("*/*"))
+    open_session(folder)  # lists a trial whose manifest update the kill interrupted
     m = json.loads((folder / "session.json").read_text())
     for t in m["trials"]:
         attrs, ch = read_trial(folder / t["file"])

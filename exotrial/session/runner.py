@@ -283,6 +283,7 @@ class SessionRunner:
         self.Omega_ref = v.get("Omega_ref", {}).get("value")
         self.I_c_calibrated = v.get("I_c_calibrated", {}).get("value")
         done = [t["seq"] for t in m.get("trials", [])]
+        self._recover_values(m)
         if done:
             last = self.s.plans[max(done)]
             self.next_index = max(done) + 1
@@ -292,6 +293,24 @@ class SessionRunner:
                                        len(self.s.plans))
         if self.next_index >= len(self.s.plans):
             self.state = State.DONE
+
+
+    def _recover_values(self, m: dict) -> None:
+        """A crash right after a trial was written may have lost the value it set: redo it."""
+        from ..storage import read_trial
+
+        for t in m.get("trials", []):
+            plan = self.s.plans[int(t["seq"])]
+            if t.get("outcome") != "complete":
+                continue
+            if plan.condition is Condition.PREFERRED and self.Omega_ref is None:
+                _, ch = read_trial(self.s.store.folder / t["file"])
+                self._set_omega_ref(plan, np.column_stack([ch[n] for n, _ in CHANNELS]))
+            if plan.condition is Condition.CALIBRATION and self.I_c_calibrated is None:
+                attrs, ch = read_trial(self.s.store.folder / t["file"])
+                if attrs.get("difficulty_reported"):
+                    self._set_ic(float(ch["I_c"][-1]), plan, float(ch["t"][-1]),
+                                 "subject reported difficulty (recovered on resume)")
 
 
 def _plan_attrs(plan: TrialPlan) -> dict:

@@ -111,6 +111,20 @@ class SessionStore:
         return path
 
 
+    def adopt_orphans(self) -> None:
+        """A crash between a trial's rename and the manifest update leaves a complete trial file
+        the manifest does not list: list it (the rename is atomic, so the file is whole)."""
+        listed = {t["file"] for t in self.manifest["trials"]}
+        orphans = sorted(p for p in self.folder.glob("trial-*.h5") if p.name not in listed)
+        for p in orphans:
+            attrs, _ = read_trial(p)
+            keys = ("seq", "block", "condition", "index", "catch", "dropped", "coupled", "task")
+            self.manifest["trials"].append({"file": p.name, **{k: attrs.get(k) for k in keys},
+                                            "outcome": attrs.get("outcome")})
+        if orphans:
+            self.manifest["trials"].sort(key=lambda t: t["seq"])
+            self.save_manifest()
+
 def open_session(folder: str | Path) -> SessionStore:
     """Open an existing session folder (for resume or analysis) with clear errors."""
     folder = Path(folder)
@@ -123,7 +137,9 @@ def open_session(folder: str | Path) -> SessionStore:
         raise StorageError(f"{mf}: corrupt manifest ({e}); the trial files are intact") from e
     if manifest.get("format") != "exotrial-session/1":
         raise StorageError(f"{mf}: not an exotrial session manifest")
-    return SessionStore(folder, manifest)
+    store = SessionStore(folder, manifest)
+    store.adopt_orphans()
+    return store
 
 
 def read_trial(path: str | Path) -> tuple[dict, dict[str, np.ndarray]]:
