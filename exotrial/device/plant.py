@@ -24,13 +24,14 @@ from .params import DriveParams, LegParams
 KNEE_EXTENSION_LIMIT, KNEE_FLEXION_LIMIT, K_LIMIT = 1.45, -1.2, 60.0  # rad, rad, N·m/rad
 
 
-def _joint_limit(th_h: float) -> float:
-    """Passive torque of the knee's anatomical limits (full extension, the chair behind)."""
-    if th_h > KNEE_EXTENSION_LIMIT:
-        return -K_LIMIT * (th_h - KNEE_EXTENSION_LIMIT)
-    if th_h < KNEE_FLEXION_LIMIT:
-        return -K_LIMIT * (th_h - KNEE_FLEXION_LIMIT)
-    return 0.0
+def leg_passive_torque(lg: LegParams, th_h: float, om_h: float) -> float:
+    """The leg's own torque about the knee: damping, stiffness, gravity, anatomical limits."""
+    tau = -lg.b_h * om_h - lg.k_h * th_h - lg.k_grav * math.sin(th_h)
+    if th_h > KNEE_EXTENSION_LIMIT:  # full extension
+        tau -= K_LIMIT * (th_h - KNEE_EXTENSION_LIMIT)
+    elif th_h < KNEE_FLEXION_LIMIT:  # the chair behind
+        tau -= K_LIMIT * (th_h - KNEE_FLEXION_LIMIT)
+    return tau
 
 
 class Mechanics:
@@ -85,14 +86,7 @@ class Mechanics:
             grav = d.k_arm * math.sin(th)
             acc_m = (tau_m - tau_t - d.b_m * om_m) / d.J_m
             acc = (tau_t + tau_b - d.b_arm * om - grav) / J_out
-            acc_h = (
-                tau_mus
-                - tau_b
-                - lg.b_h * om_h
-                - lg.k_h * th_h
-                - lg.k_grav * math.sin(th_h)
-                + _joint_limit(th_h)
-            ) / lg.I_h
+            acc_h = (tau_mus - tau_b + leg_passive_torque(lg, th_h, om_h)) / lg.I_h
             om_m += h * acc_m
             om += h * acc
             th_m += h * om_m
@@ -116,13 +110,7 @@ class Mechanics:
         h = dt / self.substeps
         th_h, om_h = self.th_h, self.om_h
         for _ in range(self.substeps):
-            acc_h = (
-                tau_mus
-                - lg.b_h * om_h
-                - lg.k_h * th_h
-                - lg.k_grav * math.sin(th_h)
-                + _joint_limit(th_h)
-            ) / lg.I_h
+            acc_h = (tau_mus + leg_passive_torque(lg, th_h, om_h)) / lg.I_h
             om_h += h * acc_h
             th_h += h * om_h
         self.th_h, self.om_h, self.acc_h = th_h, om_h, acc_h

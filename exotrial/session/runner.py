@@ -91,6 +91,7 @@ class SessionRunner:
         self.I_c_calibrated: float | None = None
         self._difficulty = False
         self._pause_requested = False
+        self._running: TrialPlan | None = None
         self.notes: list[str] = []
         p = session.protocol.controller
         self.ctl_params = ControllerParams(I_e_d=p.I_e_d_kgm2, cutoff_hz=p.cutoff_hz,
@@ -176,7 +177,7 @@ class SessionRunner:
 
     # ---- running trials -----------------------------------------------------------------
     def _current_condition(self) -> Condition | None:
-        return self._running.condition if getattr(self, "_running", None) else None
+        return self._running.condition if self._running else None
 
     def start_next(self) -> TrialResult:
         """Run the next planned trial to its end (fast mode) and record it."""
@@ -238,8 +239,9 @@ class SessionRunner:
                  "Omega_ref": spec.Omega_ref, "I_c_profile": np.array(spec.ic_profile),
                  "fault": fault, "t_c": np.nan if t_c is None else t_c,
                  "rms_window_s": spec.rms_window_s, "dt": self.ctl_params.dt,
-                 "period_median_s": self.ctl_params.dt, "missed_deadlines": 0,
-                 "clock": "fast (simulated time)", "difficulty_reported": bool(difficulty)}
+                 **_timing(data[:, CH["period"]], self.ctl_params.dt),
+                 "clock": "simulated (as fast as possible)",
+                 "difficulty_reported": bool(difficulty)}
         path = self.s.store.write_trial(_plan_attrs(plan), CHANNELS, data, attrs, loop.events)
         if plan.condition is Condition.PREFERRED and outcome == "complete":
             self._set_omega_ref(plan, data)
@@ -311,6 +313,17 @@ class SessionRunner:
                 if attrs.get("difficulty_reported"):
                     self._set_ic(float(ch["I_c"][-1]), plan, float(ch["t"][-1]),
                                  "subject reported difficulty (recovered on resume)")
+
+
+def _timing(period: np.ndarray, dt: float) -> dict:
+    """Loop timing statistics of a trial from its recorded periods."""
+    if period.size == 0:
+        return {"period_median_s": np.nan, "period_p99_s": np.nan, "period_max_s": np.nan,
+                "missed_deadlines": 0}
+    return {"period_median_s": float(np.median(period)),
+            "period_p99_s": float(np.percentile(period, 99)),
+            "period_max_s": float(period.max()),
+            "missed_deadlines": int(np.count_nonzero(period > 1.5 * dt))}
 
 
 def _plan_attrs(plan: TrialPlan) -> dict:
