@@ -1,14 +1,55 @@
-"""`exotrial-analyze`: the paper's measures and statistics (not built yet)."""
+"""`exotrial-analyze`: the paper's measures, statistics and figures from recorded sessions."""
 
 from __future__ import annotations
 
+import argparse
 import sys
+import time
+from pathlib import Path
 
-from ._common import not_implemented
+from ..storage import StorageError
+from ._common import EXIT_INVALID, EXIT_OK, EXIT_USAGE
 
 
 def main(argv: list[str] | None = None) -> int:
-    return not_implemented("exotrial-analyze", "analysis is issue #7")
+    argv = sys.argv[1:] if argv is None else argv
+    ap = argparse.ArgumentParser(
+        prog="exotrial-analyze", description="PATH... are session folders, subject folders or "
+        "a study folder; 'impedance' draws Figure 4 from the controller model.")
+    ap.add_argument("paths", nargs="+", metavar="PATH")
+    ap.add_argument("--out", default="analysis", help="output folder (default analysis/)")
+    args = ap.parse_args(argv)
+    out = Path(args.out)
+    if args.paths == ["impedance"]:
+        from ..analysis.figures import figure4
+
+        out.mkdir(parents=True, exist_ok=True)
+        print("\n".join(str(out / f) for f in figure4(out)))
+        return EXIT_OK
+    from ..analysis.figures import all_figures
+    from ..analysis.report import write_report
+    from ..analysis.study import analyse, write_tables
+
+    t0 = time.perf_counter()
+
+    def progress(done: int, total: int, row: dict) -> None:
+        print(f"\r[{'#' * (30 * done // total):<30}] {done}/{total} trials", end="", flush=True)
+
+    try:
+        study = analyse(args.paths, progress)
+    except StorageError as e:
+        print(f"exotrial-analyze: {e}", file=sys.stderr)
+        return EXIT_INVALID
+    print()
+    summary = write_tables(study, out)
+    figs = all_figures(study, summary, out)
+    report = write_report(summary, figs, out)
+    tc = summary["measures"]["t_c"]["percentage_variation"]
+    print(f"{len(study.trials)} trials, {summary['n_subjects']} subjects in "
+          f"{time.perf_counter() - t0:.1f} s -> {out}/trials.csv, summary.json, {report.name}")
+    print("t_c variations: " + ", ".join(f"{k} {v['mean']:+.1f} ± {v['sem']:.1f} %"
+                                         for k, v in tc.items()))
+    return EXIT_OK if len(study.trials) else EXIT_USAGE
 
 
 if __name__ == "__main__":

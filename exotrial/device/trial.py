@@ -48,6 +48,7 @@ class TrialLoop:
         self.task = SprintTask(spec.Omega_ref, spec.rms_window_s, dt)
         self._switch = list(spec.ic_profile[1:])  # pending I_c switches
         self.I_c = spec.ic_profile[0][1]
+        self.theta_imu = 0.0  # UNCOUPLED: leg angle from the ankle gyroscope
         self.events: list[tuple[int, str, float]] = []  # (sample index, what, value)
         rig.start_trial(spec.coupled, spec.sprint)
         th, tau_s, _acc, _gyro = rig.read()
@@ -73,6 +74,10 @@ class TrialLoop:
             omega, tau_ic = ctl.omega_hat, ctl.tau_ic
         else:  # UNCOUPLED: the drive stays off; the IMU on the ankle measures the leg
             tau, omega, tau_ic = 0.0, gyro, 0.0
+            # angle by integrating the gyro, leaking toward 0 with a 20 s time constant so
+            # that bias cannot drift it away (the leg hangs at 0 on average)
+            self.theta_imu += dt * (gyro - self.theta_imu / 20.0)
+            theta = self.theta_imu
         sent = self.safety.check(t, tau, theta, omega, tau_s, tau_ic, dt)
         if sent != tau and self.spec.coupled:
             ctl.resync()

@@ -1,0 +1,109 @@
+"""Per-trial measures (paper §2.3.3, eq. 9, eq. 14, §3.2, Table 1).
+
+Omega_h, the cursors, e_x and t_c are re-computed from the recorded velocity with
+:mod:`exotrial.taskmath` — the same definition the worker used live — and checked against the
+recorded Omega_h. A measure a trial cannot yield is ``NaN`` with the reason in ``missing``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..storage import read_trial
+from ..taskmath import cursors, omega_h, time_to_zero_error
+from .errorfit import fit_error_response
+from .hilbert import swing_mode
+
+NAN = math.nan
+COLUMNS = ("subject", "session", "seq", "condition", "trial", "catch", "dropped", "outcome",
+           "I_c", "Omega_ref", "t_c", "Omega_h_tr", "f_c_tr", "A_c_tr", "rms_e_x_ss", "K_E",
+           "zeta_E", "omega_nE", "alpha_E", "sigma_E", "Omega_h_ss", "Omega_h_ic0", "Omega_h_max",
+           "missing")
+
+
+@dataclass
+class Trial:
+    """One recorded trial, loaded for analysis."""
+
+    subject: str
+    session: str
+    attrs: dict
+    ch: dict[str, np.ndarray]
+    path: Path
+    row: dict = field(default_factory=dict)
+
+
+def load(path: Path, subject: str, session: str) -> Trial:
+    attrs, ch = read_trial(path)
+    return Trial(subject, session, attrs, ch, Path(path))
+
+
+def transient_mean(t: np.ndarray, x: np.ndarray, t_c: float) -> float:
+    """(1/t_c) ∫₀^t_c x dt, eq. (14) (trapezoidal)."""
+    m = t <= t_c
+    if np.count_nonzero(m) < 2 or t_c <= 0:
+        return NAN
+    return float(np.trapezoid(x[m], t[m]) / t_c)
+
+
+def window_mean(t: np.ndarray, x: np.ndarray, t0: float, t1: float) -> float:
+    """Time average of x over [t0, t1] (Table 1); NaN if the trial does not cover it."""
+    m = (t >= t0) & (t <= t1)
+    if np.count_nonzero(m) < 2 or t[-1] < t1 - 1e-6:
+        return NAN
+    return float(np.trapezoid(x[m], t[m]) / (t[m][-1] - t[m][0]))
+
+
+def measure(tr: Trial) -> dict:
+    """Every per-trial measure of the paper for one trial, as a row of :data:`COLUMNS`."""
+    a, ch = tr.attrs, tr.ch
+    t, dt = ch["t"], float(a.get("dt", 1e-3))
+    missing: list[str] = []
+    row = {"subject": tr.subject, "session": tr.session, "seq": int(a["seq"]),
+           "condition": a["condition"], "trial": int(a["index"]), "catch": a.get("catch", ""),
+           "dropped": bool(a.get("dropped", False)), "outcome": a.get("outcome", ""),
+           "I_c": float(np.min(ch["I_c"])) if len(t) else NAN,
+           "Omega_ref": float(a.get("Omega_ref", NAN))}
+    row.update({k: NAN for k in COLUMNS if k not in row and k != "missing"})
+    if row["outcome"] != "complete":
+        missing.append(f"trial {row['outcome'] or 'without outcome'}")
+    Om = omega_h(ch["omega"], dt, float(a.get("rms_window_s", 1.0)))
+    row["Omega_h_max"] = float(np.max(Om[t < 7.5])) if np.any(t < 7.5) else NAN
+    sprint = a.get("task") == "sprint" and row["Omega_ref"] > 0
+    if sprint:
+        _sprint_measures(row, t, Om, ch, missing)
+    if row["catch"] == "ic_off_window":
+        row["Omega_h_ss"] = window_mean(t, Om, 7.5, 15.0)  # Table 1
+        row["Omega_h_ic0"] = window_mean(t, Om, 15.0, 22.5)
+    row["missing"] = "; ".join(missing)
+    return row
+
+
+def _sprint_measures(row: dict, t: np.ndarray, Om: np.ndarray, ch: dict,
+                     missing: list[str]) -> None:
+    dt = float(t[1] - t[0]) if len(t) > 1 else 1e-3
+    _, _, _, e_x = cursors(Om, row["Omega_ref"], dt)
+    t_c = time_to_zero_error(t, e_x)
+    if t_c is None:
+        missing.append("no zero crossing of e_x: t_c and transient means undefined")
+    else:
+        row["t_c"] = t_c
+        row["Omega_h_tr"] = transient_mean(t, Om, t_c)
+        ss = t > t_c
+        row["rms_e_x_ss"] = float(np.sqrt(np.mean(e_x[ss] ** 2))) if ss.any() else NAN
+        mode = swing_mode(t, ch["theta"], 1.0 / dt)
+        if mode is None:
+            missing.append("no swing oscillation found by EMD: f_c, A_c undefined")
+        else:
+            row["f_c_tr"] = transient_mean(mode.t, mode.f_c, t_c)
+            row["A_c_tr"] = transient_mean(mode.t, mode.A_c, t_c)
+    fit = fit_error_response(t, e_x, row["Omega_ref"])
+    if fit is None:
+        missing.append("second-order error fit failed")
+    else:
+        row.update(K_E=fit.K_E, zeta_E=fit.zeta_E, omega_nE=fit.omega_nE, alpha_E=fit.alpha_E,
+                   sigma_E=fit.sigma_E)

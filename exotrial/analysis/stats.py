@@ -1,0 +1,96 @@
+"""Per-subject means, percentage variations, their means and s.e.m., ANOVA (§2.3.4).
+
+* eq. (11): per subject and condition, the mean of a measure over trials 2..N (the block's first,
+  adaptation trial dropped). ASSIST catch trials of type ``ic_off`` (#11, I_c = 0 throughout) are
+  left out of the ASSIST means — they are not assisted; ``ic_off_window`` trials (#4, #8) stay in,
+  their first 15 s being ordinary ASSIST (our reading, written down here).
+* eq. (12): ``R^{X,Y}_s = (mean_Y - mean_X)/mean_X × 100`` for (U,B), (B,A), (U,A).
+* eq. (13): the mean of R over subjects and its s.e.m. ``S/√N_s``.
+* ANOVA: ``measure ~ C(condition) + C(subject) + C(trial)`` on the trials that enter eq. (11),
+  type-II sums of squares (statsmodels).
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+
+import numpy as np
+import pandas as pd
+import statsmodels.formula.api as smf
+from statsmodels.stats.anova import anova_lm
+
+CONDITIONS = ("UNCOUPLED", "BASELINE", "ASSIST")
+PAIRS = {"U,B": ("UNCOUPLED", "BASELINE"), "B,A": ("BASELINE", "ASSIST"),
+         "U,A": ("UNCOUPLED", "ASSIST")}
+
+
+def analysed(trials: pd.DataFrame) -> pd.DataFrame:
+    """The trials that enter eq. (11): condition blocks, complete, not dropped, not #11-type."""
+    t = trials
+    keep = (t["condition"].isin(CONDITIONS) & ~t["dropped"].astype(bool)
+            & (t["outcome"] == "complete") & (t["catch"].fillna("") != "ic_off"))
+    return t[keep]
+
+
+def subject_means(trials: pd.DataFrame, measure: str) -> pd.DataFrame:
+    """Eq. (11): subjects × conditions table of means (NaN trials ignored)."""
+    a = analysed(trials)
+    return a.groupby(["subject", "condition"])[measure].mean().unstack("condition")
+
+
+def percentage_variations(trials: pd.DataFrame, measure: str) -> dict:
+    """Eqs. (12)-(13): for each pair, per-subject R, their mean, s.e.m. and N_s."""
+    means = subject_means(trials, measure)
+    out = {}
+    for name, (x, y) in PAIRS.items():
+        if x not in means or y not in means:
+            out[name] = {"mean": math.nan, "sem": math.nan, "n": 0, "per_subject": {}}
+            continue
+        R = ((means[y] - means[x]) / means[x] * 100).dropna()
+        n = len(R)
+        sem = float(R.std(ddof=1) / math.sqrt(n)) if n > 1 else math.nan
+        out[name] = {"mean": float(R.mean()) if n else math.nan, "sem": sem, "n": n,
+                     "per_subject": {str(k): float(v) for k, v in R.items()}}
+    return out
+
+
+def anova(trials: pd.DataFrame, measure: str) -> dict:
+    """p-values of condition, subject and trial number (NaN where not estimable)."""
+    a = analysed(trials)[[measure, "condition", "subject", "trial"]].dropna()
+    names = {"condition": "C(condition)", "subject": "C(subject)", "trial": "C(trial)"}
+    terms = [k for k, col in (("condition", "condition"), ("subject", "subject"),
+                              ("trial", "trial")) if a[col].nunique() > 1]
+    if len(a) < 4 or "condition" not in terms:
+        return {k: math.nan for k in names}
+    formula = f"{measure} ~ " + " + ".join(names[k] for k in terms)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        table = anova_lm(smf.ols(formula, data=a).fit(), typ=2)
+    return {k: (float(table.loc[names[k], "PR(>F)"]) if k in terms else math.nan)
+            for k in names}
+
+
+def catch_ratios(trials: pd.DataFrame) -> dict:
+    """Table 1: #4/#8 mean Ω_h with I_c = 0 over the mean before; #11 max / #10 max (t < 7.5 s)."""
+    t = trials[trials["condition"] == "ASSIST"]
+    w = t[t["catch"] == "ic_off_window"]
+    r48 = (w["Omega_h_ic0"] / w["Omega_h_ss"]).dropna()
+    r11 = []
+    for _, g in t.groupby("subject"):
+        off = g[g["catch"] == "ic_off"]
+        for _, row in off.iterrows():
+            prev = g[g["trial"] == row["trial"] - 1]
+            if len(prev):
+                r11.append(row["Omega_h_max"] / prev["Omega_h_max"].iloc[0])
+    return {"ic_off_window": _mean_sem(r48.to_numpy()), "ic_off": _mean_sem(np.array(r11)),
+            "ic_off_window_by_trial": {int(k): _mean_sem((g["Omega_h_ic0"] / g["Omega_h_ss"])
+                                                         .dropna().to_numpy())
+                                       for k, g in w.groupby("trial")}}
+
+
+def _mean_sem(x: np.ndarray) -> dict:
+    x = x[np.isfinite(x)]
+    n = len(x)
+    return {"mean": float(x.mean()) if n else math.nan,
+            "sem": float(x.std(ddof=1) / math.sqrt(n)) if n > 1 else math.nan, "n": n}

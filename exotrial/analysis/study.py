@@ -1,0 +1,173 @@
+"""A study: every session under the given paths, measured trial by trial, and summarised."""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from ..storage import StorageError, open_session
+from ..taskmath import cursors, omega_h
+from .hilbert import swing_mode
+from .measures import COLUMNS, load, measure
+from .stats import anova, catch_ratios, percentage_variations
+
+SERIES_RATE_HZ = 20.0  # time histories for Figures 9 and 11, averaged on a common grid
+MEASURES = ("t_c", "Omega_h_tr", "f_c_tr", "A_c_tr", "rms_e_x_ss", "sigma_E", "alpha_E")
+
+#: the paper's published values (§3), shown beside ours in the report
+PAPER = {
+    "t_c": {"U,B": (41.7, 21.2), "U,A": (19.0, 15.3), "p_condition": 0.007, "p_trial": 0.508},
+    "sigma_E": {"p_condition": 0.582},
+    "alpha_E": {"p_condition": 0.044},
+    "Omega_h_tr": {"p_condition": 0.0}, "f_c_tr": {"p_condition": 0.0},
+    "A_c_tr": {"p_condition": 0.0}, "rms_e_x_ss": {"p_condition": 0.0},
+    "catch": {"ic_off": (0.96, 0.02), "p": 0.034},
+    "I_c": (-0.1417, 0.0133),
+}
+
+
+@dataclass
+class Study:
+    trials: pd.DataFrame
+    sessions: list[dict]
+    series: dict[str, dict[str, list[np.ndarray]]] = field(default_factory=dict)
+    example: dict | None = None
+
+
+def find_sessions(paths: list[str | Path]) -> list[Path]:
+    """Session folders at or below each path (a session, a subject folder or a study folder)."""
+    found: list[Path] = []
+    for p in map(Path, paths):
+        if not p.exists():
+            raise StorageError(f"{p}: no such file or folder")
+        if (p / "session.json").exists():
+            found.append(p)
+        elif p.is_dir():
+            found += sorted(q.parent for q in p.rglob("session.json"))
+        else:
+            raise StorageError(f"{p}: not a session folder; give a folder with session.json")
+    if not found:
+        raise StorageError(f"no sessions (session.json) under {', '.join(map(str, paths))}")
+    return found
+
+
+def analyse(paths: list[str | Path], progress=None) -> Study:
+    """Measure every trial of every session; gather time histories for the figures."""
+    rows, sessions = [], []
+    series: dict[str, dict[str, list[np.ndarray]]] = {}
+    example = None
+    folders = find_sessions(paths)
+    total = sum(len(open_session(f).manifest["trials"]) for f in folders)
+    done = 0
+    for folder in folders:
+        store = open_session(folder)
+        m = store.manifest
+        subject, sid = m["subject"], folder.name
+        sessions.append({"subject": subject, "session": sid, "folder": str(folder),
+                         "values": m.get("values", {})})
+        for t in m["trials"]:
+            tr = load(folder / t["file"], subject, sid)
+            row = measure(tr)
+            rows.append(row)
+            _collect_series(series, tr, row)
+            if example is None and row["condition"] == "ASSIST" and row["catch"] == "ic_off_window":
+                example = _example(tr)
+            done += 1
+            if progress:
+                progress(done, total, row)
+    df = pd.DataFrame(rows, columns=list(COLUMNS))
+    return Study(df, sessions, series, example)
+
+
+def _collect_series(series: dict, tr, row: dict) -> None:
+    if row["condition"] not in ("UNCOUPLED", "BASELINE", "ASSIST") or row["dropped"]:
+        return
+    if row["outcome"] != "complete" or row["catch"] == "ic_off" or not row["Omega_ref"] > 0:
+        return
+    ch, dt = tr.ch, float(tr.attrs.get("dt", 1e-3))
+    t = ch["t"]
+    grid = np.arange(0, 15.0, 1.0 / SERIES_RATE_HZ)
+    if t[-1] < grid[-1]:
+        return
+    Om = omega_h(ch["omega"], dt, float(tr.attrs.get("rms_window_s", 1.0)))
+    _, _, _, e_x = cursors(Om, row["Omega_ref"], dt)
+    s = series.setdefault(row["condition"], {"Omega_h": [], "e_x": [], "f_c": [], "A_c": []})
+    s["Omega_h"].append(np.interp(grid, t, Om))
+    s["e_x"].append(np.interp(grid, t, e_x))
+    mode = swing_mode(t[t <= 15.0], ch["theta"][t <= 15.0], 1.0 / dt)
+    if mode is not None:
+        s["f_c"].append(np.interp(grid, mode.t, mode.f_c))
+        s["A_c"].append(np.interp(grid, mode.t, mode.A_c))
+
+
+def _example(tr) -> dict:
+    ch = tr.ch
+    step = 10
+    return {k: ch[k][::step] for k in ("t", "Omega_h", "e_x", "I_c", "x_ref", "x_h")} | {
+        "Omega_ref": float(tr.attrs.get("Omega_ref", math.nan))}
+
+
+def summary(study: Study) -> dict:
+    """Every percentage variation (mean, s.e.m.), every p-value, catch ratios, calibrated I_c."""
+    out: dict = {"n_subjects": int(study.trials["subject"].nunique()),
+                 "n_trials": int(len(study.trials)), "measures": {}}
+    for m in MEASURES:
+        out["measures"][m] = {"percentage_variation": percentage_variations(study.trials, m),
+                              "anova_p": anova(study.trials, m),
+                              "paper": PAPER.get(m, {})}
+    a = study.trials[study.trials["condition"] == "ASSIST"]
+    out["alpha_E_by_condition"] = {
+        c: _ms(study.trials[study.trials["condition"] == c]["alpha_E"])
+        for c in ("UNCOUPLED", "BASELINE", "ASSIST")}
+    out["catch"] = catch_ratios(study.trials) | {"paper": PAPER["catch"]}
+    out["catch"]["p_ic_off_window"] = _catch_p(a)
+    ics = {s["subject"]: s["values"].get("I_c_calibrated", {}).get("value")
+           for s in study.sessions}
+    out["I_c_calibrated"] = {"per_subject": ics, **_ms(pd.Series(
+        [v for v in ics.values() if v is not None], dtype=float)), "paper": PAPER["I_c"]}
+    out["missing"] = {str(k): int(v) for k, v in
+                      study.trials["missing"].replace("", np.nan).dropna().value_counts().items()}
+    return out
+
+
+def _catch_p(assist: pd.DataFrame) -> float:
+    """Paired effect of removing I_c (#4, #8): Ω_h over [15, 22.5] vs [7.5, 15], paired t-test."""
+    from scipy import stats
+
+    w = assist[assist["catch"] == "ic_off_window"][["Omega_h_ss", "Omega_h_ic0"]].dropna()
+    if len(w) < 2:
+        return math.nan
+    return float(stats.ttest_rel(w["Omega_h_ic0"], w["Omega_h_ss"]).pvalue)
+
+
+def _ms(s: pd.Series) -> dict:
+    s = s.dropna()
+    n = len(s)
+    return {"mean": float(s.mean()) if n else math.nan,
+            "sem": float(s.std(ddof=1) / math.sqrt(n)) if n > 1 else math.nan, "n": n}
+
+
+def write_tables(study: Study, out: Path) -> dict:
+    out.mkdir(parents=True, exist_ok=True)
+    study.trials.to_csv(out / "trials.csv", index=False)
+    summ = summary(study)
+    (out / "summary.json").write_text(json.dumps(_clean(summ), indent=2, allow_nan=False))
+    return summ
+
+
+def _clean(x):
+    """JSON-safe: NaN/inf -> null (a missing value, never a made-up number)."""
+    if isinstance(x, dict):
+        return {str(k): _clean(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [_clean(v) for v in x]
+    if isinstance(x, np.generic):
+        x = x.item()
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    return x

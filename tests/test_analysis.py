@@ -1,0 +1,141 @@
+"""Analysis: EMD/Hilbert, eq. 14, the error-response fit, eqs. 11-13, ANOVA, end to end."""
+
+import json
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from exotrial.analysis.errorfit import fit_error_response, model_error
+from exotrial.analysis.hilbert import swing_mode
+from exotrial.analysis.measures import transient_mean, window_mean
+from exotrial.analysis.stats import anova, catch_ratios, percentage_variations, subject_means
+
+
+def test_emd_hilbert_recovers_am_fm():
+    fs = 1000.0
+    t = np.arange(0, 15, 1 / fs)
+    f_true = 0.9 + 0.2 * np.sin(2 * np.pi * t / 15)  # FM, Hz
+    A_true = 0.5 + 0.2 * (t / 15)  # AM, rad
+    phase = 2 * np.pi * np.cumsum(f_true) / fs
+    theta = A_true * np.sin(phase) + 0.02 * np.sin(2 * np.pi * 8 * t)  # plus a fast mode
+    mode = swing_mode(t, theta, fs)
+    inner = (mode.t > 1) & (mode.t < 14)  # away from the ends: 1 s (about one cycle)
+    f_at = np.interp(mode.t, t, f_true)
+    A_at = np.interp(mode.t, t, A_true)
+    assert np.max(np.abs(mode.f_c[inner] - f_at[inner])) <= 0.05
+    assert np.max(np.abs(mode.A_c[inner] / A_at[inner] - 1)) <= 0.05
+
+
+def test_no_oscillation_is_none():
+    t = np.arange(0, 5, 1e-3)
+    assert swing_mode(t, np.zeros_like(t), 1000.0) is None
+
+
+def test_transient_and_window_means_known_answers():
+    t = np.arange(0, 10, 1e-3)
+    x = 2 * t  # mean over [0, t_c] is t_c
+    assert transient_mean(t, x, 4.0) == pytest.approx(4.0, abs=1e-3)
+    assert window_mean(t, x, 2.0, 6.0) == pytest.approx(8.0, abs=1e-3)
+    assert math.isnan(window_mean(t, x, 7.5, 22.5))  # trial does not cover the window
+    assert math.isnan(transient_mean(t, x, 0.0))
+
+
+@pytest.mark.parametrize("params", [(1.0, 0.6, 1.5, 0.0), (1.2, 0.9, 2.0, -0.4),
+                                    (0.8, 0.4, 1.0, 0.3)])
+def test_error_fit_recovers_known_parameters(params):
+    rng = np.random.default_rng(4)
+    t = np.arange(0, 15, 1e-3)
+    e = model_error(t, 2.0, *params) + 0.01 * rng.standard_normal(t.size)
+    fit = fit_error_response(t, e, 2.0)
+    for got, want in zip((fit.K_E, fit.zeta_E, fit.omega_nE, fit.alpha_E), params, strict=True):
+        assert got == pytest.approx(want, abs=0.05 + 0.05 * abs(want))
+    assert fit.sigma_E == pytest.approx(params[1] * params[2], rel=0.08)
+
+
+def _table():
+    rows = []
+    # two subjects, hand-made: means (dropping trial 1) U=10/20, B=15/22, A=12/21
+    data = {"s1": {"UNCOUPLED": [99, 9, 11], "BASELINE": [99, 14, 16], "ASSIST": [99, 12, 12]},
+            "s2": {"UNCOUPLED": [99, 20, 20], "BASELINE": [99, 21, 23], "ASSIST": [99, 20, 22]}}
+    for s, conds in data.items():
+        for c, vals in conds.items():
+            for i, v in enumerate(vals, 1):
+                rows.append({"subject": s, "condition": c, "trial": i, "dropped": i == 1,
+                             "outcome": "complete", "catch": "", "t_c": float(v)})
+    return pd.DataFrame(rows)
+
+
+def test_eq11_to_13_by_hand():
+    df = _table()
+    means = subject_means(df, "t_c")
+    assert means.loc["s1", "UNCOUPLED"] == 10 and means.loc["s2", "BASELINE"] == 22
+    pv = percentage_variations(df, "t_c")
+    r1, r2 = 50.0, 10.0  # (15-10)/10, (22-20)/20
+    assert pv["U,B"]["mean"] == pytest.approx((r1 + r2) / 2)
+    assert pv["U,B"]["sem"] == pytest.approx(np.std([r1, r2], ddof=1) / math.sqrt(2))
+    assert pv["B,A"]["per_subject"]["s1"] == pytest.approx((12 - 15) / 15 * 100)
+    assert pv["U,A"]["n"] == 2
+
+
+def test_anova_detects_a_condition_effect_and_not_a_null_one():
+    rng = np.random.default_rng(0)
+    rows = []
+    for s in range(6):
+        for c, shift in (("UNCOUPLED", 0.0), ("BASELINE", 1.5), ("ASSIST", 0.7)):
+            for i in range(1, 6):
+                rows.append({"subject": f"s{s}", "condition": c, "trial": i, "dropped": i == 1,
+                             "outcome": "complete", "catch": "",
+                             "t_c": 3 + shift + 0.3 * s + 0.2 * rng.standard_normal(),
+                             "noise": rng.standard_normal()})
+    df = pd.DataFrame(rows)
+    assert anova(df, "t_c")["condition"] < 1e-6
+    assert anova(df, "noise")["condition"] > 0.01
+
+
+def test_catch_ratios():
+    df = pd.DataFrame([
+        {"subject": "a", "condition": "ASSIST", "trial": 4, "catch": "ic_off_window",
+         "Omega_h_ss": 2.0, "Omega_h_ic0": 1.8, "Omega_h_max": 3.0},
+        {"subject": "a", "condition": "ASSIST", "trial": 10, "catch": "", "Omega_h_ss": np.nan,
+         "Omega_h_ic0": np.nan, "Omega_h_max": 3.0},
+        {"subject": "a", "condition": "ASSIST", "trial": 11, "catch": "ic_off",
+         "Omega_h_ss": np.nan, "Omega_h_ic0": np.nan, "Omega_h_max": 2.7}])
+    c = catch_ratios(df)
+    assert c["ic_off_window"]["mean"] == pytest.approx(0.9)
+    assert c["ic_off"]["mean"] == pytest.approx(0.9)
+
+
+def test_end_to_end_study(tmp_path):
+    from exotrial.cli.analyze import main as analyze
+    from exotrial.cli.run import main as run
+    from tests.conftest import DEMO_PROTOCOL, ROOT
+
+    study = tmp_path / "study"
+    assert run(["--subjects", "2", "--protocol", str(DEMO_PROTOCOL), "--rig",
+                str(ROOT / "rigs/sim.yaml"), "--out", str(study)]) == 0
+    out = tmp_path / "ana"
+    assert analyze([str(study), "--out", str(out)]) == 0
+    trials = pd.read_csv(out / "trials.csv", keep_default_na=False)
+    for col in ("subject", "condition", "trial", "catch", "dropped", "t_c", "Omega_h_tr",
+                "f_c_tr", "A_c_tr", "rms_e_x_ss", "alpha_E", "sigma_E"):
+        assert col in trials.columns
+    assert set(trials["condition"]) == {"PREFERRED", "UNCOUPLED", "BASELINE", "CALIBRATION",
+                                        "ASSIST"}
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["n_subjects"] == 2
+    assert summary["measures"]["t_c"]["percentage_variation"]["U,B"]["mean"] > 0
+    html = (out / "report.html").read_text()
+    assert "data:image/png;base64" in html and "paper" in html
+    for name in ("fig04_impedance", "fig08_t_c", "fig09_kinematics", "fig11_e_x"):
+        assert (out / f"{name}.png").stat().st_size > 5000 and (out / f"{name}.svg").exists()
+    free = trials[trials["condition"] == "PREFERRED"]
+    assert free["missing"].iloc[0] == "" or free["t_c"].iloc[0] == ""
+
+
+def test_analyze_bad_input(tmp_path, capsys):
+    from exotrial.cli.analyze import main as analyze
+
+    assert analyze([str(tmp_path / "nope"), "--out", str(tmp_path / "o")]) == 1
+    assert "no such file" in capsys.readouterr().err
