@@ -1,0 +1,69 @@
+"""Simulated study over 6 seeds: the paper's directions of effect that our physics gives.
+
+Numbers beside the paper's are printed (run with -s) and quoted in the issue notes. Not every
+direction of the paper holds in the simulation (see the notes): only those that do are asserted.
+"""
+
+import json
+
+import pytest
+
+from exotrial.cli.analyze import main as analyze
+from exotrial.cli.run import main as run
+from tests.conftest import ROOT
+
+PROTOCOL = """\
+name: validation
+version: "1"
+task: {rest_s: 0, countdown_s: 0}
+preferred_velocity: {duration_s: 20, discard_initial_s: 5}
+blocks:
+  - {kind: uncoupled, trials: 3}
+  - {kind: baseline, trials: 3}
+  - {kind: calibration}
+  - kind: assist
+    trials: 6
+    catch:
+      - {type: ic_off_window, trial: 3}
+      - {type: ic_off, trial: 6}
+"""
+
+
+@pytest.fixture(scope="module")
+def summary(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("validation")
+    p = tmp / "validation.yaml"
+    p.write_text(PROTOCOL)
+    assert run(["--subjects", "6", "--protocol", str(p), "--rig", str(ROOT / "rigs/sim.yaml"),
+                "--out", str(tmp / "study")]) == 0
+    assert analyze([str(tmp / "study"), "--out", str(tmp / "ana")]) == 0
+    return json.loads((tmp / "ana" / "summary.json").read_text())
+
+
+def test_baseline_slows_the_catch_up(summary):
+    tc = summary["measures"]["t_c"]["percentage_variation"]
+    print("R(t_c):", {k: (round(v["mean"], 1), round(v["sem"], 1)) for k, v in tc.items()},
+          "paper U,B +41.7 ± 21.2, U,A +19.0 ± 15.3")
+    assert tc["U,B"]["mean"] > 15 and tc["U,B"]["n"] == 6
+    assert tc["B,A"]["mean"] < 0  # inertia compensation recovers the catch-up time
+    assert summary["measures"]["t_c"]["anova_p"]["condition"] < 0.01
+
+
+def test_baseline_swings_slower(summary):
+    fc = summary["measures"]["f_c_tr"]["percentage_variation"]
+    print("R(f_c_tr):", {k: round(v["mean"], 1) for k, v in fc.items()})
+    assert fc["U,B"]["mean"] < 0
+
+
+def test_calibration_lands_in_the_papers_region(summary):
+    ic = summary["I_c_calibrated"]
+    print("calibrated I_c:", ic["per_subject"])
+    assert all(-0.2 <= v <= -0.09 for v in ic["per_subject"].values())
+
+
+def test_assist_overshoots_and_removing_ic_slows(summary):
+    a = summary["alpha_E_by_condition"]
+    print("alpha_E:", {k: round(v["mean"], 3) for k, v in a.items()},
+          "catch:", summary["catch"]["ic_off"], summary["catch"]["ic_off_window"])
+    assert a["ASSIST"]["mean"] < a["BASELINE"]["mean"]  # paper: a negative zero in ASSIST
+    assert summary["catch"]["ic_off"]["mean"] < 1.0  # #11 / #10 (paper 0.96)
