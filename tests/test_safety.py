@@ -69,7 +69,7 @@ def test_injected_10hz_oscillation_trips():
     s = fresh()
     for k in range(1000):
         tau = 6.0 * math.sin(2 * math.pi * 10 * k * DT)
-        s.check(k * DT, tau, 0.0, 0.0, 0.0, 0.0, DT)
+        s.check(k * DT, tau, 0.01 * math.sin(2 * math.pi * 10 * k * DT), 0.0, 0.0, 0.0, DT)
         if s.tripped:
             break
     assert s.tripped is not None and s.tripped.code == sm.OSCILLATION
@@ -79,5 +79,24 @@ def test_normal_1hz_swing_torque_does_not_trip():
     s = fresh()
     for k in range(10000):
         tau = 8.0 * math.sin(2 * math.pi * 1.0 * k * DT)
-        s.check(k * DT, tau, 0.3, 2.0, 0.0, 0.5, DT)
+        s.check(k * DT, tau, 0.3 * math.cos(2 * math.pi * k * DT), 2.0, 0.0, 0.5, DT)
     assert s.tripped is None
+
+
+def test_full_scale_or_garbage_sensor_trips():
+    s = fresh(torque_limit=20.0)
+    assert s.check(0.0, 1.0, 0.1, 0.0, 327.67, 0.0, DT) == 0.0
+    assert s.tripped.code == sm.SENSOR
+    s2 = fresh()
+    s2.check(0.0, 1.0, 7.0, 0.0, 0.0, 0.0, DT)
+    assert s2.tripped.code == sm.SENSOR
+
+
+def test_frozen_encoder_under_torque_trips_but_holding_still_does_not():
+    s = fresh()
+    for k in range(200):  # arm held still, little torque: fine
+        s.check(k * DT, 2.0, 0.5, 0.0, 0.0, 0.0, DT)
+    assert s.tripped is None
+    for k in range(200):  # frozen encoder while 6 N·m is commanded
+        s.check(k * DT, 6.0, 0.5, 0.0, 0.0, 0.0, DT)
+    assert s.tripped.code == sm.STALE and s.tripped.values["unchanged_s"] >= 0.1

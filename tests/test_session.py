@@ -21,7 +21,9 @@ RIG = ROOT / "rigs" / "sim.yaml"
 
 @pytest.fixture
 def runner(tmp_path):
-    return new_session(DEMO_PROTOCOL, RIG, "s1", tmp_path, seed=3)
+    r = new_session(DEMO_PROTOCOL, RIG, "s1", tmp_path, seed=3)
+    yield r
+    r.close()
 
 
 def test_demo_session_end_to_end(runner):

@@ -27,7 +27,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help="run N simulated subjects (seeds seed..seed+N-1) into --out")
     ap.add_argument("--resume", metavar="SESSION", help="continue an interrupted session")
     ap.add_argument("--realtime", action="store_true",
-                    help="run at wall-clock speed (needs the worker process, issue #4)")
+                    help="run the worker at wall-clock 1 kHz with countdown and rest "
+                         "(default: simulated time, as fast as possible)")
     return ap
 
 
@@ -86,8 +87,9 @@ def progress(runner, label: str = "") -> None:
 def run_one(args, seed: int, subject: str, out: str) -> int:
     from ..session.setup import new_session, resume_session
 
-    runner = (resume_session(args.resume) if args.resume
-              else new_session(args.protocol, args.rig, subject, out, seed, args.operator))
+    clock = "realtime" if args.realtime else "fast"
+    runner = (resume_session(args.resume, clock) if args.resume
+              else new_session(args.protocol, args.rig, subject, out, seed, args.operator, clock))
     progress(runner, f"{subject} " if args.subjects else "")
     t0 = time.perf_counter()
     runner.run_all()
@@ -110,10 +112,6 @@ def main(argv: list[str] | None = None) -> int:
             print(f"exotrial-run: no such file: {', '.join(missing)}", file=sys.stderr)
             return EXIT_USAGE
         return check(args.check)
-    if args.realtime:
-        print("exotrial-run: --realtime needs the device worker process (issue #4), not built "
-              "yet; run without it (simulated time)", file=sys.stderr)
-        return EXIT_USAGE
     if not (args.protocol or args.resume):
         ap.print_usage(sys.stderr)
         print("exotrial-run: give --protocol P, --resume SESSION, --check FILE... or --schema",

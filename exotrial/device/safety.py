@@ -14,6 +14,9 @@ Applied to every torque command before it reaches the drive, every tick:
     2 s) is 2x the largest value seen over 8 simulated subjects sprinting at I_c down to -0.15;
   - oscillation power above the voluntary band: RMS of the torque command's content above
     ~6 Hz over 0.25 s (``OSCILLATION``), which catches a growing brace/cable-mode oscillation;
+* sensor sanity: torque-sensor reading beyond twice the torque limit or an angle beyond ±π
+  (a full-scale or garbage value) trips ``SENSOR``; an encoder that does not change for 100 ms
+  while more than 4 N·m is commanded (more than the arm's gravity needs) trips ``STALE``;
 * an operator stop (``OPERATOR``) latches like any trip until :meth:`reset`.
 
 Once tripped, the command is 0 until reset. Every trip records what, when and the values.
@@ -25,10 +28,12 @@ import math
 from dataclasses import dataclass, field
 
 NONFINITE, VELOCITY, ENERGY, OSCILLATION, OPERATOR, WATCHDOG, DEADLINE = (1, 2, 4, 8, 16, 32, 64)
+SENSOR, STALE = 1024, 2048
 ANGLE_LIMIT, SATURATED = 256, 512
 TRIP_NAMES = {NONFINITE: "non-finite value", VELOCITY: "velocity limit", ENERGY: "energy budget "
               "(passivity observer)", OSCILLATION: "oscillation above the voluntary band",
-              OPERATOR: "operator stop", WATCHDOG: "watchdog", DEADLINE: "deadline misses"}
+              OPERATOR: "operator stop", WATCHDOG: "watchdog", DEADLINE: "deadline misses",
+              SENSOR: "sensor value out of range", STALE: "encoder frozen under torque"}
 
 
 @dataclass
@@ -42,6 +47,8 @@ class SafetyLimits:
     osc_cutoff_hz: float = 6.0
     osc_window_s: float = 0.25
     osc_rms_Nm: float = 2.5
+    stale_s: float = 0.1
+    stale_torque_Nm: float = 4.0
 
 
 @dataclass
@@ -61,7 +68,8 @@ class Trip:
 
 class Safety:
     __slots__ = ("lim", "dt", "tripped", "flags", "_e_buf", "_e_i", "_e_sum", "_lp", "_a",
-                 "_osc_ms", "_k_osc", "peak_energy_J", "peak_osc_Nm")
+                 "_osc_ms", "_k_osc", "peak_energy_J", "peak_osc_Nm", "_last_theta", "_same_s",
+                 "hold_zero")
 
     def __init__(self, limits: SafetyLimits, dt: float):
         self.lim, self.dt = limits, dt
@@ -74,6 +82,7 @@ class Safety:
     def reset(self) -> None:
         """Clear a latched trip (explicit operator action) and the detectors' memory."""
         self.tripped: Trip | None = None
+        self.hold_zero = False  # a controlled end without a fault (abort): torque 0 from now
         self.flags = 0
         self._e_buf = [0.0] * len(self._e_buf)
         self._e_i = 0
@@ -81,6 +90,7 @@ class Safety:
         self._lp = 0.0
         self._osc_ms = 0.0
         self.peak_energy_J = self.peak_osc_Nm = 0.0  # detector peaks, for setting budgets
+        self._last_theta, self._same_s = math.nan, 0.0
 
     def trip(self, code: int, t: float, **values: float) -> None:
         if self.tripped is None:
@@ -98,6 +108,12 @@ class Safety:
             return 0.0
         if abs(omega) > lim.velocity_limit:
             self.trip(VELOCITY, t, omega=omega)
+        if abs(tau_s) > 2 * lim.torque_limit or abs(theta) > math.pi:
+            self.trip(SENSOR, t, tau_s=tau_s, theta=theta)
+        self._same_s = self._same_s + dt if theta == self._last_theta else 0.0
+        self._last_theta = theta
+        if self._same_s >= lim.stale_s and abs(tau) > lim.stale_torque_Nm:
+            self.trip(STALE, t, tau=tau, unchanged_s=self._same_s)
         # passivity observer over a sliding window (energy the exo delivers to the user)
         e = tau_ic * omega * dt
         i = self._e_i
@@ -116,7 +132,7 @@ class Safety:
             self.peak_osc_Nm = math.sqrt(self._osc_ms)
         if self._osc_ms > lim.osc_rms_Nm**2:
             self.trip(OSCILLATION, t, rms_Nm=math.sqrt(self._osc_ms))
-        if self.tripped is not None:
+        if self.tripped is not None or self.hold_zero:
             return 0.0
         if tau > lim.torque_limit:
             tau, self.flags = lim.torque_limit, self.flags | SATURATED

@@ -9,19 +9,17 @@ from __future__ import annotations
 
 import subprocess
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from enum import StrEnum
 from pathlib import Path
 
 import numpy as np
 
-from ..device.controller import Controller
 from ..device.params import ControllerParams
 from ..device.rigfile import RigFile
-from ..device.safety import Safety, SafetyLimits
-from ..device.simrig import SimRig
-from ..device.subject import SubjectParams
-from ..device.trial import CH, CHANNELS, TrialLoop, TrialSpec
+from ..device.safety import SafetyLimits
+from ..device.trial import CH, CHANNELS, TrialSpec
+from ..device.worker import DeviceClient, WorkerConfig, WorkerDied
 from ..protocol import Condition, Protocol, TrialPlan, expand, ic_at
 from ..storage import SessionStore
 from ..taskmath import time_to_zero_error
@@ -48,6 +46,7 @@ ACTIONS: dict[str, set[State]] = {
     "start_next": {State.READY}, "pause": {State.READY, State.RUNNING},
     "resume": {State.PAUSED}, "skip": {State.READY}, "repeat": {State.READY},
     "stop": {State.READY, State.RUNNING, State.PAUSED}, "reset": {State.FAULT},
+    "abort": {State.RUNNING},
     "mark_difficulty": {State.RUNNING}, "note": set(State),
 }
 
@@ -79,9 +78,13 @@ class Session:
 
 
 class SessionRunner:
-    """Runs a session's schedule on the simulated rig (fast mode), headless or under a GUI."""
+    """Runs a session's schedule through the device worker process, headless or under a GUI.
 
-    def __init__(self, session: Session):
+    ``clock`` is the worker's: "fast" (simulated time, as fast as possible; countdown and rest
+    skipped) or "realtime" (1 kHz wall clock; countdown and rest waited out).
+    """
+
+    def __init__(self, session: Session, clock: str = "fast"):
         self.s = session
         self.state = State.READY
         self.next_index = 0
@@ -89,7 +92,7 @@ class SessionRunner:
         self.listeners: list[Callable[[str, dict], None]] = []
         self.Omega_ref: float | None = None
         self.I_c_calibrated: float | None = None
-        self._difficulty = False
+        self._stopped = False
         self._pause_requested = False
         self._running: TrialPlan | None = None
         self.notes: list[str] = []
@@ -100,10 +103,26 @@ class SessionRunner:
         self.limits = SafetyLimits(torque_limit=min(p.torque_limit_Nm, drive.torque_limit),
                                    angle_min=p.angle_min_rad, angle_max=p.angle_max_rad,
                                    velocity_limit=p.velocity_limit_rad_s)
-        self.controller = Controller(drive, self.ctl_params, self.limits.torque_limit)
-        self.rig = SimRig(drive, SubjectParams.draw(session.seed), self.ctl_params.dt,
-                          session.seed)
+        self.clock = clock
+        self.worker_config = WorkerConfig(drive.model_dump(), self.ctl_params.model_dump(),
+                                          asdict(self.limits), session.seed, clock,
+                                          session.rig.backend)
+        self.device: DeviceClient | None = None
+        self.live: list[Callable[[np.ndarray], None]] = []  # sample taps (the GUI's plots)
         self._restore_values()
+
+    def open_device(self) -> DeviceClient:
+        """Start the worker process (once); its fault, if any, is the session's."""
+        if self.device is None:
+            self.device = DeviceClient(self.worker_config)
+            self.emit("device", backend=self.worker_config.backend, clock=self.clock,
+                      policy=self.device.policy)
+        return self.device
+
+    def close(self) -> None:
+        if self.device is not None:
+            self.device.close()
+            self.device = None
 
     # ---- events and state ---------------------------------------------------------------
     def emit(self, what: str, **info) -> None:
@@ -156,8 +175,14 @@ class SessionRunner:
         self.next_index = self.results[-1].plan.seq
 
     def mark_difficulty(self) -> None:
+        """The subject reports difficulty reversing the leg: calibration ends now."""
         self._require("mark_difficulty")
-        self._difficulty = True
+        self.open_device().send("difficulty")
+
+    def abort(self) -> None:
+        """Abort the running trial: it is recorded as aborted; torque goes to zero."""
+        self._require("abort")
+        self.open_device().send("abort")
 
     def note(self, text: str) -> None:
         self.notes.append(text)
@@ -165,14 +190,21 @@ class SessionRunner:
         self.s.store.save_manifest()
 
     def stop(self) -> None:
-        """Operator stop: torque to zero, latched until reset."""
+        """Operator stop: torque to zero in the worker's next tick, latched until reset."""
         self._require("stop")
-        self.rig.disable()
-        self._set_state(State.FAULT)
-        self.emit("fault", reason="operator stop")
+        self.open_device().send("operator_stop")
+        self._stopped = True
+        if self.state is not State.RUNNING:  # a running trial ends and reports the fault
+            self._set_state(State.FAULT)
+            self.emit("fault", reason="operator stop")
 
     def reset(self) -> None:
+        """Clear a latched fault in the worker (filters and reference restart from rest)."""
         self._require("reset")
+        dev = self.open_device()
+        dev.send("reset")
+        dev.wait_for("reset_done", timeout=5)
+        self._stopped = False
         self._set_state(State.READY)
 
     # ---- running trials -----------------------------------------------------------------
@@ -205,10 +237,13 @@ class SessionRunner:
 
     def run_all(self) -> list[TrialResult]:
         """Headless: start every trial in turn (resetting after a fault), until done."""
-        while self.state is not State.DONE:
-            if self.state is State.FAULT:
-                self.reset()
-            self.start_next()
+        try:
+            while self.state is not State.DONE:
+                if self.state is State.FAULT:
+                    self.reset()
+                self.start_next()
+        finally:
+            self.close()
         return self.results
 
     def _spec(self, plan: TrialPlan) -> TrialSpec:
@@ -223,32 +258,65 @@ class SessionRunner:
 
     def _run(self, plan: TrialPlan) -> TrialResult:
         spec = self._spec(plan)
-        safety = Safety(self.limits, self.ctl_params.dt)
-        loop = TrialLoop(spec, self.rig, self.controller, safety, self.ctl_params.dt)
-        self._difficulty = False
+        dev = self.open_device()
         calib = plan.condition is Condition.CALIBRATION
-        data = loop.run_fast(stop_when=(lambda: self._difficulty or self.rig.difficulty)
-                             if calib else None)
-        difficulty = calib and (self._difficulty or self.rig.difficulty)
-        outcome = "complete" if loop.done or difficulty else "aborted"
-        fault = str(safety.tripped) if safety.tripped else ""
+        if self.clock == "realtime":
+            self._wait("countdown", self.s.protocol.task.countdown_s, plan)
+        received: list[np.ndarray] = []
+
+        def tap(rows: np.ndarray) -> None:
+            received.append(rows)
+            for fn in self.live:
+                fn(rows)
+
+        try:
+            data, info = dev.run_trial(spec, tap, self._device_event, calibrating=calib)
+        except WorkerDied as e:  # keep what arrived, say what happened
+            data = np.concatenate(received) if received else np.empty((0, len(CHANNELS)))
+            info = {"done": False, "difficulty": False, "fault": str(e), "events": [],
+                    "stop_reason": "", "missed_samples": 0}
+            self.device = None
+        difficulty = calib and bool(info.get("difficulty"))
+        outcome = ("complete" if info["done"] or difficulty
+                   else "incomplete" if "worker" in info["fault"] else "aborted")
+        fault = info["fault"] or ("operator stop" if self._stopped else "")
         t_c = (time_to_zero_error(data[:, CH["t"]], data[:, CH["e_x"]])
-               if plan.task == "sprint" else None)
+               if plan.task == "sprint" and len(data) > 1 else None)
         attrs = {"outcome": outcome, "planned_duration_s": plan.duration_s,
                  "actual_duration_s": len(data) * self.ctl_params.dt,
                  "Omega_ref": spec.Omega_ref, "I_c_profile": np.array(spec.ic_profile),
-                 "fault": fault, "t_c": np.nan if t_c is None else t_c,
+                 "fault": fault, "stop_reason": info.get("stop_reason", ""),
+                 "t_c": np.nan if t_c is None else t_c,
                  "rms_window_s": spec.rms_window_s, "dt": self.ctl_params.dt,
                  **_timing(data[:, CH["period"]], self.ctl_params.dt),
-                 "clock": "simulated (as fast as possible)",
+                 "missed_samples": int(info.get("missed_samples", 0)),
+                 "clock": self.clock, "policy": getattr(dev, "policy", ""),
                  "difficulty_reported": bool(difficulty)}
-        path = self.s.store.write_trial(_plan_attrs(plan), CHANNELS, data, attrs, loop.events)
+        path = self.s.store.write_trial(_plan_attrs(plan), CHANNELS, data, attrs,
+                                        info.get("events", []))
         if plan.condition is Condition.PREFERRED and outcome == "complete":
             self._set_omega_ref(plan, data)
-        if calib and difficulty:
+        if difficulty:
             t = data[-1, CH["t"]]
             self._set_ic(ic_at(spec.ic_profile, t), plan, t, "subject reported difficulty")
+        if fault:
+            self.emit("fault", reason=fault)
+        if self.clock == "realtime" and not fault:
+            self._wait("rest", self.s.protocol.task.rest_s, plan)
         return TrialResult(plan, outcome, t_c, path, fault)
+
+    def _device_event(self, what: str, info: dict) -> None:
+        if what in ("status", "worker_silent", "fault"):
+            self.emit(what, **info)
+
+    def _wait(self, what: str, seconds: float, plan: TrialPlan) -> None:
+        """Countdown before / rest after a trial (real time only), announced each second."""
+        import time
+
+        end = time.monotonic() + seconds
+        while (left := end - time.monotonic()) > 0:
+            self.emit(what, left_s=left, plan=plan.label)
+            time.sleep(min(0.1, left))
 
     def _after(self, plan: TrialPlan, result: TrialResult) -> int:
         """Index of the next trial: calibration ends at the first report of difficulty."""

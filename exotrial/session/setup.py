@@ -12,7 +12,7 @@ from .runner import Session, SessionRunner, git_commit
 
 
 def new_session(protocol: str | Path, rig: str | Path, subject: str, out: str | Path,
-                seed: int = 1, operator: str = "") -> SessionRunner:
+                seed: int = 1, operator: str = "", clock: str = "fast") -> SessionRunner:
     """Validate the inputs, create the session folder and return a runner at the first trial."""
     p = load_protocol(protocol)
     r = load_rig(rig)
@@ -22,10 +22,10 @@ def new_session(protocol: str | Path, rig: str | Path, subject: str, out: str | 
             "rig_file": str(rig), "rig": r.model_dump(), "seed": seed,
             "software_commit": git_commit(), "protocol": p.model_dump(mode="json")}
     store = SessionStore.create(Path(out), subject, meta)
-    return SessionRunner(Session(p, text, r, store, seed))
+    return SessionRunner(Session(p, text, r, store, seed), clock)
 
 
-def resume_session(folder: str | Path) -> SessionRunner:
+def resume_session(folder: str | Path, clock: str = "fast") -> SessionRunner:
     """Continue an interrupted session with the values it had (Omega_ref, calibrated I_c)."""
     store = open_session(folder)
     m = store.manifest
@@ -34,4 +34,4 @@ def resume_session(folder: str | Path) -> SessionRunner:
     from ..device.rigfile import RigFile
 
     rig = r or RigFile.model_validate(m["rig"])
-    return SessionRunner(Session(p, m["protocol_text"], rig, store, int(m.get("seed", 1))))
+    return SessionRunner(Session(p, m["protocol_text"], rig, store, int(m.get("seed", 1))), clock)

@@ -1,0 +1,411 @@
+"""The device worker process: the 1 kHz loop, its clock, and the safety it owns.
+
+The session side starts it (multiprocessing, spawn) through :class:`DeviceClient`, sends
+commands over a pipe and reads samples from a shared-memory :class:`SampleRing`; events come back
+on the pipe. The loop never waits on the session side: commands are polled without blocking,
+samples go to the ring, and in real time a slow reader loses the oldest samples *and is told*.
+
+Clocks: ``realtime`` sleeps until ~300 µs before each deadline and spins the rest (SCHED_FIFO
+where permitted, gc paused during a trial); the controller and the safety are given the real
+elapsed period, never an assumed 1 ms. ``fast`` runs as fast as possible in simulated time,
+deterministic for a seed, with back-pressure on the ring so nothing is lost.
+
+Faults the worker owns: the in-loop safety trips (``safety.py``), the operator stop (torque 0 on
+the next tick, latched until reset), the watchdog (no command or heartbeat from the session side
+for 0.5 s -> safe stop), and deadline overruns: one period over 20 ms, or more than 50 late
+periods (> 1.5 ms) in the last 1000, trip ``DEADLINE``. Shorter stalls (this VM shows 1-6 ms)
+are counted and handled with the true elapsed time.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import gc
+import math
+import multiprocessing as mp
+import os
+import threading
+import time
+from collections import deque
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from . import safety as sf
+from .controller import Controller
+from .params import ControllerParams, DriveParams
+from .ring import SampleRing
+from .safety import Safety, SafetyLimits
+from .simrig import SimRig
+from .subject import SubjectParams
+from .trial import CHANNELS, TrialLoop, TrialSpec
+
+WATCHDOG_S = 0.5  # worker side: session silent this long -> safe stop
+CLIENT_TIMEOUT_S = 0.08  # session side: worker silent this long -> the operator is told (<100 ms)
+DEAD_AFTER_S = 3.0  # ... and this long -> the trial is given up as lost
+SPIN_S = 0.0003  # busy-wait the last 300 µs before a deadline
+LATE_FACTOR, MAX_PERIOD_S, MAX_LATE_PER_1000 = 1.5, 0.020, 50
+STATUS_EVERY_S = 0.02
+
+
+@dataclass
+class WorkerConfig:
+    drive: dict
+    controller: dict
+    limits: dict
+    seed: int = 1
+    clock: str = "fast"  # "fast" | "realtime"
+    backend: str = "sim"
+    watchdog_s: float = WATCHDOG_S
+    #: fault injection for tests: {"stall_at_s", "stall_ms"} (real time) and
+    #: {"sensor_fault": "nan" | "full_scale" | "frozen", "sensor_at_s"}
+    inject: dict = field(default_factory=dict)
+
+
+@dataclass
+class TrialTiming:
+    periods: deque = field(default_factory=lambda: deque(maxlen=1000))
+    late: int = 0
+    compute: list = field(default_factory=list)
+
+    def stats(self, all_periods: list[float], dt: float) -> dict:
+        p = np.array(all_periods) if all_periods else np.array([dt])
+        c = np.array(self.compute) if self.compute else np.array([0.0])
+        return {"period_median_s": float(np.median(p)), "period_p99_s": float(np.percentile(p, 99)),
+                "period_max_s": float(p.max()), "compute_median_s": float(np.median(c)),
+                "compute_max_s": float(c.max()),
+                "missed_deadlines": int(np.count_nonzero(p > LATE_FACTOR * dt))}
+
+
+def _try_realtime_priority() -> str:
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(50))
+        return "SCHED_FIFO"
+    except (AttributeError, PermissionError, OSError):
+        return "SCHED_OTHER"
+
+
+class Worker:
+    """Runs inside the worker process; see the module docstring."""
+
+    def __init__(self, cfg: WorkerConfig, conn, ring_name: str):
+        self.cfg, self.conn = cfg, conn
+        self.ring = SampleRing(len(CHANNELS), name=ring_name)
+        drive = DriveParams(**cfg.drive)
+        self.params = ControllerParams(**cfg.controller)
+        self.limits = SafetyLimits(**cfg.limits)
+        self.ctl = Controller(drive, self.params, self.limits.torque_limit)
+        if cfg.backend != "sim":
+            raise ValueError(f"backend {cfg.backend!r} is not available (CAN: issue #4)")
+        self.rig = SimRig(drive, SubjectParams.draw(cfg.seed), self.params.dt, cfg.seed)
+        if cfg.inject.get("sensor_fault"):
+            self.rig = FaultyRig(self.rig, cfg.inject["sensor_fault"], cfg.inject["sensor_at_s"])
+        self.safety = Safety(self.limits, self.params.dt)
+        self.latched: sf.Trip | None = None
+        self._calibrating = False
+        self.last_heard = time.monotonic()
+        self.policy = _try_realtime_priority() if cfg.clock == "realtime" else "fast"
+
+    def send(self, what: str, **info) -> None:
+        with contextlib.suppress(BrokenPipeError, OSError):  # session gone: watchdog handles it
+            self.conn.send((what, info))
+
+    def serve(self) -> None:
+        self.send("ready", policy=self.policy, pid=os.getpid())
+        while True:
+            if self.conn.poll(0.01):
+                try:
+                    cmd, arg = self.conn.recv()
+                except (EOFError, OSError):
+                    break  # session side gone: nothing is running here, stop
+                self.last_heard = time.monotonic()
+                if cmd == "shutdown":
+                    break
+                self.handle_idle(cmd, arg)
+            elif time.monotonic() - self.last_heard > self.cfg.watchdog_s:
+                self.rig.disable()
+                if self.latched is None:
+                    self.latched = sf.Trip(sf.WATCHDOG, 0.0, {"silent_s": self.cfg.watchdog_s})
+                    self.send("fault", reason=str(self.latched), code=sf.WATCHDOG)
+        self.rig.disable()
+        self.ring.close()
+
+    def handle_idle(self, cmd: str, arg) -> None:
+        if cmd == "heartbeat":
+            self.send("heartbeat", t=time.monotonic())
+        elif cmd == "start_trial":
+            if self.latched is not None:
+                self.send("refused", reason=f"latched fault: {self.latched}; reset first")
+            else:
+                self.run_trial(TrialSpec(**arg))
+        elif cmd == "reset":
+            self.latched = None
+            self.safety.reset()
+            self.ctl.reset(0.0)
+            self.send("reset_done")
+        elif cmd == "operator_stop":
+            self.rig.disable()
+            self.latched = sf.Trip(sf.OPERATOR, 0.0)
+            self.send("fault", reason="operator stop", code=sf.OPERATOR)
+        elif cmd == "calibrating":
+            self._calibrating = bool(arg)
+
+    def run_trial(self, spec: TrialSpec) -> None:
+        self.safety.reset()
+        loop = TrialLoop(spec, self.rig, self.ctl, self.safety, self.params.dt)
+        self.send("trial_started", n=loop.n)
+        realtime = self.cfg.clock == "realtime"
+        dt = self.params.dt
+        timing, periods = TrialTiming(), []
+        stop_reason, difficulty = "", False
+        gc.disable()
+        pending: list = []  # simulated time: rows go to the ring in blocks
+        try:
+            t_prev = time.perf_counter()
+            deadline = t_prev + dt
+            last_status = t_prev
+            while not loop.done:
+                if realtime:
+                    _wait_until(deadline)
+                    now = time.perf_counter()
+                    period = now - t_prev
+                    t_prev = now
+                    deadline += dt
+                    if now - deadline > 0.1:  # far behind: restart the schedule
+                        deadline = now + dt
+                    row = loop.tick(period)
+                    timing.compute.append(time.perf_counter() - now)
+                    self._maybe_stall(loop)
+                    self.ring.put(row)
+                    self._deadline_check(loop, timing, period, dt)
+                else:
+                    now, period = time.perf_counter(), dt
+                    pending.append(loop.tick(dt))
+                    if len(pending) >= 250 or loop.done:
+                        if not self.ring.put_many(pending):
+                            stop_reason = "sample ring full for 5 s: session side not reading"
+                        pending = []
+                periods.append(period)
+                if loop.safety.tripped:
+                    break
+                if realtime or loop.k % 50 == 0:  # simulated time: look around every 50 ticks
+                    stop_reason, difficulty = self._poll(loop, stop_reason, difficulty)
+                    if stop_reason or difficulty or self.latched:
+                        break
+                    if now - last_status > STATUS_EVERY_S:
+                        last_status = now
+                        self.send("status", t=loop.t, I_c=loop.I_c, flags=loop.safety.flags)
+                    if time.monotonic() - self.last_heard > self.cfg.watchdog_s:
+                        loop.safety.trip(sf.WATCHDOG, loop.t, silent_s=self.cfg.watchdog_s)
+            if not loop.done:  # stopped early: one more tick commands (and records) zero
+                loop.safety.hold_zero = True
+                pending.append(loop.tick(dt))
+        finally:
+            self.rig.disable()  # zero torque, whatever happened
+            gc.enable()
+            self.ring.put_many(pending)
+        self._end_trial(loop, timing, periods, stop_reason, difficulty)
+
+    def _maybe_stall(self, loop) -> None:
+        inj = self.cfg.inject
+        if "stall_ms" in inj and abs(loop.t - inj["stall_at_s"]) < 0.0005:
+            time.sleep(inj["stall_ms"] / 1000.0)  # injected: the process is late this tick
+
+    def _deadline_check(self, loop, timing: TrialTiming, period: float, dt: float) -> None:
+        late = period > LATE_FACTOR * dt
+        if len(timing.periods) == timing.periods.maxlen and timing.periods[0] > LATE_FACTOR * dt:
+            timing.late -= 1
+        timing.periods.append(period)
+        timing.late += late
+        if period > MAX_PERIOD_S or timing.late > MAX_LATE_PER_1000:
+            loop.safety.trip(sf.DEADLINE, loop.t, period_s=period, late_in_1000=timing.late)
+
+    def _poll(self, loop, stop_reason: str, difficulty: bool) -> tuple[str, bool]:
+        if self._calibrating and self.rig.difficulty:  # the simulated subject's report
+            difficulty = True
+        while self.conn.poll(0):
+            try:
+                cmd, arg = self.conn.recv()
+            except (EOFError, OSError):
+                loop.safety.trip(sf.WATCHDOG, loop.t, pipe_closed=1.0)
+                return "session side gone", difficulty
+            self.last_heard = time.monotonic()
+            if cmd == "operator_stop":
+                loop.safety.trip(sf.OPERATOR, loop.t)
+                self.rig.disable()
+                self.latched = sf.Trip(sf.OPERATOR, loop.t)
+            elif cmd == "set_ic":
+                loop.I_c = float(arg)
+                loop.events.append((loop.k, "I_c", loop.I_c))
+            elif cmd == "abort":
+                stop_reason = "aborted by the operator"
+            elif cmd == "difficulty":
+                difficulty = True
+        return stop_reason, difficulty
+
+    def _end_trial(self, loop, timing, periods, stop_reason, difficulty) -> None:
+        trip = loop.safety.tripped
+        if trip is not None and trip.code != sf.OPERATOR:
+            self.latched = trip
+        self._calibrating = False
+        self.send("trial_ended", n=loop.k, done=loop.done, stop_reason=stop_reason,
+                  difficulty=difficulty, t_end=loop.t,
+                  fault=str(trip) if trip else "", fault_code=trip.code if trip else 0,
+                  events=loop.events, **timing.stats(periods, self.params.dt))
+
+
+class FaultyRig:
+    """Fault injection for tests: a rig whose sensors go bad at ``at_s`` of each trial."""
+
+    def __init__(self, rig, kind: str, at_s: float):
+        self._rig, self._kind, self._at = rig, kind, at_s
+        self._k, self._frozen = 0, None
+
+    def __getattr__(self, name):
+        return getattr(self._rig, name)
+
+    def start_trial(self, coupled: bool, sprint: bool) -> None:
+        self._k, self._frozen = 0, None
+        self._rig.start_trial(coupled, sprint)
+
+    def advance(self) -> None:
+        self._k += 1
+        self._rig.advance()
+
+    def read(self):
+        values = self._rig.read()
+        if self._k * self._rig.dt < self._at:
+            return values
+        if self._kind == "nan":
+            return (math.nan,) + values[1:]
+        if self._kind == "full_scale":
+            return (values[0], 327.67) + values[2:]  # a 16-bit sensor stuck at full scale
+        self._frozen = self._frozen or values  # "frozen": every sensor stops changing
+        return self._frozen
+
+
+def _wait_until(deadline: float) -> None:
+    rest = deadline - time.perf_counter() - SPIN_S
+    if rest > 0:
+        time.sleep(rest)
+    while time.perf_counter() < deadline:
+        pass
+
+
+def worker_main(cfg: WorkerConfig, conn, ring_name: str) -> None:
+    """Entry point of the worker process."""
+    Worker(cfg, conn, ring_name).serve()
+
+
+class WorkerDied(RuntimeError):  # noqa: N818 (reads as the event it is)
+    """The worker process died or went silent; the session side stops and says so."""
+
+
+class DeviceClient:
+    """Session side of the worker: start it, command it, read its samples and events."""
+
+    def __init__(self, cfg: WorkerConfig):
+        ctx = mp.get_context("spawn")
+        self.cfg = cfg
+        self.ring = SampleRing(len(CHANNELS))
+        self.conn, child = ctx.Pipe()
+        self.proc = ctx.Process(target=worker_main, args=(cfg, child, self.ring.name),
+                                daemon=True, name="exotrial-worker")
+        self.proc.start()
+        child.close()
+        self.events: deque = deque()
+        self._lock = threading.Lock()
+        self._alive = True
+        self._hb = threading.Thread(target=self._heartbeat, daemon=True)
+        try:
+            what, info = self.wait_for("ready", timeout=60)
+        except WorkerDied:
+            self.proc.join(timeout=1)
+            self.ring.close()
+            raise
+        self.policy = info["policy"]
+        self._hb.start()
+
+    def _heartbeat(self) -> None:
+        while self._alive:
+            try:
+                self.send("heartbeat")
+            except WorkerDied:
+                return  # the session side finds out on its next read
+            time.sleep(0.1)
+
+    def send(self, cmd: str, arg=None) -> None:
+        with self._lock:
+            try:
+                self.conn.send((cmd, arg))
+            except (BrokenPipeError, OSError) as e:
+                raise WorkerDied(f"device worker is gone ({e})") from e
+
+    def poll_events(self, timeout: float = 0.0) -> list[tuple[str, dict]]:
+        out = []
+        try:
+            while self.conn.poll(timeout):
+                out.append(self.conn.recv())
+                timeout = 0.0
+        except (EOFError, OSError) as e:
+            raise WorkerDied(f"device worker closed its pipe ({e})") from e
+        if not self.proc.is_alive():
+            raise WorkerDied(f"device worker exited (code {self.proc.exitcode})")
+        return out
+
+    def wait_for(self, what: str, timeout: float) -> tuple[str, dict]:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            for ev in self.poll_events(0.05):
+                if ev[0] == what:
+                    return ev
+                self.events.append(ev)
+        raise WorkerDied(f"device worker did not answer '{what}' within {timeout} s")
+
+    def run_trial(self, spec: TrialSpec, on_samples=None, on_event=None,
+                  calibrating: bool = False) -> tuple[np.ndarray, dict]:
+        """Run one trial; stream samples to ``on_samples``; return (all samples, end info)."""
+        if calibrating:
+            self.send("calibrating", True)
+        self.send("start_trial", asdict(spec))
+        chunks, missed, warned = [], 0, False
+        last_heard = time.monotonic()
+        while True:
+            rows, m = self.ring.take()
+            missed += m
+            if len(rows):
+                chunks.append(rows)
+                last_heard = time.monotonic()
+                if on_samples:
+                    on_samples(rows)
+            for what, info in self.poll_events(0.002):
+                last_heard, warned = time.monotonic(), False
+                if on_event:
+                    on_event(what, info)
+                if what == "refused":
+                    raise RuntimeError(info["reason"])
+                if what == "trial_ended":
+                    rows, m = self.ring.take()
+                    missed += m
+                    if len(rows):
+                        chunks.append(rows)
+                        if on_samples:
+                            on_samples(rows)
+                    info["missed_samples"] = missed
+                    data = np.concatenate(chunks) if chunks else np.empty((0, len(CHANNELS)))
+                    return data, info
+            silent = time.monotonic() - last_heard
+            if silent > CLIENT_TIMEOUT_S and on_event and not warned:
+                warned = True
+                on_event("worker_silent", {"silent_s": silent})
+            if silent > DEAD_AFTER_S:
+                raise WorkerDied(f"device worker silent for {silent:.1f} s mid-trial")
+
+    def close(self) -> None:
+        self._alive = False
+        with contextlib.suppress(WorkerDied):
+            self.send("shutdown")
+        self.proc.join(timeout=5)
+        if self.proc.is_alive():
+            self.proc.kill()
+        self.ring.close()

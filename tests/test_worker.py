@@ -1,0 +1,170 @@
+"""The device worker process: streaming, clocks, and every fault path, injected."""
+
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import asdict
+
+import numpy as np
+import pytest
+
+from exotrial.device import safety as sf
+from exotrial.device.params import ControllerParams, DriveParams
+from exotrial.device.safety import SafetyLimits
+from exotrial.device.trial import CH, TrialSpec
+from exotrial.device.worker import DeviceClient, WorkerConfig, WorkerDied
+from tests.conftest import ROOT
+
+ASSIST = TrialSpec(15.0, True, True, ((0.0, -0.14),), 2.4, 1.0)
+
+
+def config(clock="fast", **kw):
+    return WorkerConfig(DriveParams().model_dump(), ControllerParams().model_dump(),
+                        asdict(SafetyLimits()), 1, clock, **kw)
+
+
+@pytest.fixture
+def client(request):
+    c = DeviceClient(config(*getattr(request, "param", ("fast",))))
+    yield c
+    c.close()
+
+
+def short(duration, ic=-0.14):
+    return TrialSpec(duration, True, True, ((0.0, ic),), 2.4, 1.0)
+
+
+def test_fast_trial_streams_every_sample(client):
+    data, info = client.run_trial(ASSIST)
+    assert info["done"] and info["missed_samples"] == 0 and info["fault"] == ""
+    assert data.shape[0] == 15000
+    np.testing.assert_allclose(np.diff(data[:, CH["t"]]), 1e-3, atol=1e-12)
+
+
+@pytest.mark.parametrize("client", [("realtime",)], indirect=True)
+def test_realtime_trial_keeps_1khz(client):
+    t0 = time.monotonic()
+    data, info = client.run_trial(short(1.0))
+    wall = time.monotonic() - t0
+    assert 0.95 < wall < 1.5 and data.shape[0] == 1000 and info["missed_samples"] == 0
+    assert abs(info["period_median_s"] - 1e-3) < 5e-5
+    assert data[:, CH["period"]].min() > 0  # the real elapsed time is what the loop used
+
+
+@pytest.mark.parametrize("client", [("realtime",)], indirect=True)
+def test_operator_stop_zeroes_torque_and_latches(client):
+    timer = threading.Timer(0.3, lambda: client.send("operator_stop"))
+    t_sent = []
+    timer.start()
+    timer2 = threading.Timer(0.3, lambda: t_sent.append(time.monotonic()))
+    timer2.start()
+    data, info = client.run_trial(short(3.0))
+    assert info["fault_code"] == sf.OPERATOR and not info["done"]
+    assert data[-1, CH["tau_cmd"]] == 0.0 and data.shape[0] < 500  # stopped within ~0.2 s
+    client.send("start_trial", asdict(short(1.0)))
+    assert "latched" in client.wait_for("refused", 5)[1]["reason"]
+    client.send("reset")
+    client.wait_for("reset_done", 5)
+    _, info = client.run_trial(short(0.2))
+    assert info["done"]
+
+
+@pytest.mark.parametrize("stall_ms,trips", [(2, False), (5, False), (25, True)])
+def test_deadline_misses(stall_ms, trips):
+    c = DeviceClient(config("realtime", inject={"stall_at_s": 0.2, "stall_ms": stall_ms}))
+    try:
+        data, info = c.run_trial(short(0.5))
+    finally:
+        c.close()
+    assert info["missed_deadlines"] >= 1
+    assert data[:, CH["period"]].max() >= stall_ms / 1000 * 0.9  # the true period was used
+    assert (info["fault_code"] == sf.DEADLINE) is trips
+    if trips:
+        assert data[-1, CH["tau_cmd"]] == 0.0
+
+
+@pytest.mark.parametrize("kind,code", [("nan", sf.NONFINITE), ("full_scale", sf.SENSOR),
+                                       ("frozen", None)])
+def test_bad_sensor_values_trip(kind, code):
+    c = DeviceClient(config(inject={"sensor_fault": kind, "sensor_at_s": 3.0}))
+    try:
+        data, info = c.run_trial(ASSIST)
+    finally:
+        c.close()
+    assert not info["done"] and info["fault"] and data[-1, CH["tau_cmd"]] == 0.0
+    if code is not None:
+        assert info["fault_code"] == code
+    assert data[-1, CH["t"]] < 4.0  # within a second of the fault
+
+
+def test_worker_killed_mid_trial_is_known_at_once(client):
+    threading.Timer(0.5, lambda: os.kill(client.proc.pid, signal.SIGKILL)).start()
+    t0 = time.monotonic()
+    with pytest.raises(WorkerDied):
+        client.run_trial(TrialSpec(3600.0, True, True, ((0.0, -0.1),), 2.4, 1.0))
+    assert time.monotonic() - t0 < 0.5 + 0.3
+
+
+@pytest.mark.parametrize("client", [("realtime",)], indirect=True)
+def test_worker_frozen_100ms_trips_deadline(client):
+    def freeze():
+        os.kill(client.proc.pid, signal.SIGSTOP)
+        time.sleep(0.12)
+        os.kill(client.proc.pid, signal.SIGCONT)
+
+    threading.Timer(0.3, freeze).start()
+    events = []
+    data, info = client.run_trial(short(2.0), on_event=lambda w, i: events.append(w))
+    assert info["fault_code"] == sf.DEADLINE and data[-1, CH["tau_cmd"]] == 0.0
+    assert "worker_silent" in events  # the session side noticed (after 80 ms of silence)
+
+
+@pytest.mark.parametrize("client", [("realtime",)], indirect=True)
+def test_watchdog_session_silent(client):
+    client._alive = False  # no more heartbeats: the session side goes silent
+    time.sleep(0.15)
+    data, info = client.run_trial(short(3.0))
+    assert info["fault_code"] == sf.WATCHDOG and data[-1, CH["tau_cmd"]] == 0.0
+    assert data[-1, CH["t"]] < 0.7
+
+
+SESSION_SCRIPT = """
+import sys, time
+from dataclasses import asdict
+from exotrial.device.worker import DeviceClient, WorkerConfig
+from exotrial.device.params import DriveParams, ControllerParams
+from exotrial.device.safety import SafetyLimits
+from exotrial.device.trial import TrialSpec
+if __name__ == "__main__":
+    c = DeviceClient(WorkerConfig(DriveParams().model_dump(), ControllerParams().model_dump(),
+                                  asdict(SafetyLimits()), 1, "realtime"))
+    print(c.proc.pid, flush=True)
+    c.run_trial(TrialSpec(60.0, True, True, ((0.0, -0.1),), 2.4, 1.0))
+"""
+
+
+def test_session_side_killed_mid_trial_worker_stops(tmp_path):
+    script = tmp_path / "session.py"
+    script.write_text(SESSION_SCRIPT)
+    proc = subprocess.Popen([sys.executable, str(script)], cwd=ROOT, stdout=subprocess.PIPE,
+                            text=True)
+    worker_pid = int(proc.stdout.readline())
+    time.sleep(0.5)
+    proc.kill()
+    proc.wait()
+    proc.stdout.close()
+    # the loop zeroes torque on the first tick that finds the pipe closed (or, at the latest,
+    # the 0.5 s watchdog); the process then exits (interpreter teardown takes ~1.5 s here)
+    deadline = time.monotonic() + 5.0
+    while time.monotonic() < deadline:
+        try:
+            os.kill(worker_pid, 0)
+        except ProcessLookupError:
+            break
+        time.sleep(0.02)
+    else:
+        os.kill(worker_pid, signal.SIGKILL)
+        pytest.fail("worker still running 5 s after the session side was killed")
