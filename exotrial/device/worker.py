@@ -378,7 +378,7 @@ class DeviceClient:
                 last_heard = time.monotonic()
                 if on_samples:
                     on_samples(rows)
-            for what, info in self.poll_events(0.002):
+            for what, info in self.poll_events(0.0005):
                 last_heard, warned = time.monotonic(), False
                 if on_event:
                     on_event(what, info)

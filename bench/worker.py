@@ -1,0 +1,104 @@
+"""Worker timing: a real-time trial on the sim backend beside the platform's own tail.
+
+Prints the worker's period error (median / p99 / p99.9 / max, periods over 1.5 ms), the same
+for a plain C clock_nanosleep 1 kHz loop run right after (the platform; compiled with gcc),
+stream latency (sample produced -> readable on the session side) and operator-stop latency
+(command sent -> zero torque commanded). Targets (issue 4): period error p99 <= 100 us; worker
+p99.9 <= 2x the platform's; stream latency p99 <= 2 ms; stop latency p99 <= 2 ms.
+Run: python bench/worker.py [seconds, default 30]
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from dataclasses import asdict
+from pathlib import Path
+
+import numpy as np
+
+from exotrial.device.params import ControllerParams, DriveParams
+from exotrial.device.safety import SafetyLimits
+from exotrial.device.trial import CH, TrialSpec
+from exotrial.device.worker import DeviceClient, WorkerConfig
+
+C_LOOP = r"""
+#include <stdio.h>
+#include <stdlib.h>
+#include <time.h>
+int main(int argc, char **argv) {
+  int n = atoi(argv[1]); struct timespec next, now, prev; clock_gettime(CLOCK_MONOTONIC, &next);
+  prev = next;
+  for (int i = 0; i < n; i++) {
+    next.tv_nsec += 1000000; if (next.tv_nsec >= 1000000000) { next.tv_nsec -= 1000000000; next.tv_sec++; }
+    clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &next, NULL);
+    clock_gettime(CLOCK_MONOTONIC, &now);
+    printf("%ld\n", (now.tv_sec - prev.tv_sec) * 1000000000L + (now.tv_nsec - prev.tv_nsec));
+    prev = now;
+  }
+  return 0;
+}
+"""
+
+
+def describe(name: str, periods_s: np.ndarray) -> float:
+    err = np.abs(periods_s - 1e-3) * 1e6
+    q = np.percentile(err, [50, 99, 99.9])
+    print(f"{name:<28} period error median {q[0]:7.1f} us  p99 {q[1]:7.1f} us  p99.9 "
+          f"{q[2]:8.1f} us  max {err.max():8.1f} us  periods > 1.5 ms: "
+          f"{np.count_nonzero(periods_s > 1.5e-3)}")
+    return float(q[2])
+
+
+def platform(seconds: float) -> np.ndarray:
+    with tempfile.TemporaryDirectory() as d:
+        src, exe = Path(d) / "loop.c", Path(d) / "loop"
+        src.write_text(C_LOOP)
+        subprocess.run(["gcc", "-O2", "-o", str(exe), str(src)], check=True)
+        out = subprocess.run([str(exe), str(int(seconds * 1000))], capture_output=True, text=True,
+                             check=True).stdout
+    return np.array(out.split(), dtype=float) / 1e9
+
+
+def main(seconds: float) -> None:
+    lim = asdict(SafetyLimits(energy_budget_J=1e9))  # measure timing, not the subject
+    c = DeviceClient(WorkerConfig(DriveParams().model_dump(), ControllerParams().model_dump(),
+                                  lim, 1, "realtime"))
+    print(f"worker scheduling policy: {c.policy}")
+    lat = []
+    t_start = [None]
+
+    def on_samples(rows):
+        now = time.perf_counter()
+        if t_start[0] is None:
+            t_start[0] = now - rows[-1, CH["t"]]  # align the trial clock to this process
+        lat.extend(now - (t_start[0] + rows[:, CH["t"]]))
+
+    spec = TrialSpec(seconds, True, True, ((0.0, -0.12),), 2.2, 1.0)
+    data, info = c.run_trial(spec, on_samples=on_samples)
+    w99 = describe("worker (Python, 1 kHz)", data[1:, CH["period"]])
+    lat = np.array(lat) - np.min(lat)  # offset of the alignment sample removed
+    print(f"stream latency (relative)    median {np.median(lat) * 1e3:.2f} ms  p99 "
+          f"{np.percentile(lat, 99) * 1e3:.2f} ms  (missed samples: {info['missed_samples']})")
+    stops = []
+    for _ in range(10):
+        c.send("reset")
+        c.wait_for("reset_done", 5)
+        sent = []
+        threading.Timer(0.2, lambda s=sent: (s.append(time.perf_counter()),
+                                             c.send("operator_stop"))).start()
+        d, _ = c.run_trial(TrialSpec(2.0, True, True, ((0.0, -0.1),), 2.2, 1.0))
+        stops.append(len(d))  # ticks until the zero-torque row; 200 ticks had passed at 0.2 s
+    stop_ms = (np.array(stops) - 200.0)  # each tick is 1 ms
+    print(f"operator stop -> zero torque: median {np.median(stop_ms):.1f} ms  max "
+          f"{stop_ms.max():.1f} ms (ticks after the command)")
+    c.close()
+    p99 = describe("platform (C clock_nanosleep)", platform(seconds))
+    print(f"worker p99.9 / platform p99.9 = {w99 / max(p99, 1e-9):.2f} (target <= 2)")
+
+
+if __name__ == "__main__":
+    main(float(sys.argv[1]) if len(sys.argv) > 1 else 30.0)
