@@ -33,7 +33,8 @@ int main(int argc, char **argv) {
   int n = atoi(argv[1]); struct timespec next, now, prev; clock_gettime(CLOCK_MONOTONIC, &next);
   prev = next;
   for (int i = 0; i < n; i++) {
-    next.tv_nsec += 1000000; if (next.tv_nsec >= 1000000000) { next.tv_nsec -= 1000000000; next.tv_sec++; }
+    next.tv_nsec += 1000000;
+    if (next.tv_nsec >= 1000000000) { next.tv_nsec -= 1000000000; next.tv_sec++; }
     clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &next, NULL);
     clock_gettime(CLOCK_MONOTONIC, &now);
     printf("%ld\n", (now.tv_sec - prev.tv_sec) * 1000000000L + (now.tv_nsec - prev.tv_nsec));

@@ -1,14 +1,14 @@
-"""`exotrial-gui`: the operator window (not built yet)."""
+"""`exotrial-gui`: the operator window and the subject display (see exotrial.gui.app)."""
 
 from __future__ import annotations
 
 import sys
 
-from ._common import not_implemented
-
 
 def main(argv: list[str] | None = None) -> int:
-    return not_implemented("exotrial-gui", "the operator window is issue #6")
+    from ..gui.app import main as gui_main
+
+    return gui_main(argv)
 
 
 if __name__ == "__main__":

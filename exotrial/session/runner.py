@@ -167,8 +167,9 @@ class SessionRunner:
 
     def skip(self) -> None:
         self._require("skip")
-        self.emit("skipped", plan=self.s.plans[self.next_index].label)
+        plan = self.s.plans[self.next_index]
         self.next_index += 1
+        self.emit("skipped", plan=plan.label, seq=plan.seq)
 
     def repeat(self) -> None:
         self._require("repeat")

@@ -1,0 +1,55 @@
+"""`exotrial-gui`: setup, then the operator window and the subject display.
+
+With no display (no DISPLAY / WAYLAND_DISPLAY) it starts offscreen and runs the session by
+itself (``--auto``), driving the same buttons an operator would, and exits 0 when done.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def parse(argv: list[str]) -> argparse.Namespace:
+    ap = argparse.ArgumentParser(prog="exotrial-gui")
+    ap.add_argument("--protocol", default=str(ROOT / "protocols" / "demo.yaml"))
+    ap.add_argument("--rig", default=str(ROOT / "rigs" / "sim.yaml"))
+    ap.add_argument("--subject", default="demo01")
+    ap.add_argument("--operator", default="")
+    ap.add_argument("--out", default="data")
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--resume", help="session folder to continue")
+    ap.add_argument("--auto", action="store_true",
+                    help="run the whole session by itself (simulated subject), then exit")
+    ap.add_argument("--fast", action="store_true",
+                    help="simulated time instead of the real-time 1 kHz clock")
+    ap.add_argument("--screenshot", metavar="DIR",
+                    help="save PNGs of both windows during the first sprint trial")
+    ap.add_argument("--fullscreen-screen", type=int, metavar="N",
+                    help="show the subject display full screen on screen N")
+    return ap.parse_args(argv)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse(sys.argv[1:] if argv is None else argv)
+    headless = sys.platform.startswith("linux") and not (os.environ.get("DISPLAY")
+                                                          or os.environ.get("WAYLAND_DISPLAY"))
+    if headless and os.environ.get("QT_QPA_PLATFORM") != "offscreen":
+        os.environ["QT_QPA_PLATFORM"] = "offscreen"
+        print("exotrial-gui: no display found: running offscreen, the session drives itself "
+              "(--auto)", flush=True)
+    if os.environ.get("QT_QPA_PLATFORM") == "offscreen":
+        args.auto = True
+    from PySide6.QtWidgets import QApplication
+
+    from .controller import GuiController
+
+    app = QApplication.instance() or QApplication([])
+    ctl = GuiController(args)
+    if not ctl.start():
+        return 2
+    return app.exec() if not ctl.finished else ctl.exit_code

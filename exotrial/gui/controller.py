@@ -1,0 +1,104 @@
+"""Wires setup -> runner -> bridge -> windows, and the auto-driver that presses the buttons."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from PySide6.QtCore import QTimer
+from PySide6.QtGui import QGuiApplication
+from PySide6.QtWidgets import QApplication, QMessageBox
+
+from ..protocol import ProtocolError
+from ..session.runner import State
+from ..session.setup import new_session, resume_session
+from ..storage import StorageError
+from .bridge import RunnerBridge
+from .operator import OperatorWindow
+from .setup_dialog import SetupDialog
+from .subject_view import SubjectView
+
+
+class GuiController:
+    def __init__(self, args):
+        self.args = args
+        self.finished = False
+        self.exit_code = 0
+        self.shots_taken = False
+
+    def start(self) -> bool:
+        a = self.args
+        values = {"subject": a.subject, "operator": a.operator, "protocol": a.protocol,
+                  "rig": a.rig, "out": a.out, "resume": a.resume}
+        if not a.auto:
+            dlg = SetupDialog(a.protocol, a.rig, a.subject, a.out)
+            if dlg.exec() != SetupDialog.Accepted:
+                return False
+            values = dlg.values()
+        clock = "fast" if a.fast else "realtime"
+        try:
+            self.runner = (resume_session(values["resume"], clock) if values["resume"] else
+                           new_session(values["protocol"], values["rig"], values["subject"],
+                                       values["out"], a.seed, values["operator"], clock))
+        except (ProtocolError, StorageError) as e:
+            print(f"exotrial-gui: {e}")
+            if not a.auto:
+                QMessageBox.critical(None, "exotrial", str(e))
+            return False
+        self.bridge = RunnerBridge(self.runner)
+        self.subject = SubjectView()
+        self.window = OperatorWindow(self.bridge, self.subject)
+        self.window.show()
+        self._place_subject(a.fullscreen_screen)
+        self.bridge.event.connect(self.on_event)
+        print(f"exotrial-gui: session {self.runner.s.store.folder}", flush=True)
+        if a.auto:
+            self.auto = QTimer()
+            self.auto.timeout.connect(self.drive)
+            self.auto.start(50)
+        return True
+
+    def _place_subject(self, screen_no: int | None) -> None:
+        screens = QGuiApplication.screens()
+        if screen_no is not None and 0 <= screen_no < len(screens):
+            self.subject.setScreen(screens[screen_no])
+            self.subject.move(screens[screen_no].geometry().topLeft())
+            self.subject.showFullScreen()
+        else:
+            self.subject.resize(960, 540)
+            self.subject.show()
+
+    def drive(self) -> None:
+        """--auto: press what an operator would press, through the same buttons."""
+        r, w = self.runner, self.window
+        if r.state is State.DONE and not self.bridge.busy:
+            self.finish(0)
+        elif r.state is State.FAULT and not self.bridge.busy:
+            w.buttons["reset"].click()
+        elif r.state is State.READY and not self.bridge.busy:
+            w.buttons["start_next"].click()
+        if (self.args.screenshot and not self.shots_taken and r.state is State.RUNNING
+                and r._running is not None and r._running.task == "sprint"
+                and len(self.bridge.samples) > 2500):
+            self.screenshots(Path(self.args.screenshot))
+
+    def screenshots(self, folder: Path) -> None:
+        folder.mkdir(parents=True, exist_ok=True)
+        self.window.refresh()
+        self.window.grab().save(str(folder / "operator.png"))
+        self.subject.grab().save(str(folder / "subject.png"))
+        self.shots_taken = True
+        print(f"exotrial-gui: screenshots in {folder}", flush=True)
+
+    def on_event(self, what: str, info: dict) -> None:
+        if what == "error" and self.args.auto:
+            print(f"exotrial-gui: {info['reason']}", flush=True)
+            self.finish(1)
+
+    def finish(self, code: int) -> None:
+        if self.finished:
+            return
+        self.finished, self.exit_code = True, code
+        self.runner.close()
+        n = len(self.runner.results)
+        print(f"exotrial-gui: {n} trials recorded in {self.runner.s.store.folder}", flush=True)
+        QApplication.instance().exit(code)

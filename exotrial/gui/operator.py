@@ -1,0 +1,240 @@
+"""The operator window: schedule, live plots, device status, controls, alarm banner.
+
+A view over :class:`SessionRunner`: every control calls a runner action and is enabled only
+when ``runner.check(action)`` allows it (the reason is in the tooltip otherwise). Plots are fed
+from the bridge's sample buffer at the frame rate, decimated for display only.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pyqtgraph as pg
+from PySide6.QtCore import Qt, QTimer
+from PySide6.QtGui import QColor, QKeySequence, QShortcut
+from PySide6.QtWidgets import (
+    QGridLayout,
+    QHBoxLayout,
+    QLabel,
+    QLineEdit,
+    QListWidget,
+    QListWidgetItem,
+    QMainWindow,
+    QPushButton,
+    QVBoxLayout,
+    QWidget,
+)
+
+from ..device.trial import CH
+from ..session.runner import State
+from .bridge import RunnerBridge
+from .subject_view import SubjectView
+
+PLOTS = (("theta", "θ (rad)"), ("Omega_h", "Ω_h (rad/s)"), ("e_x", "e_x (rad)"),
+         ("I_c", "I_c (kg·m²)"), ("tau", "τ_s, τ_cmd (N·m)"))
+CONTROLS = (("start_next", "Start next"), ("pause", "Pause"), ("resume", "Resume"),
+            ("abort", "Abort trial"), ("repeat", "Repeat trial"), ("skip", "Skip"),
+            ("reset", "Reset after fault"), ("mark_difficulty", "Subject reports difficulty"))
+STATE_COLORS = {"pending": "#888", "running": "#1f77b4", "complete": "#2ca02c",
+                "aborted": "#d62728", "incomplete": "#ff7f0e", "skipped": "#aaa"}
+DISPLAY_POINTS = 2000
+
+
+class OperatorWindow(QMainWindow):
+    def __init__(self, bridge: RunnerBridge, subject: SubjectView):
+        super().__init__()
+        self.bridge, self.runner, self.subject = bridge, bridge.runner, subject
+        self.setWindowTitle(f"exotrial — operator — {self.runner.s.store.manifest['subject']}")
+        self.resize(1280, 800)
+        self.trial_state: dict[int, str] = {}
+        self.t_c: dict[int, float | None] = {}
+        self.status = {"backend": self.runner.worker_config.backend, "clock": self.runner.clock}
+        root = QWidget()
+        self.setCentralWidget(root)
+        outer = QVBoxLayout(root)
+        self.banner = QLabel("")
+        self.banner.setStyleSheet("background:#b00020;color:white;font-weight:bold;padding:6px")
+        self.banner.hide()
+        outer.addWidget(self.banner)
+        body = QHBoxLayout()
+        outer.addLayout(body, 1)
+        self.schedule = QListWidget()
+        self.schedule.setMinimumWidth(330)
+        body.addWidget(self.schedule)
+        self.plots = self._make_plots()
+        body.addWidget(self.plots, 3)
+        body.addLayout(self._make_side(), 1)
+        self._fill_schedule()
+        bridge.event.connect(self.on_event)
+        self.timer = QTimer(self)
+        self.timer.timeout.connect(self.refresh)
+        self.timer.start(16)  # ~60 fps
+        self.update_controls()
+
+    # ---- construction -------------------------------------------------------------------
+    def _make_plots(self) -> pg.GraphicsLayoutWidget:
+        glw = pg.GraphicsLayoutWidget()
+        self.curves = {}
+        for i, (key, label) in enumerate(PLOTS):
+            plot = glw.addPlot(row=i, col=0)
+            plot.setLabel("left", label)
+            plot.showGrid(x=True, y=True, alpha=0.3)
+            if key == "tau":
+                self.curves["tau_s"] = plot.plot(pen=pg.mkPen("#ff7f0e", width=1))
+                self.curves["tau_cmd"] = plot.plot(pen=pg.mkPen("#1f77b4", width=1))
+            else:
+                self.curves[key] = plot.plot(pen=pg.mkPen("#1f77b4", width=1.5))
+            if key == "Omega_h":
+                self.ref_line = plot.addLine(y=0, pen=pg.mkPen("k", style=Qt.DashLine))
+        return glw
+
+    def _make_side(self) -> QVBoxLayout:
+        side = QVBoxLayout()
+        self.status_label = QLabel()
+        self.status_label.setTextFormat(Qt.RichText)
+        self.status_label.setWordWrap(True)
+        side.addWidget(self.status_label)
+        grid = QGridLayout()
+        self.buttons: dict[str, QPushButton] = {}
+        for i, (action, text) in enumerate(CONTROLS):
+            b = QPushButton(text)
+            b.clicked.connect(lambda _=False, a=action: self.act(a))
+            grid.addWidget(b, i // 2, i % 2)
+            self.buttons[action] = b
+        side.addLayout(grid)
+        self.stop_button = QPushButton("STOP  (Esc)")
+        self.stop_button.setMinimumHeight(80)
+        self.stop_button.setStyleSheet("background:#d00000;color:white;font-size:20px;"
+                                       "font-weight:bold")
+        self.stop_button.clicked.connect(lambda: self.act("stop"))
+        side.addWidget(self.stop_button)
+        for key in ("Escape", "Pause"):  # work whatever has focus in the application
+            sc = QShortcut(QKeySequence(key), self)
+            sc.setContext(Qt.ApplicationShortcut)
+            sc.activated.connect(lambda: self.act("stop"))
+        self.note_edit = QLineEdit()
+        self.note_edit.setPlaceholderText("note for the session record, Enter to add")
+        self.note_edit.returnPressed.connect(self.add_note)
+        side.addWidget(self.note_edit)
+        self.log = QListWidget()
+        side.addWidget(self.log, 1)
+        return side
+
+    def _fill_schedule(self) -> None:
+        done = {t["seq"]: t["outcome"] for t in self.runner.s.store.manifest["trials"]}
+        for plan in self.runner.s.plans:
+            self.trial_state[plan.seq] = done.get(plan.seq, "pending")
+            self.schedule.addItem(QListWidgetItem())
+        self._render_schedule()
+
+    def _render_schedule(self) -> None:
+        for plan in self.runner.s.plans:
+            state = self.trial_state[plan.seq]
+            catch = f" [catch {plan.catch.value}]" if plan.catch else ""
+            tc = self.t_c.get(plan.seq)
+            tc_txt = f"  t_c={tc:.2f} s" if tc is not None else ""
+            item = self.schedule.item(plan.seq)
+            item.setText(f"{plan.seq + 1:>2}. {plan.label}{catch}  — {state}{tc_txt}")
+            item.setForeground(QColor(STATE_COLORS.get(state, "#000")))
+
+    # ---- actions --------------------------------------------------------------------------
+    def act(self, action: str) -> None:
+        reason = self.runner.check(action)
+        if reason:
+            self.log_line(f"refused: {reason}")
+            return
+        if action == "start_next":
+            self.bridge.start_next()
+        else:
+            getattr(self.runner, action)()
+        self.update_controls()
+
+    def add_note(self) -> None:
+        text = self.note_edit.text().strip()
+        if text:
+            self.runner.note(text)
+            self.log_line(f"note: {text}")
+            self.note_edit.clear()
+
+    def log_line(self, text: str) -> None:
+        self.log.insertItem(0, text)
+
+    def update_controls(self) -> None:
+        for action, b in self.buttons.items():
+            reason = self.runner.check(action)
+            if action == "start_next" and self.bridge.busy:
+                reason = "a trial is running"
+            b.setEnabled(reason is None)
+            b.setToolTip(reason or "")
+        self.stop_button.setEnabled(self.runner.check("stop") is None)
+
+    # ---- events from the runner (queued from its thread) ----------------------------------
+    def on_event(self, what: str, info: dict) -> None:
+        r = self.runner
+        if what == "trial_started":
+            self.trial_state[info["seq"]] = "running"
+            self.log_line(f"started {info['plan']}")
+        elif what == "trial_ended":
+            res = r.results[-1] if r.results else None
+            if res is not None:
+                self.trial_state[res.plan.seq] = res.outcome
+                self.t_c[res.plan.seq] = res.t_c
+            self.log_line(f"ended {info['plan']}: {info['outcome']}")
+            self.subject.show_message("Rest")
+        elif what == "skipped":
+            self.trial_state[info["seq"]] = "skipped"
+        elif what in ("fault", "error"):
+            self.banner.setText(f"FAULT: {info.get('reason')} — torque is off; data recorded so "
+                                "far is saved. Press 'Reset after fault' to continue.")
+            self.banner.show()
+            self.log_line(f"FAULT: {info.get('reason')}")
+        elif what == "state" and info["new"] == "READY":
+            self.banner.hide()
+        elif what == "calibrated":
+            self.log_line(f"calibrated I_c = {info['I_c']:.3f} kg·m² ({info['why']})")
+        elif what == "countdown":
+            self.subject.show_message(f"{int(info['left_s']) + 1}")
+        elif what == "status":
+            self.status.update(info)
+        elif what == "worker_silent":
+            self.log_line(f"worker silent for {info['silent_s'] * 1e3:.0f} ms")
+        elif what == "device":
+            self.status.update(info)
+        self._render_schedule()
+        self.update_controls()
+
+    # ---- frame ----------------------------------------------------------------------------
+    def refresh(self) -> None:
+        data = self.bridge.snapshot()
+        if len(data):
+            step = max(1, len(data) // DISPLAY_POINTS)
+            d = data[::step]
+            t = d[:, CH["t"]]
+            for key in ("theta", "Omega_h", "e_x", "I_c", "tau_s", "tau_cmd"):
+                self.curves[key].setData(t, d[:, CH[key]])
+            last = data[-1]
+            if self.runner.Omega_ref:
+                self.ref_line.setValue(self.runner.Omega_ref)
+            if self.runner.state is State.RUNNING and self.bridge.busy:
+                plan = self.runner._running
+                if plan is not None and plan.task == "sprint":
+                    self.subject.show_cursors(last[CH["x_ref"]], last[CH["x_h"]])
+                elif plan is not None:
+                    self.subject.show_message("Swing at a comfortable rhythm")
+            p = data[-min(len(data), 1000):, CH["period"]]
+            self.status["period_ms"] = float(np.median(p) * 1e3)
+            self.status["jitter_us"] = float(np.std(p) * 1e6)
+            self.status["late"] = int(np.count_nonzero(p > 1.5e-3))
+        self._render_status()
+
+    def _render_status(self) -> None:
+        s, r = self.status, self.runner
+        rate = 1e3 / s["period_ms"] if s.get("period_ms") else 0.0
+        ic = "—" if r.I_c_calibrated is None else f"{r.I_c_calibrated:.3f}"
+        oref = "—" if r.Omega_ref is None else f"{r.Omega_ref:.2f}"
+        self.status_label.setText(
+            f"<b>State:</b> {r.state.value}<br><b>Backend:</b> {s.get('backend')} "
+            f"({s.get('clock')}, {s.get('policy', '')})<br><b>Loop:</b> {rate:.0f} Hz, jitter "
+            f"{s.get('jitter_us', 0):.0f} µs, late periods (last 1 s) {s.get('late', 0)}<br>"
+            f"<b>Safety flags:</b> {s.get('flags', 0)}<br><b>Ω_ref:</b> {oref} rad/s &nbsp; "
+            f"<b>I_c calibrated:</b> {ic} kg·m²<br><b>Progress:</b> {r.next_index}/"
+            f"{len(r.s.plans)}")

@@ -1,0 +1,99 @@
+"""Session setup: subject, operator, protocol (validated on pick), rig, data folder, resume."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from PySide6.QtWidgets import (
+    QDialog,
+    QDialogButtonBox,
+    QFileDialog,
+    QFormLayout,
+    QHBoxLayout,
+    QLabel,
+    QLineEdit,
+    QPushButton,
+    QWidget,
+)
+
+from ..device.rigfile import load_rig
+from ..protocol import ProtocolError, expand, expected_duration_s, load_protocol
+
+
+class SetupDialog(QDialog):
+    """Defaults let a newcomer press Start and see a simulated session run."""
+
+    def __init__(self, protocol: str, rig: str, subject: str, out: str):
+        super().__init__()
+        self.setWindowTitle("exotrial — new session")
+        form = QFormLayout(self)
+        self.subject = QLineEdit(subject)
+        self.operator = QLineEdit()
+        self.protocol = self._path_row(form, "Protocol", protocol, "YAML (*.yaml *.yml)")
+        self.rig = self._path_row(form, "Rig", rig, "YAML (*.yaml *.yml)")
+        self.out = QLineEdit(out)
+        self.resume = QLineEdit()
+        self.resume.setPlaceholderText("session folder to resume (optional)")
+        form.insertRow(0, "Subject id", self.subject)
+        form.insertRow(1, "Operator", self.operator)
+        form.addRow("Data folder", self.out)
+        form.addRow("Resume", self.resume)
+        self.problems = QLabel()
+        self.problems.setWordWrap(True)
+        self.problems.setStyleSheet("color:#b00020")
+        form.addRow(self.problems)
+        self.buttons = QDialogButtonBox(QDialogButtonBox.Ok | QDialogButtonBox.Cancel)
+        self.buttons.button(QDialogButtonBox.Ok).setText("Start")
+        self.buttons.accepted.connect(self.accept)
+        self.buttons.rejected.connect(self.reject)
+        form.addRow(self.buttons)
+        for edit in (self.protocol, self.rig, self.subject):
+            edit.textChanged.connect(self.validate)
+        self.validate()
+
+    def _path_row(self, form: QFormLayout, label: str, value: str, filt: str) -> QLineEdit:
+        edit = QLineEdit(value)
+        browse = QPushButton("…")
+        browse.clicked.connect(lambda: self._browse(edit, filt))
+        row = QWidget()
+        lay = QHBoxLayout(row)
+        lay.setContentsMargins(0, 0, 0, 0)
+        lay.addWidget(edit, 1)
+        lay.addWidget(browse)
+        form.addRow(label, row)
+        return edit
+
+    def _browse(self, edit: QLineEdit, filt: str) -> None:
+        path, _ = QFileDialog.getOpenFileName(self, "Choose a file", edit.text(), filt)
+        if path:
+            edit.setText(path)
+
+    def validate(self) -> bool:
+        """Check protocol and rig now; show every problem with file:line and the hint."""
+        msgs = []
+        if not self.subject.text().strip():
+            msgs.append("Enter a subject id.")
+        try:
+            p = load_protocol(self.protocol.text())
+            plans = expand(p)
+            summary = (f"{p.name}: {len(plans)} trials, about "
+                       f"{expected_duration_s(p, plans) / 60:.1f} min")
+        except ProtocolError as e:
+            msgs += [str(x) for x in e.problems]
+            summary = ""
+        try:
+            load_rig(self.rig.text())
+        except ProtocolError as e:
+            msgs += [str(x) for x in e.problems]
+        ok = not msgs
+        self.problems.setStyleSheet("color:#b00020" if msgs else "color:#206020")
+        self.problems.setText("\n".join(msgs) if msgs else summary)
+        self.buttons.button(QDialogButtonBox.Ok).setEnabled(ok)
+        return ok
+
+    def values(self) -> dict:
+        return {"subject": self.subject.text().strip(), "operator": self.operator.text().strip(),
+                "protocol": self.protocol.text(), "rig": self.rig.text(), "out": self.out.text(),
+                "resume": self.resume.text().strip() or None,
+                "resume_exists": bool(self.resume.text().strip())
+                and Path(self.resume.text().strip()).exists()}

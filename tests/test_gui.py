@@ -1,0 +1,118 @@
+"""The GUI with pytest-qt, offscreen: controls per state, STOP, screenshots, --auto."""
+
+import numpy as np
+import pytest
+from PySide6.QtCore import Qt
+
+from exotrial.device.trial import CH
+from exotrial.gui.bridge import RunnerBridge
+from exotrial.gui.operator import OperatorWindow
+from exotrial.gui.subject_view import SubjectView
+from exotrial.session.runner import State
+from exotrial.session.setup import new_session
+from tests.conftest import DEMO_PROTOCOL, ROOT
+
+SHORT = """\
+name: gui
+version: "1"
+task: {trial_duration_s: 4, countdown_s: 0, rest_s: 0}
+preferred_velocity: {duration_s: 2.5, discard_initial_s: 1}
+blocks:
+  - {kind: uncoupled, trials: 2, drop_first: false}
+"""
+
+
+def make(qtbot, tmp_path, protocol, clock):
+    runner = new_session(protocol, ROOT / "rigs/sim.yaml", "gui01", tmp_path, 2, "op", clock)
+    bridge = RunnerBridge(runner)
+    subject = SubjectView()
+    win = OperatorWindow(bridge, subject)
+    qtbot.addWidget(win)
+    qtbot.addWidget(subject)
+    win.show()
+    subject.show()
+    return runner, bridge, win, subject
+
+
+@pytest.fixture
+def fast(qtbot, tmp_path):
+    runner, bridge, win, subject = make(qtbot, tmp_path, DEMO_PROTOCOL, "fast")
+    yield runner, bridge, win, subject
+    runner.close()
+
+
+def test_controls_follow_the_state_table(fast, qtbot):
+    runner, bridge, win, _ = fast
+    assert win.buttons["start_next"].isEnabled()
+    assert not win.buttons["resume"].isEnabled()
+    assert "not allowed while READY" in win.buttons["resume"].toolTip()
+    assert "no trial to repeat" in win.buttons["repeat"].toolTip()
+    win.buttons["pause"].click()
+    assert runner.state is State.PAUSED and win.buttons["resume"].isEnabled()
+    assert not win.buttons["start_next"].isEnabled()
+    win.buttons["resume"].click()
+    win.buttons["start_next"].click()
+    qtbot.waitUntil(lambda: len(runner.results) == 1 and not bridge.busy, timeout=30000)
+    assert "complete" in win.schedule.item(0).text()
+    assert win.buttons["repeat"].isEnabled() and win.buttons["skip"].isEnabled()
+    win.buttons["skip"].click()
+    assert "skipped" in win.schedule.item(1).text()
+    win.act("resume")  # refused: logged, not silently ignored
+    assert win.log.item(0).text().startswith("refused:")
+
+
+def test_stop_shortcut_from_anywhere_and_banner(fast, qtbot):
+    runner, _, win, _ = fast
+    win.note_edit.setFocus()
+    qtbot.keyClick(win.note_edit, Qt.Key_Escape)
+    assert runner.state is State.FAULT
+    assert win.banner.isVisibleTo(win) and "operator stop" in win.banner.text()
+    assert not win.buttons["start_next"].isEnabled() and win.buttons["reset"].isEnabled()
+    win.buttons["reset"].click()
+    assert runner.state is State.READY and not win.banner.isVisibleTo(win)
+
+
+def test_notes_are_recorded(fast, qtbot):
+    runner, _, win, _ = fast
+    win.note_edit.setText("subject adjusted the strap")
+    qtbot.keyClick(win.note_edit, Qt.Key_Return)
+    assert "subject adjusted the strap" in runner.s.store.manifest["notes"]
+
+
+def test_screenshots_mid_trial_show_the_cursors(qtbot, tmp_path):
+    p = tmp_path / "short.yaml"
+    p.write_text(SHORT)
+    runner, bridge, win, subject = make(qtbot, tmp_path, p, "realtime")
+    try:
+        win.buttons["start_next"].click()  # PREFERRED
+        qtbot.waitUntil(lambda: len(runner.results) == 1 and not bridge.busy, timeout=20000)
+        win.buttons["start_next"].click()  # UNCOUPLED sprint, real time
+        qtbot.waitUntil(lambda: len(bridge.samples) > 2000, timeout=20000)
+        win.refresh()
+        last = bridge.snapshot()[-1]
+        op, subj = win.grab().toImage(), subject.grab().toImage()
+        op.save(str(tmp_path / "operator.png"))
+        subj.save(str(tmp_path / "subject.png"))
+        for img in (op, subj):
+            px = np.array([img.pixelColor(x, y).value() for x in range(0, img.width(), 37)
+                           for y in range(0, img.height(), 23)])
+            assert px.std() > 10  # not blank
+        x_ref, x_h = subject.cursor_px()
+        assert abs(subject.x_ref - last[CH["x_ref"]]) < 0.2  # the session's cursors, now
+        h = subject.height()
+        assert subj.pixelColor(int(x_ref), int(h * 0.35)).name() == "#e8b04a"
+        assert subj.pixelColor(int(x_h), int(h * 0.65)).name() == "#4ad2e8"
+        qtbot.waitUntil(lambda: not bridge.busy, timeout=20000)
+    finally:
+        runner.close()
+
+
+def test_auto_runs_a_whole_session_and_exits_0(qtbot, tmp_path):
+    from exotrial.gui.app import main
+
+    code = main(["--auto", "--fast", "--out", str(tmp_path), "--screenshot",
+                 str(tmp_path / "shots")])
+    assert code == 0
+    [folder] = list(tmp_path.glob("demo01/*"))
+    assert len(list(folder.glob("trial-*.h5"))) == 7
+    assert (tmp_path / "shots" / "operator.png").exists()
