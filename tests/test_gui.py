@@ -38,6 +38,8 @@ def make(qtbot, tmp_path, protocol, clock):
 def fast(qtbot, tmp_path):
     runner, bridge, win, subject = make(qtbot, tmp_path, DEMO_PROTOCOL, "fast")
     yield runner, bridge, win, subject
+    qtbot.waitUntil(lambda: not bridge.busy, timeout=30000)
+    win.timer.stop()
     runner.close()
 
 
@@ -53,7 +55,8 @@ def test_controls_follow_the_state_table(fast, qtbot):
     win.buttons["resume"].click()
     win.buttons["start_next"].click()
     qtbot.waitUntil(lambda: len(runner.results) == 1 and not bridge.busy, timeout=30000)
-    assert "complete" in win.schedule.item(0).text()
+    qtbot.waitUntil(lambda: "complete" in win.schedule.item(0).text())  # queued event shown
+    win.update_controls()
     assert win.buttons["repeat"].isEnabled() and win.buttons["skip"].isEnabled()
     win.buttons["skip"].click()
     assert "skipped" in win.schedule.item(1).text()
@@ -88,8 +91,10 @@ def test_screenshots_mid_trial_show_the_cursors(qtbot, tmp_path):
         qtbot.waitUntil(lambda: len(runner.results) == 1 and not bridge.busy, timeout=20000)
         win.buttons["start_next"].click()  # UNCOUPLED sprint, real time
         qtbot.waitUntil(lambda: len(bridge.samples) > 2000, timeout=20000)
+        win.timer.stop()  # freeze the view: what is grabbed is what refresh() drew
         win.refresh()
         last = bridge.snapshot()[-1]
+        assert subject.running, subject.message
         op, subj = win.grab().toImage(), subject.grab().toImage()
         op.save(str(tmp_path / "operator.png"))
         subj.save(str(tmp_path / "subject.png"))

@@ -314,6 +314,7 @@ class DeviceClient:
         self.proc.start()
         child.close()
         self.events: deque = deque()
+        self.poll_s = 0.0005  # how long a read waits for events; a GUI may wait longer
         self._lock = threading.Lock()
         self._alive = True
         self._hb = threading.Thread(target=self._heartbeat, daemon=True)
@@ -378,7 +379,7 @@ class DeviceClient:
                 last_heard = time.monotonic()
                 if on_samples:
                     on_samples(rows)
-            for what, info in self.poll_events(0.0005):
+            for what, info in self.poll_events(self.poll_s):
                 last_heard, warned = time.monotonic(), False
                 if on_event:
                     on_event(what, info)

@@ -8,7 +8,7 @@ GUI drains at its frame rate — the GUI never blocks the runner or the worker.
 from __future__ import annotations
 
 import threading
-from collections import deque
+import time
 
 import numpy as np
 from PySide6.QtCore import QObject, Signal
@@ -19,29 +19,46 @@ from ..session.runner import SessionRunner
 class RunnerBridge(QObject):
     event = Signal(str, dict)
 
-    def __init__(self, runner: SessionRunner, keep_s: float = 10.0, dt: float = 1e-3):
+    def __init__(self, runner: SessionRunner, keep_s: float = 10.0, dt: float = 1e-3,
+                 width: int = 15):
         super().__init__()
         self.runner = runner
-        self.samples: deque = deque(maxlen=int(keep_s / dt))
+        runner.poll_s = 0.004  # read samples every 4 ms: plenty for 60 fps, fewer GIL hand-offs
+        self._buf = np.zeros((int(keep_s / dt), width))
+        self._n = 0  # rows held (<= capacity), newest at _n - 1 after a roll
         self.new_rows = 0
+        self.last_arrival = 0.0  # perf_counter when the newest rows arrived
         self._lock = threading.Lock()
         self._thread: threading.Thread | None = None
         runner.listeners.append(lambda what, info: self.event.emit(what, dict(info)))
         runner.live.append(self._on_rows)
 
     def _on_rows(self, rows: np.ndarray) -> None:
+        cap = len(self._buf)
+        rows = rows[-cap:]
+        k = len(rows)
         with self._lock:
-            self.samples.extend(rows)
-            self.new_rows += len(rows)
+            if self._n + k > cap:  # keep the newest: shift the kept part to the front
+                keep = cap - k
+                self._buf[:keep] = self._buf[self._n - keep:self._n]
+                self._n = keep
+            self._buf[self._n:self._n + k] = rows
+            self._n += k
+            self.new_rows += k
+            self.last_arrival = time.perf_counter()
+
+    @property
+    def samples(self) -> np.ndarray:
+        """The buffered samples, oldest first (a copy, safe to keep)."""
+        return self.snapshot()
 
     def snapshot(self) -> np.ndarray:
-        """The buffered samples as an array (oldest first)."""
         with self._lock:
-            return np.array(self.samples) if self.samples else np.empty((0, 15))
+            return self._buf[:self._n].copy()
 
     def clear(self) -> None:
         with self._lock:
-            self.samples.clear()
+            self._n = 0
 
     @property
     def busy(self) -> bool:

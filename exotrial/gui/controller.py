@@ -98,6 +98,8 @@ class GuiController:
         if self.finished:
             return
         self.finished, self.exit_code = True, code
+        self.auto.stop()
+        self.window.timer.stop()
         self.runner.close()
         n = len(self.runner.results)
         print(f"exotrial-gui: {n} trials recorded in {self.runner.s.store.folder}", flush=True)

@@ -36,7 +36,7 @@ CONTROLS = (("start_next", "Start next"), ("pause", "Pause"), ("resume", "Resume
             ("reset", "Reset after fault"), ("mark_difficulty", "Subject reports difficulty"))
 STATE_COLORS = {"pending": "#888", "running": "#1f77b4", "complete": "#2ca02c",
                 "aborted": "#d62728", "incomplete": "#ff7f0e", "skipped": "#aaa"}
-DISPLAY_POINTS = 2000
+DISPLAY_POINTS = 600  # per curve on screen: decimated for display only
 
 
 class OperatorWindow(QMainWindow):
@@ -77,12 +77,17 @@ class OperatorWindow(QMainWindow):
         for i, (key, label) in enumerate(PLOTS):
             plot = glw.addPlot(row=i, col=0)
             plot.setLabel("left", label)
-            plot.showGrid(x=True, y=True, alpha=0.3)
+            plot.showGrid(x=True, y=False, alpha=0.25)
+            plot.setMenuEnabled(False)
+            plot.hideButtons()
             if key == "tau":
-                self.curves["tau_s"] = plot.plot(pen=pg.mkPen("#ff7f0e", width=1))
-                self.curves["tau_cmd"] = plot.plot(pen=pg.mkPen("#1f77b4", width=1))
+                self.curves["tau_s"] = plot.plot(pen=pg.mkPen("#ff7f0e", width=1),
+                                                 skipFiniteCheck=True)
+                self.curves["tau_cmd"] = plot.plot(pen=pg.mkPen("#1f77b4", width=1),
+                                                   skipFiniteCheck=True)
             else:
-                self.curves[key] = plot.plot(pen=pg.mkPen("#1f77b4", width=1.5))
+                self.curves[key] = plot.plot(pen=pg.mkPen("#1f77b4", width=1),
+                                             skipFiniteCheck=True)
             if key == "Omega_h":
                 self.ref_line = plot.addLine(y=0, pen=pg.mkPen("k", style=Qt.DashLine))
         return glw
@@ -170,6 +175,9 @@ class OperatorWindow(QMainWindow):
     # ---- events from the runner (queued from its thread) ----------------------------------
     def on_event(self, what: str, info: dict) -> None:
         r = self.runner
+        if what in ("status", "device"):  # 50 Hz from the worker: just remember it
+            self.status.update(info)
+            return
         if what == "trial_started":
             self.trial_state[info["seq"]] = "running"
             self.log_line(f"started {info['plan']}")
@@ -193,12 +201,8 @@ class OperatorWindow(QMainWindow):
             self.log_line(f"calibrated I_c = {info['I_c']:.3f} kg·m² ({info['why']})")
         elif what == "countdown":
             self.subject.show_message(f"{int(info['left_s']) + 1}")
-        elif what == "status":
-            self.status.update(info)
         elif what == "worker_silent":
             self.log_line(f"worker silent for {info['silent_s'] * 1e3:.0f} ms")
-        elif what == "device":
-            self.status.update(info)
         self._render_schedule()
         self.update_controls()
 

@@ -108,6 +108,7 @@ class SessionRunner:
                                           asdict(self.limits), session.seed, clock,
                                           session.rig.backend)
         self.device: DeviceClient | None = None
+        self.poll_s = 0.0005  # session-side read interval (a GUI sets a few ms: fewer wake-ups)
         self.live: list[Callable[[np.ndarray], None]] = []  # sample taps (the GUI's plots)
         self._restore_values()
 
@@ -115,6 +116,7 @@ class SessionRunner:
         """Start the worker process (once); its fault, if any, is the session's."""
         if self.device is None:
             self.device = DeviceClient(self.worker_config)
+            self.device.poll_s = self.poll_s
             self.emit("device", backend=self.worker_config.backend, clock=self.clock,
                       policy=self.device.policy)
         return self.device

@@ -1,0 +1,95 @@
+"""GUI speed, offscreen: frame time, sample-to-screen latency, worker timing with and without.
+
+Runs a real-time UNCOUPLED + BASELINE sprint with the operator window and the subject display
+refreshing at 60 fps. Prints frame time (median, p99; target p99 <= 16.7 ms), sample-to-screen
+latency (newest sample's age when its frame is drawn; target p99 <= 20 ms) and the worker's
+period p99 with the GUI versus a run without it (target: no worse than 1.5x).
+Run: QT_QPA_PLATFORM=offscreen python bench/gui.py
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+import time
+from pathlib import Path
+
+os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
+
+import numpy as np  # noqa: E402
+from PySide6.QtWidgets import QApplication  # noqa: E402
+
+from exotrial.gui.bridge import RunnerBridge  # noqa: E402
+from exotrial.gui.operator import OperatorWindow  # noqa: E402
+from exotrial.gui.subject_view import SubjectView  # noqa: E402
+from exotrial.session.setup import new_session  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+PROTOCOL = """name: bench
+version: "1"
+task: {trial_duration_s: 12, countdown_s: 0, rest_s: 0}
+preferred_velocity: {duration_s: 3, discard_initial_s: 1}
+blocks:
+  - {kind: baseline, trials: 1, drop_first: false}
+"""
+
+
+def p99_period(runner) -> float:
+    folder = runner.s.store.folder
+    from exotrial.storage import read_trial
+
+    f = sorted(folder.glob("trial-*-BASELINE-*.h5"))[-1]
+    attrs, _ = read_trial(f)
+    return float(attrs["period_p99_s"])
+
+
+def run(with_gui: bool, tmp: Path) -> dict:
+    proto = tmp / "bench.yaml"
+    proto.write_text(PROTOCOL)
+    runner = new_session(proto, ROOT / "rigs/sim.yaml", "bench", tmp / ("g" if with_gui else "n"),
+                         1, "", "realtime")
+    out = {}
+    if not with_gui:
+        runner.run_all()
+        out["p99"] = p99_period(runner)
+        return out
+    app = QApplication.instance() or QApplication([])
+    bridge = RunnerBridge(runner)
+    subject = SubjectView()
+    win = OperatorWindow(bridge, subject)
+    win.timer.stop()  # frames are driven here, to time them
+    win.show()
+    subject.resize(1280, 720)
+    subject.show()
+    frames, lat = [], []
+    for _ in range(2):  # PREFERRED, BASELINE
+        bridge.start_next()
+        while bridge.busy:
+            t0 = time.perf_counter()
+            app.processEvents()
+            win.refresh()
+            win.plots.grab()  # force a render of what changes each frame (offscreen paints lazily)
+            subject.grab()
+            t1 = time.perf_counter()
+            frames.append(t1 - t0)
+            if bridge.last_arrival:
+                lat.append(t1 - bridge.last_arrival)  # age of the newest sample on screen
+            time.sleep(max(0.0, 1 / 60 - (time.perf_counter() - t0)))
+    runner.close()
+    out["frames"], out["lat"] = np.array(frames), np.array(lat)
+    out["p99"] = p99_period(runner)
+    return out
+
+
+if __name__ == "__main__":
+    with tempfile.TemporaryDirectory() as d:
+        gui = run(True, Path(d))
+        base = run(False, Path(d))
+    f, lat = gui["frames"] * 1e3, gui["lat"] * 1e3
+    print(f"frame time (operator plots + subject display): median {np.median(f):.1f} ms, "
+          f"p99 {np.percentile(f, 99):.1f} ms (target p99 <= 16.7 ms), {len(f)} frames")
+    print(f"sample arrival -> frame drawn: median {np.median(lat):.1f} ms, p99 "
+          f"{np.percentile(lat, 99):.1f} ms; plus the stream latency of bench/worker.py "
+          "(p99 ~1.3 ms) = sample-to-screen (target p99 <= 20 ms)")
+    print(f"worker period p99: with GUI {gui['p99'] * 1e3:.3f} ms, without "
+          f"{base['p99'] * 1e3:.3f} ms, ratio {gui['p99'] / base['p99']:.2f} (target <= 1.5)")
