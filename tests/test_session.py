@@ -142,3 +142,77 @@ def test_sigkill_mid_session_leaves_completed_trials_readable(tmp_path, delay):
     again = resume_session(folder)
     again.run_all()
     assert len(open_session(folder).manifest["trials"]) == len(again.s.plans)
+
+
+def test_io_error_marks_that_trial_failed_and_keeps_the_others(runner, monkeypatch):
+    from exotrial.storage.store import SessionStore
+
+    runner.start_next()
+    first = runner.results[0].path
+
+    def full(*a, **k):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(SessionStore, "_write_h5", staticmethod(full))
+    res = runner.start_next()
+    assert res.outcome == "failed" and "No space left" in res.fault
+    assert runner.state is State.FAULT
+    attrs, _ = read_trial(first)
+    assert attrs["outcome"] == "complete"
+    assert not list(runner.s.store.folder.glob("*.tmp"))
+
+
+SHORT_RT = """\
+name: rt
+version: "1"
+task: {trial_duration_s: 3, countdown_s: 0, rest_s: 0}
+preferred_velocity: {duration_s: 2, discard_initial_s: 0.5}
+blocks:
+  - {kind: uncoupled, trials: 2, drop_first: false}
+"""
+
+
+def test_worker_killed_mid_trial_trial_incomplete_session_goes_on(tmp_path):
+    import threading
+
+    p = tmp_path / "rt.yaml"
+    p.write_text(SHORT_RT)
+    r = new_session(p, RIG, "k1", tmp_path, 1, "", "realtime")
+    try:
+        r.start_next()  # PREFERRED, real time, 2 s
+        pid = r.device.proc.pid
+        threading.Timer(0.8, lambda: os.kill(pid, signal.SIGKILL)).start()
+        res = r.start_next()
+        assert res.outcome == "incomplete" and "worker" in res.fault
+        assert r.state is State.FAULT
+        attrs, ch = read_trial(res.path)
+        assert attrs["outcome"] == "incomplete" and 300 < len(ch["t"]) < 3000
+        r.reset()  # a new worker
+        assert r.start_next().outcome == "complete" and r.state is State.DONE
+    finally:
+        r.close()
+
+
+@pytest.mark.parametrize("state", list(State))
+def test_every_action_in_every_state(runner, state):
+    from exotrial.session.runner import ACTIONS
+
+    runner.state = state
+    runner._running = runner.s.plans[4] if state is State.RUNNING else None  # calibration
+    runner.results.append(None) if state is not State.DONE else None
+    for action, allowed in ACTIONS.items():
+        reason = runner.check(action)
+        if state not in allowed:
+            assert reason and state.value in reason, (action, state)
+            if action != "note":
+                with pytest.raises(ActionRefused):
+                    getattr(runner, action)()
+    runner.results.clear()
+    runner.state = State.READY
+    runner._running = None
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("delay", [i * 0.037 for i in range(20)])
+def test_sigkill_crash_loop(tmp_path, delay):
+    test_sigkill_mid_session_leaves_completed_trials_readable(tmp_path, delay)

@@ -21,7 +21,7 @@ from ..device.safety import SafetyLimits
 from ..device.trial import CH, CHANNELS, TrialSpec
 from ..device.worker import DeviceClient, WorkerConfig, WorkerDied
 from ..protocol import Condition, Protocol, TrialPlan, expand, ic_at
-from ..storage import SessionStore
+from ..storage import SessionStore, StorageError
 from ..taskmath import time_to_zero_error
 
 
@@ -217,6 +217,7 @@ class SessionRunner:
     def start_next(self) -> TrialResult:
         """Run the next planned trial to its end (fast mode) and record it."""
         self._require("start_next")
+        self.s.store.check_free()  # refuse before the subject starts, not after
         plan = self.s.plans[self.next_index]
         self._running = plan
         self._set_state(State.RUNNING)
@@ -295,8 +296,12 @@ class SessionRunner:
                  "missed_samples": int(info.get("missed_samples", 0)),
                  "clock": self.clock, "policy": getattr(dev, "policy", ""),
                  "difficulty_reported": bool(difficulty)}
-        path = self.s.store.write_trial(_plan_attrs(plan), CHANNELS, data, attrs,
-                                        info.get("events", []))
+        try:
+            path = self.s.store.write_trial(_plan_attrs(plan), CHANNELS, data, attrs,
+                                            info.get("events", []))
+        except StorageError as e:  # the trial failed to record: say so, stop, keep the rest
+            self.emit("fault", reason=str(e))
+            return TrialResult(plan, "failed", t_c, None, str(e))
         if plan.condition is Condition.PREFERRED and outcome == "complete":
             self._set_omega_ref(plan, data)
         if difficulty:

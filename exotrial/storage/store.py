@@ -76,19 +76,39 @@ class SessionStore:
         self.manifest["values"][name] = {"value": value, **provenance}
         self.save_manifest()
 
-    def write_trial(self, plan_attrs: dict, channels: tuple, data: np.ndarray,
-                    attrs: dict, events: list) -> Path:
-        """Write one trial durably; return its path. Refuses to overwrite."""
+    def check_free(self) -> None:
+        """Refuse (StorageError) when the disk is too full to record a trial safely."""
         free = shutil.disk_usage(self.folder).free
         if free < MIN_FREE_BYTES:
             raise StorageError(f"{self.folder}: only {free // 2**20} MB free; free some disk "
                                "space before the next trial")
+
+    def write_trial(self, plan_attrs: dict, channels: tuple, data: np.ndarray,
+                    attrs: dict, events: list) -> Path:
+        """Write one trial durably; return its path. Refuses to overwrite."""
+        self.check_free()
         name = (f"trial-{plan_attrs['seq']:04d}-{plan_attrs['condition']}-"
                 f"{plan_attrs['index']}.h5")
         path = self.folder / name
         if path.exists():
             raise StorageError(f"{path}: already exists; exotrial never overwrites a trial")
         tmp = path.with_name(name + ".tmp")
+        try:
+            self._write_h5(tmp, plan_attrs, channels, data, attrs, events)
+        except OSError as e:  # disk full, I/O error: this trial failed, earlier ones are intact
+            tmp.unlink(missing_ok=True)
+            raise StorageError(f"{path}: could not be written ({e}); earlier trials are "
+                               "intact") from e
+        os.replace(tmp, path)
+        _fsync_dir(self.folder)
+        self.manifest["trials"].append({"file": name, **plan_attrs,
+                                        "outcome": attrs.get("outcome")})
+        self.save_manifest()
+        return path
+
+    @staticmethod
+    def _write_h5(tmp: Path, plan_attrs: dict, channels: tuple, data: np.ndarray, attrs: dict,
+                  events: list) -> None:
         with h5py.File(tmp, "w") as f:
             f.attrs["format"] = FORMAT
             for k, v in {**plan_attrs, **attrs}.items():
@@ -103,12 +123,6 @@ class SessionStore:
             f.create_dataset("events", data=ev)
             f.flush()
             os.fsync(f.id.get_vfd_handle())
-        os.replace(tmp, path)
-        _fsync_dir(self.folder)
-        self.manifest["trials"].append({"file": name, **plan_attrs,
-                                        "outcome": attrs.get("outcome")})
-        self.save_manifest()
-        return path
 
 
     def adopt_orphans(self) -> None:
