@@ -80,6 +80,9 @@ def test_notes_are_recorded(fast, qtbot):
     win.note_edit.setText("subject adjusted the strap")
     qtbot.keyClick(win.note_edit, Qt.Key_Return)
     assert "subject adjusted the strap" in runner.s.store.manifest["notes"]
+    res = runner.start_next()
+    attrs, _ = __import__("exotrial.storage", fromlist=["read_trial"]).read_trial(res.path)
+    assert attrs["operator_notes"] == "subject adjusted the strap"  # kept with its trial
 
 
 def test_screenshots_mid_trial_show_the_cursors(qtbot, tmp_path):

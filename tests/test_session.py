@@ -36,7 +36,7 @@ def test_demo_session_end_to_end(runner):
     assert m["values"]["Omega_ref"]["value"] == pytest.approx(
         1.2 * m["values"]["Omega_pref"]["value"])
     ic = m["values"]["I_c_calibrated"]
-    assert -0.2 < ic["value"] < 0 and ic["set_by"] == "subject reported difficulty"
+    assert -0.2 < ic["value"] < 0 and ic["set_by"] == "simulated subject reported difficulty"
     assert m["protocol_sha256"] and "blocks" in m["protocol_text"]
     for t in m["trials"]:
         attrs, ch = read_trial(runner.s.store.folder / t["file"])
@@ -172,7 +172,9 @@ blocks:
 """
 
 
-def test_worker_killed_mid_trial_trial_incomplete_session_goes_on(tmp_path):
+@pytest.mark.parametrize("kill_at", [0.8] + [pytest.param(0.1 + 0.23 * i, marks=pytest.mark.slow)
+                                     for i in range(10)])
+def test_worker_killed_mid_trial_trial_incomplete_session_goes_on(tmp_path, kill_at):
     import threading
 
     p = tmp_path / "rt.yaml"
@@ -181,12 +183,12 @@ def test_worker_killed_mid_trial_trial_incomplete_session_goes_on(tmp_path):
     try:
         r.start_next()  # PREFERRED, real time, 2 s
         pid = r.device.proc.pid
-        threading.Timer(0.8, lambda: os.kill(pid, signal.SIGKILL)).start()
+        threading.Timer(kill_at, lambda: os.kill(pid, signal.SIGKILL)).start()
         res = r.start_next()
         assert res.outcome == "incomplete" and "worker" in res.fault
         assert r.state is State.FAULT
         attrs, ch = read_trial(res.path)
-        assert attrs["outcome"] == "incomplete" and 300 < len(ch["t"]) < 3000
+        assert attrs["outcome"] == "incomplete" and len(ch["t"]) < 3000
         r.reset()  # a new worker
         assert r.start_next().outcome == "complete" and r.state is State.DONE
     finally:

@@ -93,6 +93,8 @@ class SessionRunner:
         self.Omega_ref: float | None = None
         self.I_c_calibrated: float | None = None
         self._stopped = False
+        self._marked = False  # the operator pressed "subject reports difficulty" this trial
+        self._trial_notes: list[str] = []
         self._pause_requested = False
         self._running: TrialPlan | None = None
         self.notes: list[str] = []
@@ -180,6 +182,7 @@ class SessionRunner:
     def mark_difficulty(self) -> None:
         """The subject reports difficulty reversing the leg: calibration ends now."""
         self._require("mark_difficulty")
+        self._marked = True
         self.open_device().send("difficulty")
 
     def abort(self) -> None:
@@ -189,6 +192,7 @@ class SessionRunner:
 
     def note(self, text: str) -> None:
         self.notes.append(text)
+        self._trial_notes.append(text)
         self.s.store.manifest.setdefault("notes", []).append(text)
         self.s.store.save_manifest()
 
@@ -295,7 +299,9 @@ class SessionRunner:
                  **_timing(data[:, CH["period"]], self.ctl_params.dt),
                  "missed_samples": int(info.get("missed_samples", 0)),
                  "clock": self.clock, "policy": getattr(dev, "policy", ""),
-                 "difficulty_reported": bool(difficulty)}
+                 "difficulty_reported": bool(difficulty),
+                 "operator_notes": "\n".join(self._trial_notes)}
+        self._trial_notes = []
         try:
             path = self.s.store.write_trial(_plan_attrs(plan), CHANNELS, data, attrs,
                                             info.get("events", []))
@@ -306,7 +312,10 @@ class SessionRunner:
             self._set_omega_ref(plan, data)
         if difficulty:
             t = data[-1, CH["t"]]
-            self._set_ic(ic_at(spec.ic_profile, t), plan, t, "subject reported difficulty")
+            who = ("operator: subject reports difficulty" if self._marked
+                   else "simulated subject reported difficulty")
+            self._set_ic(ic_at(spec.ic_profile, t), plan, t, who)
+        self._marked = False
         if fault:
             self.emit("fault", reason=fault)
         if self.clock == "realtime" and not fault:
