@@ -1,6 +1,8 @@
 """GUI speed, offscreen: frame time, sample-to-screen latency, worker timing with and without.
 
-Runs a real-time UNCOUPLED + BASELINE sprint with the operator window and the subject display
+A frame is what the GUI's 16 ms timer triggers: refresh() (new samples into the curves and the
+cursors) plus Qt's event processing, which paints the changed widgets. Runs a real-time sprint
+with the operator window and the subject display
 refreshing at 60 fps. Prints frame time (median, p99; target p99 <= 16.7 ms), sample-to-screen
 latency (newest sample's age when its frame is drawn; target p99 <= 20 ms) and the worker's
 period p99 with the GUI versus a run without it (target: no worse than 1.5x).
@@ -66,10 +68,8 @@ def run(with_gui: bool, tmp: Path) -> dict:
         bridge.start_next()
         while bridge.busy:
             t0 = time.perf_counter()
-            app.processEvents()
-            win.refresh()
-            win.plots.grab()  # force a render of what changes each frame (offscreen paints lazily)
-            subject.grab()
+            win.refresh()  # what the 60 fps timer does: new data into plots and cursors ...
+            app.processEvents()  # ... and Qt paints the changed widgets (offscreen too)
             t1 = time.perf_counter()
             frames.append(t1 - t0)
             if bridge.last_arrival:

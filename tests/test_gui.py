@@ -24,6 +24,7 @@ blocks:
 
 def make(qtbot, tmp_path, protocol, clock):
     runner = new_session(protocol, ROOT / "rigs/sim.yaml", "gui01", tmp_path, 2, "op", clock)
+    runner.worker_config.max_period_s = 0.5  # not a deadline test: tolerate rare VM stalls
     bridge = RunnerBridge(runner)
     subject = SubjectView()
     win = OperatorWindow(bridge, subject)

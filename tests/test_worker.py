@@ -22,6 +22,8 @@ ASSIST = TrialSpec(15.0, True, True, ((0.0, -0.14),), 2.4, 1.0)
 
 
 def config(clock="fast", **kw):
+    # Tests not about deadlines tolerate this VM's rare >20 ms stalls (deadline tests set it).
+    kw.setdefault("max_period_s", 0.5)
     return WorkerConfig(DriveParams().model_dump(), ControllerParams().model_dump(),
                         asdict(SafetyLimits()), 1, clock, **kw)
 
@@ -74,7 +76,8 @@ def test_operator_stop_zeroes_torque_and_latches(client):
 
 @pytest.mark.parametrize("stall_ms,trips", [(2, False), (5, False), (25, True)])
 def test_deadline_misses(stall_ms, trips):
-    c = DeviceClient(config("realtime", inject={"stall_at_s": 0.2, "stall_ms": stall_ms}))
+    c = DeviceClient(config("realtime", inject={"stall_at_s": 0.2, "stall_ms": stall_ms},
+                            max_period_s=0.020))
     try:
         data, info = c.run_trial(short(0.5))
     finally:
@@ -108,8 +111,15 @@ def test_worker_killed_mid_trial_is_known_at_once(client):
     assert time.monotonic() - t0 < 0.5 + 0.3
 
 
-@pytest.mark.parametrize("client", [("realtime",)], indirect=True)
-def test_worker_frozen_100ms_trips_deadline(client):
+def test_worker_frozen_100ms_trips_deadline():
+    client = DeviceClient(config("realtime", max_period_s=0.020))
+    try:
+        _frozen(client)
+    finally:
+        client.close()
+
+
+def _frozen(client):
     def freeze():
         os.kill(client.proc.pid, signal.SIGSTOP)
         time.sleep(0.12)

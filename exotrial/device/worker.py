@@ -57,6 +57,8 @@ class WorkerConfig:
     clock: str = "fast"  # "fast" | "realtime"
     backend: str = "sim"
     watchdog_s: float = WATCHDOG_S
+    max_period_s: float = MAX_PERIOD_S  # one period longer than this trips DEADLINE
+    max_late_per_1000: int = MAX_LATE_PER_1000
     #: fault injection for tests: {"stall_at_s", "stall_ms"} (real time) and
     #: {"sensor_fault": "nan" | "full_scale" | "frozen", "sensor_at_s"}
     inject: dict = field(default_factory=dict)
@@ -217,7 +219,7 @@ class Worker:
             timing.late -= 1
         timing.periods.append(period)
         timing.late += late
-        if period > MAX_PERIOD_S or timing.late > MAX_LATE_PER_1000:
+        if period > self.cfg.max_period_s or timing.late > self.cfg.max_late_per_1000:
             loop.safety.trip(sf.DEADLINE, loop.t, period_s=period, late_in_1000=timing.late)
 
     def _poll(self, loop, stop_reason: str, difficulty: bool) -> tuple[str, bool]:

@@ -84,6 +84,7 @@ class GuiController:
     def screenshots(self, folder: Path) -> None:
         folder.mkdir(parents=True, exist_ok=True)
         self.window.refresh()
+        self.window._render_status()
         self.window.grab().save(str(folder / "operator.png"))
         self.subject.grab().save(str(folder / "subject.png"))
         self.shots_taken = True

@@ -29,8 +29,9 @@ from ..session.runner import State
 from .bridge import RunnerBridge
 from .subject_view import SubjectView
 
-PLOTS = (("theta", "θ (rad)"), ("Omega_h", "Ω_h (rad/s)"), ("e_x", "e_x (rad)"),
-         ("I_c", "I_c (kg·m²)"), ("tau", "τ_s, τ_cmd (N·m)"))
+PLOTS = (("theta", "θ (rad)", (-1.6, 1.6)), ("Omega_h", "Ω_h (rad/s)", (0, 6)),
+         ("e_x", "e_x (rad)", (-4, 4)), ("I_c", "I_c (kg·m²)", (-0.25, 0.05)),
+         ("tau", "τ_s, τ_cmd (N·m)", (-20, 20)))  # fixed ranges: static axes redraw cheaply
 CONTROLS = (("start_next", "Start next"), ("pause", "Pause"), ("resume", "Resume"),
             ("abort", "Abort trial"), ("repeat", "Repeat trial"), ("skip", "Skip"),
             ("reset", "Reset after fault"), ("mark_difficulty", "Subject reports difficulty"))
@@ -46,6 +47,7 @@ class OperatorWindow(QMainWindow):
         self.setWindowTitle(f"exotrial — operator — {self.runner.s.store.manifest['subject']}")
         self.resize(1280, 800)
         self.trial_state: dict[int, str] = {}
+        self._frame = 0
         self.t_c: dict[int, float | None] = {}
         self.status = {"backend": self.runner.worker_config.backend, "clock": self.runner.clock}
         root = QWidget()
@@ -64,6 +66,7 @@ class OperatorWindow(QMainWindow):
         body.addWidget(self.plots, 3)
         body.addLayout(self._make_side(), 1)
         self._fill_schedule()
+        self._render_status()
         bridge.event.connect(self.on_event)
         self.timer = QTimer(self)
         self.timer.timeout.connect(self.refresh)
@@ -74,9 +77,14 @@ class OperatorWindow(QMainWindow):
     def _make_plots(self) -> pg.GraphicsLayoutWidget:
         glw = pg.GraphicsLayoutWidget()
         self.curves = {}
-        for i, (key, label) in enumerate(PLOTS):
+        self.plot_items = []
+        for i, (key, label, yr) in enumerate(PLOTS):
             plot = glw.addPlot(row=i, col=0)
             plot.setLabel("left", label)
+            plot.enableAutoRange(False)
+            plot.setYRange(*yr, padding=0)
+            plot.setXRange(0, 15, padding=0)
+            self.plot_items.append(plot)
             plot.showGrid(x=True, y=False, alpha=0.25)
             plot.setMenuEnabled(False)
             plot.hideButtons()
@@ -180,6 +188,8 @@ class OperatorWindow(QMainWindow):
             return
         if what == "trial_started":
             self.trial_state[info["seq"]] = "running"
+            for plot in self.plot_items:  # the trial's whole time axis, fixed
+                plot.setXRange(0, r.s.plans[info["seq"]].duration_s, padding=0)
             self.log_line(f"started {info['plan']}")
         elif what == "trial_ended":
             res = r.results[-1] if r.results else None
@@ -228,7 +238,9 @@ class OperatorWindow(QMainWindow):
             self.status["period_ms"] = float(np.median(p) * 1e3)
             self.status["jitter_us"] = float(np.std(p) * 1e6)
             self.status["late"] = int(np.count_nonzero(p > 1.5e-3))
-        self._render_status()
+        self._frame += 1
+        if self._frame % 12 == 0:  # 5 Hz is as fast as anyone reads a status panel
+            self._render_status()
 
     def _render_status(self) -> None:
         s, r = self.status, self.runner
