@@ -28,12 +28,13 @@ import math
 from dataclasses import dataclass, field
 
 NONFINITE, VELOCITY, ENERGY, OSCILLATION, OPERATOR, WATCHDOG, DEADLINE = (1, 2, 4, 8, 16, 32, 64)
-SENSOR, STALE = 1024, 2048
+SENSOR, STALE, RIG = 1024, 2048, 4096
 ANGLE_LIMIT, SATURATED = 256, 512
 TRIP_NAMES = {NONFINITE: "non-finite value", VELOCITY: "velocity limit", ENERGY: "energy budget "
               "(passivity observer)", OSCILLATION: "oscillation above the voluntary band",
               OPERATOR: "operator stop", WATCHDOG: "watchdog", DEADLINE: "deadline misses",
-              SENSOR: "sensor value out of range", STALE: "encoder frozen under torque"}
+              SENSOR: "sensor value out of range", STALE: "encoder frozen under torque",
+              RIG: "rig fault"}
 
 
 @dataclass
@@ -56,6 +57,7 @@ class Trip:
     code: int
     t: float
     values: dict = field(default_factory=dict)
+    detail: str = ""  # words from the backend (e.g. "drive EMCY 0x2310")
 
     @property
     def reason(self) -> str:
@@ -63,7 +65,8 @@ class Trip:
 
     def __str__(self) -> str:
         vals = ", ".join(f"{k}={v:.3g}" for k, v in self.values.items())
-        return f"{self.reason} at t={self.t:.3f} s ({vals})"
+        detail = f": {self.detail}" if self.detail else ""
+        return f"{self.reason}{detail} at t={self.t:.3f} s ({vals})"
 
 
 class Safety:

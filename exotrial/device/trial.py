@@ -13,7 +13,7 @@ import numpy as np
 
 from ..taskmath import SprintTask
 from .controller import Controller
-from .safety import Safety
+from .safety import RIG, Safety
 
 #: (name, unit) of every sampled channel, in row order.
 CHANNELS: tuple[tuple[str, str], ...] = (
@@ -68,6 +68,10 @@ class TrialLoop:
             self.events.append((self.k, "I_c", self.I_c))
         rig, ctl = self.rig, self.ctl
         theta, tau_s, acc, gyro = rig.read()
+        fault = getattr(rig, "fault", None)  # a backend's own fault (CAN: heartbeat, EMCY ...)
+        if fault and self.safety.tripped is None:
+            self.safety.trip(RIG, t)
+            self.safety.tripped.detail = fault
         if self.spec.coupled:
             ctl.I_c = self.I_c
             tau = ctl.step(theta, tau_s, acc)

@@ -56,6 +56,7 @@ class WorkerConfig:
     seed: int = 1
     clock: str = "fast"  # "fast" | "realtime"
     backend: str = "sim"
+    can: dict | None = None  # CanSettings for backend can / can_sim
     watchdog_s: float = WATCHDOG_S
     max_period_s: float = MAX_PERIOD_S  # one period longer than this trips DEADLINE
     max_late_per_1000: int = MAX_LATE_PER_1000
@@ -97,9 +98,7 @@ class Worker:
         self.params = ControllerParams(**cfg.controller)
         self.limits = SafetyLimits(**cfg.limits)
         self.ctl = Controller(drive, self.params, self.limits.torque_limit)
-        if cfg.backend != "sim":
-            raise ValueError(f"backend {cfg.backend!r} is not available (CAN: issue #4)")
-        self.rig = SimRig(drive, SubjectParams.draw(cfg.seed), self.params.dt, cfg.seed)
+        self.rig = self._make_rig(cfg, drive)
         if cfg.inject.get("sensor_fault"):
             self.rig = FaultyRig(self.rig, cfg.inject["sensor_fault"], cfg.inject["sensor_at_s"])
         self.safety = Safety(self.limits, self.params.dt)
@@ -107,6 +106,21 @@ class Worker:
         self._calibrating = False
         self.last_heard = time.monotonic()
         self.policy = _try_realtime_priority() if cfg.clock == "realtime" else "fast"
+
+    def _make_rig(self, cfg: WorkerConfig, drive: DriveParams):
+        subject = SubjectParams.draw(cfg.seed)
+        if cfg.backend == "sim":
+            return SimRig(drive, subject, self.params.dt, cfg.seed)
+        from .can_rig import CanRig, CanSettings, can_sim_rig
+
+        settings = CanSettings(**(cfg.can or {}))
+        if cfg.backend == "can_sim":
+            rig, self._drive_sim = can_sim_rig(settings, drive, subject, self.params.dt,
+                                               cfg.seed)
+            return rig
+        rig = CanRig(settings, self.params.dt)
+        rig.connect()
+        return rig
 
     def send(self, what: str, **info) -> None:
         with contextlib.suppress(BrokenPipeError, OSError):  # session gone: watchdog handles it

@@ -106,9 +106,10 @@ class SessionRunner:
                                    angle_min=p.angle_min_rad, angle_max=p.angle_max_rad,
                                    velocity_limit=p.velocity_limit_rad_s)
         self.clock = clock
+        can_settings = session.rig.can.model_dump() if session.rig.can else None
         self.worker_config = WorkerConfig(drive.model_dump(), self.ctl_params.model_dump(),
                                           asdict(self.limits), session.seed, clock,
-                                          session.rig.backend)
+                                          session.rig.backend, can=can_settings)
         self.device: DeviceClient | None = None
         self.poll_s = 0.0005  # session-side read interval (a GUI sets a few ms: fewer wake-ups)
         self.live: list[Callable[[np.ndarray], None]] = []  # sample taps (the GUI's plots)

@@ -1,0 +1,156 @@
+"""A simulated CiA 402 servo drive (and the rig's CAN sensors) on a real python-can bus.
+
+It is the CAN rig's test partner: it answers expedited SDOs for the objects the host
+configures, follows NMT, consumes the host's heartbeat (and faults, torque off, EMCY 0x8130,
+when it stops), produces its own heartbeat, runs the CiA 402 state machine in cyclic synchronous
+torque mode, takes RPDO1 (controlword, target torque) and answers each SYNC with TPDO1
+(statusword, position, torque actual) plus the torque-sensor and IMU frames — with the physics of
+:class:`~exotrial.device.simrig.SimRig` (the same plant and simulated subject) advanced one period
+per SYNC. Faults can be injected: stop heartbeating, send an EMCY, raise the statusword fault bit,
+go silent, drop TPDOs.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+import threading
+import time
+
+import can
+
+from .simrig import SimRig
+
+SW_FAULT = 0x0008
+# statusword per CiA 402 state (low bits)
+SW = {"switch_on_disabled": 0x0040, "ready": 0x0021, "switched_on": 0x0023,
+      "enabled": 0x0027, "quick_stop": 0x0007, "fault": 0x0008}
+
+
+class SimulatedDrive(can.Listener):
+    def __init__(self, bus: can.BusABC, rig: SimRig, node_id: int, sensor_ids: dict,
+                 rated_torque_Nm: float, counts_per_rev: int):
+        self.bus, self.rig, self.id = bus, rig, node_id
+        self.sensor_ids, self.rated, self.cpr = sensor_ids, rated_torque_Nm, counts_per_rev
+        self.od: dict[tuple[int, int], bytes] = {
+            (0x1016, 1): struct.pack("<I", 0), (0x1017, 0): struct.pack("<H", 0),
+            (0x6007, 0): struct.pack("<h", 0), (0x6060, 0): struct.pack("<b", 0)}
+        self.nmt = "PRE-OPERATIONAL"
+        self.state = "switch_on_disabled"
+        self.target = 0.0
+        self.host_seen = None  # time of the last host heartbeat (bus time)
+        self.t = 0.0
+        self.emcy: list[int] = []
+        self.inject: set[str] = set()
+        self.lock = threading.Lock()
+        self._alive = True
+        self.notifier = can.Notifier(bus, [self], timeout=0.01)
+        self._watch = threading.Thread(target=self._consumer, daemon=True)
+        self._watch.start()
+
+    def _consumer(self) -> None:
+        """Heartbeat consumer on the drive's own clock: the host silent -> fault, torque off."""
+        while self._alive:
+            time.sleep(0.002)
+            with self.lock:
+                consumer = struct.unpack("<I", self.od[(0x1016, 1)])[0] & 0xFFFF  # ms
+                if (consumer and self.host_seen is not None and self.state != "fault"
+                        and (time.monotonic() - self.host_seen) * 1000 > consumer):
+                    self._fault(0x8130)
+
+    # ---- bus ------------------------------------------------------------------------------
+    def send(self, arb: int, data: bytes) -> None:
+        if "silent" in self.inject:
+            return
+        self.bus.send(can.Message(arbitration_id=arb, data=data, is_extended_id=False))
+
+    def on_message_received(self, msg: can.Message) -> None:
+        with self.lock:
+            a, d = msg.arbitration_id, bytes(msg.data)
+            if a == 0x000 and len(d) >= 2 and d[1] in (0, self.id):
+                self._nmt(d[0])
+            elif a == 0x600 + self.id:
+                self._sdo(d)
+            elif a == 0x200 + self.id and self.nmt == "OPERATIONAL":
+                self._rpdo(d)
+            elif a == 0x080 and self.nmt == "OPERATIONAL":
+                self._sync()
+            elif 0x701 <= a <= 0x77F and a != 0x700 + self.id:
+                self.host_seen = time.monotonic()
+
+    def _nmt(self, cmd: int) -> None:
+        self.nmt = {0x01: "OPERATIONAL", 0x02: "STOPPED", 0x80: "PRE-OPERATIONAL",
+                    0x81: "PRE-OPERATIONAL", 0x82: "PRE-OPERATIONAL"}.get(cmd, self.nmt)
+        if cmd in (0x81, 0x82):
+            self.state, self.target = "switch_on_disabled", 0.0
+        self.send(0x700 + self.id, bytes([{"OPERATIONAL": 5, "STOPPED": 4}.get(self.nmt, 127)]))
+
+    def _sdo(self, d: bytes) -> None:
+        cmd, index, sub = d[0], struct.unpack_from("<H", d, 1)[0], d[3]
+        if cmd & 0xE0 == 0x40:  # upload request
+            value = self.od.get((index, sub))
+            if value is None:
+                self.send(0x580 + self.id, bytes([0x80]) + d[1:4] + struct.pack("<I", 0x06020000))
+                return
+            n = len(value)
+            self.send(0x580 + self.id, bytes([0x43 | ((4 - n) << 2)]) + d[1:4]
+                      + value.ljust(4, b"\0"))
+        elif cmd & 0xE0 == 0x20:  # expedited download
+            n = 4 - ((cmd >> 2) & 3) if cmd & 0x01 else 4
+            self.od[(index, sub)] = d[4:4 + n]
+            self.send(0x580 + self.id, bytes([0x60]) + d[1:4] + b"\0\0\0\0")
+
+    def _rpdo(self, d: bytes) -> None:
+        control, torque = struct.unpack_from("<Hh", d)
+        self.target = torque * self.rated / 1000.0
+        if self.state == "fault":
+            if control & 0x80:  # fault reset
+                self.state = "switch_on_disabled"
+            return
+        if control & 0x02 == 0:  # disable voltage
+            self.state = "switch_on_disabled"
+        elif control & 0x06 == 0x02:  # quick stop
+            self.state = "quick_stop"
+        elif control & 0x0F == 0x06:  # shutdown
+            self.state = "ready"
+        elif control & 0x0F == 0x07:  # switch on
+            self.state = "switched_on"
+        elif control & 0x0F == 0x0F:  # enable operation
+            self.state = "enabled"
+
+    def _fault(self, code: int) -> None:
+        self.state, self.target = "fault", 0.0
+        self.send(0x080 + self.id, struct.pack("<HB5x", code, 0x01))
+
+    def _sync(self) -> None:
+        dt = self.rig.dt
+        self.t += dt
+        if "emcy" in self.inject:
+            self.inject.discard("emcy")
+            self._fault(0x2310)  # over-current
+        enabled = self.state == "enabled"
+        self.rig.enabled = enabled
+        self.rig.write(self.target if enabled else 0.0)
+        self.rig.advance()
+        theta, tau_s, acc, gyro = self.rig.read()
+        sw = SW[self.state] | (SW_FAULT if "fault_bit" in self.inject else 0)
+        if "drop_tpdo" not in self.inject:
+            pos = round(theta / (2 * math.pi) * self.cpr)
+            self.send(0x180 + self.id, struct.pack("<Hih", sw, pos,
+                                                   round(self.target * 1000 / self.rated)))
+        self.send(self.sensor_ids["torque"], struct.pack("<h", _clip16(tau_s * 100)))
+        self.send(self.sensor_ids["imu"], struct.pack("<hh", _clip16(acc * 100),
+                                                      _clip16(gyro * 1000)))
+        hb_ms = struct.unpack("<H", self.od[(0x1017, 0)])[0]
+        if hb_ms and "no_heartbeat" not in self.inject and \
+                round(self.t * 1000) % hb_ms == 0:
+            self.send(0x700 + self.id, bytes([5 if self.nmt == "OPERATIONAL" else 127]))
+
+    def shutdown(self) -> None:
+        """Stop the drive (its receive thread and heartbeat consumer)."""
+        self._alive = False
+        self.notifier.stop()
+
+
+def _clip16(x: float) -> int:
+    return max(-32768, min(32767, round(x)))

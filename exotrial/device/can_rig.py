@@ -1,0 +1,261 @@
+"""The real rig over CAN: a CiA 402 drive (canopen) plus torque-sensor and IMU frames.
+
+Same calls as the simulated rig (``start_trial``, ``read``, ``write``, ``advance``,
+``disable``), so :class:`~exotrial.device.trial.TrialLoop` and the safety run unchanged.
+
+Start-up (:meth:`CanRig.connect`): NMT reset to pre-operational; by SDO set the drive's
+heartbeat producer time, its heartbeat consumer time for the host, the abort-connection option
+(quick stop on heartbeat loss), cyclic synchronous torque mode, and the PDO mappings; read the
+consumer time and abort option back and **refuse to enable** unless they are what was written;
+NMT start; wait for the drive's heartbeat.
+
+Every tick, from the control loop itself (never a background periodic sender that would keep
+the last torque going if the loop froze): RPDO1 (controlword, target torque), SYNC, the host's
+heartbeat; then the TPDO1 answer (statusword, position) and the sensor frames of that SYNC.
+
+Faults, each ending in the safe state (quick stop, torque 0) with a message: the drive's
+heartbeat lost, an EMCY, the statusword fault bit, error frames or bus-off, TPDOs lost several
+ticks in a row, the receive thread dead, a transmit that fails (queue full). ``fault`` holds the
+message; the trial loop trips on it the same tick.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+import threading
+import time
+
+import can
+import canopen
+from canopen.objectdictionary import ObjectDictionary
+from pydantic import BaseModel, ConfigDict, Field
+
+CW_SHUTDOWN, CW_SWITCH_ON, CW_ENABLE, CW_QUICK_STOP, CW_FAULT_RESET = 0x06, 0x07, 0x0F, 0x02, 0x80
+SW_FAULT = 0x0008
+CST_MODE = 10  # cyclic synchronous torque (CiA 402)
+
+
+class CanSettings(BaseModel):
+    """The CAN part of a rig file."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    interface: str = Field("socketcan", description="python-can interface name.")
+    channel: str = Field("can0", description="python-can channel.")
+    bitrate: int = Field(1_000_000, gt=0, description="Bit rate, bit/s.")
+    node_id: int = Field(1, ge=1, le=127, description="Drive node id.")
+    host_id: int = Field(100, ge=1, le=127, description="The host's node id (its heartbeat).")
+    rated_torque_Nm: float = Field(20.0, gt=0, description="Torque at 1000 per mille, at the arm.")
+    counts_per_rev: int = Field(131072, gt=0, description="Position units per revolution.")
+    drive_heartbeat_ms: int = Field(100, ge=10, description="Drive heartbeat producer time.")
+    host_heartbeat_timeout_ms: int = Field(
+        50, ge=5, description="Drive's consumer time for the host heartbeat: the drive stops "
+        "by itself this long after the host loop goes silent.")
+    abort_connection_option: int = Field(
+        3, ge=1, le=3, description="0x6007 on heartbeat loss: 2 disable voltage, 3 quick stop.")
+    torque_frame_id: int = Field(0x300, description="Torque sensor frame (int16, 0.01 N·m).")
+    imu_frame_id: int = Field(0x310, description="IMU frame: int16 0.01 rad/s², int16 0.001 rad/s.")
+    lost_tpdo_limit: int = Field(5, ge=1, description="Consecutive ticks without TPDO -> fault.")
+    reply_timeout_ms: float = Field(0.8, gt=0, description="Wait for the SYNC answer, ms.")
+
+
+class CanSetupError(RuntimeError):
+    """The drive could not be brought up safely; the message says what and why."""
+
+
+class CanRig(can.Listener):
+    name = "can"
+
+    def __init__(self, settings: CanSettings, dt: float, bus: can.BusABC | None = None):
+        self.cfg, self.dt = settings, dt
+        self.bus = bus or can.Bus(interface=settings.interface, channel=settings.channel,
+                                  bitrate=settings.bitrate)
+        self.network = canopen.Network(self.bus)
+        self.node = self.network.add_node(canopen.RemoteNode(settings.node_id, ObjectDictionary()))
+        self.network.connect()
+        self.network.notifier.add_listener(self)
+        self.fault: str | None = None
+        self.enabled = False
+        self.coupled = True
+        self.tau = 0.0
+        self.statusword = 0
+        self.theta = self.tau_s = self.acc = self.gyro = 0.0
+        self._rx_tpdo = 0
+        self._waited = 0
+        self._lost = 0
+        self._drive_hb = time.monotonic()
+        self._imu_theta = 0.0
+        self._reply = threading.Event()
+        self.simulation = None  # can_sim only: the simulated drive's rig (the subject's world)
+
+    # ---- receive thread (python-can notifier) ---------------------------------------------
+    def on_message_received(self, msg: can.Message) -> None:
+        c, a, d = self.cfg, msg.arbitration_id, bytes(msg.data)
+        if msg.is_error_frame:
+            self._set_fault("CAN error frame on the bus")
+        elif a == 0x180 + c.node_id and len(d) >= 6:
+            sw, pos = struct.unpack_from("<Hi", d)
+            self.statusword, self.theta = sw, pos * 2 * math.pi / c.counts_per_rev
+            self._rx_tpdo += 1
+            self._reply.set()
+            if sw & SW_FAULT:
+                self._set_fault(f"drive statusword fault bit set (0x{sw:04x})")
+        elif a == c.torque_frame_id and len(d) >= 2:
+            self.tau_s = struct.unpack_from("<h", d)[0] / 100.0
+        elif a == c.imu_frame_id and len(d) >= 4:
+            acc, gyro = struct.unpack_from("<hh", d)
+            self.acc, self.gyro = acc / 100.0, gyro / 1000.0
+        elif a == 0x080 + c.node_id and len(d) >= 2:
+            code = struct.unpack_from("<H", d)[0]
+            if code:
+                self._set_fault(f"drive EMCY 0x{code:04x}")
+        elif a == 0x700 + c.node_id:
+            self._drive_hb = time.monotonic()
+
+    def on_error(self, exc: Exception) -> None:
+        self._set_fault(f"CAN receive thread died: {exc}")
+
+    def _set_fault(self, text: str) -> None:
+        if self.fault is None:
+            self.fault = text
+
+    # ---- start-up -------------------------------------------------------------------------
+    def connect(self, timeout: float = 2.0) -> None:
+        """NMT, SDO configuration with read-back, PDO mapping, NMT start, drive heartbeat."""
+        c, sdo = self.cfg, self.node.sdo
+        self.node.nmt.send_command(0x82)  # reset communication -> pre-operational
+        time.sleep(0.01)
+        try:
+            sdo.download(0x1017, 0, struct.pack("<H", c.drive_heartbeat_ms))
+            sdo.download(0x1016, 1, struct.pack("<I", (c.host_id << 16)
+                                                 | c.host_heartbeat_timeout_ms))
+            sdo.download(0x6007, 0, struct.pack("<h", c.abort_connection_option))
+            sdo.download(0x6060, 0, struct.pack("<b", CST_MODE))
+            for index, entries in ((0x1600, (0x60400010, 0x60710010)),
+                                   (0x1A00, (0x60410010, 0x60640020, 0x60770010))):
+                sdo.download(index, 0, b"\0")
+                for i, e in enumerate(entries, 1):
+                    sdo.download(index, i, struct.pack("<I", e))
+                sdo.download(index, 0, bytes([len(entries)]))
+            consumer = struct.unpack("<I", sdo.upload(0x1016, 1).ljust(4, b"\0"))[0]
+            abort = struct.unpack("<h", sdo.upload(0x6007, 0)[:2].ljust(2, b"\0"))[0]
+        except canopen.SdoError as e:
+            raise CanSetupError(f"drive {c.node_id}: SDO configuration failed: {e}") from e
+        if consumer & 0xFFFF != c.host_heartbeat_timeout_ms or consumer >> 16 != c.host_id:
+            raise CanSetupError(f"drive {c.node_id}: heartbeat consumer read back as "
+                                f"0x{consumer:08x}; refusing to enable without it")
+        if abort != c.abort_connection_option:
+            raise CanSetupError(f"drive {c.node_id}: abort-connection option read back as "
+                                f"{abort}; refusing to enable without it")
+        self.node.nmt.send_command(0x01)  # start
+        self._drive_hb = 0.0
+        deadline = time.monotonic() + timeout
+        while self._drive_hb == 0.0:
+            self._send_cyclic(CW_SHUTDOWN, 0)  # keep our heartbeat going meanwhile
+            if time.monotonic() > deadline:
+                raise CanSetupError(f"drive {c.node_id}: no heartbeat after NMT start")
+            time.sleep(0.005)
+
+    # ---- the rig interface ----------------------------------------------------------------
+    def start_trial(self, coupled: bool, sprint: bool) -> None:
+        """Coupled: shutdown -> switch on -> enable. UNCOUPLED: the drive stays disabled."""
+        self.coupled, self.tau, self._imu_theta = coupled, 0.0, 0.0
+        if self.simulation is not None:
+            self.simulation.start_trial(coupled, sprint)
+        if self.fault:
+            return
+        for cw in ((CW_SHUTDOWN, CW_SWITCH_ON, CW_ENABLE) if coupled else (CW_SHUTDOWN,)):
+            self._send_cyclic(cw, 0)
+            self._wait_reply()
+        self.enabled = coupled and self.statusword & 0x6F == 0x27
+        if coupled and not self.enabled and not self.fault:
+            self._set_fault(f"drive did not reach 'operation enabled' (0x{self.statusword:04x})")
+
+    def read(self) -> tuple[float, float, float, float]:
+        if not self.coupled:  # the IMU on the ankle: angle by integrating its gyroscope
+            self._imu_theta += self.dt * (self.gyro - self._imu_theta / 20.0)
+            return self._imu_theta, 0.0, self.acc, self.gyro
+        return self.theta, self.tau_s, self.acc, self.gyro
+
+    def write(self, tau: float) -> None:
+        self.tau = tau if self.enabled and self.fault is None else 0.0
+
+    def show(self, e_x: float, cursor_speed: float, target_speed: float) -> None:
+        """The subject display is the GUI's; a simulated subject (can_sim) is shown it here."""
+        if self.simulation is not None:
+            self.simulation.show(e_x, cursor_speed, target_speed)
+
+    def advance(self) -> None:
+        """This tick's transmit (RPDO, SYNC, host heartbeat) and the answer to the SYNC."""
+        self._check_drive_heartbeat()
+        cw = CW_ENABLE if self.enabled and self.fault is None else CW_QUICK_STOP
+        per_mille = round(self.tau / self.cfg.rated_torque_Nm * 1000)
+        self._send_cyclic(cw, max(-1000, min(1000, per_mille)))
+        if self._wait_reply():
+            self._lost = 0
+        else:
+            self._lost += 1
+            if self._lost >= self.cfg.lost_tpdo_limit:
+                self._set_fault(f"no TPDO from the drive for {self._lost} ticks")
+        if self.bus.state == can.BusState.ERROR:
+            self._set_fault("CAN bus-off")
+
+    def disable(self) -> None:
+        """Quick stop and zero torque, now."""
+        self.enabled, self.tau = False, 0.0
+        self._send_cyclic(CW_QUICK_STOP, 0)  # a failed send is a fault; the drive's own
+        # heartbeat consumer then stops it within its consumer time
+
+    @property
+    def difficulty(self) -> bool:
+        """A person reports difficulty through the operator's button; a simulated one here."""
+        return self.simulation is not None and self.simulation.difficulty
+
+    def close(self) -> None:
+        self.disable()
+        self.network.disconnect()
+
+
+    # ---- helpers --------------------------------------------------------------------------
+    def _send_cyclic(self, controlword: int, per_mille: int) -> None:
+        c = self.cfg
+        self._reply.clear()
+        try:
+            self.bus.send(can.Message(arbitration_id=0x200 + c.node_id, is_extended_id=False,
+                                      data=struct.pack("<Hh", controlword, per_mille)))
+            self.bus.send(can.Message(arbitration_id=0x080, is_extended_id=False, data=b""))
+            self.bus.send(can.Message(arbitration_id=0x700 + c.host_id, is_extended_id=False,
+                                      data=b"\x05"))
+        except can.CanError as e:  # e.g. transmit queue full
+            self._set_fault(f"CAN transmit failed: {e}")
+
+    def _wait_reply(self) -> bool:
+        return self._reply.wait(self.cfg.reply_timeout_ms / 1000.0)
+
+    def _check_drive_heartbeat(self) -> None:
+        silent = time.monotonic() - self._drive_hb
+        if silent > 3 * self.cfg.drive_heartbeat_ms / 1000.0:
+            self._set_fault(f"drive heartbeat lost ({silent * 1000:.0f} ms)")
+
+
+def can_sim_rig(settings: CanSettings, drive, subject, dt: float, seed: int):
+    """The CAN rig code against a simulated CiA 402 drive on an in-process virtual bus.
+
+    A dry run of the whole CAN path (start-up, PDOs, SYNC, heartbeats) with nobody on the rig.
+    Returns (rig, simulated drive).
+    """
+    from .can_drive_sim import SimulatedDrive
+    from .simrig import SimRig
+
+    channel = f"exotrial-can-sim-{id(settings)}"
+    host = can.Bus(interface="virtual", channel=channel)
+    peer = can.Bus(interface="virtual", channel=channel)
+    sim = SimRig(drive, subject, dt, seed)
+    drive_sim = SimulatedDrive(peer, sim, settings.node_id,
+                               {"torque": settings.torque_frame_id, "imu": settings.imu_frame_id},
+                               settings.rated_torque_Nm, settings.counts_per_rev)
+    rig = CanRig(settings, dt, bus=host)
+    rig.simulation = sim
+    rig.connect()
+    return rig, drive_sim

@@ -1,0 +1,139 @@
+"""The CAN rig against a simulated CiA 402 drive on a python-can virtual bus: start-up,
+streaming and every fault path, each ending in the safe state with no torque latched."""
+
+import itertools
+import re
+import struct
+import time
+
+import can
+import numpy as np
+import pytest
+
+from exotrial.device import safety as sf
+from exotrial.device.can_drive_sim import SimulatedDrive
+from exotrial.device.can_rig import CanRig, CanSettings, CanSetupError
+from exotrial.device.controller import Controller
+from exotrial.device.params import ControllerParams, DriveParams
+from exotrial.device.safety import Safety, SafetyLimits
+from exotrial.device.simrig import SimRig
+from exotrial.device.subject import SubjectParams
+from exotrial.device.trial import CH, TrialLoop, TrialSpec
+
+_channels = itertools.count()
+SETTINGS = CanSettings(interface="virtual", channel="unused", reply_timeout_ms=20.0)
+
+
+class Pair:
+    def __init__(self, drive_cls=SimulatedDrive):
+        ch = f"exotrial-test-{next(_channels)}"
+        self.bus_host = can.Bus(interface="virtual", channel=ch, receive_own_messages=False)
+        self.bus_drive = can.Bus(interface="virtual", channel=ch, receive_own_messages=False)
+        sim = SimRig(DriveParams(), SubjectParams.draw(1), 1e-3, 1)
+        self.drive = drive_cls(self.bus_drive, sim, SETTINGS.node_id,
+                               {"torque": SETTINGS.torque_frame_id, "imu": SETTINGS.imu_frame_id},
+                               SETTINGS.rated_torque_Nm, SETTINGS.counts_per_rev)
+        self.rig = CanRig(SETTINGS, 1e-3, bus=self.bus_host)
+
+    def loop(self, seconds=1.0, ic=-0.1):
+        spec = TrialSpec(seconds, True, False, ((0.0, ic),), 0.0, 1.0)
+        ctl = Controller(DriveParams(), ControllerParams())
+        return TrialLoop(spec, self.rig, ctl, Safety(SafetyLimits(), 1e-3), 1e-3)
+
+    def close(self):
+        self.drive.shutdown()
+        self.rig.close()
+        self.bus_drive.shutdown()
+
+
+@pytest.fixture
+def pair():
+    p = Pair()
+    p.rig.connect()
+    yield p
+    p.close()
+
+
+def test_startup_configures_and_reads_back(pair):
+    od = pair.drive.od
+    assert struct.unpack("<I", od[(0x1016, 1)])[0] == (100 << 16) | 50
+    assert struct.unpack("<h", od[(0x6007, 0)])[0] == 3 and od[(0x6060, 0)] == b"\x0a"
+    assert od[(0x1600, 0)] == b"\x02" and od[(0x1A00, 0)] == b"\x03"
+    assert pair.drive.nmt == "OPERATIONAL" and pair.rig.fault is None
+
+
+def test_streaming_trial_over_can(pair):
+    loop = pair.loop(1.0)
+    data = loop.run_fast()
+    assert loop.safety.tripped is None and len(data) == 1000
+    assert pair.drive.state == "enabled"
+    assert np.ptp(data[:, CH["theta"]]) > 0.01  # the leg swings; the encoder follows
+    pair.rig.disable()
+    time.sleep(0.02)  # the drive handles the frame on its own thread
+    assert pair.drive.state == "quick_stop"
+
+
+class NoConsumer(SimulatedDrive):
+    def _sdo(self, d):
+        if struct.unpack_from("<H", d, 1)[0] == 0x1016 and d[0] & 0xE0 == 0x20:
+            self.send(0x580 + self.id, bytes([0x60]) + d[1:4] + b"\0\0\0\0")  # acked, ignored
+            return
+        super()._sdo(d)
+
+
+def test_refuses_to_enable_without_heartbeat_consumer():
+    p = Pair(NoConsumer)
+    try:
+        with pytest.raises(CanSetupError, match="heartbeat consumer"):
+            p.rig.connect()
+        assert p.drive.state == "switch_on_disabled"
+    finally:
+        p.close()
+
+
+def run_with_fault(pair, inject, at_tick=300):
+    loop = pair.loop(2.0)
+    rows = []
+    while not loop.done:
+        if loop.k == at_tick:
+            inject(pair)
+        rows.append(loop.tick())
+        if loop.safety.tripped:
+            break
+    pair.rig.disable()
+    return loop, np.array(rows)
+
+
+@pytest.mark.parametrize("name,inject,words", [
+    ("heartbeat", lambda p: p.drive.inject.add("no_heartbeat"), "heartbeat lost"),
+    ("emcy", lambda p: p.drive.inject.add("emcy"), "EMCY 0x2310"),
+    ("fault bit", lambda p: p.drive.inject.add("fault_bit"), "fault bit"),
+    ("lost frames", lambda p: p.drive.inject.add("drop_tpdo"), "no TPDO"),
+    ("error frame", lambda p: p.bus_drive.send(can.Message(is_error_frame=True)), "error frame"),
+    # stopping the thread takes longer than the drive's 50 ms consumer time: either is right
+    ("receive thread", lambda p: p.rig.network.notifier.stop(), "no TPDO|EMCY 0x8130"),
+])
+def test_faults_end_safe(pair, name, inject, words):
+    loop, data = run_with_fault(pair, inject)
+    trip = loop.safety.tripped
+    assert trip is not None and trip.code == sf.RIG and re.search(words, trip.detail), trip
+    assert data[-1, CH["tau_cmd"]] == 0.0 and pair.rig.tau == 0.0
+    assert pair.drive.target == 0.0 or pair.drive.state in ("quick_stop", "fault")
+
+
+def test_transmit_queue_full(pair, monkeypatch):
+    def full(*a, **k):
+        raise can.CanOperationError("Transmit buffer full")
+
+    loop, data = run_with_fault(pair, lambda p: monkeypatch.setattr(p.bus_host, "send", full))
+    assert "transmit failed" in loop.safety.tripped.detail
+    assert data[-1, CH["tau_cmd"]] == 0.0
+
+
+def test_host_loop_frozen_drive_stops_by_itself(pair):
+    loop = pair.loop(1.0)
+    for _ in range(200):
+        loop.tick()
+    assert pair.drive.state == "enabled"
+    time.sleep(0.12)  # the loop freezes: no RPDO, no SYNC, no host heartbeat
+    assert pair.drive.state == "fault" and pair.drive.target == 0.0
