@@ -18,6 +18,8 @@ from exotrial.device.trial import CH, TrialSpec
 from exotrial.device.worker import DeviceClient, WorkerConfig, WorkerDied
 from tests.conftest import ROOT
 
+sys.path.insert(0, str(ROOT / "bench"))
+
 ASSIST = TrialSpec(15.0, True, True, ((0.0, -0.14),), 2.4, 1.0)
 
 
@@ -178,3 +180,37 @@ def test_session_side_killed_mid_trial_worker_stops(tmp_path):
     else:
         os.kill(worker_pid, signal.SIGKILL)
         pytest.fail("worker still running 5 s after the session side was killed")
+
+
+def test_strap_off_runaway_trips_and_ends_with_zero_torque():
+    # The brace comes undone mid-ASSIST: alone, the non-passive controller drives the arm into
+    # a growing swing. It must end tripped with zero torque (here: the hard angle limit).
+    from exotrial.device.controller import Controller
+    from exotrial.device.safety import Safety
+    from exotrial.device.simrig import SimRig
+    from exotrial.device.subject import SubjectParams
+    from exotrial.device.trial import TrialLoop
+
+    rig = SimRig(DriveParams(), SubjectParams.draw(3), 1e-3, 3)
+    loop = TrialLoop(TrialSpec(20.0, True, True, ((0.0, -0.14),), 2.4, 1.0), rig,
+                     Controller(DriveParams(), ControllerParams()), Safety(SafetyLimits(), 1e-3),
+                     1e-3)
+    rows = []
+    while not loop.done and loop.safety.tripped is None:
+        if loop.k == 5000:
+            rig.strap_off()
+        rows.append(loop.tick())
+    trip = loop.safety.tripped
+    assert trip is not None and trip.code in (sf.ANGLE_HARD, sf.ENERGY, sf.OSCILLATION,
+                                              sf.VELOCITY, sf.SENSOR)
+    loop.safety.hold_zero = True
+    assert loop.tick()[CH["tau_cmd"]] == 0.0
+
+
+def test_no_trip_in_normal_assist_swings():
+    # 8 simulated subjects x 3 I_c x sprint/free swing x 15 s = 12 simulated minutes
+    # (bench/safety.py runs the 30 minutes of the issue).
+    from bench_safety import normal_minutes
+
+    trips, minutes = normal_minutes(subjects=range(1, 9))
+    assert trips == [] and minutes >= 12

@@ -17,6 +17,9 @@ Applied to every torque command before it reaches the drive, every tick:
 * sensor sanity: torque-sensor reading beyond twice the torque limit or an angle beyond ±π
   (a full-scale or garbage value) trips ``SENSOR``; an encoder that does not change for 100 ms
   while more than 4 N·m is commanded (more than the arm's gravity needs) trips ``STALE``;
+* hard angle limit (``ANGLE_HARD``): the arm ``hard_margin_rad`` beyond a soft limit means it
+  is running away although torque into the limit was zeroed — e.g. the strap came off and the
+  non-passive ASSIST controller drives the arm alone (tests/test_worker.py, strap-off);
 * an operator stop (``OPERATOR``) latches like any trip until :meth:`reset`.
 
 Once tripped, the command is 0 until reset. Every trip records what, when and the values.
@@ -28,13 +31,13 @@ import math
 from dataclasses import dataclass, field
 
 NONFINITE, VELOCITY, ENERGY, OSCILLATION, OPERATOR, WATCHDOG, DEADLINE = (1, 2, 4, 8, 16, 32, 64)
-SENSOR, STALE, RIG = 1024, 2048, 4096
+SENSOR, STALE, RIG, ANGLE_HARD = 1024, 2048, 4096, 8192
 ANGLE_LIMIT, SATURATED = 256, 512
 TRIP_NAMES = {NONFINITE: "non-finite value", VELOCITY: "velocity limit", ENERGY: "energy budget "
               "(passivity observer)", OSCILLATION: "oscillation above the voluntary band",
               OPERATOR: "operator stop", WATCHDOG: "watchdog", DEADLINE: "deadline misses",
               SENSOR: "sensor value out of range", STALE: "encoder frozen under torque",
-              RIG: "rig fault"}
+              RIG: "rig fault", ANGLE_HARD: "arm beyond the hard angle limit"}
 
 
 @dataclass
@@ -50,6 +53,7 @@ class SafetyLimits:
     osc_rms_Nm: float = 2.5
     stale_s: float = 0.1
     stale_torque_Nm: float = 4.0
+    hard_margin_rad: float = 1.0  # beyond the knee's range: only a runaway gets there
 
 
 @dataclass
@@ -113,6 +117,9 @@ class Safety:
             self.trip(VELOCITY, t, omega=omega)
         if abs(tau_s) > 2 * lim.torque_limit or abs(theta) > math.pi:
             self.trip(SENSOR, t, tau_s=tau_s, theta=theta)
+        if (theta > lim.angle_max + lim.hard_margin_rad
+                or theta < lim.angle_min - lim.hard_margin_rad):
+            self.trip(ANGLE_HARD, t, theta=theta)
         self._same_s = self._same_s + dt if theta == self._last_theta else 0.0
         self._last_theta = theta
         if self._same_s >= lim.stale_s and abs(tau) > lim.stale_torque_Nm:

@@ -81,6 +81,10 @@ class SimRig:
         self.enabled = False
         self.tau_cmd = 0.0
 
+    def strap_off(self) -> None:
+        """Fault injection: the ankle brace comes undone (nothing couples leg and arm)."""
+        self.mech.dr = self.mech.dr.model_copy(update={"k_b": 0.0, "b_b": 0.0})
+
     def show(self, e_x: float, cursor_speed: float, target_speed: float) -> None:
         self.subject.see(e_x, cursor_speed, target_speed)
 
