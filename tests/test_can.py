@@ -137,3 +137,17 @@ def test_host_loop_frozen_drive_stops_by_itself(pair):
     assert pair.drive.state == "enabled"
     time.sleep(0.12)  # the loop freezes: no RPDO, no SYNC, no host heartbeat
     assert pair.drive.state == "fault" and pair.drive.target == 0.0
+
+
+def test_bus_off(pair, monkeypatch):
+    loop, data = run_with_fault(pair, lambda p: monkeypatch.setattr(
+        type(p.bus_host), "state", property(lambda self: can.BusState.ERROR), raising=False))
+    assert "bus-off" in loop.safety.tripped.detail and data[-1, CH["tau_cmd"]] == 0.0
+
+
+def test_uncoupled_keeps_the_drive_disabled(pair):
+    spec = TrialSpec(0.5, False, True, ((0.0, 0.0),), 2.0, 1.0)
+    loop = TrialLoop(spec, pair.rig, Controller(DriveParams(), ControllerParams()),
+                     Safety(SafetyLimits(), 1e-3), 1e-3)
+    data = loop.run_fast()
+    assert pair.drive.state == "ready" and np.all(data[:, CH["tau_cmd"]] == 0.0)

@@ -189,7 +189,8 @@ class CanRig(can.Listener):
     def advance(self) -> None:
         """This tick's transmit (RPDO, SYNC, host heartbeat) and the answer to the SYNC."""
         self._check_drive_heartbeat()
-        cw = CW_ENABLE if self.enabled and self.fault is None else CW_QUICK_STOP
+        # a fault: quick stop; UNCOUPLED or between trials: 'ready to switch on' (power off)
+        cw = CW_QUICK_STOP if self.fault else (CW_ENABLE if self.enabled else CW_SHUTDOWN)
         per_mille = round(self.tau / self.cfg.rated_torque_Nm * 1000)
         self._send_cyclic(cw, max(-1000, min(1000, per_mille)))
         if self._wait_reply():
