@@ -36,7 +36,9 @@ class DriveParams(BaseModel):
         "above the 10 Hz range where the paper's second-order model fits (§2.2.1).")
     b_t: float = Field(2.0, ge=0, description="Cable-drive damping, N·m·s/rad.")
     ratio: float = Field(10.0, gt=0, description="Cable-drive ratio (paper: 10:1).")
-    torque_limit: float = Field(20.0, gt=0, description="Continuous torque at the arm, N·m.")
+    torque_limit: float = Field(
+        20.0, gt=0, le=20.0, description="Continuous torque at the arm, N·m: the hardware's rating "
+        "(paper: 20 N·m) is the ceiling; a rig file may lower it, never raise it.")
     counts_per_rev: int = Field(131072, gt=0, description="Encoder counts (paper).")
     k_b: float = Field(
         400.0, gt=0, description="Ankle-brace coupling stiffness, N·m/rad: soft tissue and strap "

@@ -71,39 +71,31 @@ class Mechanics:
             return
         d, lg = self.dr, self.leg
         h = dt / self.substeps
-        J_out = d.J_p + d.I_arm
-        th_m, om_m, th, om, th_h, om_h = (
-            self.th_m,
-            self.om_m,
-            self.th,
-            self.om,
-            self.th_h,
-            self.om_h,
-        )
+        # parameters as local floats: attribute look-ups would cost more than the arithmetic
+        k_t, b_t, k_b, b_b = d.k_t, d.b_t, d.k_b, d.b_b
+        k_arm, b_arm, b_m = d.k_arm, d.b_arm, d.b_m
+        inv_J_m, inv_J_out, inv_I_h = 1.0 / d.J_m, 1.0 / (d.J_p + d.I_arm), 1.0 / lg.I_h
+        imposed, sin = self.port_imposed, math.sin
+        th_m, om_m, th, om = self.th_m, self.om_m, self.th, self.om
+        th_h, om_h = self.th_h, self.om_h
         for _ in range(self.substeps):
-            tau_t = d.k_t * (th_m - th) + d.b_t * (om_m - om)
-            tau_b = d.k_b * (th_h - th) + d.b_b * (om_h - om)
-            grav = d.k_arm * math.sin(th)
-            acc_m = (tau_m - tau_t - d.b_m * om_m) / d.J_m
-            acc = (tau_t + tau_b - d.b_arm * om - grav) / J_out
-            acc_h = (tau_mus - tau_b + leg_passive_torque(lg, th_h, om_h)) / lg.I_h
+            tau_t = k_t * (th_m - th) + b_t * (om_m - om)
+            tau_b = k_b * (th_h - th) + b_b * (om_h - om)
+            grav = k_arm * sin(th)
+            acc_m = (tau_m - tau_t - b_m * om_m) * inv_J_m
+            acc = (tau_t + tau_b - b_arm * om - grav) * inv_J_out
+            acc_h = (tau_mus - tau_b + leg_passive_torque(lg, th_h, om_h)) * inv_I_h
             om_m += h * acc_m
             om += h * acc
             th_m += h * om_m
             th += h * om
-            if not self.port_imposed:
+            if not imposed:
                 om_h += h * acc_h
             th_h += h * om_h  # imposed: the port moves at the velocity it was given
-        self.th_m, self.om_m, self.th, self.om, self.th_h, self.om_h = (
-            th_m,
-            om_m,
-            th,
-            om,
-            th_h,
-            om_h,
-        )
+        self.th_m, self.om_m, self.th, self.om = th_m, om_m, th, om
+        self.th_h, self.om_h = th_h, om_h
         self.acc, self.acc_h, self.tau_b = acc, acc_h, tau_b
-        self.tau_s = tau_b - d.b_arm * om - grav - d.I_arm * acc
+        self.tau_s = tau_b - b_arm * om - grav - d.I_arm * acc
 
     def _step_leg(self, tau_mus: float, dt: float) -> None:
         lg = self.leg

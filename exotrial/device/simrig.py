@@ -12,8 +12,8 @@ angular velocity, §2.3.1); torque sensor with noise. All noise from one seeded 
 from __future__ import annotations
 
 import math
-import random
 
+from .noise import Gauss
 from .params import DriveParams
 from .plant import Mechanics
 from .subject import Subject, SubjectParams
@@ -39,10 +39,11 @@ class SimRig:
     )
 
     name = "sim"
+    fault = None  # the simulated rig has no faults of its own (the CAN rig does)
 
     def __init__(self, drive: DriveParams, subject: SubjectParams, dt: float, seed: int):
         self.drive, self.subject_params, self.dt, self.seed = drive, subject, dt, seed
-        self.rng = random.Random(seed * 7919 + 1)
+        self.rng = Gauss(seed * 7919 + 1)
         self.subject = Subject(subject, dt, seed)
         self.q = 2 * math.pi / drive.counts_per_rev
         self.imu_every = max(1, round(1.0 / (drive.imu_rate_hz * dt)))
@@ -61,7 +62,7 @@ class SimRig:
 
     def read(self) -> tuple[float, float, float, float]:
         """(encoder angle rad, sensor torque N·m, IMU acceleration rad/s², IMU gyro rad/s)."""
-        m, d, g = self.mech, self.drive, self.rng.gauss
+        m, d, g = self.mech, self.drive, self.rng
         if self._k % self.imu_every == 0:
             if m.coupled:
                 self.acc_held = m.acc + d.imu_acc_bias + g(0.0, d.imu_acc_noise)

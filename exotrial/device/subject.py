@@ -36,6 +36,7 @@ import math
 import random
 from dataclasses import dataclass
 
+from .noise import Gauss
 from .params import LegParams
 
 
@@ -77,7 +78,7 @@ class Subject:
 
     def __init__(self, params: SubjectParams, dt: float, seed: int):
         self.p, self.dt = params, dt
-        self.rng = random.Random(seed)
+        self.rng = Gauss(seed)
         self._nvis = max(1, round(params.visual_delay_s / dt))
         self.start_trial(sprint=False)
 
@@ -124,7 +125,7 @@ class Subject:
             cmd *= max(0.0, 1.0 - abs(omega) / p.v_max)
             if theta * omega > 0:
                 cmd *= max(0.0, 1.0 - max(0.0, abs(theta) - p.A_comfort) / 0.3)
-        self.noise_state += 0.1 * (self.rng.gauss(0.0, 1.0) - self.noise_state)
+        self.noise_state += 0.1 * (self.rng() - self.noise_state)
         cmd *= 1.0 + p.noise * 3.0 * self.noise_state
         self.tau += (dt / 0.04) * (cmd - self.tau)  # activation dynamics
         self._perceive_difficulty(omega)

@@ -299,6 +299,8 @@ class SessionRunner:
                  "rms_window_s": spec.rms_window_s, "dt": self.ctl_params.dt,
                  **_timing(data[:, CH["period"]], self.ctl_params.dt),
                  "missed_samples": int(info.get("missed_samples", 0)),
+                 "compute_median_s": float(info.get("compute_median_s", np.nan)),
+                 "compute_max_s": float(info.get("compute_max_s", np.nan)),
                  "clock": self.clock, "policy": getattr(dev, "policy", ""),
                  "difficulty_reported": bool(difficulty),
                  "operator_notes": "\n".join(self._trial_notes)}
