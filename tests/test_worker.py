@@ -214,3 +214,21 @@ def test_no_trip_in_normal_assist_swings():
 
     trips, minutes = normal_minutes(subjects=range(1, 9))
     assert trips == [] and minutes >= 12
+
+
+def test_simulated_time_is_deterministic_for_a_seed():
+    runs = []
+    for _ in range(2):
+        c = DeviceClient(config())
+        try:
+            runs.append(c.run_trial(short(3.0))[0])
+        finally:
+            c.close()
+    np.testing.assert_array_equal(runs[0], runs[1])
+
+
+def test_set_ic_mid_trial(client):
+    threading.Timer(0.2, lambda: client.send("set_ic", 0.0)).start()  # trial lasts ~0.8 s
+    data, info = client.run_trial(TrialSpec(60.0, True, True, ((0.0, -0.12),), 2.4, 1.0))
+    assert data[0, CH["I_c"]] == -0.12 and data[-1, CH["I_c"]] == 0.0
+    assert any(what == "I_c" for _, what, _ in info["events"])
