@@ -220,7 +220,7 @@ class SessionRunner:
         return self._running.condition if self._running else None
 
     def start_next(self) -> TrialResult:
-        """Run the next planned trial to its end (fast mode) and record it."""
+        """Run the next planned trial to its end through the worker, and record it."""
         self._require("start_next")
         self.s.store.check_free()  # refuse before the subject starts, not after
         plan = self.s.plans[self.next_index]
