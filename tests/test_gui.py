@@ -125,3 +125,22 @@ def test_auto_runs_a_whole_session_and_exits_0(qtbot, tmp_path):
     [folder] = list(tmp_path.glob("demo01/*"))
     assert len(list(folder.glob("trial-*.h5"))) == 7
     assert (tmp_path / "shots" / "operator.png").exists()
+
+
+def test_setup_dialog_validates_on_pick(qtbot, write):
+    from PySide6.QtWidgets import QDialogButtonBox
+
+    from exotrial.gui.setup_dialog import SetupDialog
+
+    d = SetupDialog(str(DEMO_PROTOCOL), str(ROOT / "rigs/sim.yaml"), "s01", "data")
+    qtbot.addWidget(d)
+    start = d.buttons.button(QDialogButtonBox.Ok)
+    assert start.isEnabled() and "7 trials" in d.problems.text()
+    bad = write('name: x\nversion: "1"\nblocks:\n  - kind: baseline\n    trails: 2\n')
+    d.protocol.setText(str(bad))
+    assert not start.isEnabled()
+    assert f"{bad}:5:5: blocks[0].trails: unknown key `trails`" in d.problems.text()
+    assert "did you mean `trials`?" in d.problems.text()
+    d.protocol.setText(str(DEMO_PROTOCOL))
+    d.subject.setText("")
+    assert not start.isEnabled() and "subject id" in d.problems.text()
