@@ -33,8 +33,7 @@ def test_measured_impedance_matches_model(frac):
     for f in (0.3, 1.0, 2.0, 3.0):
         Z, _ = measure_impedance(f, ic, cycles=4, settle_cycles=2)
         Zm = port_impedance(f, ic)[0]
-        tol = 0.07 if frac == -1.0 else 0.05  # full compensation: 6.1 % at 0.3 Hz (issue note)
-        assert abs(Z - Zm) / abs(Zm) < tol, (f, ic, Z, Zm)
+        assert abs(Z - Zm) / abs(Zm) < 0.05, (f, ic, Z, Zm)  # issue: within 5 %
         if ic < 0:
             assert Z.real < 0
 

@@ -1,7 +1,7 @@
-"""Simulated study over 6 seeds: the paper's directions of effect that our physics gives.
+"""Simulated study over 6 seeds: the paper's directions of effect (issue 3's list).
 
-Numbers beside the paper's are printed (run with -s) and quoted in the issue notes. Not every
-direction of the paper holds in the simulation (see the notes): only those that do are asserted.
+Numbers beside the paper's are printed (run with -s) and quoted in the issue notes. The
+analysis is the one `exotrial-analyze` runs; nothing here is tuned to the answer.
 """
 
 import json
@@ -45,7 +45,8 @@ def test_baseline_slows_the_catch_up(summary):
     print("R(t_c):", {k: (round(v["mean"], 1), round(v["sem"], 1)) for k, v in tc.items()},
           "paper U,B +41.7 ± 21.2, U,A +19.0 ± 15.3")
     assert tc["U,B"]["mean"] > 15 and tc["U,B"]["n"] == 6
-    assert tc["B,A"]["mean"] < 0  # inertia compensation recovers the catch-up time
+    assert tc["B,A"]["mean"] < 0  # inertia compensation recovers the catch-up time ...
+    assert tc["U,A"]["mean"] > 0  # ... but not down to UNCOUPLED: BASELINE > ASSIST > UNCOUPLED
     assert summary["measures"]["t_c"]["anova_p"]["condition"] < 0.01
 
 
@@ -53,6 +54,7 @@ def test_baseline_swings_slower(summary):
     fc = summary["measures"]["f_c_tr"]["percentage_variation"]
     print("R(f_c_tr):", {k: round(v["mean"], 1) for k, v in fc.items()})
     assert fc["U,B"]["mean"] < 0
+    assert fc["B,A"]["mean"] > 0  # recovering in ASSIST
 
 
 def test_calibration_lands_in_the_papers_region(summary):
@@ -61,9 +63,12 @@ def test_calibration_lands_in_the_papers_region(summary):
     assert all(-0.2 <= v <= -0.09 for v in ic["per_subject"].values())
 
 
-def test_assist_overshoots_and_removing_ic_slows(summary):
+def test_removing_ic_slows_and_assist_tracks_worst(summary):
     a = summary["alpha_E_by_condition"]
+    catch = summary["catch"]
     print("alpha_E:", {k: round(v["mean"], 3) for k, v in a.items()},
-          "catch:", summary["catch"]["ic_off"], summary["catch"]["ic_off_window"])
-    assert a["ASSIST"]["mean"] < a["BASELINE"]["mean"]  # paper: a negative zero in ASSIST
-    assert summary["catch"]["ic_off"]["mean"] < 1.0  # #11 / #10 (paper 0.96)
+          "catch #11/#10:", catch["ic_off"], "#4,#8:", catch["ic_off_window"])
+    assert catch["ic_off"]["mean"] < 1.0  # #11 / #10 (paper 0.96)
+    assert catch["ic_off_window"]["mean"] < 1.0  # #4, #8: Ω_h with I_c = 0 / steady state
+    rms = summary["measures"]["rms_e_x_ss"]["percentage_variation"]
+    assert rms["U,A"]["mean"] > rms["U,B"]["mean"] > 0  # §3.2: highest in ASSIST

@@ -52,19 +52,27 @@ def decimate(t: np.ndarray, x: np.ndarray, fs: float) -> tuple[np.ndarray, np.nd
     return t[::q][: len(xd)], xd, fs / q
 
 
-def swing_mode(t: np.ndarray, theta: np.ndarray, fs: float) -> SwingMode | None:
-    """The swing IMF's instantaneous frequency and amplitude; None if θ does not oscillate."""
+def swing_mode(t: np.ndarray, theta: np.ndarray, fs: float,
+               window: tuple[float, float] | None = None) -> SwingMode | None:
+    """The swing IMF's instantaneous frequency and amplitude; None if θ does not oscillate.
+
+    ``window`` (t0, t1): pick the IMF with the most energy there, where the measure will be
+    taken (a swing that speeds up moves between IMFs of one sift: mode mixing)."""
     td, x, fsd = decimate(t, np.asarray(theta, dtype=float), fs)
     x = x - np.mean(x)
     if len(x) < 20 or np.std(x) < 1e-6:
         return None
     pad = min(len(x) - 1, round(PAD_S * fsd))
-    xp = np.concatenate((-x[pad:0:-1], x, -x[-2:-pad - 2:-1]))  # odd mirror: tames end effects
+    # odd (point-symmetric) mirror about each end sample: no jump at the joins, tames end effects
+    xp = np.concatenate((2 * x[0] - x[pad:0:-1], x, 2 * x[-1] - x[-2:-pad - 2:-1]))
     with warnings.catch_warnings():  # emd's own numpy 'where' warning, harmless here
         warnings.simplefilter("ignore", UserWarning)
         imfs_p = emd.sift.sift(xp, return_residual=False, verbose="CRITICAL")
     imfs = imfs_p[pad:pad + len(x)]
-    rms = np.sqrt(np.mean(imfs**2, axis=0))
+    sel = np.ones(len(x), bool) if window is None else (td >= window[0]) & (td <= window[1])
+    if not sel.any():
+        sel[:] = True
+    rms = np.sqrt(np.mean(imfs[sel] ** 2, axis=0))
     duration = len(x) / fsd
     best = None
     for k in range(imfs.shape[1]):

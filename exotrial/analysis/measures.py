@@ -95,7 +95,7 @@ def _sprint_measures(row: dict, t: np.ndarray, Om: np.ndarray, ch: dict,
         row["Omega_h_tr"] = transient_mean(t, Om, t_c)
         ss = t > t_c
         row["rms_e_x_ss"] = float(np.sqrt(np.mean(e_x[ss] ** 2))) if ss.any() else NAN
-        mode = swing_mode(t, ch["theta"], 1.0 / dt)
+        mode = swing_mode(t, ch["theta"], 1.0 / dt, window=(0.0, t_c))
         if mode is None:
             missing.append("no swing oscillation found by EMD: f_c, A_c undefined")
         else:

@@ -64,10 +64,12 @@ class ControllerParams(BaseModel):
     cutoff_hz: float = Field(4.0, gt=0, description="Compensator low-pass cutoff (paper: 4 Hz).")
     filter_order: int = Field(4, ge=1, le=8, description="Butterworth order (paper: 4).")
     # LQ weights (Bryson's rule: 1 / largest acceptable value squared). Not in the paper; they
-    # give a ~20 Hz tracking bandwidth, a fifth of the cable resonance.
+    # give a ~16 Hz tracking bandwidth, a sixth of the cable resonance, and put the integral
+    # pole at 5.6 Hz: with it at 1.6 Hz (ξ_max 1 mrad·s) the slow integral left a residual
+    # negative damping of -0.003 N·m·s/rad, a 6 % impedance error at full compensation, 0.3 Hz.
     lq_theta_max: float = Field(0.01, gt=0, description="Acceptable tracking error, rad.")
     lq_omega_max: float = Field(1.0, gt=0, description="Acceptable velocity error, rad/s.")
-    lq_xi_max: float = Field(0.001, gt=0, description="Acceptable integral error, rad·s.")
+    lq_xi_max: float = Field(0.0003, gt=0, description="Acceptable integral error, rad·s.")
     lq_u_max: float = Field(2.0, gt=0, description="Torque scale in the LQ cost, N·m.")
     # Kalman weights: unmodelled torque (the cable, the leg) as acceleration noise.
     kf_acc_noise: float = Field(300.0, gt=0, description="Process noise, rad/s² RMS.")

@@ -12,22 +12,34 @@ Model (ours; the paper has none):
   simplest oscillator that locks to the leg's own natural frequency (so more inertia means
   slower swings, §3.1); the second term pushes toward the centre at each reversal and starts
   the swing from rest.
-* Effort ``a`` (N·m) regulates swing vigour: in sprint trials to make the subject's cursor speed
-  ``Omega_h`` follow ``Omega_ref + K_e·e_x`` (catch up, then hold); in free swing to keep a
-  comfortable RMS velocity felt through proprioception. A PI law, saturated at ``a_max`` for
-  pushing and ``-a_brake`` for braking, with a force-velocity factor, activation dynamics
-  (40 ms) and signal-dependent motor noise.
+* Effort ``a`` (N·m) regulates swing vigour. Vision sets the goal, proprioception regulates
+  the leg: in sprint trials the subject wants a leg speed ``Omega_ref + K_e·e_x`` (read from the
+  cursors after the visual delay: catch up, then hold) and compares it with the RMS velocity it
+  feels in its own leg (0.5 s averaging); in free swing it keeps a comfortable felt RMS
+  velocity. A PI law, saturated at ``a_max`` for pushing and ``-a_brake`` for braking, with a
+  force-velocity factor, activation dynamics (40 ms) and signal-dependent motor noise.
 * Amplitude: past a comfortable angle the subject stops pushing outward (people keep the foot
   clear of the chair and the knee short of full extension), so vigour must come partly from
   frequency, as in the paper (Figure 9).
-* Perceived difficulty reversing the leg (calibration, §2.3.1): the share of muscle power spent
-  braking, averaged over ~2 s. As I_c grows more negative the exoskeleton's negative damping
-  (Re Z < 0, §2.2.3) outgrows the leg's own, the subject must brake to hold the amplitude, and
-  it reports difficulty when that share passes its threshold for 1 s, judged only after the
-  first 5 s of a trial (the start-up from rest needs braking whatever I_c is). Measured on the
-  simulated rig, the share is ~0.02 at I_c = 0, 0.1-0.3 at -0.08, 0.6-0.7 at -0.12 and 0.85 at
-  -0.16; the per-subject threshold is drawn from 0.55-0.75, a property of the simulated person
-  chosen so that reports fall near the paper's -0.12 to -0.15 (the analysis is not tuned).
+* Co-contraction, the defensive strategy §2.3.1 expects of people facing unfamiliar, unstable
+  dynamics (impedance control of the limb, Burdet et al., Nature 2001; Franklin et al. 2003):
+  when reversing the swing needs braking (the share of the rhythm torque's power that is
+  negative, averaged over 2 s, past ``cc_onset``) the subject stiffens the knee, adding
+  ``c·(K_cc θ + B_cc θ̇)`` of opposing torque, ``c`` rising with a 2 s time constant and
+  relaxing with 20 s, carried from trial to trial (it is learnt, not switched per trial; the
+  subject does not know when I_c changes). K_cc = 6 N·m/rad and B_cc = 0.8 N·m·s/rad are ours:
+  a modest co-contraction (knee stiffness under voluntary co-contraction reaches tens of
+  N·m/rad), damping ratio ~0.13 on the loaded leg (0.62 kg·m², 16 N·m/rad). It keeps a person
+  from using the negative damping fully, as the paper's subjects did not (ASSIST slower than
+  UNCOUPLED, §3.1), and why removing I_c in a catch trial slows the leg (§3.3).
+* Perceived difficulty reversing the leg (calibration, §2.3.1): the share of *all* muscle power
+  spent braking (co-contraction included), averaged over ~2 s. As I_c grows more negative the
+  exoskeleton's negative damping (Re Z < 0, §2.2.3) outgrows the leg's own, the subject brakes
+  and stiffens, and it reports difficulty when that share passes its threshold for 1 s, judged
+  only after the first 5 s of a trial (the start-up from rest needs braking whatever I_c is).
+  The per-subject threshold is drawn from 0.55-0.75, a property of the simulated person; with
+  it the simulated reports fall at -0.13 to -0.18 (paper: -0.12 to -0.15; the analysis is not
+  tuned).
 """
 
 from __future__ import annotations
@@ -55,6 +67,13 @@ class SubjectParams:
     noise: float = 0.05  # relative motor noise
     brake_threshold: float = 0.65  # braking share of muscle power that feels "hard to reverse"
     A_comfort: float = 0.8  # beyond this angle (rad) the subject stops pushing outward
+    prop_tau_s: float = 0.5  # proprioceptive averaging of the felt RMS velocity, s
+    K_cc: float = 6.0  # knee stiffness added by full co-contraction, N·m/rad
+    B_cc: float = 0.8  # knee damping added by full co-contraction, N·m·s/rad
+    cc_onset: float = 0.1  # braking share at which the subject starts to co-contract
+    cc_full: float = 0.6  # braking share of full co-contraction
+    cc_rise_s: float = 2.0  # stiffening time constant, s
+    cc_relax_s: float = 20.0  # relaxing time constant, s
 
     @staticmethod
     def draw(seed: int) -> SubjectParams:
@@ -74,12 +93,14 @@ class Subject:
 
     __slots__ = ("p", "rng", "dt", "effort", "integ", "tau", "noise_state", "prop_ms",
                  "p_brake", "p_total", "hard_time", "difficulty", "_vis", "_vi", "_nvis",
-                 "sprint", "Omega_ref_seen", "t")
+                 "sprint", "Omega_ref_seen", "t", "share", "cocontraction", "p_brake_all",
+                 "p_total_all")
 
     def __init__(self, params: SubjectParams, dt: float, seed: int):
         self.p, self.dt = params, dt
         self.rng = Gauss(seed)
         self._nvis = max(1, round(params.visual_delay_s / dt))
+        self.cocontraction = 0.0  # carried from trial to trial: a learnt defensive state
         self.start_trial(sprint=False)
 
     def start_trial(self, sprint: bool) -> None:
@@ -87,7 +108,7 @@ class Subject:
         self.sprint = sprint
         self.effort = self.integ = self.tau = self.noise_state = 0.0
         self.prop_ms = 0.0  # proprioceptive mean square velocity
-        self.p_brake = self.p_total = 0.0
+        self.p_brake = self.p_total = self.share = self.p_brake_all = self.p_total_all = 0.0
         self.hard_time = 0.0
         self.difficulty = False
         self._vis = [(0.0, 0.0)] * self._nvis  # delayed (e_x, own-cursor speed)
@@ -104,13 +125,13 @@ class Subject:
     def step(self, theta: float, omega: float, strap: float) -> float:
         """Muscle torque (N·m) for the next tick from the leg's angle, velocity, strap force."""
         p, dt = self.p, self.dt
-        k = dt / 1.0  # 1 s proprioceptive averaging
-        self.prop_ms += k * (omega * omega - self.prop_ms)
-        if self.sprint:
-            e_seen, v_seen = self._vis[self._vi]  # oldest sample = delayed view
-            err = self.Omega_ref_seen + p.K_e * e_seen - v_seen
+        self.prop_ms += (dt / p.prop_tau_s) * (omega * omega - self.prop_ms)
+        speed = math.sqrt(self.prop_ms)  # felt RMS velocity of the leg
+        if self.sprint:  # vision sets the goal, proprioception regulates the leg
+            e_seen, _ = self._vis[self._vi]  # oldest sample = delayed view
+            err = self.Omega_ref_seen + p.K_e * e_seen - speed
         else:
-            err = p.Omega_comfort - math.sqrt(self.prop_ms)
+            err = p.Omega_comfort - speed
         self.integ += dt * err
         a = p.K_p * err + p.K_i * self.integ
         if a > p.a_max:
@@ -128,18 +149,30 @@ class Subject:
         self.noise_state += 0.1 * (self.rng() - self.noise_state)
         cmd *= 1.0 + p.noise * 3.0 * self.noise_state
         self.tau += (dt / 0.04) * (cmd - self.tau)  # activation dynamics
-        self._perceive_difficulty(omega)
-        return self.tau
+        c = self.cocontraction
+        total = self.tau - c * (p.B_cc * omega + p.K_cc * theta)
+        self._perceive_difficulty(omega, total)
+        return total
 
-    def _perceive_difficulty(self, omega: float) -> None:
+    def _perceive_difficulty(self, omega: float, total: float) -> None:
+        """Braking shares of muscle power: the swing's own (drives co-contraction) and all of
+        it, co-contraction included (felt as difficulty reversing the leg)."""
+        p, k = self.p, self.dt / 2.0
         self.t += self.dt
-        power = self.tau * omega
-        k = self.dt / 2.0
+        power, power_all = self.tau * omega, total * omega
         self.p_brake += k * (max(0.0, -power) - self.p_brake)
         self.p_total += k * (abs(power) - self.p_total)
+        self.p_brake_all += k * (max(0.0, -power_all) - self.p_brake_all)
+        self.p_total_all += k * (abs(power_all) - self.p_total_all)
         share = self.p_brake / self.p_total if self.p_total > 1e-3 else 0.0
+        felt = self.p_brake_all / self.p_total_all if self.p_total_all > 1e-3 else 0.0
+        # co-contraction: stiffen when the swing needs braking, relax slowly once it does not
+        target = min(1.0, max(0.0, (share - p.cc_onset) / (p.cc_full - p.cc_onset)))
+        tau_c = p.cc_rise_s if target > self.cocontraction else p.cc_relax_s
+        self.cocontraction += (self.dt / tau_c) * (target - self.cocontraction)
+        self.share = felt
         settled = self.t > 5.0  # judged once the swing has settled, not in the start-up
-        hard = settled and share > self.p.brake_threshold
+        hard = settled and felt > p.brake_threshold
         self.hard_time = self.hard_time + self.dt if hard else 0.0
         if self.hard_time >= 1.0:
             self.difficulty = True
