@@ -139,3 +139,18 @@ def test_analyze_bad_input(tmp_path, capsys):
 
     assert analyze([str(tmp_path / "nope"), "--out", str(tmp_path / "o")]) == 1
     assert "no such file" in capsys.readouterr().err
+
+
+def test_analyze_impedance_draws_figure4_and_reports_the_stability_boundary(tmp_path, capsys):
+    from exotrial.cli.analyze import main as analyze
+    from exotrial.device.params import LegParams
+    from exotrial.device.stability import coupled_poles, most_negative_stable_ic
+
+    assert analyze(["impedance", "--out", str(tmp_path)]) == 0
+    assert (tmp_path / "fig04_impedance.png").stat().st_size > 5000
+    boundary = most_negative_stable_ic(LegParams())
+    assert f"stable down to I_c = {boundary:.3f}" in capsys.readouterr().out
+    assert max(coupled_poles(boundary + 0.005, LegParams()).real) < 0
+    assert max(coupled_poles(boundary - 0.005, LegParams()).real) > 0
+    heavier = LegParams(I_h=0.44, b_h=0.4)  # more damping: stable further
+    assert most_negative_stable_ic(heavier) < boundary

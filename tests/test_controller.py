@@ -80,13 +80,38 @@ def _free_decay(ic: float, coupled_leg: bool, seconds: float = 4.0) -> float:
     return peak / 0.5
 
 
+def _alone_time_to(limit_rad: float, ic: float, seed: int, seconds: float) -> float | None:
+    """Exoskeleton alone (strap off, real sensors: IMU bias and noise, torque noise): the time
+    its arm takes to swing past ``limit_rad`` by itself, or None."""
+    from exotrial.device.simrig import SimRig
+    from exotrial.device.subject import SubjectParams
+
+    rig = SimRig(DriveParams(), SubjectParams.draw(seed), 1e-3, seed)
+    rig.strap_off()
+    ctl = Controller(DriveParams(), ControllerParams())
+    ctl.I_c = ic
+    for k in range(round(seconds / 1e-3)):
+        rig.write(ctl.step(*rig.read()[:3]))
+        rig.advance()
+        if abs(rig.mech.th) > limit_rad:
+            return k * 1e-3
+    return None
+
+
 def test_exoskeleton_alone_unstable_with_a_subject_stable():
-    # Our simulated exoskeleton alone is a free inertia down to I_c = -0.22 (its own net
-    # inertia: Routh on 0.22 + I_c·H_lo(s) = 0) and diverges beyond; the paper's rig, with more
-    # sensing lag, diverged alone at -0.14 (§4.1). Reported in the issue note.
+    # Small signal, our exoskeleton alone is a free inertia down to I_c = -0.22: with perfect
+    # tracking its motion obeys (0.22 + I_c·H_lo(s)) s² θ = 0, and |I_c·H_lo| < 0.22 on the
+    # jω axis keeps every root stable whatever the sensing lag (small gain; Routh agrees).
     assert _free_decay(0.0, coupled_leg=False) < 1.05
     assert _free_decay(-0.14, coupled_leg=False) < 1.05
     assert _free_decay(-0.30, coupled_leg=False) > 3.0
+    # With real sensors it cannot stay put at -0.14, §4.1: nothing restores it, and the
+    # positive acceleration feedback turns the IMU's bias and noise into torque. Measured:
+    # 1 rad in 2.3-4.8 s (seeds 1-5) at -0.14; at I_c = 0 under 0.07 rad in 6 s.
+    for seed in (1, 2, 3):
+        assert _alone_time_to(0.5, 0.0, seed, 6.0) is None
+        runaway = _alone_time_to(1.0, -0.14, seed, 6.0)
+        assert runaway is not None and runaway < 5.0
     # coupled to a simulated subject (passive leg + sensorimotor control) it stays bounded
     from exotrial.device.safety import Safety, SafetyLimits
     from exotrial.device.simrig import SimRig
@@ -102,10 +127,34 @@ def test_exoskeleton_alone_unstable_with_a_subject_stable():
     assert np.abs(data[:, CH["omega"]]).max() < 10
 
 
+def _growth_rate(ic: float, seconds: float = 10.0) -> float:
+    """Passive leg on the simulated rig after a push: growth rate (1/s) of the swing's peaks."""
+    drive, params = DriveParams(), ControllerParams()
+    ctl = Controller(drive, params)
+    ctl.I_c = ic
+    mech = Mechanics(drive, LegParams(), coupled=True)
+    mech.set_state(0.05, 0.5)
+    ctl.reset(0.05, 0.5)
+    om = np.empty(round(seconds / params.dt))
+    for k in range(len(om)):
+        mech.step(ctl.step(mech.th, mech.tau_s, mech.acc), 0.0, params.dt)
+        om[k] = abs(mech.om)
+    early, late = om[2000:4000].max(), om[-2000:].max()  # peaks around t = 3 s and t = 9 s
+    return math.log(late / early) / (seconds - 4.0)
+
+
 def test_most_negative_stable_ic_for_a_passive_leg():
-    # The passive leg alone (no muscle) is stable only while the exoskeleton's negative
-    # damping is below the leg's own: the subject's control must do the rest (§4.1).
-    stable = [ic for ic in np.arange(0.0, -0.3, -0.02) if _free_decay(ic, True, 3.0) < 1.0]
-    most = min(stable)
-    print(f"most negative stable I_c for the default passive leg: {most:.2f} kg m^2")
-    assert -0.14 < most < 0.0
+    # The passive leg (no muscle) is stable only while the exoskeleton's negative damping is
+    # below the leg's own; the subject's control must do the rest (§4.1). The linear model's
+    # boundary and the simulated rig's agree.
+    from exotrial.device.stability import most_negative_stable_ic
+
+    model = most_negative_stable_ic(LegParams())
+    grid = np.round(np.arange(-0.06, -0.165, -0.01), 2)
+    rates = [_growth_rate(ic) for ic in grid]
+    simulated = min(ic for ic, r in zip(grid, rates) if r < 0)
+    print(f"most negative stable I_c, default passive leg: model {model:.3f}, simulated "
+          f"{simulated:.2f} kg m^2 (growth rates {np.round(rates, 3)} 1/s)")
+    assert -0.14 < model < -0.10
+    assert abs(simulated - model) <= 0.02
+    assert rates == sorted(rates)  # more compensation, less stable

@@ -15,7 +15,8 @@ def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     ap = argparse.ArgumentParser(
         prog="exotrial-analyze", description="PATH... are session folders, subject folders or "
-        "a study folder; 'impedance' draws Figure 4 from the controller model.")
+        "a study folder; 'impedance' draws Figure 4 from the controller model and reports the "
+        "most negative I_c a passive leg stays stable with.")
     ap.add_argument("paths", nargs="+", metavar="PATH")
     ap.add_argument("--out", default="analysis", help="output folder (default analysis/)")
     args = ap.parse_args(argv)
@@ -23,8 +24,14 @@ def main(argv: list[str] | None = None) -> int:
     if args.paths == ["impedance"]:
         from ..analysis.figures import figure4
 
+        from ..device.params import LegParams
+        from ..device.stability import most_negative_stable_ic
+
         out.mkdir(parents=True, exist_ok=True)
         print("\n".join(str(out / f) for f in figure4(out)))
+        leg = LegParams()
+        print(f"passive leg (I_h {leg.I_h}, b_h {leg.b_h}, k {leg.k_h + leg.k_grav} N m/rad) "
+              f"stable down to I_c = {most_negative_stable_ic(leg):.3f} kg m^2")
         return EXIT_OK
     from ..analysis.figures import all_figures
     from ..analysis.report import write_report

@@ -75,16 +75,27 @@ class Mechanics:
         k_t, b_t, k_b, b_b = d.k_t, d.b_t, d.k_b, d.b_b
         k_arm, b_arm, b_m = d.k_arm, d.b_arm, d.b_m
         inv_J_m, inv_J_out, inv_I_h = 1.0 / d.J_m, 1.0 / (d.J_p + d.I_arm), 1.0 / lg.I_h
+        b_h, k_h, k_grav = lg.b_h, lg.k_h, lg.k_grav
         imposed, sin = self.port_imposed, math.sin
         th_m, om_m, th, om = self.th_m, self.om_m, self.th, self.om
         th_h, om_h = self.th_h, self.om_h
+        # gravity: sin θ linearised about the start of the tick (θ moves < 0.02 rad in 1 ms;
+        # the error, < 2e-4 relative, is far below the integration's own)
+        th0, s0, c0 = th, sin(th), math.cos(th)
+        th_h0, sh0, ch0 = th_h, sin(th_h), math.cos(th_h)
         for _ in range(self.substeps):
             tau_t = k_t * (th_m - th) + b_t * (om_m - om)
             tau_b = k_b * (th_h - th) + b_b * (om_h - om)
-            grav = k_arm * sin(th)
+            grav = k_arm * (s0 + c0 * (th - th0))
             acc_m = (tau_m - tau_t - b_m * om_m) * inv_J_m
             acc = (tau_t + tau_b - b_arm * om - grav) * inv_J_out
-            acc_h = (tau_mus - tau_b + leg_passive_torque(lg, th_h, om_h)) * inv_I_h
+            # leg_passive_torque, inlined (the hot loop of every simulated trial)
+            leg = -b_h * om_h - k_h * th_h - k_grav * (sh0 + ch0 * (th_h - th_h0))
+            if th_h > KNEE_EXTENSION_LIMIT:
+                leg -= K_LIMIT * (th_h - KNEE_EXTENSION_LIMIT)
+            elif th_h < KNEE_FLEXION_LIMIT:
+                leg -= K_LIMIT * (th_h - KNEE_FLEXION_LIMIT)
+            acc_h = (tau_mus - tau_b + leg) * inv_I_h
             om_m += h * acc_m
             om += h * acc
             th_m += h * om_m

@@ -18,6 +18,8 @@ from .params import DriveParams
 from .plant import Mechanics
 from .subject import Subject, SubjectParams
 
+SUBJECT_EVERY = 2  # control ticks per step of the simulated subject
+
 
 class SimRig:
     __slots__ = (
@@ -36,6 +38,8 @@ class SimRig:
         "tau_cmd",
         "enabled",
         "trial_count",
+        "tau_mus",
+        "_screen",
     )
 
     name = "sim"
@@ -44,7 +48,9 @@ class SimRig:
     def __init__(self, drive: DriveParams, subject: SubjectParams, dt: float, seed: int):
         self.drive, self.subject_params, self.dt, self.seed = drive, subject, dt, seed
         self.rng = Gauss(seed * 7919 + 1)
-        self.subject = Subject(subject, dt, seed)
+        # the simulated person acts at 500 Hz (a neural command every 2 ms, smoothed by 40 ms
+        # activation dynamics); the mechanics run at the control rate
+        self.subject = Subject(subject, dt * SUBJECT_EVERY, seed)
         self.q = 2 * math.pi / drive.counts_per_rev
         self.imu_every = max(1, round(1.0 / (drive.imu_rate_hz * dt)))
         self.trial_count = 0
@@ -56,7 +62,8 @@ class SimRig:
         self.subject.start_trial(sprint)
         self._k = 0
         self.acc_held = self.gyro_held = 0.0
-        self.tau_cmd = 0.0
+        self.tau_cmd = self.tau_mus = 0.0
+        self._screen = (0.0, 0.0, 0.0)
         self.enabled = coupled
         self.trial_count += 1
 
@@ -87,13 +94,15 @@ class SimRig:
         self.mech.dr = self.mech.dr.model_copy(update={"k_b": 0.0, "b_b": 0.0})
 
     def show(self, e_x: float, cursor_speed: float, target_speed: float) -> None:
-        self.subject.see(e_x, cursor_speed, target_speed)
+        self._screen = (e_x, cursor_speed, target_speed)
 
     def advance(self) -> None:
-        """Let one period pass: the subject acts, the mechanics move."""
+        """Let one period pass: the subject looks and acts (every 2 ms), the mechanics move."""
         m = self.mech
-        tau_mus = self.subject.step(m.th_h, m.om_h, m.tau_b)
-        m.step(self.tau_cmd, tau_mus, self.dt)
+        if self._k % SUBJECT_EVERY == 0:
+            self.subject.see(*self._screen)
+            self.tau_mus = self.subject.step(m.th_h, m.om_h, m.tau_b)
+        m.step(self.tau_cmd, self.tau_mus, self.dt)
         self._k += 1
 
     @property

@@ -51,6 +51,8 @@ from dataclasses import dataclass
 from .noise import Gauss
 from .params import LegParams
 
+PERCEIVE_EVERY = 10  # ticks between updates of the slow percepts (braking shares, co-contraction)
+
 
 @dataclass(frozen=True)
 class SubjectParams:
@@ -94,7 +96,7 @@ class Subject:
     __slots__ = ("p", "rng", "dt", "effort", "integ", "tau", "noise_state", "prop_ms",
                  "p_brake", "p_total", "hard_time", "difficulty", "_vis", "_vi", "_nvis",
                  "sprint", "Omega_ref_seen", "t", "share", "cocontraction", "p_brake_all",
-                 "p_total_all")
+                 "p_total_all", "_tick")
 
     def __init__(self, params: SubjectParams, dt: float, seed: int):
         self.p, self.dt = params, dt
@@ -115,6 +117,7 @@ class Subject:
         self._vi = 0
         self.Omega_ref_seen = 0.0
         self.t = 0.0
+        self._tick = 0
 
     def see(self, e_x: float, cursor_speed: float, target_speed: float) -> None:
         """What is on the screen now (the subject acts on it after the visual delay)."""
@@ -151,14 +154,18 @@ class Subject:
         self.tau += (dt / 0.04) * (cmd - self.tau)  # activation dynamics
         c = self.cocontraction
         total = self.tau - c * (p.B_cc * omega + p.K_cc * theta)
-        self._perceive_difficulty(omega, total)
+        self._tick += 1
+        if self._tick >= PERCEIVE_EVERY:
+            self._tick = 0
+            self._perceive_difficulty(omega, total, PERCEIVE_EVERY * dt)
         return total
 
-    def _perceive_difficulty(self, omega: float, total: float) -> None:
+    def _perceive_difficulty(self, omega: float, total: float, dt: float) -> None:
         """Braking shares of muscle power: the swing's own (drives co-contraction) and all of
-        it, co-contraction included (felt as difficulty reversing the leg)."""
-        p, k = self.p, self.dt / 2.0
-        self.t += self.dt
+        it, co-contraction included (felt as difficulty reversing the leg). Sampled at 100 Hz,
+        plenty for 2 s averages of a ~1 Hz swing."""
+        p, k = self.p, dt / 2.0
+        self.t += dt
         power, power_all = self.tau * omega, total * omega
         self.p_brake += k * (max(0.0, -power) - self.p_brake)
         self.p_total += k * (abs(power) - self.p_total)
@@ -169,10 +176,10 @@ class Subject:
         # co-contraction: stiffen when the swing needs braking, relax slowly once it does not
         target = min(1.0, max(0.0, (share - p.cc_onset) / (p.cc_full - p.cc_onset)))
         tau_c = p.cc_rise_s if target > self.cocontraction else p.cc_relax_s
-        self.cocontraction += (self.dt / tau_c) * (target - self.cocontraction)
+        self.cocontraction += (dt / tau_c) * (target - self.cocontraction)
         self.share = felt
         settled = self.t > 5.0  # judged once the swing has settled, not in the start-up
         hard = settled and felt > p.brake_threshold
-        self.hard_time = self.hard_time + self.dt if hard else 0.0
+        self.hard_time = self.hard_time + dt if hard else 0.0
         if self.hard_time >= 1.0:
             self.difficulty = True
