@@ -152,7 +152,7 @@ def test_most_negative_stable_ic_for_a_passive_leg():
     model = most_negative_stable_ic(LegParams())
     grid = np.round(np.arange(-0.06, -0.165, -0.01), 2)
     rates = [_growth_rate(ic) for ic in grid]
-    simulated = min(ic for ic, r in zip(grid, rates) if r < 0)
+    simulated = min(ic for ic, r in zip(grid, rates, strict=True) if r < 0)
     print(f"most negative stable I_c, default passive leg: model {model:.3f}, simulated "
           f"{simulated:.2f} kg m^2 (growth rates {np.round(rates, 3)} 1/s)")
     assert -0.14 < model < -0.10

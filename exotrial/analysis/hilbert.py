@@ -6,11 +6,14 @@ Hilbert transform) gives the amplitude a(t) = |z| (eq. 22) and the frequency ω 
 23-24), reported as f_c = ω/2π in Hz.
 
 Which IMF: the paper takes "the component with the lowest range of instantaneous frequency". The
-signal is first odd-mirrored by 3 s at both ends (a standard remedy for the end effects of the
-sift's splines and of the Hilbert transform). Of the IMFs that oscillate (at least 4 zero
-crossings, at least 0.25 Hz on average) we take the one with the most energy: the lowest-frequency
-oscillatory mode of a swinging leg. The slower IMFs of a sift are drifts and the amplitude envelope
-of the start-up, not swings (our reading, written down here).
+signal is first odd-mirrored (point-symmetric about each end sample, so the joins do not jump) by
+3 s at both ends, a standard remedy for the end effects of the sift's splines and of the Hilbert
+transform. Of the IMFs that oscillate (at least 4 zero crossings, at least 0.25 Hz on average) we
+take the one with the most energy in the window where the measure is taken (the transient
+[0, t_c] for f_c_tr and A_c_tr): the lowest-frequency oscillatory mode of a swinging leg. The
+slower IMFs of a sift are drifts and the amplitude envelope of the start-up, not swings; and in a
+30 s catch trial the swing can move between IMFs as its frequency changes (mode mixing), so the
+energy must be judged where it is used (our reading, written down here).
 """
 
 from __future__ import annotations

@@ -23,7 +23,6 @@ def main(argv: list[str] | None = None) -> int:
     out = Path(args.out)
     if args.paths == ["impedance"]:
         from ..analysis.figures import figure4
-
         from ..device.params import LegParams
         from ..device.stability import most_negative_stable_ic
 

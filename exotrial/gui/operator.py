@@ -97,7 +97,8 @@ class OperatorWindow(QMainWindow):
                 self.curves[key] = plot.plot(pen=pg.mkPen("#1f77b4", width=1),
                                              skipFiniteCheck=True)
             if key == "Omega_h":
-                self.ref_line = plot.addLine(y=0, pen=pg.mkPen("k", style=Qt.DashLine))
+                # Ω_ref in the target cursor's colour: visible on the dark plot background
+                self.ref_line = plot.addLine(y=0, pen=pg.mkPen("#e8b04a", style=Qt.DashLine))
         return glw
 
     def _make_side(self) -> QVBoxLayout:
