@@ -29,9 +29,10 @@ Model (ours; the paper has none):
   relaxing with 20 s, carried from trial to trial (it is learnt, not switched per trial; the
   subject does not know when I_c changes). K_cc = 6 N·m/rad and B_cc = 0.8 N·m·s/rad are ours:
   a modest co-contraction (knee stiffness under voluntary co-contraction reaches tens of
-  N·m/rad), damping ratio ~0.13 on the loaded leg (0.62 kg·m², 16 N·m/rad). It keeps a person
-  from using the negative damping fully, as the paper's subjects did not (ASSIST slower than
-  UNCOUPLED, §3.1), and why removing I_c in a catch trial slows the leg (§3.3).
+  N·m/rad), damping ratio ~0.13 on the loaded leg (0.62 kg·m², 16 N·m/rad). It keeps the
+  simulated person from using the negative damping fully, as the paper's subjects did not
+  (ASSIST slower than UNCOUPLED, §3.1), and it is why removing I_c in a catch trial slows the
+  leg (§3.3).
 * Perceived difficulty reversing the leg (calibration, §2.3.1): the share of *all* muscle power
   spent braking (co-contraction included), averaged over ~2 s. As I_c grows more negative the
   exoskeleton's negative damping (Re Z < 0, §2.2.3) outgrows the leg's own, the subject brakes
@@ -51,7 +52,7 @@ from dataclasses import dataclass
 from .noise import Gauss
 from .params import LegParams
 
-PERCEIVE_EVERY = 10  # ticks between updates of the slow percepts (braking shares, co-contraction)
+PERCEIVE_EVERY = 10  # steps between updates of the slow percepts (braking shares, co-contraction)
 
 
 @dataclass(frozen=True)
@@ -162,8 +163,8 @@ class Subject:
 
     def _perceive_difficulty(self, omega: float, total: float, dt: float) -> None:
         """Braking shares of muscle power: the swing's own (drives co-contraction) and all of
-        it, co-contraction included (felt as difficulty reversing the leg). Sampled at 100 Hz,
-        plenty for 2 s averages of a ~1 Hz swing."""
+        it, co-contraction included (felt as difficulty reversing the leg). Sampled every
+        PERCEIVE_EVERY steps (50 Hz), plenty for 2 s averages of a ~1 Hz swing."""
         p, k = self.p, dt / 2.0
         self.t += dt
         power, power_all = self.tau * omega, total * omega
