@@ -11,8 +11,9 @@ Bodies (angles about the knee axis, arm angle θ, 0 = hanging):
 * leg ``I_h θ̈_h = τ_mus - τ_b - b_h θ̇_h - k_h θ_h - k_grav sin θ_h``.
 
 Uncoupled, only the leg moves (the drive is disabled and the brace open). Integration is
-semi-implicit (symplectic) Euler with substeps, stable and energy-neutral for the stiff cable
-mode (~100 Hz) at 1 kHz / 4 substeps.
+semi-implicit (symplectic) Euler, multi-rate: the drive and arm in 4 substeps per 1 ms tick,
+stable and energy-neutral for the stiff cable mode (~100 Hz; 2 substeps are not enough), the leg
+once per tick with the brace torque averaged over the substeps.
 """
 
 from __future__ import annotations
@@ -78,31 +79,36 @@ class Mechanics:
         b_h, k_h, k_grav = lg.b_h, lg.k_h, lg.k_grav
         imposed, sin = self.port_imposed, math.sin
         th_m, om_m, th, om = self.th_m, self.om_m, self.th, self.om
-        th_h, om_h = self.th_h, self.om_h
+        th_h0, om_h0 = self.th_h, self.om_h
         # gravity: sin θ linearised about the start of the tick (θ moves < 0.02 rad in 1 ms;
         # the error, < 2e-4 relative, is far below the integration's own)
         th0, s0, c0 = th, sin(th), math.cos(th)
-        th_h0, sh0, ch0 = th_h, sin(th_h), math.cos(th_h)
+        # multi-rate: the stiff drive (cable mode ~100 Hz) in substeps, the leg (brace mode
+        # ~9 Hz) once per tick; within the tick the brace sees the leg moving at its velocity
+        th_h, sum_tau_b = th_h0, 0.0
         for _ in range(self.substeps):
             tau_t = k_t * (th_m - th) + b_t * (om_m - om)
-            tau_b = k_b * (th_h - th) + b_b * (om_h - om)
+            tau_b = k_b * (th_h - th) + b_b * (om_h0 - om)
+            sum_tau_b += tau_b
             grav = k_arm * (s0 + c0 * (th - th0))
             acc_m = (tau_m - tau_t - b_m * om_m) * inv_J_m
             acc = (tau_t + tau_b - b_arm * om - grav) * inv_J_out
-            # leg_passive_torque, inlined (the hot loop of every simulated trial)
-            leg = -b_h * om_h - k_h * th_h - k_grav * (sh0 + ch0 * (th_h - th_h0))
-            if th_h > KNEE_EXTENSION_LIMIT:
-                leg -= K_LIMIT * (th_h - KNEE_EXTENSION_LIMIT)
-            elif th_h < KNEE_FLEXION_LIMIT:
-                leg -= K_LIMIT * (th_h - KNEE_FLEXION_LIMIT)
-            acc_h = (tau_mus - tau_b + leg) * inv_I_h
             om_m += h * acc_m
             om += h * acc
             th_m += h * om_m
             th += h * om
-            if not imposed:
-                om_h += h * acc_h
-            th_h += h * om_h  # imposed: the port moves at the velocity it was given
+            th_h += h * om_h0
+        if imposed:  # the port moves at the velocity it was given
+            om_h, acc_h = om_h0, 0.0
+        else:  # leg_passive_torque, inlined (the hot loop of every simulated trial)
+            leg = -b_h * om_h0 - k_h * th_h0 - k_grav * sin(th_h0)
+            if th_h0 > KNEE_EXTENSION_LIMIT:
+                leg -= K_LIMIT * (th_h0 - KNEE_EXTENSION_LIMIT)
+            elif th_h0 < KNEE_FLEXION_LIMIT:
+                leg -= K_LIMIT * (th_h0 - KNEE_FLEXION_LIMIT)
+            acc_h = (tau_mus - sum_tau_b / self.substeps + leg) * inv_I_h
+            om_h = om_h0 + dt * acc_h
+            th_h = th_h0 + dt * om_h
         self.th_m, self.om_m, self.th, self.om = th_m, om_m, th, om
         self.th_h, self.om_h = th_h, om_h
         self.acc, self.acc_h, self.tau_b = acc, acc_h, tau_b

@@ -109,8 +109,7 @@ class Safety:
         """Return the torque that may be sent (0 once tripped). ``dt`` is the real elapsed time."""
         lim = self.lim
         self.flags &= ~(ANGLE_LIMIT | SATURATED)
-        if not (math.isfinite(tau) and math.isfinite(theta) and math.isfinite(omega)
-                and math.isfinite(tau_s)):
+        if not math.isfinite(tau + theta + omega + tau_s):  # any NaN or ±inf makes the sum so
             self.trip(NONFINITE, t, tau=tau, theta=theta, omega=omega, tau_s=tau_s)
             return 0.0
         if abs(omega) > lim.velocity_limit:

@@ -18,7 +18,7 @@ from .params import DriveParams
 from .plant import Mechanics
 from .subject import Subject, SubjectParams
 
-SUBJECT_EVERY = 2  # control ticks per step of the simulated subject
+SUBJECT_EVERY = 4  # control ticks per step of the simulated subject (250 Hz)
 
 
 class SimRig:
@@ -48,7 +48,7 @@ class SimRig:
     def __init__(self, drive: DriveParams, subject: SubjectParams, dt: float, seed: int):
         self.drive, self.subject_params, self.dt, self.seed = drive, subject, dt, seed
         self.rng = Gauss(seed * 7919 + 1)
-        # the simulated person acts at 500 Hz (a neural command every 2 ms, smoothed by 40 ms
+        # the simulated person acts at 250 Hz (a neural command every 4 ms, smoothed by 40 ms
         # activation dynamics); the mechanics run at the control rate
         self.subject = Subject(subject, dt * SUBJECT_EVERY, seed)
         self.q = 2 * math.pi / drive.counts_per_rev
@@ -97,7 +97,7 @@ class SimRig:
         self._screen = (e_x, cursor_speed, target_speed)
 
     def advance(self) -> None:
-        """Let one period pass: the subject looks and acts (every 2 ms), the mechanics move."""
+        """Let one period pass: the subject looks and acts (every 4 ms), the mechanics move."""
         m = self.mech
         if self._k % SUBJECT_EVERY == 0:
             self.subject.see(*self._screen)

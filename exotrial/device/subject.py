@@ -164,7 +164,7 @@ class Subject:
     def _perceive_difficulty(self, omega: float, total: float, dt: float) -> None:
         """Braking shares of muscle power: the swing's own (drives co-contraction) and all of
         it, co-contraction included (felt as difficulty reversing the leg). Sampled every
-        PERCEIVE_EVERY steps (50 Hz), plenty for 2 s averages of a ~1 Hz swing."""
+        PERCEIVE_EVERY steps (25 Hz), plenty for 2 s averages of a ~1 Hz swing."""
         p, k = self.p, dt / 2.0
         self.t += dt
         power, power_all = self.tau * omega, total * omega
