@@ -76,7 +76,6 @@ class Mechanics:
         k_t, b_t, k_b, b_b = d.k_t, d.b_t, d.k_b, d.b_b
         k_arm, b_arm, b_m = d.k_arm, d.b_arm, d.b_m
         inv_J_m, inv_J_out, inv_I_h = 1.0 / d.J_m, 1.0 / (d.J_p + d.I_arm), 1.0 / lg.I_h
-        b_h, k_h, k_grav = lg.b_h, lg.k_h, lg.k_grav
         imposed, sin = self.port_imposed, math.sin
         th_m, om_m, th, om = self.th_m, self.om_m, self.th, self.om
         th_h0, om_h0 = self.th_h, self.om_h
@@ -100,12 +99,8 @@ class Mechanics:
             th_h += h * om_h0
         if imposed:  # the port moves at the velocity it was given
             om_h, acc_h = om_h0, 0.0
-        else:  # leg_passive_torque, inlined (the hot loop of every simulated trial)
-            leg = -b_h * om_h0 - k_h * th_h0 - k_grav * sin(th_h0)
-            if th_h0 > KNEE_EXTENSION_LIMIT:
-                leg -= K_LIMIT * (th_h0 - KNEE_EXTENSION_LIMIT)
-            elif th_h0 < KNEE_FLEXION_LIMIT:
-                leg -= K_LIMIT * (th_h0 - KNEE_FLEXION_LIMIT)
+        else:
+            leg = leg_passive_torque(lg, th_h0, om_h0)
             acc_h = (tau_mus - sum_tau_b / self.substeps + leg) * inv_I_h
             om_h = om_h0 + dt * acc_h
             th_h = th_h0 + dt * om_h
