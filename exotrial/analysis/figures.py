@@ -11,6 +11,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from ..device.impedance import port_impedance  # noqa: E402
+from ..device.stability import NET_INERTIA  # noqa: E402
 from .study import SERIES_RATE_HZ, Study  # noqa: E402
 
 COLORS = {"UNCOUPLED": "#4c72b0", "BASELINE": "#dd8452", "ASSIST": "#55a868"}
@@ -27,7 +28,7 @@ def save(fig, out: Path, name: str) -> list[str]:
     return files
 
 
-def figure4(out: Path, I_net: float = 0.22) -> list[str]:
+def figure4(out: Path, I_net: float = NET_INERTIA) -> list[str]:
     """Parametric plot of Z_e^p(j2πf) for I_c as fractions of I_arm + I_e^d."""
     f = np.linspace(0.1, 3.0, 200)
     fig, ax = plt.subplots(figsize=(5.5, 4.5))

@@ -17,9 +17,10 @@ from __future__ import annotations
 import numpy as np
 from scipy import signal
 
-from .params import LegParams
+from .params import ControllerParams, DriveParams, LegParams
 
-NET_INERTIA = 0.22  # I_arm + I_e^d, kg·m² (paper §2.2.2)
+#: I_arm + I_e^d (0.22 kg·m², paper §2.2.2), from the parameters' one definition
+NET_INERTIA = DriveParams().I_arm + ControllerParams().I_e_d
 
 
 def coupled_poles(I_c: float, leg: LegParams, I_net: float = NET_INERTIA,

@@ -96,7 +96,7 @@ class Subject:
 
     __slots__ = ("p", "rng", "dt", "effort", "integ", "tau", "noise_state", "prop_ms",
                  "p_brake", "p_total", "hard_time", "difficulty", "_vis", "_vi", "_nvis",
-                 "sprint", "Omega_ref_seen", "t", "share", "cocontraction", "p_brake_all",
+                 "sprint", "Omega_ref_seen", "t", "cocontraction", "p_brake_all",
                  "p_total_all", "_tick")
 
     def __init__(self, params: SubjectParams, dt: float, seed: int):
@@ -111,7 +111,7 @@ class Subject:
         self.sprint = sprint
         self.effort = self.integ = self.tau = self.noise_state = 0.0
         self.prop_ms = 0.0  # proprioceptive mean square velocity
-        self.p_brake = self.p_total = self.share = self.p_brake_all = self.p_total_all = 0.0
+        self.p_brake = self.p_total = self.p_brake_all = self.p_total_all = 0.0
         self.hard_time = 0.0
         self.difficulty = False
         self._vis = [(0.0, 0.0)] * self._nvis  # delayed (e_x, own-cursor speed)
@@ -178,7 +178,6 @@ class Subject:
         target = min(1.0, max(0.0, (share - p.cc_onset) / (p.cc_full - p.cc_onset)))
         tau_c = p.cc_rise_s if target > self.cocontraction else p.cc_relax_s
         self.cocontraction += (dt / tau_c) * (target - self.cocontraction)
-        self.share = felt
         settled = self.t > 5.0  # judged once the swing has settled, not in the start-up
         hard = settled and felt > p.brake_threshold
         self.hard_time = self.hard_time + dt if hard else 0.0
