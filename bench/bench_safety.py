@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-from exotrial.device.controller import Controller
-from exotrial.device.params import ControllerParams, DriveParams
+from exotrial.control.controller import Controller
+from exotrial.control.params import ControllerParams, DriveParams
 from exotrial.device.safety import Safety, SafetyLimits
-from exotrial.device.simrig import SimRig
-from exotrial.device.subject import SubjectParams
 from exotrial.device.trial import TrialLoop, TrialSpec
+from exotrial.sim.rig import SimRig
+from exotrial.sim.subject import SubjectParams
 
 
 def normal_minutes(subjects, ics=(0.0, -0.12, -0.15), with_peaks=False):

@@ -9,12 +9,12 @@ from __future__ import annotations
 import statistics
 import time
 
-from exotrial.device.controller import Controller
-from exotrial.device.params import ControllerParams, DriveParams
+from exotrial.control.controller import Controller
+from exotrial.control.params import ControllerParams, DriveParams
 from exotrial.device.safety import Safety, SafetyLimits
-from exotrial.device.simrig import SimRig
-from exotrial.device.subject import SubjectParams
 from exotrial.device.trial import TrialLoop, TrialSpec
+from exotrial.sim.rig import SimRig
+from exotrial.sim.subject import SubjectParams
 
 
 def step_time_us(n: int = 20000, repeats: int = 7) -> float:

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from exotrial.device.params import ControllerParams, DriveParams
+from exotrial.control.params import ControllerParams, DriveParams
 from exotrial.device.safety import SafetyLimits
 from exotrial.device.trial import CH, TrialSpec
 from exotrial.device.worker import DeviceClient, WorkerConfig

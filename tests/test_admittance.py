@@ -5,7 +5,7 @@ from fractions import Fraction as F  # noqa: N817
 
 import pytest
 
-from exotrial.device.admittance import AdmittanceModel, PredictorCorrector, coefficients
+from exotrial.control.admittance import AdmittanceModel, PredictorCorrector, coefficients
 
 
 def test_coefficients_are_the_derived_fractions():

@@ -143,8 +143,8 @@ def test_analyze_bad_input(tmp_path, capsys):
 
 def test_analyze_impedance_draws_figure4_and_reports_the_stability_boundary(tmp_path, capsys):
     from exotrial.cli.analyze import main as analyze
-    from exotrial.device.params import LegParams
-    from exotrial.device.stability import coupled_poles, most_negative_stable_ic
+    from exotrial.control.params import LegParams
+    from exotrial.control.stability import coupled_poles, most_negative_stable_ic
 
     assert analyze(["impedance", "--out", str(tmp_path)]) == 0
     assert (tmp_path / "fig04_impedance.png").stat().st_size > 5000

@@ -10,15 +10,15 @@ import can
 import numpy as np
 import pytest
 
+from exotrial.control.controller import Controller
+from exotrial.control.params import ControllerParams, DriveParams
 from exotrial.device import safety as sf
-from exotrial.device.can_drive_sim import SimulatedDrive
 from exotrial.device.can_rig import CanRig, CanSettings, CanSetupError
-from exotrial.device.controller import Controller
-from exotrial.device.params import ControllerParams, DriveParams
 from exotrial.device.safety import Safety, SafetyLimits
-from exotrial.device.simrig import SimRig
-from exotrial.device.subject import SubjectParams
 from exotrial.device.trial import CH, TrialLoop, TrialSpec
+from exotrial.sim.can_drive import SimulatedDrive
+from exotrial.sim.rig import SimRig
+from exotrial.sim.subject import SubjectParams
 
 _channels = itertools.count()
 SETTINGS = CanSettings(interface="virtual", channel="unused", reply_timeout_ms=20.0)

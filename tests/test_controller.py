@@ -5,11 +5,11 @@ import math
 import numpy as np
 import pytest
 
-from exotrial.device.controller import Controller, LowPass
-from exotrial.device.design import design
-from exotrial.device.impedance import measure_impedance, port_impedance
-from exotrial.device.params import ControllerParams, DriveParams, LegParams
-from exotrial.device.plant import Mechanics
+from exotrial.control.controller import Controller, LowPass
+from exotrial.control.design import design
+from exotrial.control.impedance import measure_impedance, port_impedance
+from exotrial.control.params import ControllerParams, DriveParams, LegParams
+from exotrial.sim.plant import Mechanics
 
 NET = 0.22  # I_arm + I_e^d
 
@@ -83,8 +83,8 @@ def _free_decay(ic: float, coupled_leg: bool, seconds: float = 4.0) -> float:
 def _alone_time_to(limit_rad: float, ic: float, seed: int, seconds: float) -> float | None:
     """Exoskeleton alone (strap off, real sensors: IMU bias and noise, torque noise): the time
     its arm takes to swing past ``limit_rad`` by itself, or None."""
-    from exotrial.device.simrig import SimRig
-    from exotrial.device.subject import SubjectParams
+    from exotrial.sim.rig import SimRig
+    from exotrial.sim.subject import SubjectParams
 
     rig = SimRig(DriveParams(), SubjectParams.draw(seed), 1e-3, seed)
     rig.strap_off()
@@ -114,9 +114,9 @@ def test_exoskeleton_alone_unstable_with_a_subject_stable():
         assert runaway is not None and runaway < 5.0
     # coupled to a simulated subject (passive leg + sensorimotor control) it stays bounded
     from exotrial.device.safety import Safety, SafetyLimits
-    from exotrial.device.simrig import SimRig
-    from exotrial.device.subject import SubjectParams
     from exotrial.device.trial import CH, TrialLoop, TrialSpec
+    from exotrial.sim.rig import SimRig
+    from exotrial.sim.subject import SubjectParams
 
     rig = SimRig(DriveParams(), SubjectParams.draw(3), 1e-3, 3)
     spec = TrialSpec(15.0, True, True, ((0.0, -0.14),), 2.2, 1.0)
@@ -147,7 +147,7 @@ def test_most_negative_stable_ic_for_a_passive_leg():
     # The passive leg (no muscle) is stable only while the exoskeleton's negative damping is
     # below the leg's own; the subject's control must do the rest (§4.1). The linear model's
     # boundary and the simulated rig's agree.
-    from exotrial.device.stability import most_negative_stable_ic
+    from exotrial.control.stability import most_negative_stable_ic
 
     model = most_negative_stable_ic(LegParams())
     grid = np.round(np.arange(-0.06, -0.165, -0.01), 2)

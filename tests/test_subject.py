@@ -1,11 +1,11 @@
 """The simulated subject: what it feels decides how it stiffens and when it reports difficulty."""
 
-from exotrial.device.controller import Controller
-from exotrial.device.params import ControllerParams, DriveParams
+from exotrial.control.controller import Controller
+from exotrial.control.params import ControllerParams, DriveParams
 from exotrial.device.safety import Safety, SafetyLimits
-from exotrial.device.simrig import SimRig
-from exotrial.device.subject import SubjectParams
 from exotrial.device.trial import TrialLoop, TrialSpec
+from exotrial.sim.rig import SimRig
+from exotrial.sim.subject import SubjectParams
 
 
 def _free_swing(rig: SimRig, profile: tuple, seconds: float) -> list[float]:

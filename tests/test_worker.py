@@ -11,8 +11,8 @@ from dataclasses import asdict
 import numpy as np
 import pytest
 
+from exotrial.control.params import ControllerParams, DriveParams
 from exotrial.device import safety as sf
-from exotrial.device.params import ControllerParams, DriveParams
 from exotrial.device.safety import SafetyLimits
 from exotrial.device.trial import CH, TrialSpec
 from exotrial.device.worker import DeviceClient, WorkerConfig, WorkerDied
@@ -147,7 +147,7 @@ SESSION_SCRIPT = """
 import sys, time
 from dataclasses import asdict
 from exotrial.device.worker import DeviceClient, WorkerConfig
-from exotrial.device.params import DriveParams, ControllerParams
+from exotrial.control.params import DriveParams, ControllerParams
 from exotrial.device.safety import SafetyLimits
 from exotrial.device.trial import TrialSpec
 if __name__ == "__main__":
@@ -185,11 +185,11 @@ def test_session_side_killed_mid_trial_worker_stops(tmp_path):
 def test_strap_off_runaway_trips_and_ends_with_zero_torque():
     # The brace comes undone mid-ASSIST: alone, the non-passive controller drives the arm into
     # a growing swing. It must end tripped with zero torque (here: the hard angle limit).
-    from exotrial.device.controller import Controller
+    from exotrial.control.controller import Controller
     from exotrial.device.safety import Safety
-    from exotrial.device.simrig import SimRig
-    from exotrial.device.subject import SubjectParams
     from exotrial.device.trial import TrialLoop
+    from exotrial.sim.rig import SimRig
+    from exotrial.sim.subject import SubjectParams
 
     rig = SimRig(DriveParams(), SubjectParams.draw(3), 1e-3, 3)
     loop = TrialLoop(TrialSpec(20.0, True, True, ((0.0, -0.14),), 2.4, 1.0), rig,

@@ -10,8 +10,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from ..device.impedance import port_impedance  # noqa: E402
-from ..device.stability import NET_INERTIA  # noqa: E402
+from ..control.impedance import port_impedance  # noqa: E402
+from ..control.stability import NET_INERTIA  # noqa: E402
 from .study import SERIES_RATE_HZ, Study  # noqa: E402
 
 COLORS = {"UNCOUPLED": "#4c72b0", "BASELINE": "#dd8452", "ASSIST": "#55a868"}

@@ -23,8 +23,8 @@ def main(argv: list[str] | None = None) -> int:
     out = Path(args.out)
     if args.paths == ["impedance"]:
         from ..analysis.figures import figure4
-        from ..device.params import LegParams
-        from ..device.stability import most_negative_stable_ic
+        from ..control.params import LegParams
+        from ..control.stability import most_negative_stable_ic
 
         out.mkdir(parents=True, exist_ok=True)
         print("\n".join(str(out / f) for f in figure4(out)))

@@ -246,8 +246,8 @@ def can_sim_rig(settings: CanSettings, drive, subject, dt: float, seed: int):
     A dry run of the whole CAN path (start-up, PDOs, SYNC, heartbeats) with nobody on the rig.
     Returns (rig, simulated drive).
     """
-    from .can_drive_sim import SimulatedDrive
-    from .simrig import SimRig
+    from ..sim.can_drive import SimulatedDrive
+    from ..sim.rig import SimRig
 
     channel = f"exotrial-can-sim-{id(settings)}"
     host = can.Bus(interface="virtual", channel=channel)

@@ -7,9 +7,9 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from ..control.params import DriveParams
 from ..protocol.loader import load_model, model_vocabulary
 from .can_rig import CanSettings
-from .params import DriveParams
 
 
 class RigFile(BaseModel):

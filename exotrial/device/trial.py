@@ -11,8 +11,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..control.controller import Controller
 from ..taskmath import SprintTask
-from .controller import Controller
 from .safety import RIG, Safety
 
 #: (name, unit) of every sampled channel, in row order.

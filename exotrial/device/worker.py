@@ -31,13 +31,13 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from ..control.controller import Controller
+from ..control.params import ControllerParams, DriveParams
+from ..sim.rig import SimRig
+from ..sim.subject import SubjectParams
 from . import safety as sf
-from .controller import Controller
-from .params import ControllerParams, DriveParams
 from .ring import SampleRing
 from .safety import Safety, SafetyLimits
-from .simrig import SimRig
-from .subject import SubjectParams
 from .trial import CHANNELS, TrialLoop, TrialSpec
 
 WATCHDOG_S = 0.5  # worker side: session silent this long -> safe stop

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..device.params import ControllerParams
+from ..control.params import ControllerParams
 from ..device.rigfile import RigFile
 from ..device.safety import SafetyLimits
 from ..device.trial import CH, CHANNELS, TrialSpec

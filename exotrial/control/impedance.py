@@ -19,9 +19,9 @@ import math
 import numpy as np
 from scipy import signal
 
+from ..sim.plant import Mechanics
 from .controller import Controller
 from .params import ControllerParams, DriveParams, LegParams
-from .plant import Mechanics
 
 
 def port_impedance(freqs_hz, I_c: float, I_arm: float = 0.185, I_e_d: float = 0.035,

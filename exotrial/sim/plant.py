@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import math
 
-from .params import DriveParams, LegParams
+from ..control.params import DriveParams, LegParams
 
 KNEE_EXTENSION_LIMIT, KNEE_FLEXION_LIMIT, K_LIMIT = 1.45, -1.2, 60.0  # rad, rad, N·m/rad
 

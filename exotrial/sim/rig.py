@@ -13,8 +13,8 @@ from __future__ import annotations
 
 import math
 
+from ..control.params import DriveParams
 from .noise import Gauss
-from .params import DriveParams
 from .plant import Mechanics
 from .subject import Subject, SubjectParams
 

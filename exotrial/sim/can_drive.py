@@ -5,7 +5,7 @@ configures, follows NMT, consumes the host's heartbeat (and faults, torque off, 
 when it stops), produces its own heartbeat, runs the CiA 402 state machine in cyclic synchronous
 torque mode, takes RPDO1 (controlword, target torque) and answers each SYNC with TPDO1
 (statusword, position, torque actual) plus the torque-sensor and IMU frames — with the physics of
-:class:`~exotrial.device.simrig.SimRig` (the same plant and simulated subject) advanced one period
+:class:`~exotrial.sim.rig.SimRig` (the same plant and simulated subject) advanced one period
 per SYNC. Faults can be injected: stop heartbeating, send an EMCY, raise the statusword fault bit,
 go silent, drop TPDOs.
 """
@@ -19,7 +19,7 @@ import time
 
 import can
 
-from .simrig import SimRig
+from .rig import SimRig
 
 SW_FAULT = 0x0008
 # statusword per CiA 402 state (low bits)

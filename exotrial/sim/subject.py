@@ -49,8 +49,8 @@ import math
 import random
 from dataclasses import dataclass
 
+from ..control.params import LegParams
 from .noise import Gauss
-from .params import LegParams
 
 PERCEIVE_EVERY = 10  # steps between updates of the slow percepts (braking shares, co-contraction)
 

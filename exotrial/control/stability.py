@@ -1,7 +1,7 @@
 """Coupled stability of the leg and the exoskeleton with emulated inertia compensation (§4.1).
 
 Linear model, perfect tracking and a rigid brace: the user side sees the port impedance of
-:func:`exotrial.device.impedance.port_impedance`, so a passive leg (inertia I_h, damping b_h,
+:func:`exotrial.control.impedance.port_impedance`, so a passive leg (inertia I_h, damping b_h,
 stiffness k_h plus gravity k_grav, linearised about hanging) coupled to the exoskeleton obeys
 
     ((I_arm + I_e^d + I_h) + I_c·H_lo(s)) s² + b_h s + (k_h + k_grav) = 0,

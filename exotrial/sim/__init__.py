@@ -1,0 +1,1 @@
+"""exotrial.sim: the simulated world (plant, leg, subject, sensors, simulated drive)."""
