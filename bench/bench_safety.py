@@ -3,17 +3,18 @@
 from __future__ import annotations
 
 from exotrial.control.controller import Controller
-from exotrial.control.params import ControllerParams, DriveParams
+from exotrial.control.params import ControllerParams, DriveModel
 from exotrial.device.safety import Safety, SafetyLimits
 from exotrial.device.trial import TrialLoop, TrialSpec
 from exotrial.sim.rig import SimRig
 from exotrial.sim.subject import SubjectParams
+from exotrial.sim.truth import PlantTruth
 
 
 def normal_minutes(subjects, ics=(0.0, -0.12, -0.15), with_peaks=False):
     """(trips, simulated minutes[, detector peaks]) over normal trials of simulated subjects."""
-    d = DriveParams()
-    ctl = Controller(d, ControllerParams())
+    d = PlantTruth()
+    ctl = Controller(DriveModel(), ControllerParams())
     trips, seconds, peaks = [], 0.0, {"energy": 0.0, "osc": 0.0}
     for seed in subjects:
         rig = SimRig(d, SubjectParams.draw(seed), 1e-3, seed)

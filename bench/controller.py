@@ -10,15 +10,16 @@ import statistics
 import time
 
 from exotrial.control.controller import Controller
-from exotrial.control.params import ControllerParams, DriveParams
+from exotrial.control.params import ControllerParams, DriveModel
 from exotrial.device.safety import Safety, SafetyLimits
 from exotrial.device.trial import TrialLoop, TrialSpec
 from exotrial.sim.rig import SimRig
 from exotrial.sim.subject import SubjectParams
+from exotrial.sim.truth import PlantTruth
 
 
 def step_time_us(n: int = 20000, repeats: int = 7) -> float:
-    ctl = Controller(DriveParams(), ControllerParams())
+    ctl = Controller(DriveModel(), ControllerParams())
     ctl.I_c = -0.14
     meds = []
     for _ in range(repeats):
@@ -30,8 +31,8 @@ def step_time_us(n: int = 20000, repeats: int = 7) -> float:
 
 
 def trial_time_s(repeats: int = 3) -> float:
-    d = DriveParams()
-    ctl = Controller(d, ControllerParams())
+    d = PlantTruth()
+    ctl = Controller(DriveModel(), ControllerParams())
     rig = SimRig(d, SubjectParams.draw(1), 1e-3, 1)
     times = []
     for _ in range(repeats):

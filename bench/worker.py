@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from exotrial.control.params import ControllerParams, DriveParams
+from exotrial.control.params import ControllerParams, DriveModel
 from exotrial.device.safety import SafetyLimits
 from exotrial.device.trial import CH, TrialSpec
 from exotrial.device.worker import DeviceClient, WorkerConfig
@@ -66,7 +66,7 @@ def platform(seconds: float) -> np.ndarray:
 
 def main(seconds: float) -> None:
     lim = asdict(SafetyLimits(energy_budget_J=1e9))  # measure timing, not the subject
-    c = DeviceClient(WorkerConfig(DriveParams().model_dump(), ControllerParams().model_dump(),
+    c = DeviceClient(WorkerConfig(DriveModel().model_dump(), ControllerParams().model_dump(),
                                   lim, 1, "realtime"))
     print(f"worker scheduling policy: {c.policy}")
     lat = []

@@ -1,5 +1,6 @@
-# The simulated rig (default). Every drive parameter can be overridden here; see
-# exotrial/device/params.py for each default and the reasoning behind it.
+# The simulated rig (default). Every parameter of the controller's model of the exoskeleton
+# can be overridden under drive: (exotrial/control/params.py gives each default and its
+# reasoning); the simulated plant's truth under sim: truth: (exotrial/sim/truth.py).
 name: sim
 backend: sim
 drive:

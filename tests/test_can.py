@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from exotrial.control.controller import Controller
-from exotrial.control.params import ControllerParams, DriveParams
+from exotrial.control.params import ControllerParams, DriveModel
 from exotrial.device import safety as sf
 from exotrial.device.can_rig import CanRig, CanSettings, CanSetupError
 from exotrial.device.safety import Safety, SafetyLimits
@@ -19,6 +19,7 @@ from exotrial.device.trial import CH, TrialLoop, TrialSpec
 from exotrial.sim.can_drive import SimulatedDrive
 from exotrial.sim.rig import SimRig
 from exotrial.sim.subject import SubjectParams
+from exotrial.sim.truth import PlantTruth
 
 _channels = itertools.count()
 SETTINGS = CanSettings(interface="virtual", channel="unused", reply_timeout_ms=20.0)
@@ -29,7 +30,7 @@ class Pair:
         ch = f"exotrial-test-{next(_channels)}"
         self.bus_host = can.Bus(interface="virtual", channel=ch, receive_own_messages=False)
         self.bus_drive = can.Bus(interface="virtual", channel=ch, receive_own_messages=False)
-        sim = SimRig(DriveParams(), SubjectParams.draw(1), 1e-3, 1)
+        sim = SimRig(PlantTruth(), SubjectParams.draw(1), 1e-3, 1)
         self.drive = drive_cls(self.bus_drive, sim, SETTINGS.node_id,
                                {"torque": SETTINGS.torque_frame_id, "imu": SETTINGS.imu_frame_id},
                                SETTINGS.rated_torque_Nm, SETTINGS.counts_per_rev)
@@ -37,7 +38,7 @@ class Pair:
 
     def loop(self, seconds=1.0, ic=-0.1):
         spec = TrialSpec(seconds, True, False, ((0.0, ic),), 0.0, 1.0)
-        ctl = Controller(DriveParams(), ControllerParams())
+        ctl = Controller(DriveModel(), ControllerParams())
         return TrialLoop(spec, self.rig, ctl, Safety(SafetyLimits(), 1e-3), 1e-3)
 
     def close(self):
@@ -147,7 +148,40 @@ def test_bus_off(pair, monkeypatch):
 
 def test_uncoupled_keeps_the_drive_disabled(pair):
     spec = TrialSpec(0.5, False, True, ((0.0, 0.0),), 2.0, 1.0)
-    loop = TrialLoop(spec, pair.rig, Controller(DriveParams(), ControllerParams()),
+    loop = TrialLoop(spec, pair.rig, Controller(DriveModel(), ControllerParams()),
                      Safety(SafetyLimits(), 1e-3), 1e-3)
     data = loop.run_fast()
     assert pair.drive.state == "ready" and np.all(data[:, CH["tau_cmd"]] == 0.0)
+
+
+def test_idle_keeps_the_drive_alive_and_reports_its_state(pair):
+    t_end = time.monotonic() + 1.0  # 20 heartbeat-consumer times with no trial running
+    while time.monotonic() < t_end:
+        status = pair.rig.idle()
+        time.sleep(0.001)
+    assert pair.rig.fault is None and pair.drive.state != "fault"
+    assert status["drive"] == "ready to switch on" and status["heartbeat_age_ms"] < 300
+    assert pair.drive.target == 0.0
+
+
+def test_host_silent_drive_stops_by_itself_then_fault_reset(pair):
+    for _ in range(50):
+        pair.rig.idle()
+    time.sleep(0.12)  # the host loop freezes: no heartbeat for 120 ms (consumer time 50 ms)
+    assert pair.drive.state == "fault" and pair.drive.target == 0.0
+    for _ in range(5):
+        pair.rig.idle()
+    assert "EMCY 0x8130" in pair.rig.fault
+    pair.rig.reset_fault()
+    assert pair.rig.fault is None and pair.drive.state != "fault"
+    for _ in range(20):
+        pair.rig.idle()
+    assert pair.rig.fault is None
+
+
+def test_fault_reset_refused_while_the_cause_persists(pair):
+    pair.drive.inject.add("fault_bit")
+    pair.rig.idle()
+    assert "fault bit" in pair.rig.fault
+    pair.rig.reset_fault(timeout=0.1)
+    assert "still in fault after a fault reset" in pair.rig.fault

@@ -7,9 +7,11 @@ import pytest
 
 from exotrial.control.controller import Controller, LowPass
 from exotrial.control.design import design
-from exotrial.control.impedance import measure_impedance, port_impedance
-from exotrial.control.params import ControllerParams, DriveParams, LegParams
+from exotrial.control.impedance import port_impedance
+from exotrial.control.params import ControllerParams, DriveModel, LegParams
+from exotrial.sim.impedance import measure_impedance
 from exotrial.sim.plant import Mechanics
+from exotrial.sim.truth import PlantTruth
 
 NET = 0.22  # I_arm + I_e^d
 
@@ -39,11 +41,11 @@ def test_measured_impedance_matches_model(frac):
 
 
 def test_filter_is_butterworth_and_ic_switch_does_not_jump():
-    d = design(DriveParams(), ControllerParams())
+    d = design(DriveModel(), ControllerParams())
     lp = LowPass(d.sos)
     out = [lp.step(1.0) for _ in range(3000)]
     assert out[-1] == pytest.approx(1.0, abs=1e-6)  # unit DC gain
-    ctl = Controller(DriveParams(), ControllerParams())
+    ctl = Controller(DriveModel(), ControllerParams())
     ctl.I_c = -0.14
     a = [math.sin(2 * math.pi * 1.0 * k * 1e-3) * 20 for k in range(2000)]
     af = []
@@ -60,12 +62,13 @@ def test_filter_is_butterworth_and_ic_switch_does_not_jump():
 def _free_decay(ic: float, coupled_leg: bool, seconds: float = 4.0) -> float:
     """Growth of |θ̇| (last second's peak / the 0.5 rad/s push), passive leg or exo alone."""
     # alone: arm horizontal-axis test (no gravity), so free drift is not mistaken for divergence
-    drive = DriveParams() if coupled_leg else DriveParams(k_arm=0.0)
+    drive = DriveModel() if coupled_leg else DriveModel(k_arm=0.0)
     params = ControllerParams()
     ctl = Controller(drive, params)
     ctl.I_c = ic
-    alone = drive.model_copy(update={"k_b": 0.0, "b_b": 0.0})  # brace open: nothing attached
-    mech = Mechanics(drive if coupled_leg else alone, LegParams(), coupled=True)
+    truth = PlantTruth.from_model(drive)
+    alone = truth.model_copy(update={"k_b": 0.0, "b_b": 0.0})  # brace open: nothing attached
+    mech = Mechanics(truth if coupled_leg else alone, LegParams(), coupled=True)
     mech.set_state(0.05, 0.5)
     ctl.reset(0.05, 0.5)
     n = round(seconds / params.dt)
@@ -86,9 +89,9 @@ def _alone_time_to(limit_rad: float, ic: float, seed: int, seconds: float) -> fl
     from exotrial.sim.rig import SimRig
     from exotrial.sim.subject import SubjectParams
 
-    rig = SimRig(DriveParams(), SubjectParams.draw(seed), 1e-3, seed)
+    rig = SimRig(PlantTruth(), SubjectParams.draw(seed), 1e-3, seed)
     rig.strap_off()
-    ctl = Controller(DriveParams(), ControllerParams())
+    ctl = Controller(DriveModel(), ControllerParams())
     ctl.I_c = ic
     for k in range(round(seconds / 1e-3)):
         rig.write(ctl.step(*rig.read()[:3]))
@@ -118,9 +121,9 @@ def test_exoskeleton_alone_unstable_with_a_subject_stable():
     from exotrial.sim.rig import SimRig
     from exotrial.sim.subject import SubjectParams
 
-    rig = SimRig(DriveParams(), SubjectParams.draw(3), 1e-3, 3)
+    rig = SimRig(PlantTruth(), SubjectParams.draw(3), 1e-3, 3)
     spec = TrialSpec(15.0, True, True, ((0.0, -0.14),), 2.2, 1.0)
-    loop = TrialLoop(spec, rig, Controller(DriveParams(), ControllerParams()),
+    loop = TrialLoop(spec, rig, Controller(DriveModel(), ControllerParams()),
                      Safety(SafetyLimits(), 1e-3), 1e-3)
     data = loop.run_fast()
     assert loop.safety.tripped is None and len(data) == 15000
@@ -129,10 +132,10 @@ def test_exoskeleton_alone_unstable_with_a_subject_stable():
 
 def _growth_rate(ic: float, seconds: float = 10.0) -> float:
     """Passive leg on the simulated rig after a push: growth rate (1/s) of the swing's peaks."""
-    drive, params = DriveParams(), ControllerParams()
+    drive, params = DriveModel(), ControllerParams()
     ctl = Controller(drive, params)
     ctl.I_c = ic
-    mech = Mechanics(drive, LegParams(), coupled=True)
+    mech = Mechanics(PlantTruth.from_model(drive), LegParams(), coupled=True)
     mech.set_state(0.05, 0.5)
     ctl.reset(0.05, 0.5)
     om = np.empty(round(seconds / params.dt))

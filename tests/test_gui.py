@@ -144,3 +144,8 @@ def test_setup_dialog_validates_on_pick(qtbot, write):
     d.protocol.setText(str(DEMO_PROTOCOL))
     d.subject.setText("")
     assert not start.isEnabled() and "subject id" in d.problems.text()
+    d.subject.setText("../../evil")  # ids become folder names: refused inline
+    assert not start.isEnabled()
+    assert "subject id '../../evil' is not allowed" in d.problems.text()
+    d.subject.setText("s01")
+    assert start.isEnabled()

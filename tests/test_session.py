@@ -219,3 +219,31 @@ def test_every_action_in_every_state(runner, state):
 @pytest.mark.parametrize("delay", [i * 0.037 for i in range(20)])
 def test_sigkill_crash_loop(tmp_path, delay):
     test_sigkill_mid_session_leaves_completed_trials_readable(tmp_path, delay)
+
+
+def test_required_trial_stopped_is_run_again_not_skipped(tmp_path):
+    """Defect: STOP during PREFERRED #1, Reset, Start next ran UNCOUPLED #1 without Omega_ref.
+    The STOP comes 0.3 s after Start, while the worker is still starting: found here, it went
+    to a second worker started beside the first, and the trial ran to the end."""
+    import threading
+
+    from exotrial.session.runner import ActionRefused, State
+    from exotrial.session.setup import new_session
+    from tests.conftest import DEMO_PROTOCOL, ROOT
+
+    r = new_session(DEMO_PROTOCOL, ROOT / "rigs/sim.yaml", "req01", tmp_path, 3, clock="realtime")
+    try:
+        r.worker_config.max_period_s, r.worker_config.max_late_per_1000 = 0.5, 1000
+        r.listeners.append(lambda what, info: what == "trial_started"
+                           and threading.Timer(0.3, r.stop).start())
+        res = r.start_next()  # PREFERRED #1, stopped 0.3 s in
+        assert res.fault and res.outcome in ("refused", "aborted") and r.state is State.FAULT
+        r.listeners.clear()
+        r.reset()
+        assert r.s.plans[r.next_index].label == "PREFERRED #1"  # required: it is next again
+        with pytest.raises(ActionRefused, match="cannot be skipped"):
+            r.skip()
+        r.next_index = 1  # even if forced past it, a sprint trial refuses without Omega_ref
+        assert "needs Omega_ref" in r.check("start_next")
+    finally:
+        r.close()

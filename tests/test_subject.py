@@ -1,16 +1,17 @@
 """The simulated subject: what it feels decides how it stiffens and when it reports difficulty."""
 
 from exotrial.control.controller import Controller
-from exotrial.control.params import ControllerParams, DriveParams
+from exotrial.control.params import ControllerParams, DriveModel
 from exotrial.device.safety import Safety, SafetyLimits
 from exotrial.device.trial import TrialLoop, TrialSpec
 from exotrial.sim.rig import SimRig
 from exotrial.sim.subject import SubjectParams
+from exotrial.sim.truth import PlantTruth
 
 
 def _free_swing(rig: SimRig, profile: tuple, seconds: float) -> list[float]:
     """A free-swing (calibration-like) trial; the subject's co-contraction once a second."""
-    ctl = Controller(DriveParams(), ControllerParams())
+    ctl = Controller(DriveModel(), ControllerParams())
     loop = TrialLoop(TrialSpec(seconds, True, False, profile, 0.0, 1.0), rig, ctl,
                      Safety(SafetyLimits(), 1e-3), 1e-3)
     levels = []
@@ -23,14 +24,14 @@ def _free_swing(rig: SimRig, profile: tuple, seconds: float) -> list[float]:
 
 
 def test_no_cocontraction_or_difficulty_in_baseline():
-    rig = SimRig(DriveParams(), SubjectParams.draw(2), 1e-3, 2)
+    rig = SimRig(PlantTruth(), SubjectParams.draw(2), 1e-3, 2)
     levels = _free_swing(rig, ((0.0, 0.0),), 15.0)
     assert max(levels) < 0.05
     assert not rig.difficulty
 
 
 def test_negative_damping_makes_the_subject_stiffen_and_relax_slowly():
-    rig = SimRig(DriveParams(), SubjectParams.draw(2), 1e-3, 2)
+    rig = SimRig(PlantTruth(), SubjectParams.draw(2), 1e-3, 2)
     # 15 s at a strong compensation, then I_c removed without the subject being told
     levels = _free_swing(rig, ((0.0, -0.18), (15.0, 0.0)), 25.0)
     at_switch, five_later = levels[14], levels[19]

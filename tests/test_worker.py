@@ -11,7 +11,7 @@ from dataclasses import asdict
 import numpy as np
 import pytest
 
-from exotrial.control.params import ControllerParams, DriveParams
+from exotrial.control.params import ControllerParams, DriveModel
 from exotrial.device import safety as sf
 from exotrial.device.safety import SafetyLimits
 from exotrial.device.trial import CH, TrialSpec
@@ -26,7 +26,7 @@ ASSIST = TrialSpec(15.0, True, True, ((0.0, -0.14),), 2.4, 1.0)
 def config(clock="fast", **kw):
     # Tests not about deadlines tolerate this VM's rare >20 ms stalls (deadline tests set it).
     kw.setdefault("max_period_s", 0.5)
-    return WorkerConfig(DriveParams().model_dump(), ControllerParams().model_dump(),
+    return WorkerConfig(DriveModel().model_dump(), ControllerParams().model_dump(),
                         asdict(SafetyLimits()), 1, clock, **kw)
 
 
@@ -147,11 +147,11 @@ SESSION_SCRIPT = """
 import sys, time
 from dataclasses import asdict
 from exotrial.device.worker import DeviceClient, WorkerConfig
-from exotrial.control.params import DriveParams, ControllerParams
+from exotrial.control.params import DriveModel, ControllerParams
 from exotrial.device.safety import SafetyLimits
 from exotrial.device.trial import TrialSpec
 if __name__ == "__main__":
-    c = DeviceClient(WorkerConfig(DriveParams().model_dump(), ControllerParams().model_dump(),
+    c = DeviceClient(WorkerConfig(DriveModel().model_dump(), ControllerParams().model_dump(),
                                   asdict(SafetyLimits()), 1, "realtime"))
     print(c.proc.pid, flush=True)
     c.run_trial(TrialSpec(60.0, True, True, ((0.0, -0.1),), 2.4, 1.0))
@@ -190,10 +190,11 @@ def test_strap_off_runaway_trips_and_ends_with_zero_torque():
     from exotrial.device.trial import TrialLoop
     from exotrial.sim.rig import SimRig
     from exotrial.sim.subject import SubjectParams
+    from exotrial.sim.truth import PlantTruth
 
-    rig = SimRig(DriveParams(), SubjectParams.draw(3), 1e-3, 3)
+    rig = SimRig(PlantTruth(), SubjectParams.draw(3), 1e-3, 3)
     loop = TrialLoop(TrialSpec(20.0, True, True, ((0.0, -0.14),), 2.4, 1.0), rig,
-                     Controller(DriveParams(), ControllerParams()), Safety(SafetyLimits(), 1e-3),
+                     Controller(DriveModel(), ControllerParams()), Safety(SafetyLimits(), 1e-3),
                      1e-3)
     rows = []
     while not loop.done and loop.safety.tripped is None:
@@ -232,3 +233,47 @@ def test_set_ic_mid_trial(client):
     data, info = client.run_trial(TrialSpec(60.0, True, True, ((0.0, -0.12),), 2.4, 1.0))
     assert data[0, CH["I_c"]] == -0.12 and data[-1, CH["I_c"]] == 0.0
     assert any(what == "I_c" for _, what, _ in info["events"])
+
+
+def _can_sim_client(**inject):
+    cfg = WorkerConfig(DriveModel().model_dump(), ControllerParams().model_dump(),
+                       asdict(SafetyLimits()), seed=5, clock="fast", backend="can_sim",
+                       can={"interface": "virtual", "channel": "idle", "reply_timeout_ms": 20.0},
+                       inject=inject)
+    return DeviceClient(cfg)
+
+
+def test_idle_between_trials_over_can_sim_stays_healthy_and_streams_status():
+    client = _can_sim_client()
+    try:
+        seen = []
+        client.on_idle = lambda what, info: seen.append((what, info))
+        time.sleep(2.5)  # 50 consumer times between connect and the first trial
+        assert not [s for s in seen if s[0] == "fault"]
+        statuses = [i for w, i in seen if w == "idle"]
+        assert len(statuses) >= 20  # ~20 Hz
+        assert statuses[-1]["drive"] == "ready to switch on" and statuses[-1]["bus"] == "ACTIVE"
+        data, info = client.run_trial(short(0.5))
+        assert info["done"] and not info["fault"]
+    finally:
+        client.close()
+
+
+def test_idle_loop_frozen_drive_quick_stops_and_the_session_is_told():
+    client = _can_sim_client(idle_stall_after_s=0.3, idle_stall_ms=200)
+    try:
+        faults = []
+        client.on_idle = lambda what, info: faults.append(info) if what == "fault" else None
+        deadline = time.monotonic() + 3
+        while not faults and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert faults and "EMCY 0x8130" in faults[0]["reason"]
+        assert "between trials" in faults[0]["reason"]
+        client.send("start_trial", asdict(short(0.5)))
+        assert "latched" in client.wait_for("refused", 5)[1]["reason"]
+        client.send("reset")
+        assert client.wait_for("reset_done", 5)[1]["fault"] == ""
+        data, info = client.run_trial(short(0.5))
+        assert info["done"] and not info["fault"]
+    finally:
+        client.close()

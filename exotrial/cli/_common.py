@@ -2,5 +2,7 @@
 
 from __future__ import annotations
 
-EXIT_OK, EXIT_INVALID, EXIT_USAGE = 0, 1, 2
+#: 0 done, 1 invalid input (protocol, rig file, id, data), 2 usage, 3 a session that did not
+#: finish (it is kept and resumable)
+EXIT_OK, EXIT_INVALID, EXIT_USAGE, EXIT_UNFINISHED = 0, 1, 2, 3
 

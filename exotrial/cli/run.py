@@ -10,7 +10,8 @@ from pathlib import Path
 
 from ..protocol import ProtocolError, expand, expected_duration_s, load_protocol, protocol_schema
 from ..storage import StorageError
-from ._common import EXIT_INVALID, EXIT_OK, EXIT_USAGE
+from ..storage.ids import InvalidId
+from ._common import EXIT_INVALID, EXIT_OK, EXIT_UNFINISHED, EXIT_USAGE
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -85,6 +86,8 @@ def progress(runner, label: str = "") -> None:
 
 
 def run_one(args, seed: int, subject: str, out: str) -> int:
+    from ..device.worker import WorkerDied
+    from ..session.runner import ActionRefused
     from ..session.setup import new_session, resume_session
 
     clock = "realtime" if args.realtime else "fast"
@@ -92,7 +95,12 @@ def run_one(args, seed: int, subject: str, out: str) -> int:
               else new_session(args.protocol, args.rig, subject, out, seed, args.operator, clock))
     progress(runner, f"{subject} " if args.subjects else "")
     t0 = time.perf_counter()
-    runner.run_all()
+    try:
+        runner.run_all()
+    except (ActionRefused, WorkerDied, RuntimeError) as e:  # never a traceback to an operator
+        print(f"exotrial-run: session stopped: {e}\n  the session is kept and resumable: "
+              f"exotrial-run --resume {runner.s.store.folder}", file=sys.stderr)
+        return EXIT_UNFINISHED
     wall = time.perf_counter() - t0
     size = sum(f.stat().st_size for f in runner.s.store.folder.iterdir())
     print(f"{subject}: {len(runner.results)} trials in {wall:.1f} s wall, "
@@ -119,14 +127,14 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_USAGE
     try:
         if args.subjects:
-            for i in range(args.subjects):
-                run_one(args, args.seed + i, f"sim{args.seed + i:02d}", args.out)
-            return EXIT_OK
+            codes = [run_one(args, args.seed + i, f"sim{args.seed + i:02d}", args.out)
+                     for i in range(args.subjects)]
+            return max(codes)
         return run_one(args, args.seed, args.subject, args.out)
     except ProtocolError as e:
         print(f"exotrial-run: invalid input:\n{e}", file=sys.stderr)
         return EXIT_INVALID
-    except StorageError as e:
+    except (StorageError, InvalidId) as e:
         print(f"exotrial-run: {e}", file=sys.stderr)
         return EXIT_INVALID
 

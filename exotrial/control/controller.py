@@ -23,7 +23,7 @@ from __future__ import annotations
 
 from .admittance import AdmittanceModel
 from .design import Design, design
-from .params import ControllerParams, DriveParams
+from .params import ControllerParams, DriveModel
 
 
 class LowPass:
@@ -61,7 +61,7 @@ class Controller:
                  "J_d", "b_m", "tau_max", "th_pred", "om_pred", "theta_hat", "omega_hat",
                  "xi_hat", "a_f", "tau_ic", "tau_cmd", "I_c")
 
-    def __init__(self, drive: DriveParams, params: ControllerParams, tau_max: float | None = None):
+    def __init__(self, drive: DriveModel, params: ControllerParams, tau_max: float | None = None):
         self.d: Design = design(drive, params)
         self.T = params.dt
         # virtual damping and stiffness cancel the arm's (§2.2.2): b̄ = -b_arm, k̄ = -k_arm

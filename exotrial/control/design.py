@@ -17,7 +17,7 @@ import control
 import numpy as np
 from scipy import linalg, signal
 
-from .params import ControllerParams, DriveParams
+from .params import ControllerParams, DriveModel
 
 
 @dataclass(frozen=True)
@@ -40,7 +40,7 @@ def drive_model(J_d: float, b_m: float, dt: float) -> tuple[np.ndarray, np.ndarr
     return Ad, Bd
 
 
-def design(drive: DriveParams, ctl: ControllerParams) -> Design:
+def design(drive: DriveModel, ctl: ControllerParams) -> Design:
     """Design LQ, Kalman and filter for a drive and the controller settings."""
     J_d, b_m, dt = drive.J_m + drive.J_p, drive.b_m, ctl.dt
     Ad, Bd = drive_model(J_d, b_m, dt)

@@ -7,8 +7,8 @@ controller sets ``b̄ = -b_arm``, ``k̄ = -k_arm`` this is ``jω (I_arm + I_e^d 
 
 ``as_implemented=True`` replaces the analogue H_lo by what the controller runs: the digital
 Butterworth at the control rate, fed by the IMU's sample-and-hold (a delay of half an IMU period
-plus one control period). :func:`measure_impedance` measures Z from the simulated rig by
-imposing a sinusoidal motion at the port.
+plus one control period). :func:`exotrial.sim.impedance.measure_impedance` measures Z on the
+simulated rig by imposing a sinusoidal motion at the port.
 """
 
 from __future__ import annotations
@@ -18,10 +18,6 @@ import math
 
 import numpy as np
 from scipy import signal
-
-from ..sim.plant import Mechanics
-from .controller import Controller
-from .params import ControllerParams, DriveParams, LegParams
 
 
 def port_impedance(freqs_hz, I_c: float, I_arm: float = 0.185, I_e_d: float = 0.035,
@@ -38,43 +34,6 @@ def port_impedance(freqs_hz, I_c: float, I_arm: float = 0.185, I_e_d: float = 0.
         b, a = signal.butter(order, 2 * np.pi * cutoff_hz, analog=True)
         _, H = signal.freqs(b, a, worN=w)
     return 1j * w * (I_arm + I_e_d + I_c * H)
-
-
-def measure_impedance(freq_hz: float, I_c: float, drive: DriveParams | None = None,
-                      params: ControllerParams | None = None, amplitude_rad: float = 0.1,
-                      cycles: int = 6, settle_cycles: int = 3) -> tuple[complex, float]:
-    """Impose θ_P = A sin(2πft) at the port of the simulated rig (noise-free sensors).
-
-    Returns (Z measured by lock-in over whole cycles, tracking fidelity R² of θ vs θ_ref).
-    """
-    drive = drive or DriveParams()
-    params = params or ControllerParams()
-    dt = params.dt
-    ctl = Controller(drive, params)
-    ctl.I_c = I_c
-    mech = Mechanics(drive, LegParams(), coupled=True)
-    mech.port_imposed = True
-    w = 2 * math.pi * freq_hz
-    n_settle = round(settle_cycles / freq_hz / dt)
-    n = round(cycles / freq_hz / dt)
-    tau_p, vel, th, th_ref, ts = [], [], [], [], []
-    for k in range(n_settle + n):
-        t = k * dt
-        mech.th_h, mech.om_h = amplitude_rad * math.sin(w * t), amplitude_rad * w * math.cos(w * t)
-        tau = ctl.step(mech.th, mech.tau_s, mech.acc)
-        mech.step(tau, 0.0, dt)
-        if k >= n_settle:
-            ts.append(t)
-            tau_p.append(mech.tau_b)
-            vel.append(mech.om)
-            th.append(mech.th)
-            th_ref.append(ctl.adm.theta)
-    t = np.array(ts)
-    ref = np.exp(-1j * w * t)
-    Z = complex(np.dot(tau_p, ref) / np.dot(vel, ref))
-    th, th_ref = np.array(th), np.array(th_ref)
-    r2 = 1.0 - float(np.var(th - th_ref) / np.var(th))
-    return Z, r2
 
 
 def phase_deg(z: complex) -> float:

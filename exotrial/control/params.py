@@ -7,13 +7,15 @@ Butterworth, 1 kHz control. Every other number below is ours; its comment says w
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass
 
 from pydantic import BaseModel, ConfigDict, Field
 
 
-class DriveParams(BaseModel):
-    """The exoskeleton: motor, cable drive, torque sensor at port S, arm (Figure 1, Figure 3)."""
+class ExoskeletonFields(BaseModel):
+    """The exoskeleton's mechanics: motor, cable drive, torque sensor at port S, arm (Figures 1
+    and 3). Shared field declarations of :class:`DriveModel` (what the controller is told) and
+    :class:`exotrial.sim.truth.PlantTruth` (what the simulated plant is)."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)
 
@@ -40,22 +42,20 @@ class DriveParams(BaseModel):
         20.0, gt=0, le=20.0, description="Continuous torque at the arm, N·m: the hardware's rating "
         "(paper: 20 N·m) is the ceiling; a rig file may lower it, never raise it.")
     counts_per_rev: int = Field(131072, gt=0, description="Encoder counts (paper).")
-    k_b: float = Field(
-        400.0, gt=0, description="Ankle-brace coupling stiffness, N·m/rad: soft tissue and strap "
-        "compliance, a 6-10 Hz mode with the leg (the compliance §2.2.2 blames for the "
-        "high-frequency content of the acceleration).")
-    b_b: float = Field(3.0, ge=0, description="Ankle-brace coupling damping, N·m·s/rad.")
     imu_rate_hz: float = Field(200.0, gt=0, description="IMU sampling rate (paper: MT9, 200 Hz).")
-    imu_acc_noise: float = Field(
-        1.5, ge=0, description="Angular-acceleration noise, rad/s² RMS, from two accelerometer "
-        "axes at ~0.3 m (MT9: ~0.01 m/s² noise per axis gives ~0.05; we take 30x for vibration).")
-    imu_acc_bias: float = Field(0.05, description="Angular-acceleration bias, rad/s².")
-    imu_gyro_noise: float = Field(0.01, ge=0, description="Gyroscope noise, rad/s RMS.")
-    torque_noise: float = Field(0.03, ge=0, description="Torque-sensor noise, N·m RMS.")
+
+
+class DriveModel(ExoskeletonFields):
+    """The controller's model of the exoskeleton: the rig file's ``drive:`` section.
+
+    A lab gets these numbers from its drive's data sheet and from commissioning; the controller
+    (virtual b̄ = -b_arm, k̄ = -k_arm, §2.2.2), the LQ/Kalman design and the safety's torque
+    ceiling are built from them. On the simulated rig the plant's own truth
+    (:class:`exotrial.sim.truth.PlantTruth`) defaults to this model but may differ from it."""
 
 
 class ControllerParams(BaseModel):
-    """What the controller is told (§2.2); the plant's real values live in DriveParams."""
+    """The controller's own settings (§2.2): rate, virtual inertia, filter, LQ and Kalman."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)
 
@@ -77,20 +77,10 @@ class ControllerParams(BaseModel):
 
 @dataclass(frozen=True)
 class LegParams:
-    """The simulated subject's lower leg and foot about the knee (a pendulum)."""
+    """A lower leg and foot about the knee as a passive pendulum: what the stability and
+    impedance analysis (§4.1) couple to the exoskeleton; each simulated subject draws its own."""
 
     I_h: float = 0.40  # kg·m²: paper measured ~0.3, literature 0.414-0.437 (§2.3.1, note 3)
     k_grav: float = 10.0  # m·g·l, N·m/rad: 4.4 kg shank+foot, COM 0.23 m below the knee
     b_h: float = 0.25  # passive knee damping, N·m·s/rad
     k_h: float = 0.5  # passive knee stiffness about the hanging posture, N·m/rad
-
-
-@dataclass(frozen=True)
-class RigConfig:
-    """Everything needed to build a controller and a simulated rig."""
-
-    drive: DriveParams = field(default_factory=DriveParams)
-    controller: ControllerParams = field(default_factory=ControllerParams)
-
-    def with_controller(self, **kw: float) -> RigConfig:
-        return replace(self, controller=self.controller.model_copy(update=kw))

@@ -17,10 +17,10 @@ from __future__ import annotations
 import numpy as np
 from scipy import signal
 
-from .params import ControllerParams, DriveParams, LegParams
+from .params import ControllerParams, DriveModel, LegParams
 
 #: I_arm + I_e^d (0.22 kg·m², paper §2.2.2), from the parameters' one definition
-NET_INERTIA = DriveParams().I_arm + ControllerParams().I_e_d
+NET_INERTIA = DriveModel().I_arm + ControllerParams().I_e_d
 
 
 def coupled_poles(I_c: float, leg: LegParams, I_net: float = NET_INERTIA,

@@ -34,6 +34,7 @@ from pydantic import BaseModel, ConfigDict, Field
 CW_SHUTDOWN, CW_SWITCH_ON, CW_ENABLE, CW_QUICK_STOP, CW_FAULT_RESET = 0x06, 0x07, 0x0F, 0x02, 0x80
 SW_FAULT = 0x0008
 CST_MODE = 10  # cyclic synchronous torque (CiA 402)
+STATE_TIMEOUT_S = 0.1  # a CiA 402 transition the drive has not shown by then is a fault
 
 
 class CanSettings(BaseModel):
@@ -60,6 +61,19 @@ class CanSettings(BaseModel):
     reply_timeout_ms: float = Field(0.8, gt=0, description="Wait for the SYNC answer, ms.")
 
 
+def cia402_state(statusword: int) -> str:
+    """The CiA 402 state the statusword shows (CiA 402-2, table of statusword bits 0-3, 5, 6)."""
+    sw = statusword
+    for mask, value, name in ((0x4F, 0x00, "not ready to switch on"),
+                              (0x4F, 0x40, "switch on disabled"),
+                              (0x6F, 0x21, "ready to switch on"), (0x6F, 0x23, "switched on"),
+                              (0x6F, 0x27, "operation enabled"), (0x6F, 0x07, "quick stop active"),
+                              (0x4F, 0x0F, "fault reaction active"), (0x4F, 0x08, "fault")):
+        if sw & mask == value:
+            return name
+    return f"unknown (0x{sw:04x})"
+
+
 class CanSetupError(RuntimeError):
     """The drive could not be brought up safely; the message says what and why."""
 
@@ -69,6 +83,9 @@ class CanRig(can.Listener):
 
     def __init__(self, settings: CanSettings, dt: float, bus: can.BusABC | None = None):
         self.cfg, self.dt = settings, dt
+        #: how long a tick waits for the SYNC's answer; the real-time worker caps it below the
+        #: period, so a late answer costs a lost TPDO (counted), never an overrun period
+        self.reply_timeout_s = settings.reply_timeout_ms / 1000.0
         self.bus = bus or can.Bus(interface=settings.interface, channel=settings.channel,
                                   bitrate=settings.bitrate)
         self.network = canopen.Network(self.bus)
@@ -87,6 +104,7 @@ class CanRig(can.Listener):
         self._drive_hb = time.monotonic()
         self._imu_theta = 0.0
         self._reply = threading.Event()
+        self._resetting = False  # a fault reset is under way: the fault bit is expected
         self.simulation = None  # can_sim only: the simulated drive's rig (the subject's world)
 
     # ---- receive thread (python-can notifier) ---------------------------------------------
@@ -99,7 +117,7 @@ class CanRig(can.Listener):
             self.statusword, self.theta = sw, pos * 2 * math.pi / c.counts_per_rev
             self._rx_tpdo += 1
             self._reply.set()
-            if sw & SW_FAULT:
+            if sw & SW_FAULT and not self._resetting:
                 self._set_fault(f"drive statusword fault bit set (0x{sw:04x})")
         elif a == c.torque_frame_id and len(d) >= 2:
             self.tau_s = struct.unpack_from("<h", d)[0] / 100.0
@@ -165,12 +183,27 @@ class CanRig(can.Listener):
             self.simulation.start_trial(coupled, sprint)
         if self.fault:
             return
-        for cw in ((CW_SHUTDOWN, CW_SWITCH_ON, CW_ENABLE) if coupled else (CW_SHUTDOWN,)):
-            self._send_cyclic(cw, 0)
+        steps = ((CW_SHUTDOWN, "ready to switch on"), (CW_SWITCH_ON, "switched on"),
+                 (CW_ENABLE, "operation enabled"))
+        for cw, state in steps if coupled else steps[:1]:
+            if not self._reach(cw, state):
+                return
+        self.enabled = coupled
+
+    def _reach(self, controlword: int, state: str, timeout: float = STATE_TIMEOUT_S) -> bool:
+        """Send ``controlword`` (zero torque) each cycle until the statusword shows ``state``;
+        a timeout is a fault naming the state the drive is in instead."""
+        deadline = time.monotonic() + timeout
+        while self.fault is None:
+            self._send_cyclic(controlword, 0)
             self._wait_reply()
-        self.enabled = coupled and self.statusword & 0x6F == 0x27
-        if coupled and not self.enabled and not self.fault:
-            self._set_fault(f"drive did not reach 'operation enabled' (0x{self.statusword:04x})")
+            if cia402_state(self.statusword) == state:
+                return True
+            if time.monotonic() > deadline:
+                self._set_fault(f"drive did not reach '{state}' within {timeout * 1000:.0f} ms "
+                                f"(it shows '{cia402_state(self.statusword)}', statusword "
+                                f"0x{self.statusword:04x})")
+        return False
 
     def read(self) -> tuple[float, float, float, float]:
         if not self.coupled:  # the IMU on the ankle: angle by integrating its gyroscope
@@ -208,6 +241,39 @@ class CanRig(can.Listener):
         self._send_cyclic(CW_QUICK_STOP, 0)  # a failed send is a fault; the drive's own
         # heartbeat consumer then stops it within its consumer time
 
+    def idle(self) -> dict:
+        """One bus cycle between trials: drive disabled, zero torque, RPDO + SYNC + host
+        heartbeat, the drive's answer read and its heartbeat watched (see ``advance``)."""
+        self.enabled, self.tau = False, 0.0
+        if self.simulation is not None:  # can_sim: the simulated world waits between trials
+            self.simulation.idle()
+        self.advance()
+        return {"theta": self.theta, "tau_s": self.tau_s, "acc": self.acc, "gyro": self.gyro,
+                "drive": cia402_state(self.statusword), "statusword": self.statusword,
+                "heartbeat_age_ms": (time.monotonic() - self._drive_hb) * 1000.0,
+                "bus": self.bus.state.name}
+
+    def reset_fault(self, timeout: float = 0.5) -> None:
+        """CiA 402 fault reset (a rising edge of controlword bit 7), then wait for the fault
+        bit to clear; ``fault`` stays set, with the statusword, if it does not."""
+        if self.fault is None:
+            return
+        self.fault, self._lost, self._resetting = None, 0, True
+        self._drive_hb = time.monotonic()  # a fresh window to hear the drive's heartbeat
+        try:
+            self._send_cyclic(0x0000, 0)  # bit 7 low, then high: the rising edge
+            self._wait_reply()
+            deadline = time.monotonic() + timeout
+            while time.monotonic() < deadline:
+                self._send_cyclic(CW_FAULT_RESET, 0)
+                self._wait_reply()
+                if not self.statusword & SW_FAULT and self.fault is None:
+                    return
+        finally:
+            self._resetting = False
+        self._set_fault(f"drive still in fault after a fault reset "
+                        f"(statusword 0x{self.statusword:04x})")
+
     @property
     def difficulty(self) -> bool:
         """A person reports difficulty through the operator's button; a simulated one here."""
@@ -232,7 +298,11 @@ class CanRig(can.Listener):
             self._set_fault(f"CAN transmit failed: {e}")
 
     def _wait_reply(self) -> bool:
-        return self._reply.wait(self.cfg.reply_timeout_ms / 1000.0)
+        # Tried: counting SYNCs against answers so that a late answer could never pass for
+        # this tick's. Over can_sim it made the coupled loop worse (oscillation RMS 1.6-1.9 N·m
+        # against 0.67 on the simulated rig; the plain wait gives 0.67); left for the sensor-
+        # freshness work, which stamps every value with the tick it arrived in.
+        return self._reply.wait(self.reply_timeout_s)
 
     def _check_drive_heartbeat(self) -> None:
         silent = time.monotonic() - self._drive_hb
@@ -240,7 +310,7 @@ class CanRig(can.Listener):
             self._set_fault(f"drive heartbeat lost ({silent * 1000:.0f} ms)")
 
 
-def can_sim_rig(settings: CanSettings, drive, subject, dt: float, seed: int):
+def can_sim_rig(settings: CanSettings, truth, subject, dt: float, seed: int):
     """The CAN rig code against a simulated CiA 402 drive on an in-process virtual bus.
 
     A dry run of the whole CAN path (start-up, PDOs, SYNC, heartbeats) with nobody on the rig.
@@ -252,7 +322,7 @@ def can_sim_rig(settings: CanSettings, drive, subject, dt: float, seed: int):
     channel = f"exotrial-can-sim-{id(settings)}"
     host = can.Bus(interface="virtual", channel=channel)
     peer = can.Bus(interface="virtual", channel=channel)
-    sim = SimRig(drive, subject, dt, seed)
+    sim = SimRig(truth, subject, dt, seed)
     drive_sim = SimulatedDrive(peer, sim, settings.node_id,
                                {"torque": settings.torque_frame_id, "imu": settings.imu_frame_id},
                                settings.rated_torque_Nm, settings.counts_per_rev)

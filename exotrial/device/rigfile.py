@@ -5,11 +5,31 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
-from ..control.params import DriveParams
+from ..control.params import DriveModel
 from ..protocol.loader import load_model, model_vocabulary
+from ..sim.truth import PlantTruth
 from .can_rig import CanSettings
+
+
+class SimSection(BaseModel):
+    """What only the simulated rig has: its plant's truth, where it differs from the model."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    truth: dict[str, float] = Field(
+        default_factory=dict, description="Any PlantTruth field (drive fields, brace, sensor "
+        "noise) where the simulated plant differs from the `drive:` model, e.g. "
+        "{I_arm: 0.23, b_arm: 0.15}. Empty: the plant is the model.")
+
+    @model_validator(mode="after")
+    def _known_fields(self) -> SimSection:
+        unknown = sorted(set(self.truth) - set(PlantTruth.model_fields))
+        if unknown:
+            raise ValueError(f"unknown truth field(s) {unknown}; known: "
+                             f"{sorted(PlantTruth.model_fields)}")
+        return self
 
 
 class RigFile(BaseModel):
@@ -19,13 +39,29 @@ class RigFile(BaseModel):
     backend: Literal["sim", "can", "can_sim"] = Field(
         "sim", description="'sim' (simulated rig), 'can' (the real rig over CAN) or 'can_sim' "
         "(the CAN code against a simulated CiA 402 drive on a virtual bus: a dry run).")
-    drive: DriveParams = Field(default_factory=DriveParams)
+    drive: DriveModel = Field(default_factory=DriveModel, description="The controller's model "
+                              "of the exoskeleton (data sheet, commissioning).")
+    sim: SimSection = Field(default_factory=SimSection, description="Simulated rig only.")
     can: CanSettings | None = Field(None, description="CAN settings (backend can, can_sim).")
 
     @model_validator(mode="after")
     def _can_needs_settings(self) -> RigFile:
         if self.backend == "can" and self.can is None:
             raise ValueError("backend 'can' needs a 'can:' section (interface, channel, node_id)")
+        return self
+
+    def plant_truth(self) -> PlantTruth:
+        """The simulated plant: the model with the rig file's ``sim.truth`` overrides."""
+        return PlantTruth.from_model(self.drive, **self.sim.truth)
+
+    @model_validator(mode="after")
+    def _truth_valid(self) -> RigFile:
+        try:  # range checks of every truth field, as for drive:
+            self.plant_truth()
+        except ValidationError as e:
+            bad = "; ".join(f"sim.truth.{'.'.join(map(str, x['loc']))}: {x['msg']}"
+                            for x in e.errors())
+            raise ValueError(bad) from None
         return self
 
 

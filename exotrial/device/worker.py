@@ -24,18 +24,22 @@ import gc
 import math
 import multiprocessing as mp
 import os
+import queue
+import sys
 import threading
 import time
 from collections import deque
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
 from ..control.controller import Controller
-from ..control.params import ControllerParams, DriveParams
-from ..sim.rig import SimRig
+from ..control.params import ControllerParams, DriveModel
 from ..sim.subject import SubjectParams
+from ..sim.truth import PlantTruth
 from . import safety as sf
+from .backend import open_backend
 from .ring import SampleRing
 from .safety import Safety, SafetyLimits
 from .trial import CHANNELS, TrialLoop, TrialSpec
@@ -43,25 +47,29 @@ from .trial import CHANNELS, TrialLoop, TrialSpec
 WATCHDOG_S = 0.5  # worker side: session silent this long -> safe stop
 CLIENT_TIMEOUT_S = 0.08  # session side: worker silent this long -> the operator is told (<100 ms)
 DEAD_AFTER_S = 3.0  # ... and this long -> the trial is given up as lost
-SPIN_S = 0.0003  # busy-wait the last 300 µs before a deadline
+SPIN_S = 0.0003  # busy-wait at least the last 300 µs before a deadline (more: see measure_spin)
 LATE_FACTOR, MAX_PERIOD_S, MAX_LATE_PER_1000 = 1.5, 0.020, 50
 STATUS_EVERY_S = 0.02
+GIL_SWITCH_S = 1e-4
+IDLE_STATUS_EVERY_S = 0.05  # between trials: the rig's state to the operator window, ~20 Hz
 
 
 @dataclass
 class WorkerConfig:
-    drive: dict
+    drive: dict  # the controller's model (DriveModel)
     controller: dict
     limits: dict
     seed: int = 1
     clock: str = "fast"  # "fast" | "realtime"
     backend: str = "sim"
     can: dict | None = None  # CanSettings for backend can / can_sim
+    truth: dict | None = None  # the simulated plant (PlantTruth); None: the model itself
     watchdog_s: float = WATCHDOG_S
     max_period_s: float = MAX_PERIOD_S  # one period longer than this trips DEADLINE
     max_late_per_1000: int = MAX_LATE_PER_1000
-    #: fault injection for tests: {"stall_at_s", "stall_ms"} (real time) and
-    #: {"sensor_fault": "nan" | "full_scale" | "frozen", "sensor_at_s"}
+    #: fault injection for tests: {"stall_at_s", "stall_ms"} (real time),
+    #: {"sensor_fault": "nan" | "full_scale" | "frozen", "sensor_at_s"} and
+    #: {"idle_stall_after_s", "idle_stall_ms"} (the idle loop freezes once)
     inject: dict = field(default_factory=dict)
 
 
@@ -94,57 +102,86 @@ class Worker:
     def __init__(self, cfg: WorkerConfig, conn, ring_name: str):
         self.cfg, self.conn = cfg, conn
         self.ring = SampleRing(len(CHANNELS), name=ring_name)
-        drive = DriveParams(**cfg.drive)
+        model = DriveModel(**cfg.drive)
         self.params = ControllerParams(**cfg.controller)
+        # the clock first: from the rig's connect on, the idle loop must follow at once (a
+        # CAN drive's heartbeat consumer expires 50 ms after the host goes quiet)
+        self.policy = _try_realtime_priority() if cfg.clock == "realtime" else "fast"
+        self.spin_s = measure_spin(self.params.dt) if cfg.clock == "realtime" else 0.0
         self.limits = SafetyLimits(**cfg.limits)
-        self.ctl = Controller(drive, self.params, self.limits.torque_limit)
-        self.rig = self._make_rig(cfg, drive)
+        self.ctl = Controller(model, self.params, self.limits.torque_limit)
+        truth = PlantTruth(**cfg.truth) if cfg.truth else PlantTruth.from_model(model)
+        self.rig, self._drive_sim = open_backend(cfg.backend, truth, SubjectParams.draw(cfg.seed),
+                                                 self.params, cfg.seed, cfg.can,
+                                                 realtime=cfg.clock == "realtime")
         if cfg.inject.get("sensor_fault"):
             self.rig = FaultyRig(self.rig, cfg.inject["sensor_fault"], cfg.inject["sensor_at_s"])
         self.safety = Safety(self.limits, self.params.dt)
         self.latched: sf.Trip | None = None
         self._calibrating = False
         self.last_heard = time.monotonic()
-        self.policy = _try_realtime_priority() if cfg.clock == "realtime" else "fast"
-
-    def _make_rig(self, cfg: WorkerConfig, drive: DriveParams):
-        subject = SubjectParams.draw(cfg.seed)
-        if cfg.backend == "sim":
-            return SimRig(drive, subject, self.params.dt, cfg.seed)
-        from .can_rig import CanRig, CanSettings, can_sim_rig
-
-        settings = CanSettings(**(cfg.can or {}))
-        if cfg.backend == "can_sim":
-            rig, self._drive_sim = can_sim_rig(settings, drive, subject, self.params.dt,
-                                               cfg.seed)
-            return rig
-        rig = CanRig(settings, self.params.dt)
-        rig.connect()
-        return rig
+        self.idle_status: dict = {}
+        self._started = time.monotonic()
 
     def send(self, what: str, **info) -> None:
         with contextlib.suppress(BrokenPipeError, OSError):  # session gone: watchdog handles it
             self.conn.send((what, info))
 
     def serve(self) -> None:
-        self.send("ready", policy=self.policy, pid=os.getpid())
-        while True:
-            if self.conn.poll(0.01):
-                try:
-                    cmd, arg = self.conn.recv()
-                except (EOFError, OSError):
-                    break  # session side gone: nothing is running here, stop
-                self.last_heard = time.monotonic()
-                if cmd == "shutdown":
+        """Between trials: the idle loop at the bus cycle, commands, the watchdog."""
+        self.send("ready", policy=self.policy, pid=os.getpid(), spin_us=self.spin_s * 1e6)
+        dt, last_status = self.params.dt, 0.0
+        next_tick = time.perf_counter()
+        try:
+            while True:
+                next_tick += dt
+                rest = next_tick - time.perf_counter()
+                if rest < -0.1:  # far behind (a trial just ran): restart the schedule
+                    next_tick = time.perf_counter()
+                if self.conn.poll(max(rest, 0.0)) and not self._commands():
                     break
-                self.handle_idle(cmd, arg)
-            elif time.monotonic() - self.last_heard > self.cfg.watchdog_s:
-                self.rig.disable()
-                if self.latched is None:
-                    self.latched = sf.Trip(sf.WATCHDOG, 0.0, {"silent_s": self.cfg.watchdog_s})
-                    self.send("fault", reason=str(self.latched), code=sf.WATCHDOG)
-        self.rig.disable()
-        self.ring.close()
+                self._idle_tick()
+                now = time.monotonic()
+                if now - last_status > IDLE_STATUS_EVERY_S:
+                    last_status = now
+                    self.send("idle", **self.idle_status)
+                if now - self.last_heard > self.cfg.watchdog_s:
+                    self.rig.disable()
+                    if self.latched is None:
+                        self.latched = sf.Trip(sf.WATCHDOG, 0.0, {"silent_s": self.cfg.watchdog_s})
+                        self.send("fault", reason=str(self.latched), code=sf.WATCHDOG)
+        finally:
+            self.rig.disable()
+            with contextlib.suppress(Exception):  # the bus may be gone already
+                getattr(self.rig, "close", lambda: None)()
+            self.ring.close()
+
+    def _commands(self) -> bool:
+        """Handle every waiting command (a trial runs to its end here); False: shut down."""
+        while self.conn.poll(0):
+            try:
+                cmd, arg = self.conn.recv()
+            except (EOFError, OSError):
+                return False  # session side gone: nothing is running here, stop
+            self.last_heard = time.monotonic()
+            if cmd == "shutdown":
+                return False
+            self.handle_idle(cmd, arg)
+        return True
+
+    def _idle_tick(self) -> None:
+        """One bus cycle with the drive disabled and zero torque (CAN: RPDO, SYNC, heartbeat,
+        the drive's answer), so the drive's heartbeat consumer never expires between trials; a
+        fault found here latches and reaches the session at once."""
+        inj = self.cfg.inject
+        if "idle_stall_ms" in inj and time.monotonic() - self._started > inj["idle_stall_after_s"]:
+            time.sleep(inj.pop("idle_stall_ms") / 1000.0)  # injected, once: the loop freezes
+        self.idle_status = self.rig.idle()
+        fault = self.rig.fault
+        if fault and self.latched is None:
+            self.latched = sf.Trip(sf.RIG, 0.0, detail=fault)
+            self.send("fault", reason=f"rig fault between trials: {fault}", code=sf.RIG,
+                      idle=True)
 
     def handle_idle(self, cmd: str, arg) -> None:
         if cmd == "heartbeat":
@@ -155,10 +192,11 @@ class Worker:
             else:
                 self.run_trial(TrialSpec(**arg))
         elif cmd == "reset":
+            self.rig.reset_fault()
             self.latched = None
             self.safety.reset()
             self.ctl.reset(0.0)
-            self.send("reset_done")
+            self.send("reset_done", fault=self.rig.fault or "")
         elif cmd == "operator_stop":
             self.rig.disable()
             self.latched = sf.Trip(sf.OPERATOR, 0.0)
@@ -182,7 +220,7 @@ class Worker:
             last_status = t_prev
             while not loop.done:
                 if realtime:
-                    _wait_until(deadline)
+                    _wait_until(deadline, self.spin_s)
                     now = time.perf_counter()
                     period = now - t_prev
                     t_prev = now
@@ -300,8 +338,24 @@ class FaultyRig:
         return self._frozen
 
 
-def _wait_until(deadline: float) -> None:
-    rest = deadline - time.perf_counter() - SPIN_S
+def measure_spin(dt: float, samples: int = 200) -> float:
+    """How long before each deadline the loop must stop sleeping and spin: the platform's
+    sleep overshoot (p99 of short sleeps) plus 100 µs, at least SPIN_S, at most 0.9 periods.
+
+    On a quiet Linux box a sleep overshoots by 50-100 µs and 300 µs of spinning is plenty; on
+    the virtual machines measured here it overshoots by ~1 ms, so a fixed 300 µs made one
+    period in twenty late (the DEADLINE trip counts them). Measured once, at worker start
+    (~0.1-0.3 s)."""
+    over = []
+    for _ in range(samples):
+        t0 = time.perf_counter()
+        time.sleep(0.0002)
+        over.append(time.perf_counter() - t0 - 0.0002)
+    return float(min(max(np.percentile(over, 99) + 1e-4, SPIN_S), 0.9 * dt))
+
+
+def _wait_until(deadline: float, spin_s: float = SPIN_S) -> None:
+    rest = deadline - time.perf_counter() - spin_s
     if rest > 0:
         time.sleep(rest)
     while time.perf_counter() < deadline:
@@ -310,11 +364,21 @@ def _wait_until(deadline: float) -> None:
 
 def worker_main(cfg: WorkerConfig, conn, ring_name: str) -> None:
     """Entry point of the worker process."""
+    # The loop shares the GIL with the CAN receive thread (python-can's notifier; in can_sim
+    # also the simulated drive's). At Python's default 5 ms switch interval a thread waiting
+    # for the GIL while the loop spins waits up to 5 ms: the SYNC's answer arrives late and
+    # periods overrun. 100 µs hands the GIL over within a tenth of a period.
+    if cfg.clock == "realtime":
+        sys.setswitchinterval(GIL_SWITCH_S)
     Worker(cfg, conn, ring_name).serve()
 
 
 class WorkerDied(RuntimeError):  # noqa: N818 (reads as the event it is)
     """The worker process died or went silent; the session side stops and says so."""
+
+
+class TrialRefused(RuntimeError):  # noqa: N818 (reads as the event it is)
+    """The worker would not start the trial (a latched fault); nothing ran, nothing moved."""
 
 
 class DeviceClient:
@@ -333,6 +397,14 @@ class DeviceClient:
         self.poll_s = 0.0005  # how long a read waits for events; a GUI may wait longer
         self._lock = threading.Lock()
         self._alive = True
+        #: between trials: the newest idle status, and a callback for it and for idle faults
+        self.idle_status: dict = {}
+        self._started = time.monotonic()
+        self.on_idle: Callable[[str, dict], None] | None = None
+        self._inbox: queue.Queue = queue.Queue()
+        self._closed = ""
+        self._reader = threading.Thread(target=self._read, daemon=True, name="exotrial-events")
+        self._reader.start()
         self._hb = threading.Thread(target=self._heartbeat, daemon=True)
         try:
             what, info = self.wait_for("ready", timeout=60)
@@ -358,14 +430,40 @@ class DeviceClient:
             except (BrokenPipeError, OSError) as e:
                 raise WorkerDied(f"device worker is gone ({e})") from e
 
+    def _read(self) -> None:
+        """Drain the worker's pipe all the time, so the worker never blocks on a full pipe
+        (it streams idle status between trials, when nobody else reads)."""
+        while True:
+            try:
+                what, info = self.conn.recv()
+            except (EOFError, OSError) as e:
+                self._closed = str(e) or type(e).__name__
+                self._inbox.put(("_closed", {}))
+                return
+            if what == "heartbeat":
+                continue
+            if what == "idle" or (what == "fault" and info.get("idle")):
+                if what == "idle":
+                    self.idle_status = info
+                callback = self.on_idle
+                if callback is not None:
+                    callback(what, info)
+                    continue
+                if what == "idle":
+                    continue
+            self._inbox.put((what, info))
+
     def poll_events(self, timeout: float = 0.0) -> list[tuple[str, dict]]:
         out = []
         try:
-            while self.conn.poll(timeout):
-                out.append(self.conn.recv())
-                timeout = 0.0
-        except (EOFError, OSError) as e:
-            raise WorkerDied(f"device worker closed its pipe ({e})") from e
+            out.append(self._inbox.get(timeout=timeout) if timeout > 0
+                       else self._inbox.get_nowait())
+            while True:
+                out.append(self._inbox.get_nowait())
+        except queue.Empty:
+            pass
+        if self._closed:
+            raise WorkerDied(f"device worker closed its pipe ({self._closed})")
         if not self.proc.is_alive():
             raise WorkerDied(f"device worker exited (code {self.proc.exitcode})")
         return out
@@ -400,7 +498,7 @@ class DeviceClient:
                 if on_event:
                     on_event(what, info)
                 if what == "refused":
-                    raise RuntimeError(info["reason"])
+                    raise TrialRefused(info["reason"])
                 if what == "trial_ended":
                     rows, m = self.ring.take()
                     missed += m

@@ -18,6 +18,7 @@ from PySide6.QtWidgets import (
 
 from ..device.rigfile import load_rig
 from ..protocol import ProtocolError, expand, expected_duration_s, load_protocol
+from ..storage.ids import id_problem
 
 
 class SetupDialog(QDialog):
@@ -47,7 +48,7 @@ class SetupDialog(QDialog):
         self.buttons.accepted.connect(self.accept)
         self.buttons.rejected.connect(self.reject)
         form.addRow(self.buttons)
-        for edit in (self.protocol, self.rig, self.subject):
+        for edit in (self.protocol, self.rig, self.subject, self.operator):
             edit.textChanged.connect(self.validate)
         self.validate()
 
@@ -73,6 +74,11 @@ class SetupDialog(QDialog):
         msgs = []
         if not self.subject.text().strip():
             msgs.append("Enter a subject id.")
+        elif problem := id_problem(self.subject.text().strip()):
+            msgs.append(problem)
+        if self.operator.text().strip() and (
+                problem := id_problem(self.operator.text().strip(), "operator id")):
+            msgs.append(problem)
         try:
             p = load_protocol(self.protocol.text())
             plans = expand(p)

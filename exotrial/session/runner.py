@@ -8,6 +8,7 @@ Events go to subscribers (the CLI's progress line, the GUI, tests).
 from __future__ import annotations
 
 import subprocess
+import threading
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from enum import StrEnum
@@ -19,7 +20,7 @@ from ..control.params import ControllerParams
 from ..device.rigfile import RigFile
 from ..device.safety import SafetyLimits
 from ..device.trial import CH, CHANNELS, TrialSpec
-from ..device.worker import DeviceClient, WorkerConfig, WorkerDied
+from ..device.worker import DeviceClient, TrialRefused, WorkerConfig, WorkerDied
 from ..protocol import Condition, Protocol, TrialPlan, expand, ic_at
 from ..storage import SessionStore, StorageError
 from ..taskmath import time_to_zero_error
@@ -51,6 +52,11 @@ ACTIONS: dict[str, set[State]] = {
 }
 
 
+MAX_TRIES = 3  # headless: consecutive faults of one trial before the session stops
+#: trials that later ones depend on: one that did not complete is next again (never skipped)
+REQUIRED = {Condition.PREFERRED: "Omega_ref", Condition.CALIBRATION: "the calibrated I_c"}
+
+
 class ActionRefused(RuntimeError):  # noqa: N818 (reads as the event it is)
     """An operator action that is not allowed now; ``str()`` says why."""
 
@@ -58,7 +64,7 @@ class ActionRefused(RuntimeError):  # noqa: N818 (reads as the event it is)
 @dataclass
 class TrialResult:
     plan: TrialPlan
-    outcome: str  # complete | aborted | incomplete
+    outcome: str  # complete | aborted | incomplete | failed (not recorded) | refused (never ran)
     t_c: float | None
     path: Path | None
     fault: str = ""
@@ -97,6 +103,9 @@ class SessionRunner:
         self._trial_notes: list[str] = []
         self._pause_requested = False
         self._running: TrialPlan | None = None
+        self._idle_fault = ""  # a rig fault the worker found between trials
+        self._state_lock = threading.RLock()
+        self._device_lock = threading.Lock()
         self.notes: list[str] = []
         p = session.protocol.controller
         self.ctl_params = ControllerParams(I_e_d=p.I_e_d_kgm2, cutoff_hz=p.cutoff_hz,
@@ -109,17 +118,25 @@ class SessionRunner:
         can_settings = session.rig.can.model_dump() if session.rig.can else None
         self.worker_config = WorkerConfig(drive.model_dump(), self.ctl_params.model_dump(),
                                           asdict(self.limits), session.seed, clock,
-                                          session.rig.backend, can=can_settings)
+                                          session.rig.backend, can=can_settings,
+                                          truth=session.rig.plant_truth().model_dump())
         self.device: DeviceClient | None = None
         self.poll_s = 0.0005  # session-side read interval (a GUI sets a few ms: fewer wake-ups)
         self.live: list[Callable[[np.ndarray], None]] = []  # sample taps (the GUI's plots)
         self._restore_values()
 
     def open_device(self) -> DeviceClient:
-        """Start the worker process (once); its fault, if any, is the session's."""
+        """Start the worker process (once); its fault, if any, is the session's. Serialised:
+        a STOP pressed while the worker is still starting (the first trial's first seconds)
+        waits for it and goes to that worker, never to a second one started beside it."""
+        with self._device_lock:
+            return self._open_device()
+
+    def _open_device(self) -> DeviceClient:
         if self.device is None:
             self.device = DeviceClient(self.worker_config)
             self.device.poll_s = self.poll_s
+            self.device.on_idle = self._idle_event
             self.emit("device", backend=self.worker_config.backend, clock=self.clock,
                       policy=self.device.policy)
         return self.device
@@ -148,8 +165,28 @@ class SessionRunner:
             return "'mark_difficulty' is only for calibration trials"
         if action in ("start_next", "skip") and self.next_index >= len(self.s.plans):
             return "the schedule is complete"
+        if action == "start_next":
+            return self._missing_value(self.s.plans[self.next_index])
+        plan = self.s.plans[self.next_index] if self.next_index < len(self.s.plans) else None
+        if action == "skip" and plan is not None and self._value_missing(plan.condition):
+            return (f"{plan.label} cannot be skipped: later trials need the value it sets "
+                    f"({REQUIRED[plan.condition]}), which is not set yet")
         if action == "repeat" and not self.results:
             return "no trial to repeat yet"
+        return None
+
+    def _value_missing(self, condition: Condition) -> bool:
+        """Whether ``condition`` is a required one whose value is not set yet."""
+        return ((condition is Condition.PREFERRED and self.Omega_ref is None)
+                or (condition is Condition.CALIBRATION and self.I_c_calibrated is None))
+
+    def _missing_value(self, plan: TrialPlan) -> str | None:
+        """Why ``plan`` cannot run yet: a value an earlier, required trial sets is missing."""
+        if plan.task == "sprint" and self.Omega_ref is None:
+            return (f"{plan.label} needs Omega_ref, which the preferred-velocity trial sets: "
+                    "it has not completed")
+        if plan.needs_calibrated_ic and self.I_c_calibrated is None:
+            return f"{plan.label} needs the calibrated I_c: the calibration has not completed"
         return None
 
     def _require(self, action: str) -> None:
@@ -211,7 +248,11 @@ class SessionRunner:
         self._require("reset")
         dev = self.open_device()
         dev.send("reset")
-        dev.wait_for("reset_done", timeout=5)
+        _, info = dev.wait_for("reset_done", timeout=5)
+        if info.get("fault"):  # the rig's own fault would not clear: stay in FAULT, say why
+            self.emit("fault", reason=f"reset failed: {info['fault']}")
+            return
+        self._idle_fault = ""
         self._stopped = False
         self._set_state(State.READY)
 
@@ -221,11 +262,12 @@ class SessionRunner:
 
     def start_next(self) -> TrialResult:
         """Run the next planned trial to its end through the worker, and record it."""
-        self._require("start_next")
-        self.s.store.check_free()  # refuse before the subject starts, not after
-        plan = self.s.plans[self.next_index]
-        self._running = plan
-        self._set_state(State.RUNNING)
+        with self._state_lock:  # an idle fault from the worker's thread cannot slip in between
+            self._require("start_next")
+            self.s.store.check_free()  # refuse before the subject starts, not after
+            plan = self.s.plans[self.next_index]
+            self._running = plan
+            self._set_state(State.RUNNING)
         self.emit("trial_started", plan=plan.label, seq=plan.seq)
         result = self._run(plan)
         self._running = None
@@ -245,12 +287,21 @@ class SessionRunner:
         return result
 
     def run_all(self) -> list[TrialResult]:
-        """Headless: start every trial in turn (resetting after a fault), until done."""
+        """Headless: start every trial in turn (resetting after a fault), until done. A trial
+        that ends in a fault ``MAX_TRIES`` times in a row stops the session (resumable)."""
+        tries: dict[int, int] = {}
         try:
             while self.state is not State.DONE:
                 if self.state is State.FAULT:
                     self.reset()
-                self.start_next()
+                    if self.state is State.FAULT:
+                        raise ActionRefused("the fault would not clear; see the messages above")
+                plan = self.s.plans[self.next_index]
+                result = self.start_next()
+                tries[plan.seq] = tries.get(plan.seq, 0) + 1 if result.fault else 0
+                if tries[plan.seq] >= MAX_TRIES:
+                    raise ActionRefused(f"{plan.label} ended in a fault {MAX_TRIES} times in a "
+                                        f"row (last: {result.fault})")
         finally:
             self.close()
         return self.results
@@ -280,6 +331,9 @@ class SessionRunner:
 
         try:
             data, info = dev.run_trial(spec, tap, self._device_event, calibrating=calib)
+        except TrialRefused as e:  # nothing ran (a fault latched, e.g. between trials)
+            self.emit("fault", reason=str(e))
+            return TrialResult(plan, "refused", None, None, str(e))
         except WorkerDied as e:  # keep what arrived, say what happened
             data = np.concatenate(received) if received else np.empty((0, len(CHANNELS)))
             info = {"done": False, "difficulty": False, "fault": str(e), "events": [],
@@ -325,6 +379,23 @@ class SessionRunner:
             self._wait("rest", self.s.protocol.task.rest_s, plan)
         return TrialResult(plan, outcome, t_c, path, fault)
 
+    @property
+    def idle_status(self) -> dict:
+        """The rig between trials (angle, torque sensor, IMU, drive state, ...), newest first
+        come; a view polls it at its own rate (``{}`` before the worker has started)."""
+        return self.device.idle_status if self.device is not None else {}
+
+    def _idle_event(self, what: str, info: dict) -> None:
+        """From the worker between trials (its event thread): a fault found while idle stops
+        the session at once. The ~20 Hz status is kept by the client, not broadcast."""
+        if what != "fault":
+            return
+        with self._state_lock:
+            self._idle_fault = info["reason"]
+            if self.state in (State.READY, State.PAUSED):
+                self._set_state(State.FAULT)
+        self.emit(what, **info)
+
     def _device_event(self, what: str, info: dict) -> None:
         if what in ("status", "worker_silent", "fault"):
             self.emit(what, **info)
@@ -339,7 +410,15 @@ class SessionRunner:
             time.sleep(min(0.1, left))
 
     def _after(self, plan: TrialPlan, result: TrialResult) -> int:
-        """Index of the next trial: calibration ends at the first report of difficulty."""
+        """Index of the next trial: calibration ends at the first report of difficulty; a
+        trial the worker refused to start never ran, so it is next again."""
+        if result.outcome == "refused":
+            return plan.seq
+        if plan.condition is Condition.PREFERRED and result.outcome != "complete":
+            return plan.seq  # required by every sprint trial: it runs again (after Reset)
+        if (plan.condition is Condition.CALIBRATION and result.outcome != "complete"
+                and self.I_c_calibrated is None):
+            return plan.seq  # required by ASSIST with I_c: calibrated: it runs again
         nxt = plan.seq + 1
         if plan.condition is Condition.CALIBRATION:
             rest = [p for p in self.s.plans[nxt:] if p.condition is Condition.CALIBRATION]

@@ -20,7 +20,8 @@ from __future__ import annotations
 
 import math
 
-from ..control.params import DriveParams, LegParams
+from ..control.params import LegParams
+from .truth import PlantTruth
 
 KNEE_EXTENSION_LIMIT, KNEE_FLEXION_LIMIT, K_LIMIT = 1.45, -1.2, 60.0  # rad, rad, N·m/rad
 
@@ -54,7 +55,7 @@ class Mechanics:
         "tau_b",
     )
 
-    def __init__(self, drive: DriveParams, leg: LegParams, coupled: bool, substeps: int = 4):
+    def __init__(self, drive: PlantTruth, leg: LegParams, coupled: bool, substeps: int = 4):
         self.dr, self.leg, self.coupled, self.substeps = drive, leg, coupled, substeps
         self.port_imposed = False  # True: θ_h, θ̇_h are set from outside (impedance measurement)
         self.th_m = self.om_m = self.th = self.om = self.th_h = self.om_h = 0.0

@@ -13,17 +13,17 @@ from __future__ import annotations
 
 import math
 
-from ..control.params import DriveParams
 from .noise import Gauss
 from .plant import Mechanics
 from .subject import Subject, SubjectParams
+from .truth import PlantTruth
 
 SUBJECT_EVERY = 4  # control ticks per step of the simulated subject (250 Hz)
 
 
 class SimRig:
     __slots__ = (
-        "drive",
+        "truth",
         "subject_params",
         "dt",
         "seed",
@@ -40,25 +40,26 @@ class SimRig:
         "trial_count",
         "tau_mus",
         "_screen",
+        "waiting",
     )
 
     name = "sim"
     fault = None  # the simulated rig has no faults of its own (the CAN rig does)
 
-    def __init__(self, drive: DriveParams, subject: SubjectParams, dt: float, seed: int):
-        self.drive, self.subject_params, self.dt, self.seed = drive, subject, dt, seed
+    def __init__(self, truth: PlantTruth, subject: SubjectParams, dt: float, seed: int):
+        self.truth, self.subject_params, self.dt, self.seed = truth, subject, dt, seed
         self.rng = Gauss(seed * 7919 + 1)
         # the simulated person acts at 250 Hz (a neural command every 4 ms, smoothed by 40 ms
         # activation dynamics); the mechanics run at the control rate
         self.subject = Subject(subject, dt * SUBJECT_EVERY, seed)
-        self.q = 2 * math.pi / drive.counts_per_rev
-        self.imu_every = max(1, round(1.0 / (drive.imu_rate_hz * dt)))
+        self.q = 2 * math.pi / truth.counts_per_rev
+        self.imu_every = max(1, round(1.0 / (truth.imu_rate_hz * dt)))
         self.trial_count = 0
         self.start_trial(coupled=True, sprint=False)
 
     def start_trial(self, coupled: bool, sprint: bool) -> None:
         """Leg at rest hanging; the drive enabled only when coupled."""
-        self.mech = Mechanics(self.drive, self.subject_params.leg, coupled)
+        self.mech = Mechanics(self.truth, self.subject_params.leg, coupled)
         self.subject.start_trial(sprint)
         self._k = 0
         self.acc_held = self.gyro_held = 0.0
@@ -66,10 +67,11 @@ class SimRig:
         self._screen = (0.0, 0.0, 0.0)
         self.enabled = coupled
         self.trial_count += 1
+        self.waiting = False
 
     def read(self) -> tuple[float, float, float, float]:
         """(encoder angle rad, sensor torque N·m, IMU acceleration rad/s², IMU gyro rad/s)."""
-        m, d, g = self.mech, self.drive, self.rng
+        m, d, g = self.mech, self.truth, self.rng
         if self._k % self.imu_every == 0:
             if m.coupled:
                 self.acc_held = m.acc + d.imu_acc_bias + g(0.0, d.imu_acc_noise)
@@ -89,6 +91,21 @@ class SimRig:
         self.enabled = False
         self.tau_cmd = 0.0
 
+    def idle(self) -> dict:
+        """Between trials: zero torque, drive off. The simulated world waits (no simulated time
+        passes and no noise is drawn), so a session stays deterministic for its seed whatever
+        the wall-clock gaps; the status is its noise-free state."""
+        self.disable()
+        self.waiting = True
+        m = self.mech
+        coupled = m.coupled
+        return {"theta": m.th if coupled else m.th_h, "tau_s": m.tau_s if coupled else 0.0,
+                "acc": m.acc if coupled else m.acc_h, "gyro": m.om if coupled else m.om_h,
+                "drive": "disabled", "bus": "simulated"}
+
+    def reset_fault(self) -> None:
+        """The simulated rig has no faults of its own to clear."""
+
     def strap_off(self) -> None:
         """Fault injection: the ankle brace comes undone (nothing couples leg and arm)."""
         self.mech.dr = self.mech.dr.model_copy(update={"k_b": 0.0, "b_b": 0.0})
@@ -97,7 +114,10 @@ class SimRig:
         self._screen = (e_x, cursor_speed, target_speed)
 
     def advance(self) -> None:
-        """Let one period pass: the subject looks and acts (every 4 ms), the mechanics move."""
+        """Let one period pass: the subject looks and acts (every 4 ms), the mechanics move.
+        Between trials (``waiting``, e.g. a simulated CiA 402 drive's idle SYNCs) nothing does."""
+        if self.waiting:
+            return
         m = self.mech
         if self._k % SUBJECT_EVERY == 0:
             self.subject.see(*self._screen)

@@ -19,6 +19,7 @@ import h5py
 import numpy as np
 
 from .. import __version__
+from .ids import InvalidId, check_id, inside
 
 MIN_FREE_BYTES = 200 * 1024 * 1024  # a trial is ~2 MB; refuse to start with < 200 MB free
 FORMAT = "exotrial-trial/1"
@@ -54,8 +55,14 @@ class SessionStore:
 
     @classmethod
     def create(cls, root: Path, subject: str, meta: dict) -> SessionStore:
+        check_id(subject)
+        if meta.get("operator"):
+            check_id(meta["operator"], "operator id")
         stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
         folder = Path(root) / subject / stamp
+        if (Path(root) / subject).exists() and not inside(Path(root), Path(root) / subject):
+            raise InvalidId(f"subject folder {Path(root) / subject} resolves outside the data "
+                            f"folder {Path(root)}: remove the link or choose another id")
         n = 1
         while folder.exists():  # never reuse a folder
             n += 1

@@ -1,0 +1,91 @@
+"""The rig backend interface: what the trial loop and the worker ask of a rig, stated once.
+
+python-can's habit (``BusABC``): one stated contract, several backends behind it, a registry by
+name with lazy imports, and one contract test suite (``tests/test_backend.py``) run against every
+backend. The loop owns timing, limits and safety; a backend only reads its sensors, writes the
+torque command and lets one period pass.
+
+Backends: ``sim`` (:class:`exotrial.sim.rig.SimRig`, the simulated rig and subject), ``can``
+(:class:`exotrial.device.can_rig.CanRig`, the real rig) and ``can_sim`` (the CAN rig against a
+simulated CiA 402 drive on a virtual bus).
+"""
+
+from __future__ import annotations
+
+from typing import Protocol, runtime_checkable
+
+from ..control.params import ControllerParams
+from ..sim.subject import SubjectParams
+from ..sim.truth import PlantTruth
+
+#: (encoder angle rad, sensor torque N·m, IMU angular acceleration rad/s², IMU gyro rad/s)
+Reading = tuple[float, float, float, float]
+
+BACKENDS = ("sim", "can", "can_sim")
+REPLY_FRACTION = 0.8  # of a period: the longest a real-time tick waits for the drive's answer
+
+
+@runtime_checkable
+class RigBackend(Protocol):
+    """One rig, as the 1 kHz loop sees it."""
+
+    name: str
+    dt: float
+    #: the backend's own fault (CAN: heartbeat lost, EMCY, ...), or None; the loop trips on it
+    fault: str | None
+
+    def start_trial(self, coupled: bool, sprint: bool) -> None:
+        """Get ready for a trial: the drive enabled only when coupled (UNCOUPLED: disabled)."""
+
+    def read(self) -> Reading:
+        """This tick's sensors."""
+
+    def write(self, tau: float) -> None:
+        """This tick's torque command at the arm, N·m (ignored while the drive is disabled)."""
+
+    def show(self, e_x: float, cursor_speed: float, target_speed: float) -> None:
+        """What the subject display shows (a simulated subject sees it; a person sees the GUI)."""
+
+    def advance(self) -> None:
+        """Let one control period pass (simulated physics, or the bus cycle on a real rig)."""
+
+    def disable(self) -> None:
+        """Zero torque and the drive disabled, now."""
+
+    def idle(self) -> dict:
+        """One period between trials: drive disabled, zero torque, the bus kept alive; returns
+        the rig's status for the operator (angle, torque sensor, IMU, drive state, ...)."""
+
+    def reset_fault(self) -> None:
+        """Clear the backend's own fault if its cause is gone (CAN: CiA 402 fault reset);
+        ``fault`` stays set when it could not be cleared."""
+
+    @property
+    def difficulty(self) -> bool:
+        """A simulated subject's report of difficulty reversing the leg (a person: the GUI)."""
+
+
+def open_backend(backend: str, truth: PlantTruth, subject: SubjectParams,
+                 ctl: ControllerParams, seed: int, can: dict | None = None,
+                 realtime: bool = False):
+    """Build the named backend (imported lazily: the CAN stack only when asked for).
+
+    Returns (rig, extra) where extra is the simulated drive for ``can_sim`` (else None).
+    In real time a CAN rig waits at most 0.8 periods for the SYNC's answer."""
+    if backend == "sim":
+        from ..sim.rig import SimRig
+
+        return SimRig(truth, subject, ctl.dt, seed), None
+    if backend not in BACKENDS:
+        raise ValueError(f"unknown rig backend {backend!r}; known: {', '.join(BACKENDS)}")
+    from .can_rig import CanRig, CanSettings, can_sim_rig
+
+    settings = CanSettings(**(can or {}))
+    if backend == "can_sim":
+        rig, drive = can_sim_rig(settings, truth, subject, ctl.dt, seed)
+    else:
+        rig, drive = CanRig(settings, ctl.dt), None
+        rig.connect()
+    if realtime:
+        rig.reply_timeout_s = min(rig.reply_timeout_s, REPLY_FRACTION * ctl.dt)
+    return rig, drive
