@@ -21,9 +21,10 @@ from pathlib import Path
 import numpy as np
 
 from exotrial.control.params import ControllerParams, DriveModel
+from exotrial.device.client import DeviceClient
 from exotrial.device.safety import SafetyLimits
 from exotrial.device.trial import CH, TrialSpec
-from exotrial.device.worker import DeviceClient, WorkerConfig
+from exotrial.device.worker import WorkerConfig
 
 C_LOOP = r"""
 #include <stdio.h>

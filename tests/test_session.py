@@ -91,10 +91,10 @@ def test_never_overwrites(runner):
     runner.start_next()
     store = runner.s.store
     plan = runner.results[0].plan
-    from exotrial.session.runner import _plan_attrs
+    from exotrial.session.provenance import plan_attrs
 
     with pytest.raises(StorageError, match="never overwrites"):
-        store.write_trial(_plan_attrs(plan), (("t", "s"),), np.zeros((3, 1)), {}, [])
+        store.write_trial(plan_attrs(plan), (("t", "s"),), np.zeros((3, 1)), {}, [])
 
 
 def test_bad_files_get_clear_errors(tmp_path):

@@ -13,9 +13,10 @@ import pytest
 
 from exotrial.control.params import ControllerParams, DriveModel
 from exotrial.device import safety as sf
+from exotrial.device.client import DeviceClient, WorkerDied
 from exotrial.device.safety import SafetyLimits
 from exotrial.device.trial import CH, TrialSpec
-from exotrial.device.worker import DeviceClient, WorkerConfig, WorkerDied
+from exotrial.device.worker import WorkerConfig
 from tests.conftest import ROOT
 
 sys.path.insert(0, str(ROOT / "bench"))
@@ -146,7 +147,8 @@ def test_watchdog_session_silent(client):
 SESSION_SCRIPT = """
 import sys, time
 from dataclasses import asdict
-from exotrial.device.worker import DeviceClient, WorkerConfig
+from exotrial.device.client import DeviceClient
+from exotrial.device.worker import WorkerConfig
 from exotrial.control.params import DriveModel, ControllerParams
 from exotrial.device.safety import SafetyLimits
 from exotrial.device.trial import TrialSpec

@@ -86,7 +86,7 @@ def progress(runner, label: str = "") -> None:
 
 
 def run_one(args, seed: int, subject: str, out: str) -> int:
-    from ..device.worker import WorkerDied
+    from ..device.client import WorkerDied
     from ..session.runner import ActionRefused
     from ..session.setup import new_session, resume_session
 

@@ -7,7 +7,6 @@ Events go to subscribers (the CLI's progress line, the GUI, tests).
 
 from __future__ import annotations
 
-import subprocess
 import threading
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
@@ -17,13 +16,15 @@ from pathlib import Path
 import numpy as np
 
 from ..control.params import ControllerParams
+from ..device.client import DeviceClient, TrialRefused, WorkerDied
 from ..device.rigfile import RigFile
 from ..device.safety import SafetyLimits
 from ..device.trial import CH, CHANNELS, TrialSpec
-from ..device.worker import DeviceClient, TrialRefused, WorkerConfig, WorkerDied
+from ..device.worker import WorkerConfig
 from ..protocol import Condition, Protocol, TrialPlan, expand, ic_at
 from ..storage import SessionStore, StorageError
 from ..taskmath import time_to_zero_error
+from .provenance import loop_timing, plan_attrs
 
 
 class State(StrEnum):
@@ -351,7 +352,7 @@ class SessionRunner:
                  "fault": fault, "stop_reason": info.get("stop_reason", ""),
                  "t_c": np.nan if t_c is None else t_c,
                  "rms_window_s": spec.rms_window_s, "dt": self.ctl_params.dt,
-                 **_timing(data[:, CH["period"]], self.ctl_params.dt),
+                 **loop_timing(data[:, CH["period"]], self.ctl_params.dt),
                  "missed_samples": int(info.get("missed_samples", 0)),
                  "compute_median_s": float(info.get("compute_median_s", np.nan)),
                  "compute_max_s": float(info.get("compute_max_s", np.nan)),
@@ -360,7 +361,7 @@ class SessionRunner:
                  "operator_notes": "\n".join(self._trial_notes)}
         self._trial_notes = []
         try:
-            path = self.s.store.write_trial(_plan_attrs(plan), CHANNELS, data, attrs,
+            path = self.s.store.write_trial(plan_attrs(plan), CHANNELS, data, attrs,
                                             info.get("events", []))
         except StorageError as e:  # the trial failed to record: say so, stop, keep the rest
             self.emit("fault", reason=str(e))
@@ -480,29 +481,3 @@ class SessionRunner:
                 if attrs.get("difficulty_reported"):
                     self._set_ic(float(ch["I_c"][-1]), plan, float(ch["t"][-1]),
                                  "subject reported difficulty (recovered on resume)")
-
-
-def _timing(period: np.ndarray, dt: float) -> dict:
-    """Loop timing statistics of a trial from its recorded periods."""
-    if period.size == 0:
-        return {"period_median_s": np.nan, "period_p99_s": np.nan, "period_max_s": np.nan,
-                "missed_deadlines": 0}
-    return {"period_median_s": float(np.median(period)),
-            "period_p99_s": float(np.percentile(period, 99)),
-            "period_max_s": float(period.max()),
-            "missed_deadlines": int(np.count_nonzero(period > 1.5 * dt))}
-
-
-def _plan_attrs(plan: TrialPlan) -> dict:
-    return {"seq": plan.seq, "block": plan.block, "condition": plan.condition.value,
-            "index": plan.index, "catch": plan.catch.value if plan.catch else "",
-            "dropped": plan.dropped, "coupled": plan.coupled, "task": plan.task}
-
-
-def git_commit() -> str:
-    try:
-        out = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True,
-                             cwd=Path(__file__).parent, timeout=5)
-        return out.stdout.strip() or "unknown"
-    except (OSError, subprocess.SubprocessError):
-        return "unknown"

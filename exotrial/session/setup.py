@@ -8,7 +8,8 @@ from pathlib import Path
 from ..device.rigfile import load_rig
 from ..protocol import load_protocol, parse_protocol
 from ..storage import SessionStore, open_session
-from .runner import Session, SessionRunner, git_commit
+from .provenance import git_commit
+from .runner import Session, SessionRunner
 
 
 def new_session(protocol: str | Path, rig: str | Path, subject: str, out: str | Path,

@@ -1,0 +1,178 @@
+"""The session side of the device worker: start it, command it, read its samples and events.
+
+:class:`DeviceClient` spawns the worker process (:func:`exotrial.device.worker.worker_main`),
+sends commands over a pipe, reads samples from the shared-memory ring, and drains the worker's
+events all the time on a thread of its own (between trials the worker streams idle status, and
+a full pipe must never block the loop). A silent worker is reported after 80 ms and given up
+after 3 s.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import multiprocessing as mp
+import queue
+import threading
+import time
+from collections import deque
+from collections.abc import Callable
+from dataclasses import asdict
+
+import numpy as np
+
+from .ring import SampleRing
+from .trial import CHANNELS, TrialSpec
+from .worker import CLIENT_TIMEOUT_S, DEAD_AFTER_S, WorkerConfig, worker_main
+
+
+class WorkerDied(RuntimeError):  # noqa: N818 (reads as the event it is)
+    """The worker process died or went silent; the session side stops and says so."""
+
+
+class TrialRefused(RuntimeError):  # noqa: N818 (reads as the event it is)
+    """The worker would not start the trial (a latched fault); nothing ran, nothing moved."""
+
+
+class DeviceClient:
+    """Session side of the worker: start it, command it, read its samples and events."""
+
+    def __init__(self, cfg: WorkerConfig):
+        ctx = mp.get_context("spawn")
+        self.cfg = cfg
+        self.ring = SampleRing(len(CHANNELS))
+        self.conn, child = ctx.Pipe()
+        self.proc = ctx.Process(target=worker_main, args=(cfg, child, self.ring.name),
+                                daemon=True, name="exotrial-worker")
+        self.proc.start()
+        child.close()
+        self.events: deque = deque()
+        self.poll_s = 0.0005  # how long a read waits for events; a GUI may wait longer
+        self._lock = threading.Lock()
+        self._alive = True
+        #: between trials: the newest idle status, and a callback for it and for idle faults
+        self.idle_status: dict = {}
+        self._started = time.monotonic()
+        self.on_idle: Callable[[str, dict], None] | None = None
+        self._inbox: queue.Queue = queue.Queue()
+        self._closed = ""
+        self._reader = threading.Thread(target=self._read, daemon=True, name="exotrial-events")
+        self._reader.start()
+        self._hb = threading.Thread(target=self._heartbeat, daemon=True)
+        try:
+            what, info = self.wait_for("ready", timeout=60)
+        except WorkerDied:
+            self.proc.join(timeout=1)
+            self.ring.close()
+            raise
+        self.policy = info["policy"]
+        self._hb.start()
+
+    def _heartbeat(self) -> None:
+        while self._alive:
+            try:
+                self.send("heartbeat")
+            except WorkerDied:
+                return  # the session side finds out on its next read
+            time.sleep(0.1)
+
+    def send(self, cmd: str, arg=None) -> None:
+        with self._lock:
+            try:
+                self.conn.send((cmd, arg))
+            except (BrokenPipeError, OSError) as e:
+                raise WorkerDied(f"device worker is gone ({e})") from e
+
+    def _read(self) -> None:
+        """Drain the worker's pipe all the time, so the worker never blocks on a full pipe
+        (it streams idle status between trials, when nobody else reads)."""
+        while True:
+            try:
+                what, info = self.conn.recv()
+            except (EOFError, OSError) as e:
+                self._closed = str(e) or type(e).__name__
+                self._inbox.put(("_closed", {}))
+                return
+            if what == "heartbeat":
+                continue
+            if what == "idle" or (what == "fault" and info.get("idle")):
+                if what == "idle":
+                    self.idle_status = info
+                callback = self.on_idle
+                if callback is not None:
+                    callback(what, info)
+                    continue
+                if what == "idle":
+                    continue
+            self._inbox.put((what, info))
+
+    def poll_events(self, timeout: float = 0.0) -> list[tuple[str, dict]]:
+        out = []
+        try:
+            out.append(self._inbox.get(timeout=timeout) if timeout > 0
+                       else self._inbox.get_nowait())
+            while True:
+                out.append(self._inbox.get_nowait())
+        except queue.Empty:
+            pass
+        if self._closed:
+            raise WorkerDied(f"device worker closed its pipe ({self._closed})")
+        if not self.proc.is_alive():
+            raise WorkerDied(f"device worker exited (code {self.proc.exitcode})")
+        return out
+
+    def wait_for(self, what: str, timeout: float) -> tuple[str, dict]:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            for ev in self.poll_events(0.05):
+                if ev[0] == what:
+                    return ev
+                self.events.append(ev)
+        raise WorkerDied(f"device worker did not answer '{what}' within {timeout} s")
+
+    def run_trial(self, spec: TrialSpec, on_samples=None, on_event=None,
+                  calibrating: bool = False) -> tuple[np.ndarray, dict]:
+        """Run one trial; stream samples to ``on_samples``; return (all samples, end info)."""
+        if calibrating:
+            self.send("calibrating", True)
+        self.send("start_trial", asdict(spec))
+        chunks, missed, warned = [], 0, False
+        last_heard = time.monotonic()
+        while True:
+            rows, m = self.ring.take()
+            missed += m
+            if len(rows):
+                chunks.append(rows)
+                last_heard = time.monotonic()
+                if on_samples:
+                    on_samples(rows)
+            for what, info in self.poll_events(self.poll_s):
+                last_heard, warned = time.monotonic(), False
+                if on_event:
+                    on_event(what, info)
+                if what == "refused":
+                    raise TrialRefused(info["reason"])
+                if what == "trial_ended":
+                    rows, m = self.ring.take()
+                    missed += m
+                    if len(rows):
+                        chunks.append(rows)
+                        if on_samples:
+                            on_samples(rows)
+                    info["missed_samples"] = missed
+                    data = np.concatenate(chunks) if chunks else np.empty((0, len(CHANNELS)))
+                    return data, info
+            silent = time.monotonic() - last_heard
+            if silent > CLIENT_TIMEOUT_S and on_event and not warned:
+                warned = True
+                on_event("worker_silent", {"silent_s": silent})
+            if silent > DEAD_AFTER_S:
+                raise WorkerDied(f"device worker silent for {silent:.1f} s mid-trial")
+
+    def close(self) -> None:
+        self._alive = False
+        with contextlib.suppress(WorkerDied):
+            self.send("shutdown")
+        self.proc.join(timeout=5)
+        if self.proc.is_alive():
+            self.proc.kill()
+        self.ring.close()

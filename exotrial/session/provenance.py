@@ -1,0 +1,37 @@
+"""What each trial file and the manifest record about where their numbers came from: the loop's
+timing from the recorded periods, the plan's identity, the software's git commit."""
+
+from __future__ import annotations
+
+import subprocess
+from pathlib import Path
+
+import numpy as np
+
+from ..protocol import TrialPlan
+
+
+def loop_timing(period: np.ndarray, dt: float) -> dict:
+    """Loop timing statistics of a trial from its recorded periods."""
+    if period.size == 0:
+        return {"period_median_s": np.nan, "period_p99_s": np.nan, "period_max_s": np.nan,
+                "missed_deadlines": 0}
+    return {"period_median_s": float(np.median(period)),
+            "period_p99_s": float(np.percentile(period, 99)),
+            "period_max_s": float(period.max()),
+            "missed_deadlines": int(np.count_nonzero(period > 1.5 * dt))}
+
+
+def plan_attrs(plan: TrialPlan) -> dict:
+    return {"seq": plan.seq, "block": plan.block, "condition": plan.condition.value,
+            "index": plan.index, "catch": plan.catch.value if plan.catch else "",
+            "dropped": plan.dropped, "coupled": plan.coupled, "task": plan.task}
+
+
+def git_commit() -> str:
+    try:
+        out = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True,
+                             cwd=Path(__file__).parent, timeout=5)
+        return out.stdout.strip() or "unknown"
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
