@@ -50,9 +50,20 @@ class SimulatedDrive(can.Listener):
 
     def _consumer(self) -> None:
         """Heartbeat consumer on the drive's own clock: the host silent -> fault, torque off."""
+        last_hb = time.monotonic()
         while self._alive:
             time.sleep(0.002)
             with self.lock:
+                # heartbeat producer (0x1017) on the drive's own clock, as a real drive's:
+                # it beats whatever the host's SYNC rate (before: every 100 SYNCs, so an idle
+                # host slower than 1 kHz saw the drive's heartbeat as lost)
+                hb_ms = struct.unpack("<H", self.od[(0x1017, 0)])[0]
+                now = time.monotonic()
+                if hb_ms and now - last_hb >= hb_ms / 1000.0:
+                    last_hb = now
+                    if "no_heartbeat" not in self.inject:
+                        self.send(0x700 + self.id,
+                                  bytes([5 if self.nmt == "OPERATIONAL" else 127]))
                 consumer = struct.unpack("<I", self.od[(0x1016, 1)])[0] & 0xFFFF  # ms
                 if (consumer and self.host_seen is not None and self.state != "fault"
                         and (time.monotonic() - self.host_seen) * 1000 > consumer):
@@ -141,10 +152,6 @@ class SimulatedDrive(can.Listener):
         self.send(self.sensor_ids["torque"], struct.pack("<h", _clip16(tau_s * 100)))
         self.send(self.sensor_ids["imu"], struct.pack("<hh", _clip16(acc * 100),
                                                       _clip16(gyro * 1000)))
-        hb_ms = struct.unpack("<H", self.od[(0x1017, 0)])[0]
-        if hb_ms and "no_heartbeat" not in self.inject and \
-                round(self.t * 1000) % hb_ms == 0:
-            self.send(0x700 + self.id, bytes([5 if self.nmt == "OPERATIONAL" else 127]))
 
     def shutdown(self) -> None:
         """Stop the drive (its receive thread and heartbeat consumer)."""
