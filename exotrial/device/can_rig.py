@@ -98,7 +98,6 @@ class CanRig(can.Listener):
         self.tau = 0.0
         self.statusword = 0
         self.theta = self.tau_s = self.acc = self.gyro = 0.0
-        self._rx_tpdo = 0
         self._waited = 0
         self._lost = 0
         self._drive_hb = time.monotonic()
@@ -115,7 +114,6 @@ class CanRig(can.Listener):
         elif a == 0x180 + c.node_id and len(d) >= 6:
             sw, pos = struct.unpack_from("<Hi", d)
             self.statusword, self.theta = sw, pos * 2 * math.pi / c.counts_per_rev
-            self._rx_tpdo += 1
             self._reply.set()
             if sw & SW_FAULT and not self._resetting:
                 self._set_fault(f"drive statusword fault bit set (0x{sw:04x})")

@@ -51,7 +51,6 @@ class DeviceClient:
         self._alive = True
         #: between trials: the newest idle status, and a callback for it and for idle faults
         self.idle_status: dict = {}
-        self._started = time.monotonic()
         self.on_idle: Callable[[str, dict], None] | None = None
         self._inbox: queue.Queue = queue.Queue()
         self._closed = ""
@@ -92,18 +91,14 @@ class DeviceClient:
                 self._closed = str(e) or type(e).__name__
                 self._inbox.put(("_closed", {}))
                 return
-            if what == "heartbeat":
-                continue
-            if what == "idle" or (what == "fault" and info.get("idle")):
-                if what == "idle":
-                    self.idle_status = info
-                callback = self.on_idle
-                if callback is not None:
-                    callback(what, info)
-                    continue
-                if what == "idle":
-                    continue
-            self._inbox.put((what, info))
+            if what == "idle":
+                self.idle_status = info
+            between_trials = what == "idle" or (what == "fault" and info.get("idle"))
+            callback = self.on_idle
+            if between_trials and callback is not None:
+                callback(what, info)
+            elif what not in ("idle", "heartbeat"):
+                self._inbox.put((what, info))
 
     def poll_events(self, timeout: float = 0.0) -> list[tuple[str, dict]]:
         out = []

@@ -167,21 +167,21 @@ class SessionRunner:
         if action in ("start_next", "skip") and self.next_index >= len(self.s.plans):
             return "the schedule is complete"
         if action == "start_next":
-            return self._missing_value(self.s.plans[self.next_index])
+            return self._why_it_cannot_run(self.s.plans[self.next_index])
         plan = self.s.plans[self.next_index] if self.next_index < len(self.s.plans) else None
-        if action == "skip" and plan is not None and self._value_missing(plan.condition):
+        if action == "skip" and plan is not None and self._still_required(plan.condition):
             return (f"{plan.label} cannot be skipped: later trials need the value it sets "
                     f"({REQUIRED[plan.condition]}), which is not set yet")
         if action == "repeat" and not self.results:
             return "no trial to repeat yet"
         return None
 
-    def _value_missing(self, condition: Condition) -> bool:
-        """Whether ``condition`` is a required one whose value is not set yet."""
+    def _still_required(self, condition: Condition) -> bool:
+        """Whether trials of ``condition`` set a value later ones need that is not set yet."""
         return ((condition is Condition.PREFERRED and self.Omega_ref is None)
                 or (condition is Condition.CALIBRATION and self.I_c_calibrated is None))
 
-    def _missing_value(self, plan: TrialPlan) -> str | None:
+    def _why_it_cannot_run(self, plan: TrialPlan) -> str | None:
         """Why ``plan`` cannot run yet: a value an earlier, required trial sets is missing."""
         if plan.task == "sprint" and self.Omega_ref is None:
             return (f"{plan.label} needs Omega_ref, which the preferred-velocity trial sets: "
@@ -413,13 +413,9 @@ class SessionRunner:
     def _after(self, plan: TrialPlan, result: TrialResult) -> int:
         """Index of the next trial: calibration ends at the first report of difficulty; a
         trial the worker refused to start never ran, so it is next again."""
-        if result.outcome == "refused":
-            return plan.seq
-        if plan.condition is Condition.PREFERRED and result.outcome != "complete":
-            return plan.seq  # required by every sprint trial: it runs again (after Reset)
-        if (plan.condition is Condition.CALIBRATION and result.outcome != "complete"
-                and self.I_c_calibrated is None):
-            return plan.seq  # required by ASSIST with I_c: calibrated: it runs again
+        if result.outcome == "refused" or (result.outcome != "complete"
+                                           and self._still_required(plan.condition)):
+            return plan.seq  # never ran, or later trials need its value: it runs again
         nxt = plan.seq + 1
         if plan.condition is Condition.CALIBRATION:
             rest = [p for p in self.s.plans[nxt:] if p.condition is Condition.CALIBRATION]
