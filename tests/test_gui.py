@@ -25,6 +25,7 @@ blocks:
 def make(qtbot, tmp_path, protocol, clock):
     runner = new_session(protocol, ROOT / "rigs/sim.yaml", "gui01", tmp_path, 2, "op", clock)
     runner.worker_config.max_period_s = 0.5  # not a deadline test: tolerate rare VM stalls
+    runner.worker_config.max_late_per_1000 = 1000  # ... and a loaded 2-core VM's late periods
     bridge = RunnerBridge(runner)
     subject = SubjectView()
     win = OperatorWindow(bridge, subject)
@@ -93,6 +94,7 @@ def test_screenshots_mid_trial_show_the_cursors(qtbot, tmp_path):
     try:
         win.buttons["start_next"].click()  # PREFERRED
         qtbot.waitUntil(lambda: len(runner.results) == 1 and not bridge.busy, timeout=20000)
+        assert runner.results[0].outcome == "complete", runner.results[0].fault
         win.buttons["start_next"].click()  # UNCOUPLED sprint, real time
         qtbot.waitUntil(lambda: len(bridge.samples) > 2000, timeout=20000)
         win.timer.stop()  # freeze the view: what is grabbed is what refresh() drew

@@ -181,6 +181,7 @@ def test_worker_killed_mid_trial_trial_incomplete_session_goes_on(tmp_path, kill
     p.write_text(SHORT_RT)
     r = new_session(p, RIG, "k1", tmp_path, 1, "", "realtime")
     r.worker_config.max_period_s = 0.5  # not a deadline test: tolerate rare VM stalls
+    r.worker_config.max_late_per_1000 = 1000
     try:
         r.start_next()  # PREFERRED, real time, 2 s
         pid = r.device.proc.pid

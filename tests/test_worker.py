@@ -25,8 +25,11 @@ ASSIST = TrialSpec(15.0, True, True, ((0.0, -0.14),), 2.4, 1.0)
 
 
 def config(clock="fast", **kw):
-    # Tests not about deadlines tolerate this VM's rare >20 ms stalls (deadline tests set it).
-    kw.setdefault("max_period_s", 0.5)
+    # Tests not about deadlines tolerate this VM's rare >20 ms stalls and, under load, its
+    # late periods (deadline tests set max_period_s and keep the real late-period limit).
+    if "max_period_s" not in kw:
+        kw["max_period_s"] = 0.5
+        kw.setdefault("max_late_per_1000", 1000)
     return WorkerConfig(DriveModel().model_dump(), ControllerParams().model_dump(),
                         asdict(SafetyLimits()), 1, clock, **kw)
 
