@@ -18,10 +18,12 @@ def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="exotrial-run", description=__doc__)
     ap.add_argument("--schema", action="store_true", help="print the protocol JSON Schema")
     ap.add_argument("--check", nargs="+", metavar="FILE", help="validate protocol files")
-    ap.add_argument("--protocol", help="protocol YAML to run")
+    ap.add_argument("--protocol", help="protocol YAML to run, or a bundled protocol's name "
+                    "(demo, sprint-inertia-compensation)")
     ap.add_argument("--subject", default="sim01", help="subject id (default sim01)")
     ap.add_argument("--operator", default="", help="operator name")
-    ap.add_argument("--rig", default="rigs/sim.yaml", help="rig file (default rigs/sim.yaml)")
+    ap.add_argument("--rig", help="rig file, or a bundled rig's name (default: sim; on "
+                    "--resume: the rig the session recorded)")
     ap.add_argument("--seed", type=int, default=1, help="simulated subject seed")
     ap.add_argument("--out", default="data", help="data folder (default data/)")
     ap.add_argument("--subjects", type=int, default=0,
@@ -91,8 +93,11 @@ def run_one(args, seed: int, subject: str, out: str) -> int:
     from ..session.setup import new_session, resume_session
 
     clock = "realtime" if args.realtime else "fast"
-    runner = (resume_session(args.resume, clock) if args.resume
-              else new_session(args.protocol, args.rig, subject, out, seed, args.operator, clock))
+    runner = (resume_session(args.resume, clock, args.rig) if args.resume
+              else new_session(args.protocol, args.rig or "sim", subject, out, seed,
+                               args.operator, clock))
+    for notice in runner.notices:
+        print(f"exotrial-run: {notice}", file=sys.stderr)
     progress(runner, f"{subject} " if args.subjects else "")
     t0 = time.perf_counter()
     try:
@@ -125,6 +130,8 @@ def main(argv: list[str] | None = None) -> int:
         print("exotrial-run: give --protocol P, --resume SESSION, --check FILE... or --schema",
               file=sys.stderr)
         return EXIT_USAGE
+    from ..session.setup import RigChanged  # imported here: --check and --schema stay light
+
     try:
         if args.subjects:
             codes = [run_one(args, args.seed + i, f"sim{args.seed + i:02d}", args.out)
@@ -134,7 +141,7 @@ def main(argv: list[str] | None = None) -> int:
     except ProtocolError as e:
         print(f"exotrial-run: invalid input:\n{e}", file=sys.stderr)
         return EXIT_INVALID
-    except (StorageError, InvalidId) as e:
+    except (StorageError, InvalidId, RigChanged) as e:
         print(f"exotrial-run: {e}", file=sys.stderr)
         return EXIT_INVALID
 

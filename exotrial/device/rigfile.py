@@ -8,6 +8,7 @@ from typing import Literal
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from ..control.params import DriveModel
+from ..protocol.bundled import resolve
 from ..protocol.loader import load_model, model_vocabulary
 from ..sim.truth import PlantTruth
 from .can_rig import CanSettings
@@ -66,5 +67,6 @@ class RigFile(BaseModel):
 
 
 def load_rig(path: str | Path) -> RigFile:
-    """Load a rig file; raise ProtocolError listing every problem with file:line:column."""
-    return load_model(path, RigFile, model_vocabulary(RigFile), "rig file")
+    """Load a rig file (a path, or a bundled rig's name); raise ProtocolError listing every
+    problem with file:line:column."""
+    return load_model(resolve("rigs", path), RigFile, model_vocabulary(RigFile), "rig file")

@@ -9,15 +9,16 @@ from __future__ import annotations
 import argparse
 import os
 import sys
-from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[2]
+from ..protocol.bundled import bundled_dir
 
 
 def parse(argv: list[str]) -> argparse.Namespace:
     ap = argparse.ArgumentParser(prog="exotrial-gui")
-    ap.add_argument("--protocol", default=str(ROOT / "protocols" / "demo.yaml"))
-    ap.add_argument("--rig", default=str(ROOT / "rigs" / "sim.yaml"))
+    ap.add_argument("--protocol", default=str(bundled_dir("protocols") / "demo.yaml"),
+                    help="protocol file, or a bundled protocol's name (default: demo)")
+    ap.add_argument("--rig", default=str(bundled_dir("rigs") / "sim.yaml"),
+                    help="rig file, or a bundled rig's name (default: sim)")
     ap.add_argument("--subject", default="demo01")
     ap.add_argument("--operator", default="")
     ap.add_argument("--out", default="data")

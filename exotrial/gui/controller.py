@@ -10,8 +10,9 @@ from PySide6.QtWidgets import QApplication, QMessageBox
 
 from ..protocol import ProtocolError
 from ..session.runner import State
-from ..session.setup import new_session, resume_session
+from ..session.setup import RigChanged, new_session, resume_session
 from ..storage import StorageError
+from ..storage.ids import InvalidId
 from .bridge import RunnerBridge
 from .operator import OperatorWindow
 from .setup_dialog import SetupDialog
@@ -39,7 +40,7 @@ class GuiController:
             self.runner = (resume_session(values["resume"], clock) if values["resume"] else
                            new_session(values["protocol"], values["rig"], values["subject"],
                                        values["out"], a.seed, values["operator"], clock))
-        except (ProtocolError, StorageError) as e:
+        except (ProtocolError, StorageError, InvalidId, RigChanged) as e:
             print(f"exotrial-gui: {e}")
             if not a.auto:
                 QMessageBox.critical(None, "exotrial", str(e))
@@ -51,6 +52,9 @@ class GuiController:
         self._place_subject(a.fullscreen_screen)
         self.bridge.event.connect(self.on_event)
         print(f"exotrial-gui: session {self.runner.s.store.folder}", flush=True)
+        for notice in self.runner.notices:
+            print(f"exotrial-gui: {notice}", flush=True)
+            self.window.log_line(notice)
         if a.auto:
             self.auto = QTimer()
             self.auto.timeout.connect(self.drive)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from .bundled import resolve
 from .errors import Problem, ProtocolError
 from .loader import model_vocabulary, validate_text
 from .loader import read_text as _read_text
@@ -26,8 +27,9 @@ VOCABULARY = model_vocabulary(Protocol)
 
 
 def load_protocol(path: str | Path) -> Protocol:
-    """Load and validate a protocol YAML file; raise ProtocolError listing every problem."""
-    path = Path(path)
+    """Load and validate a protocol YAML file (a path, or a bundled protocol's name); raise
+    ProtocolError listing every problem."""
+    path = resolve("protocols", path)
     return parse_protocol(_read_text(path, "protocol file"), str(path))
 
 

@@ -15,6 +15,7 @@ from typing import Any, TypeVar
 import yaml
 from pydantic import BaseModel, ValidationError
 
+from .bundled import bundled_names
 from .errors import Problem, ProtocolError
 
 MAX_FILE_BYTES = 1 << 20  # 1 MiB: a protocol is a few kilobytes; anything larger is a mistake
@@ -52,7 +53,10 @@ def read_text(path: Path, what: str = "file") -> str:
         size = path.stat().st_size
     except OSError as e:
         msg = f"cannot open {what}: {e.strerror}"
-        raise ProtocolError([Problem(name, None, None, "", msg)]) from e
+        kind = {"protocol file": "protocols", "rig file": "rigs"}.get(what)
+        hint = (f"give a path, or the name of a bundled {what}: "
+                f"{', '.join(bundled_names(kind))}" if kind else "")
+        raise ProtocolError([Problem(name, None, None, "", msg, hint=hint)]) from e
     if size > MAX_FILE_BYTES:
         raise ProtocolError(
             [

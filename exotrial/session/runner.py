@@ -108,6 +108,7 @@ class SessionRunner:
         self._state_lock = threading.RLock()
         self._device_lock = threading.Lock()
         self.notes: list[str] = []
+        self.notices: list[str] = []  # one-line remarks for the operator (e.g. on resume)
         p = session.protocol.controller
         self.ctl_params = ControllerParams(I_e_d=p.I_e_d_kgm2, cutoff_hz=p.cutoff_hz,
                                            filter_order=p.filter_order)

@@ -5,8 +5,9 @@ from __future__ import annotations
 import hashlib
 from pathlib import Path
 
-from ..device.rigfile import load_rig
-from ..protocol import load_protocol, parse_protocol
+from ..device.rigfile import RigFile, load_rig
+from ..protocol import ProtocolError, load_protocol, parse_protocol
+from ..protocol.bundled import resolve
 from ..storage import SessionStore, open_session
 from .provenance import git_commit
 from .runner import Session, SessionRunner
@@ -14,25 +15,50 @@ from .runner import Session, SessionRunner
 
 def new_session(protocol: str | Path, rig: str | Path, subject: str, out: str | Path,
                 seed: int = 1, operator: str = "", clock: str = "fast") -> SessionRunner:
-    """Validate the inputs, create the session folder and return a runner at the first trial."""
+    """Validate the inputs, create the session folder and return a runner at the first trial.
+
+    ``protocol`` and ``rig`` are paths or the names of bundled files (``demo``, ``sim``)."""
+    protocol, rig = resolve("protocols", protocol), resolve("rigs", rig)
     p = load_protocol(protocol)
     r = load_rig(rig)
-    text = Path(protocol).read_text(encoding="utf-8")
-    meta = {"operator": operator, "protocol_file": str(protocol), "protocol_text": text,
-            "protocol_sha256": hashlib.sha256(text.encode()).hexdigest(),
-            "rig_file": str(rig), "rig": r.model_dump(), "seed": seed,
+    text = protocol.read_text(encoding="utf-8")
+    meta = {"operator": operator, "protocol_file": str(protocol.resolve()),
+            "protocol_text": text, "protocol_sha256": hashlib.sha256(text.encode()).hexdigest(),
+            "rig_file": str(rig.resolve()), "rig": r.model_dump(), "seed": seed,
             "software_commit": git_commit(), "protocol": p.model_dump(mode="json")}
     store = SessionStore.create(Path(out), subject, meta)
     return SessionRunner(Session(p, text, r, store, seed), clock)
 
 
-def resume_session(folder: str | Path, clock: str = "fast") -> SessionRunner:
-    """Continue an interrupted session with the values it had (Omega_ref, calibrated I_c)."""
+class RigChanged(ValueError):  # noqa: N818 (reads as the event it is)
+    """A resume asked for other rig parameters than the session recorded: that is a new session."""
+
+
+def resume_session(folder: str | Path, clock: str = "fast",
+                   rig: str | Path | None = None) -> SessionRunner:
+    """Continue an interrupted session with the values it had (Omega_ref, calibrated I_c) and
+    the protocol and rig parameters its manifest recorded, never the files as they are now.
+
+    If the rig file on disk has changed since, ``runner.notices`` says so and the recorded
+    parameters are used; an explicit ``rig`` whose parameters differ is refused (RigChanged)."""
     store = open_session(folder)
     m = store.manifest
     p = parse_protocol(m["protocol_text"], m.get("protocol_file", "<session>"))
-    r = load_rig(m["rig_file"]) if Path(m["rig_file"]).exists() else None
-    from ..device.rigfile import RigFile
-
-    rig = r or RigFile.model_validate(m["rig"])
-    return SessionRunner(Session(p, m["protocol_text"], rig, store, int(m.get("seed", 1))), clock)
+    recorded = RigFile.model_validate(m["rig"])
+    notices = []
+    if rig is not None:
+        if load_rig(rig).model_dump() != recorded.model_dump():
+            raise RigChanged(f"{rig}: its parameters differ from the ones this session recorded "
+                             f"({m['rig_file']}); a rig change is a new session")
+    elif Path(m["rig_file"]).is_file():
+        try:
+            changed = load_rig(m["rig_file"]).model_dump() != recorded.model_dump()
+        except ProtocolError:
+            changed = True
+        if changed:
+            notices.append(f"{m['rig_file']} has changed since this session started; going on "
+                           "with the rig parameters the session recorded")
+    runner = SessionRunner(Session(p, m["protocol_text"], recorded, store,
+                                   int(m.get("seed", 1))), clock)
+    runner.notices.extend(notices)
+    return runner
