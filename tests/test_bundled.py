@@ -76,3 +76,22 @@ def test_resume_uses_the_recorded_rig(tmp_path):
     same = tmp_path / "same.yaml"
     same.write_text("name: mine\nbackend: sim\ndrive:\n  b_arm: 0.08\n")
     assert resume_session(folder, rig=same).notices == []  # same parameters: allowed
+
+
+@pytest.mark.slow
+def test_non_editable_install_runs_from_another_folder(tmp_path):
+    """`pip install .` (a wheel, not the source tree) into a fresh venv; from a folder outside
+    the clone, exotrial-run on the bundled demo and exotrial-gui offscreen both exit 0."""
+    venv = tmp_path / "venv"
+    subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True)
+    subprocess.run([str(venv / "bin/pip"), "install", "-q", str(ROOT)], check=True, timeout=900)
+    here = tmp_path / "elsewhere"
+    here.mkdir()
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    run = subprocess.run([str(venv / "bin/exotrial-run"), "--protocol", "demo", "--out", "D"],
+                         cwd=here, env=env, capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr
+    gui = subprocess.run([str(venv / "bin/exotrial-gui"), "--fast", "--out", "G"], cwd=here,
+                         env=env, capture_output=True, text=True, timeout=300)
+    assert gui.returncode == 0, gui.stdout + gui.stderr
+    assert len(list(here.glob("G/demo01/*/trial-*.h5"))) == 7

@@ -32,3 +32,24 @@ def test_schema_is_committed_and_in_sync(capsys):
     assert printed == committed == protocol_schema(), (
         "protocols/protocol.schema.json is stale: run `exotrial-run --schema > "
         "protocols/protocol.schema.json`")
+
+
+def test_progress_in_a_log_is_one_plain_line_per_trial(tmp_path):
+    """Defect: redirected to a file, the progress became one line of carriage-return frames."""
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "-m", "exotrial.cli.run", "--protocol", "demo",
+                          "--subject", "p1", "--out", str(tmp_path)], capture_output=True,
+                         text=True, timeout=240)
+    assert out.returncode == 0, out.stderr
+    assert "\r" not in out.stdout
+    trial_lines = [ln for ln in out.stdout.splitlines() if "/7 " in ln]
+    assert len(trial_lines) == 7 and trial_lines[-1].split()[0] == "7/7"
+    ana = subprocess.run([sys.executable, "-m", "exotrial.cli.analyze", str(tmp_path),
+                          "--out", str(tmp_path / "A")], capture_output=True, text=True,
+                         timeout=240)
+    assert ana.returncode == 0, ana.stderr
+    assert "\r" not in ana.stdout
+    assert sum(ln.startswith(tuple(f"{i}/7 " for i in range(1, 8)))
+               for ln in ana.stdout.splitlines()) == 7

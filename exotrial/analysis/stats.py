@@ -66,7 +66,13 @@ def anova(trials: pd.DataFrame, measure: str) -> dict:
     formula = f"{measure} ~ " + " + ".join(names[k] for k in terms)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        table = anova_lm(smf.ols(formula, data=a).fit(), typ=2)
+        fit = smf.ols(formula, data=a).fit()
+        if fit.df_resid < 1:  # as many parameters as trials (e.g. one demo session)
+            return {k: math.nan for k in names}
+        try:
+            table = anova_lm(fit, typ=2)
+        except (ValueError, np.linalg.LinAlgError):  # a rank-deficient design: not estimable
+            return {k: math.nan for k in names}
     return {k: (float(table.loc[names[k], "PR(>F)"]) if k in terms else math.nan)
             for k in names}
 

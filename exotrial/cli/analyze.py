@@ -9,6 +9,7 @@ from pathlib import Path
 
 from ..storage import StorageError
 from ._common import EXIT_INVALID, EXIT_OK, EXIT_USAGE
+from ._progress import Progress
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -38,15 +39,22 @@ def main(argv: list[str] | None = None) -> int:
 
     t0 = time.perf_counter()
 
+    bars: list[Progress] = []
+
     def progress(done: int, total: int, row: dict) -> None:
-        print(f"\r[{'#' * (30 * done // total):<30}] {done}/{total} trials", end="", flush=True)
+        if not bars:
+            bars.append(Progress(total, "trial"))
+        bars[0].step(f"{done}/{total} {row.get('subject', '')} {row.get('condition', '')} "
+                     f"#{row.get('trial', '')}")
 
     try:
         study = analyse(args.paths, progress)
     except StorageError as e:
         print(f"exotrial-analyze: {e}", file=sys.stderr)
         return EXIT_INVALID
-    print()
+    finally:
+        for b in bars:
+            b.close()
     summary = write_tables(study, out)
     figs = all_figures(study, summary, out)
     report = write_report(summary, figs, out)

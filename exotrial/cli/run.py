@@ -12,6 +12,7 @@ from ..protocol import ProtocolError, expand, expected_duration_s, load_protocol
 from ..storage import StorageError
 from ..storage.ids import InvalidId
 from ._common import EXIT_INVALID, EXIT_OK, EXIT_UNFINISHED, EXIT_USAGE
+from ._progress import Progress
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -67,24 +68,23 @@ def summary(f: str, p) -> str:
     return "\n".join(lines)
 
 
-def progress(runner, label: str = "") -> None:
-    """Print a progress bar and one line per finished trial."""
+def progress(runner, label: str = "") -> Progress:
+    """A progress bar in a terminal (one plain line per finished trial otherwise)."""
     total = len(runner.s.plans)
+    bar = Progress(total - runner.next_index, "trial", label)
 
     def on(what: str, info: dict) -> None:
         if what == "trial_ended":
-            done = info["done"]
-            bar = "#" * (20 * done // total)
             t_c = "-" if info["t_c"] is None else f"{info['t_c']:.2f} s"
-            print(f"{label}[{bar:<20}] {done:>3}/{total} {info['plan']:<16} "
-                  f"t_c={t_c:<8} {info['outcome']}", flush=True)
+            bar.step(f"{label}{info['done']:>3}/{total} {info['plan']:<16} t_c={t_c:<8} "
+                     f"{info['outcome']}")
         elif what == "calibrated":
-            print(f"{label}  calibrated I_c = {info['I_c']:.3f} kg m^2 ({info['why']})",
-                  flush=True)
+            bar.note(f"{label}  calibrated I_c = {info['I_c']:.3f} kg m^2 ({info['why']})")
         elif what == "fault":
-            print(f"{label}  FAULT: {info['reason']}", flush=True)
+            bar.note(f"{label}  FAULT: {info['reason']}")
 
     runner.listeners.append(on)
+    return bar
 
 
 def run_one(args, seed: int, subject: str, out: str) -> int:
@@ -98,14 +98,16 @@ def run_one(args, seed: int, subject: str, out: str) -> int:
                                args.operator, clock))
     for notice in runner.notices:
         print(f"exotrial-run: {notice}", file=sys.stderr)
-    progress(runner, f"{subject} " if args.subjects else "")
+    bar = progress(runner, f"{subject} " if args.subjects else "")
     t0 = time.perf_counter()
     try:
         runner.run_all()
     except (ActionRefused, WorkerDied, RuntimeError) as e:  # never a traceback to an operator
+        bar.close()
         print(f"exotrial-run: session stopped: {e}\n  the session is kept and resumable: "
               f"exotrial-run --resume {runner.s.store.folder}", file=sys.stderr)
         return EXIT_UNFINISHED
+    bar.close()
     wall = time.perf_counter() - t0
     size = sum(f.stat().st_size for f in runner.s.store.folder.iterdir())
     print(f"{subject}: {len(runner.results)} trials in {wall:.1f} s wall, "
