@@ -154,3 +154,42 @@ def test_analyze_impedance_draws_figure4_and_reports_the_stability_boundary(tmp_
     assert max(coupled_poles(boundary - 0.005, LegParams()).real) > 0
     heavier = LegParams(I_h=0.44, b_h=0.4)  # more damping: stable further
     assert most_negative_stable_ic(heavier) < boundary
+
+
+def test_damaged_data_is_named_left_out_and_reported(tmp_path):
+    """A truncated trial file, a session.json of an unknown format version, a session with no
+    trials: each is named with its problem, left out, and reported; the rest is analysed."""
+    import json
+    import shutil
+    import subprocess
+    import sys
+
+    from exotrial.session.setup import new_session
+    from tests.conftest import DEMO_PROTOCOL, ROOT
+
+    data = tmp_path / "D"
+    r = new_session(DEMO_PROTOCOL, ROOT / "rigs/sim.yaml", "ok1", data, 1)
+    r.run_all()
+    good = r.s.store.folder
+    bad = data / "bad1" / "s"
+    shutil.copytree(good, bad)
+    victim = sorted(bad.glob("trial-*.h5"))[2]
+    victim.write_bytes(victim.read_bytes()[:5000])  # truncated
+    newer = data / "new1" / "s"
+    shutil.copytree(good, newer)
+    m = json.loads((newer / "session.json").read_text())
+    (newer / "session.json").write_text(json.dumps({**m, "format": "exotrial-session/9"}))
+    empty = new_session(DEMO_PROTOCOL, ROOT / "rigs/sim.yaml", "empty1", data, 1)
+    empty.close()
+    out = subprocess.run([sys.executable, "-m", "exotrial.cli.analyze", str(data), "--out",
+                          str(tmp_path / "A")], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    assert "Traceback" not in out.stderr
+    assert f"left out {victim}" in out.stderr and "truncated" in out.stderr
+    assert "session format 'exotrial-session/9'" in out.stderr
+    assert "no trials recorded" in out.stderr
+    summary = json.loads((tmp_path / "A" / "summary.json").read_text())
+    assert {s["file"] for s in summary["skipped"]} == {
+        str(victim), str(newer / "session.json"), str(empty.s.store.folder)}
+    assert summary["n_trials"] == 7 + 6  # the good session, and the rest of the damaged one
+    assert str(victim) in (tmp_path / "A" / "report.html").read_text()

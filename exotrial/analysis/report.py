@@ -43,6 +43,8 @@ def write_report(summary: dict, figures: list[str], out: Path) -> Path:
         f"</figcaption></figure>" for f in figures if f.endswith(".png"))
     missing = "".join(f"<li>{html.escape(k)}: {v} trials</li>" for k, v in
                       summary["missing"].items()) or "<li>none</li>"
+    skipped = "".join(f"<li><code>{html.escape(s['file'])}</code>: {html.escape(s['problem'])}"
+                      f"</li>" for s in summary.get("skipped", [])) or "<li>none</li>"
     body = f"""<!doctype html><html><head><meta charset=utf-8><title>exotrial report</title>
 <style>body{{font-family:sans-serif;max-width:1100px;margin:auto}} td,th{{padding:3px 8px;
 border-bottom:1px solid #ddd;text-align:right}} .p{{color:#777}} img{{max-width:100%}}
@@ -62,6 +64,7 @@ Grey columns: the paper's published values where it gives them.</p>
 <h2>Calibrated I_c</h2><p>{_f(ic['mean'], '{:.4f}')} ± {_f(ic['sem'], '{:.4f}')} kg·m²
 (s.e.m., n={ic['n']}); paper: −0.1417 ± 0.0133 (s.d.), range −0.12 to −0.15.</p>
 <h2>Missing values</h2><ul>{missing}</ul>
+<h2>Left out (damaged or unreadable files)</h2><ul>{skipped}</ul>
 <h2>Figures</h2>{imgs}</body></html>"""
     path = out / "report.html"
     path.write_text(body, encoding="utf-8")

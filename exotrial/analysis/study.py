@@ -37,6 +37,8 @@ class Study:
     sessions: list[dict]
     series: dict[str, dict[str, list[np.ndarray]]] = field(default_factory=dict)
     example: dict | None = None
+    #: what was left out, and why: {"file": path, "problem": sentence} (damaged, unknown, empty)
+    skipped: list[dict] = field(default_factory=list)
 
 
 def find_sessions(paths: list[str | Path]) -> list[Path]:
@@ -61,27 +63,41 @@ def analyse(paths: list[str | Path], progress=None) -> Study:
     rows, sessions = [], []
     series: dict[str, dict[str, list[np.ndarray]]] = {}
     example = None
-    folders = find_sessions(paths)
-    total = sum(len(open_session(f).manifest["trials"]) for f in folders)
+    skipped: list[dict] = []
+    stores = []
+    for folder in find_sessions(paths):
+        try:
+            store = open_session(folder)
+        except StorageError as e:  # named, left out, reported; the rest goes on
+            skipped.append({"file": str(folder / "session.json"), "problem": str(e)})
+            continue
+        if not store.manifest["trials"]:
+            skipped.append({"file": str(folder), "problem": "no trials recorded"})
+            continue
+        stores.append((folder, store))
+    total = sum(len(store.manifest["trials"]) for _, store in stores)
     done = 0
-    for folder in folders:
-        store = open_session(folder)
+    for folder, store in stores:
         m = store.manifest
         subject, sid = m["subject"], folder.name
         sessions.append({"subject": subject, "session": sid, "folder": str(folder),
                          "values": m.get("values", {})})
         for t in m["trials"]:
-            tr = load(folder / t["file"], subject, sid)
+            done += 1
+            try:
+                tr = load(folder / t["file"], subject, sid)
+            except StorageError as e:
+                skipped.append({"file": str(folder / t["file"]), "problem": str(e)})
+                continue
             row = measure(tr)
             rows.append(row)
             _collect_series(series, tr, row)
             if example is None and row["condition"] == "ASSIST" and row["catch"] == "ic_off_window":
                 example = _example(tr)
-            done += 1
             if progress:
                 progress(done, total, row)
     df = pd.DataFrame(rows, columns=list(COLUMNS))
-    return Study(df, sessions, series, example)
+    return Study(df, sessions, series, example, skipped)
 
 
 def _collect_series(series: dict, tr, row: dict) -> None:
@@ -130,6 +146,7 @@ def summary(study: Study) -> dict:
            for s in study.sessions}
     out["I_c_calibrated"] = {"per_subject": ics, **_ms(pd.Series(
         [v for v in ics.values() if v is not None], dtype=float)), "paper": PAPER["I_c"]}
+    out["skipped"] = list(study.skipped)
     out["missing"] = {str(k): int(v) for k, v in
                       study.trials["missing"].replace("", np.nan).dropna().value_counts().items()}
     return out

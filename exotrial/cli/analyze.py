@@ -8,7 +8,7 @@ import time
 from pathlib import Path
 
 from ..storage import StorageError
-from ._common import EXIT_INVALID, EXIT_OK, EXIT_USAGE
+from ._common import EXIT_INVALID, EXIT_OK
 from ._progress import Progress
 
 
@@ -55,6 +55,11 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         for b in bars:
             b.close()
+    for s in study.skipped:
+        print(f"exotrial-analyze: left out {s['file']}: {s['problem']}", file=sys.stderr)
+    if not len(study.trials):
+        print("exotrial-analyze: no trial could be analysed", file=sys.stderr)
+        return EXIT_INVALID
     summary = write_tables(study, out)
     figs = all_figures(study, summary, out)
     report = write_report(summary, figs, out)
@@ -63,7 +68,7 @@ def main(argv: list[str] | None = None) -> int:
           f"{time.perf_counter() - t0:.1f} s -> {out}/trials.csv, summary.json, {report.name}")
     print("t_c variations: " + ", ".join(f"{k} {v['mean']:+.1f} ± {v['sem']:.1f} %"
                                          for k, v in tc.items()))
-    return EXIT_OK if len(study.trials) else EXIT_USAGE
+    return EXIT_OK
 
 
 if __name__ == "__main__":

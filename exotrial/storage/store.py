@@ -23,6 +23,7 @@ from .ids import InvalidId, check_id, inside
 
 MIN_FREE_BYTES = 200 * 1024 * 1024  # a trial is ~2 MB; refuse to start with < 200 MB free
 FORMAT = "exotrial-trial/1"
+SESSION_FORMAT = "exotrial-session/1"
 
 
 class StorageError(RuntimeError):
@@ -68,7 +69,7 @@ class SessionStore:
             n += 1
             folder = Path(root) / subject / f"{stamp}-{n}"
         folder.mkdir(parents=True)
-        manifest = {"format": "exotrial-session/1", "subject": subject, "created": stamp,
+        manifest = {"format": SESSION_FORMAT, "subject": subject, "created": stamp,
                     "software_version": __version__, **meta, "values": {}, "trials": []}
         store = cls(folder, manifest)
         store.save_manifest()
@@ -156,7 +157,12 @@ def open_session(folder: str | Path) -> SessionStore:
         manifest = json.loads(mf.read_text())
     except (json.JSONDecodeError, UnicodeDecodeError) as e:
         raise StorageError(f"{mf}: corrupt manifest ({e}); the trial files are intact") from e
-    if manifest.get("format") != "exotrial-session/1":
+    fmt = manifest.get("format")
+    if isinstance(fmt, str) and fmt.startswith("exotrial-session/") and fmt != SESSION_FORMAT:
+        raise StorageError(f"{mf}: session format {fmt!r}, this exotrial reads "
+                           f"{SESSION_FORMAT!r}: open it with the exotrial version that wrote "
+                           f"it ({manifest.get('software_version', 'unknown')}) or a newer one")
+    if fmt != SESSION_FORMAT:
         raise StorageError(f"{mf}: not an exotrial session manifest")
     store = SessionStore(folder, manifest)
     store.adopt_orphans()
