@@ -19,6 +19,18 @@ def test_shipped_rig_files_load(name):
     ("backend: canbus\n", "backend", "Input should be"),
     ("backend: can\n", "", "needs a 'can:' section"),
     ("backend: can\ncan:\n  node_id: 300\n", "can.node_id", "less than or equal to 127"),
+    ("backend: sim\ndrive:\n  torque_limit: 35\n", "drive.torque_limit",
+     "less than or equal to 20"),  # the hardware's ceiling: never raised by a file
+    ("backend: sim\ndrive:\n  I_arm: heavy\n", "drive.I_arm", "valid number"),
+    ("backend: sim\nsim:\n  truht: {}\n", "sim.truht", "did you mean `truth`"),
+    ("backend: can\ncan:\n  bitrate: fast\n", "can.bitrate", "valid integer"),
+    ("backend: can\ncan:\n  torque_frame_id: 0x900\n", "can.torque_frame_id",
+     "less than or equal to 2047"),
+    ("backend: can\ncan:\n  imu_frame_id: 0x181\n", "can", "the drive's TPDO1"),
+    ("backend: can\ncan:\n  imu_frame_id: 0x300\n", "can", "are the same frame"),
+    ("backend: can\ncan:\n  host_id: 1\n", "can", "host_id and node_id are both 1"),
+    ("backend: can\ncan:\n  lost_tpdo_limit: 0\n", "can.lost_tpdo_limit",
+     "greater than or equal to 1"),
 ])
 def test_bad_rig_files(write, text, path, words):
     with pytest.raises(ProtocolError) as info:

@@ -29,7 +29,7 @@ import time
 import can
 import canopen
 from canopen.objectdictionary import ObjectDictionary
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 CW_SHUTDOWN, CW_SWITCH_ON, CW_ENABLE, CW_QUICK_STOP, CW_FAULT_RESET = 0x06, 0x07, 0x0F, 0x02, 0x80
 SW_FAULT = 0x0008
@@ -55,10 +55,31 @@ class CanSettings(BaseModel):
         "by itself this long after the host loop goes silent.")
     abort_connection_option: int = Field(
         3, ge=1, le=3, description="0x6007 on heartbeat loss: 2 disable voltage, 3 quick stop.")
-    torque_frame_id: int = Field(0x300, description="Torque sensor frame (int16, 0.01 N·m).")
-    imu_frame_id: int = Field(0x310, description="IMU frame: int16 0.01 rad/s², int16 0.001 rad/s.")
+    torque_frame_id: int = Field(0x300, ge=1, le=0x7FF,
+                                 description="Torque sensor frame (int16, 0.01 N·m); 11-bit id.")
+    imu_frame_id: int = Field(0x310, ge=1, le=0x7FF, description="IMU frame: int16 0.01 rad/s², "
+                              "int16 0.001 rad/s; 11-bit id.")
     lost_tpdo_limit: int = Field(5, ge=1, description="Consecutive ticks without TPDO -> fault.")
     reply_timeout_ms: float = Field(0.8, gt=0, description="Wait for the SYNC answer, ms.")
+
+    @model_validator(mode="after")
+    def _ids_distinct(self) -> CanSettings:
+        """Sensor frames must not share an id with the drive's or the host's CANopen objects."""
+        if self.host_id == self.node_id:
+            raise ValueError(f"host_id and node_id are both {self.node_id}: the host's heartbeat "
+                             "would pass for the drive's")
+        n = self.node_id
+        taken = {0x000: "NMT", 0x080: "SYNC/EMCY", 0x080 + n: "the drive's EMCY",
+                 0x180 + n: "the drive's TPDO1", 0x200 + n: "the drive's RPDO1",
+                 0x580 + n: "the drive's SDO reply", 0x600 + n: "the drive's SDO request",
+                 0x700 + n: "the drive's heartbeat", 0x700 + self.host_id: "the host's heartbeat"}
+        for name in ("torque_frame_id", "imu_frame_id"):
+            cob = getattr(self, name)
+            if cob in taken:
+                raise ValueError(f"{name} 0x{cob:03x} is {taken[cob]}'s id: choose another")
+        if self.torque_frame_id == self.imu_frame_id:
+            raise ValueError("torque_frame_id and imu_frame_id are the same frame")
+        return self
 
 
 def cia402_state(statusword: int) -> str:
