@@ -93,8 +93,10 @@ def test_never_overwrites(runner):
     plan = runner.results[0].plan
     from exotrial.session.provenance import plan_attrs
 
-    with pytest.raises(StorageError, match="never overwrites"):
+    (store.folder / "trial-0000-PREFERRED-1-a2.h5").write_bytes(b"someone else's")
+    with pytest.raises(StorageError, match="never overwrites"):  # the next attempt's name
         store.write_trial(plan_attrs(plan), (("t", "s"),), np.zeros((3, 1)), {}, [])
+    assert (store.folder / "trial-0000-PREFERRED-1-a2.h5").read_bytes() == b"someone else's"
 
 
 def test_bad_files_get_clear_errors(tmp_path):
@@ -248,3 +250,39 @@ def test_required_trial_stopped_is_run_again_not_skipped(tmp_path):
         assert "needs Omega_ref" in r.check("start_next")
     finally:
         r.close()
+
+
+def test_headless_fault_in_preferred_stops_cleanly_and_stays_resumable(tmp_path):
+    """Defect: a fault in the preferred-velocity trial ended exotrial-run in a traceback. Now it
+    runs again (it is required), and three faults in a row stop the session, resumable."""
+    from exotrial.session.setup import new_session, resume_session
+    from tests.conftest import DEMO_PROTOCOL, ROOT
+
+    r = new_session(DEMO_PROTOCOL, ROOT / "rigs/sim.yaml", "f1", tmp_path, 1)
+    r.worker_config.inject = {"sensor_fault": "full_scale", "sensor_at_s": 0.2}
+    with pytest.raises(ActionRefused, match="PREFERRED #1 ended in a fault 3 times in a row"):
+        r.run_all()
+    assert [x.plan.label for x in r.results] == ["PREFERRED #1"] * 3
+    assert all(x.outcome == "aborted" and x.path.exists() for x in r.results)  # every run kept
+    assert [x.path.name for x in r.results] == ["trial-0000-PREFERRED-1.h5",
+                                               "trial-0000-PREFERRED-1-a2.h5",
+                                               "trial-0000-PREFERRED-1-a3.h5"]
+    again = resume_session(r.s.store.folder)
+    assert again.s.plans[again.next_index].label == "PREFERRED #1"
+    again.close()
+
+
+def test_cli_says_why_a_session_stopped_and_exits_3(tmp_path, capsys, monkeypatch):
+    from exotrial.cli import run as cli
+    from exotrial.session import runner as runner_mod
+    from tests.conftest import DEMO_PROTOCOL
+
+    def refuse(self):
+        raise ActionRefused("PREFERRED #1 ended in a fault 3 times in a row (last: x)")
+
+    monkeypatch.setattr(runner_mod.SessionRunner, "run_all", refuse)
+    code = cli.main(["--protocol", str(DEMO_PROTOCOL), "--subject", "c3", "--out",
+                     str(tmp_path)])
+    err = capsys.readouterr().err
+    assert code == 3 and "session stopped: PREFERRED #1 ended in a fault" in err
+    assert "--resume" in err and "Traceback" not in err

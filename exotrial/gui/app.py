@@ -52,5 +52,5 @@ def main(argv: list[str] | None = None) -> int:
     app = QApplication.instance() or QApplication([])
     ctl = GuiController(args)
     if not ctl.start():
-        return 2
+        return ctl.exit_code or 2  # 1 invalid input; 2 the setup dialog was cancelled
     return app.exec() if not ctl.finished else ctl.exit_code

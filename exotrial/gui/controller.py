@@ -44,6 +44,7 @@ class GuiController:
             print(f"exotrial-gui: {e}")
             if not a.auto:
                 QMessageBox.critical(None, "exotrial", str(e))
+            self.exit_code = 1  # invalid input, as exotrial-run says it
             return False
         self.bridge = RunnerBridge(self.runner)
         self.subject = SubjectView()

@@ -458,9 +458,13 @@ class SessionRunner:
                 self.next_index = next((p.seq for p in self.s.plans[self.next_index:]
                                         if p.condition is not Condition.CALIBRATION),
                                        len(self.s.plans))
+        complete = {t["seq"] for t in m.get("trials", []) if t.get("outcome") == "complete"}
+        needed = [p.seq for p in self.s.plans
+                  if self._still_required(p.condition) and p.seq not in complete]
+        if needed and needed[0] < self.next_index:  # a required trial never completed
+            self.next_index = needed[0]
         if self.next_index >= len(self.s.plans):
             self.state = State.DONE
-
 
     def _recover_values(self, m: dict) -> None:
         """A crash right after a trial was written may have lost the value it set: redo it."""

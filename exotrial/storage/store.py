@@ -93,10 +93,15 @@ class SessionStore:
 
     def write_trial(self, plan_attrs: dict, channels: tuple, data: np.ndarray,
                     attrs: dict, events: list) -> Path:
-        """Write one trial durably; return its path. Refuses to overwrite."""
+        """Write one trial durably; return its path. Refuses to overwrite.
+
+        A trial run again (Repeat, or a required trial after a fault) is a new file with its
+        attempt number, ``trial-0000-PREFERRED-1-a2.h5``: every run is kept."""
         self.check_free()
+        attempt = 1 + sum(t["seq"] == plan_attrs["seq"] for t in self.manifest["trials"])
         name = (f"trial-{plan_attrs['seq']:04d}-{plan_attrs['condition']}-"
-                f"{plan_attrs['index']}.h5")
+                f"{plan_attrs['index']}{f'-a{attempt}' if attempt > 1 else ''}.h5")
+        plan_attrs = {**plan_attrs, "attempt": attempt}
         path = self.folder / name
         if path.exists():
             raise StorageError(f"{path}: already exists; exotrial never overwrites a trial")
