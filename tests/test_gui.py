@@ -95,12 +95,17 @@ def test_screenshots_mid_trial_show_the_cursors(qtbot, tmp_path):
         win.buttons["start_next"].click()  # PREFERRED
         qtbot.waitUntil(lambda: len(runner.results) == 1 and not bridge.busy, timeout=20000)
         assert runner.results[0].outcome == "complete", runner.results[0].fault
+        # the button comes back once the window has seen the trial end (a queued event):
+        # clicked before that, nothing starts and the old trial's samples are what is shown
+        qtbot.waitUntil(lambda: win.buttons["start_next"].isEnabled(), timeout=5000)
         win.buttons["start_next"].click()  # UNCOUPLED sprint, real time
+        qtbot.waitUntil(lambda: runner._running is not None, timeout=5000)
         qtbot.waitUntil(lambda: len(bridge.samples) > 2000, timeout=20000)
         win.timer.stop()  # freeze the view: what is grabbed is what refresh() drew
         win.refresh()
         last = bridge.snapshot()[-1]
-        assert subject.running, subject.message
+        assert subject.running, (subject.message, runner.state, bridge.busy, runner._running,
+                                 [(x.plan.label, x.outcome, x.fault) for x in runner.results])
         op, subj = win.grab().toImage(), subject.grab().toImage()
         op.save(str(tmp_path / "operator.png"))
         subj.save(str(tmp_path / "subject.png"))
