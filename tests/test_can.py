@@ -26,15 +26,16 @@ SETTINGS = CanSettings(interface="virtual", channel="unused", reply_timeout_ms=2
 
 
 class Pair:
-    def __init__(self, drive_cls=SimulatedDrive):
+    def __init__(self, drive_cls=SimulatedDrive, settings=SETTINGS):
         ch = f"exotrial-test-{next(_channels)}"
         self.bus_host = can.Bus(interface="virtual", channel=ch, receive_own_messages=False)
         self.bus_drive = can.Bus(interface="virtual", channel=ch, receive_own_messages=False)
         sim = SimRig(PlantTruth(), SubjectParams.draw(1), 1e-3, 1)
-        self.drive = drive_cls(self.bus_drive, sim, SETTINGS.node_id,
-                               {"torque": SETTINGS.torque_frame_id, "imu": SETTINGS.imu_frame_id},
-                               SETTINGS.rated_torque_Nm, SETTINGS.counts_per_rev)
-        self.rig = CanRig(SETTINGS, 1e-3, bus=self.bus_host)
+        self.drive = drive_cls(self.bus_drive, sim, settings.node_id,
+                               {"torque": settings.torque_frame_id, "imu": settings.imu_frame_id},
+                               settings.rated_torque_Nm, settings.counts_per_rev,
+                               counter=settings.sensor_counter)
+        self.rig = CanRig(settings, 1e-3, bus=self.bus_host)
 
     def loop(self, seconds=1.0, ic=-0.1):
         spec = TrialSpec(seconds, True, False, ((0.0, ic),), 0.0, 1.0)
@@ -111,13 +112,16 @@ def run_with_fault(pair, inject, at_tick=300):
     ("fault bit", lambda p: p.drive.inject.add("fault_bit"), "fault bit"),
     ("lost frames", lambda p: p.drive.inject.add("drop_tpdo"), "no TPDO"),
     ("error frame", lambda p: p.bus_drive.send(can.Message(is_error_frame=True)), "error frame"),
-    # stopping the thread takes longer than the drive's 50 ms consumer time: either is right
-    ("receive thread", lambda p: p.rig.network.notifier.stop(), "no TPDO|EMCY 0x8130"),
+    # stopping the thread takes longer than the drive's 50 ms consumer time; and with nothing
+    # received the sensors' values go stale first (3 periods): any of them is right
+    ("receive thread", lambda p: p.rig.network.notifier.stop(),
+     "no TPDO|EMCY 0x8130|torque sensor: no new value"),
 ])
 def test_faults_end_safe(pair, name, inject, words):
     loop, data = run_with_fault(pair, inject)
     trip = loop.safety.tripped
-    assert trip is not None and trip.code == sf.RIG and re.search(words, trip.detail), trip
+    codes = (sf.RIG, sf.SENSOR_STALE) if name == "receive thread" else (sf.RIG,)
+    assert trip is not None and trip.code in codes and re.search(words, trip.detail), trip
     assert data[-1, CH["tau_cmd"]] == 0.0 and pair.rig.tau == 0.0
     assert pair.drive.target == 0.0 or pair.drive.state in ("quick_stop", "fault")
 
@@ -185,3 +189,52 @@ def test_fault_reset_refused_while_the_cause_persists(pair):
     assert "fault bit" in pair.rig.fault
     pair.rig.reset_fault(timeout=0.1)
     assert "still in fault after a fault reset" in pair.rig.fault
+
+
+def _drop(pair, sensor, kind, at_s=0.5, seconds=1.0):
+    pair.drive.sensor_faults[sensor] = (kind, at_s)
+    loop = pair.loop(seconds)
+    rows = []
+    while not loop.done:
+        rows.append(loop.tick())
+        if loop.safety.tripped:
+            break
+    pair.rig.disable()
+    return loop, np.array(rows)
+
+
+@pytest.mark.parametrize("sensor,limit_s", [("torque", 0.003), ("imu", 0.0125)])
+def test_sensor_frames_stop_mid_trial_trip_stale(pair, sensor, limit_s):
+    loop, data = _drop(pair, sensor, "stop")
+    trip = loop.safety.tripped
+    assert trip is not None and trip.code == sf.SENSOR_STALE, trip
+    name = "torque sensor" if sensor == "torque" else "IMU"
+    assert trip.detail.startswith(f"{name}: no new value")
+    # within the limit plus one period (and the IMU's own period) of the last frame, on the
+    # simulated world's clock (it started before the loop: the presence check before enabling)
+    offset = pair.drive.rig._k * 1e-3 - loop.k * 1e-3
+    assert 0.5 < trip.t + offset <= 0.5 + limit_s + 0.0065, (trip.t, offset)
+    assert data[-1, CH["tau_cmd"]] == 0.0 and pair.rig.tau == 0.0
+
+
+def test_no_sensor_frames_the_coupled_trial_refuses_naming_them(pair):
+    pair.drive.sensor_faults = {"torque": ("stop", 0.0), "imu": ("stop", 0.0)}
+    loop = pair.loop(1.0)
+    loop.tick()
+    trip = loop.safety.tripped
+    assert trip is not None and trip.code == sf.RIG and loop.k == 1
+    assert "sensors missing before enabling: torque (frame 0x300" in trip.detail
+    assert "imu (frame 0x310" in trip.detail
+    assert pair.drive.state != "enabled" and pair.drive.target == 0.0
+
+
+def test_frozen_frames_with_a_stuck_counter_are_stale():
+    settings = SETTINGS.model_copy(update={"sensor_counter": True})
+    p = Pair(settings=settings)
+    p.rig.connect()
+    try:
+        loop, data = _drop(p, "torque", "freeze")
+        assert loop.safety.tripped.code == sf.SENSOR_STALE, loop.safety.tripped
+        assert loop.safety.tripped.detail.startswith("torque sensor")
+    finally:
+        p.close()

@@ -282,3 +282,42 @@ def test_idle_loop_frozen_drive_quick_stops_and_the_session_is_told():
         assert info["done"] and not info["fault"]
     finally:
         client.close()
+
+
+@pytest.mark.parametrize("backend", ["sim", "can_sim"])
+@pytest.mark.parametrize("sensor,limit_s", [("torque", 0.003), ("imu", 0.0125)])
+def test_sensor_stops_mid_assist_trips_stale_and_holds_the_arm(backend, sensor, limit_s):
+    """Simulated time. On the simulated rig the trip tick is exact; over can_sim the world ran
+    the presence check (100 ms) before the loop, so its clock is ahead by that much."""
+    can = ({"interface": "virtual", "channel": f"stale-{sensor}", "reply_timeout_ms": 20.0}
+           if backend == "can_sim" else None)
+    at = 2.0
+    client = DeviceClient(config(backend=backend, can=can,
+                                 inject={"sensor_drop": sensor, "sensor_drop_at_s": at}))
+    try:
+        data, info = client.run_trial(TrialSpec(4.0, True, False, ((0.0, -0.12),), 0.0, 1.0))
+    finally:
+        client.close()
+    assert info["fault_code"] == sf.SENSOR_STALE, info["fault"]
+    assert ("torque sensor" if sensor == "torque" else "IMU") in info["fault"]
+    t = data[:, CH["t"]]
+    t_trip = info["t_end"]
+    world_ahead = 0.1 if backend == "can_sim" else 0.0
+    assert at - world_ahead < t_trip <= at - world_ahead + limit_s + 0.0065
+    assert data[-1, CH["tau_cmd"]] == 0.0
+    after = data[t >= at - world_ahead, CH["theta"]]
+    assert np.ptp(after) < 0.05  # the arm moves less than 0.05 rad after the stop
+
+
+def test_torque_sensor_stops_mid_assist_in_real_time_over_can_sim():
+    can = {"interface": "virtual", "channel": "stale-rt", "reply_timeout_ms": 20.0}
+    client = DeviceClient(config("realtime", backend="can_sim", can=can,
+                                 inject={"sensor_drop": "torque", "sensor_drop_at_s": 1.0}))
+    try:
+        data, info = client.run_trial(TrialSpec(2.5, True, False, ((0.0, -0.12),), 0.0, 1.0))
+    finally:
+        client.close()
+    assert info["fault_code"] == sf.SENSOR_STALE, info["fault"]
+    assert "torque sensor: no new value" in info["fault"]
+    assert 0.85 < info["t_end"] < 1.0 + 0.01  # the world's clock runs ~0.1 s ahead (presence)
+    assert data[-1, CH["tau_cmd"]] == 0.0

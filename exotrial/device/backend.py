@@ -52,6 +52,10 @@ class RigBackend(Protocol):
     def disable(self) -> None:
         """Zero torque and the drive disabled, now."""
 
+    def sensor_ages(self) -> tuple[float, float]:
+        """How old the torque sensor's and the IMU's newest values are, s (the loop trips
+        SENSOR_STALE beyond the rig file's limits)."""
+
     def idle(self) -> dict:
         """One period between trials: drive disabled, zero torque, the bus kept alive; returns
         the rig's status for the operator (angle, torque sensor, IMU, drive state, ...)."""

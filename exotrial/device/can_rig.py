@@ -35,6 +35,7 @@ CW_SHUTDOWN, CW_SWITCH_ON, CW_ENABLE, CW_QUICK_STOP, CW_FAULT_RESET = 0x06, 0x07
 SW_FAULT = 0x0008
 CST_MODE = 10  # cyclic synchronous torque (CiA 402)
 STATE_TIMEOUT_S = 0.1  # a CiA 402 transition the drive has not shown by then is a fault
+PRESENCE_SHARE = 0.8  # of the frames expected in the presence window, at least this many
 
 
 class CanSettings(BaseModel):
@@ -61,6 +62,13 @@ class CanSettings(BaseModel):
                               "int16 0.001 rad/s; 11-bit id.")
     lost_tpdo_limit: int = Field(5, ge=1, description="Consecutive ticks without TPDO -> fault.")
     reply_timeout_ms: float = Field(0.8, gt=0, description="Wait for the SYNC answer, ms.")
+    imu_period_ms: float = Field(5.0, gt=0, description="The IMU frame's period, ms (MT9 at "
+                                 "200 Hz: 5); sets how many frames the presence check expects.")
+    sensor_counter: bool = Field(False, description="Sensor frames end in a rolling uint8 "
+                                 "counter (torque: byte 2, IMU: byte 4); a repeated or skipped "
+                                 "counter is stale data.")
+    presence_ms: float = Field(100.0, gt=0, description="Before enabling, every sensor the "
+                               "trial needs must deliver frames at its rate for this long.")
 
     @model_validator(mode="after")
     def _ids_distinct(self) -> CanSettings:
@@ -124,6 +132,10 @@ class CanRig(can.Listener):
         self._drive_hb = time.monotonic()
         self._imu_theta = 0.0
         self._reply = threading.Event()
+        # freshness: SYNCs sent, and the SYNC count at each sensor's newest good frame
+        self._cycle = self._torque_at = self._imu_at = 0
+        self._counts = {"torque": 0, "imu": 0}  # good frames received, for the presence check
+        self._last_counter: dict[str, int | None] = {"torque": None, "imu": None}
         self._resetting = False  # a fault reset is under way: the fault bit is expected
         self.simulation = None  # can_sim only: the simulated drive's rig (the subject's world)
 
@@ -138,17 +150,37 @@ class CanRig(can.Listener):
             self._reply.set()
             if sw & SW_FAULT and not self._resetting:
                 self._set_fault(f"drive statusword fault bit set (0x{sw:04x})")
-        elif a == c.torque_frame_id and len(d) >= 2:
+        elif a == c.torque_frame_id and len(d) >= 2 and self._good("torque", d, 2):
             self.tau_s = struct.unpack_from("<h", d)[0] / 100.0
-        elif a == c.imu_frame_id and len(d) >= 4:
+            self._torque_at = self._cycle
+        elif a == c.imu_frame_id and len(d) >= 4 and self._good("imu", d, 4):
             acc, gyro = struct.unpack_from("<hh", d)
             self.acc, self.gyro = acc / 100.0, gyro / 1000.0
+            self._imu_at = self._cycle
         elif a == 0x080 + c.node_id and len(d) >= 2:
             code = struct.unpack_from("<H", d)[0]
             if code:
                 self._set_fault(f"drive EMCY 0x{code:04x}")
         elif a == 0x700 + c.node_id:
             self._drive_hb = time.monotonic()
+
+    def _good(self, sensor: str, d: bytes, at: int) -> bool:
+        """A frame is new data unless its rolling counter repeats or skips (when the rig file
+        says the frames carry one)."""
+        if self.cfg.sensor_counter:
+            if len(d) <= at:
+                return False
+            counter, last = d[at], self._last_counter[sensor]
+            self._last_counter[sensor] = counter
+            if last is not None and counter != (last + 1) % 256:
+                return False
+        self._counts[sensor] += 1
+        return True
+
+    def sensor_ages(self) -> tuple[float, float]:
+        """How old the torque sensor's and the IMU's newest good values are, s: the SYNCs sent
+        since each last delivered (0 when it answered the latest)."""
+        return ((self._cycle - self._torque_at) * self.dt, (self._cycle - self._imu_at) * self.dt)
 
     def on_error(self, exc: Exception) -> None:
         self._set_fault(f"CAN receive thread died: {exc}")
@@ -200,7 +232,7 @@ class CanRig(can.Listener):
         self.coupled, self.tau, self._imu_theta = coupled, 0.0, 0.0
         if self.simulation is not None:
             self.simulation.start_trial(coupled, sprint)
-        if self.fault:
+        if self.fault or not self._sensors_present(coupled):
             return
         steps = ((CW_SHUTDOWN, "ready to switch on"), (CW_SWITCH_ON, "switched on"),
                  (CW_ENABLE, "operation enabled"))
@@ -208,6 +240,26 @@ class CanRig(can.Listener):
             if not self._reach(cw, state):
                 return
         self.enabled = coupled
+
+    def _sensors_present(self, coupled: bool) -> bool:
+        """Before a trial (drive still off): every sensor it needs delivers frames at its rate
+        for ``presence_ms``; otherwise a fault naming the missing ones (the trial refuses)."""
+        c = self.cfg
+        cycles = max(1, round(c.presence_ms / 1000.0 / self.dt))
+        before = dict(self._counts)
+        for _ in range(cycles):
+            self._send_cyclic(CW_SHUTDOWN, 0)
+            self._wait_reply()
+        got = {k: self._counts[k] - before[k] for k in before}
+        want = {"torque": cycles, "imu": cycles * self.dt * 1000.0 / c.imu_period_ms}
+        needed = ("torque", "imu") if coupled else ("imu",)
+        ids = {"torque": c.torque_frame_id, "imu": c.imu_frame_id}
+        missing = [f"{k} (frame 0x{ids[k]:03x}: {got[k]} of ~{want[k]:.0f} in {c.presence_ms:.0f}"
+                   f" ms)" for k in needed if got[k] < PRESENCE_SHARE * want[k]]
+        if missing:
+            self._set_fault("sensors missing before enabling: " + ", ".join(missing)
+                            + "; check their power, cables and frame ids in the rig file")
+        return not missing
 
     def _reach(self, controlword: int, state: str, timeout: float = STATE_TIMEOUT_S) -> bool:
         """Send ``controlword`` (zero torque) each cycle until the statusword shows ``state``;
@@ -307,6 +359,7 @@ class CanRig(can.Listener):
     def _send_cyclic(self, controlword: int, per_mille: int) -> None:
         c = self.cfg
         self._reply.clear()
+        self._cycle += 1
         try:
             self.bus.send(can.Message(arbitration_id=0x200 + c.node_id, is_extended_id=False,
                                       data=struct.pack("<Hh", controlword, per_mille)))
@@ -344,7 +397,8 @@ def can_sim_rig(settings: CanSettings, truth, subject, dt: float, seed: int):
     sim = SimRig(truth, subject, dt, seed)
     drive_sim = SimulatedDrive(peer, sim, settings.node_id,
                                {"torque": settings.torque_frame_id, "imu": settings.imu_frame_id},
-                               settings.rated_torque_Nm, settings.counts_per_rev)
+                               settings.rated_torque_Nm, settings.counts_per_rev,
+                               counter=settings.sensor_counter)
     rig = CanRig(settings, dt, bus=host)
     rig.simulation = sim
     rig.connect()

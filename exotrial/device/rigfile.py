@@ -33,6 +33,19 @@ class SimSection(BaseModel):
         return self
 
 
+class SensorLimits(BaseModel):
+    """How old a sensor's newest value may be before the loop trips SENSOR_STALE."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    torque_max_age_periods: float = Field(
+        3.0, gt=0, description="Torque sensor, control periods. One lost frame is tolerated; "
+        "three are not: the admittance model would integrate a frozen torque (eq. 1).")
+    imu_max_age_periods: float = Field(
+        2.5, gt=0, description="IMU, IMU periods (1 / drive.imu_rate_hz): one late or lost "
+        "frame is tolerated, a stopped IMU is caught within 12.5 ms at 200 Hz.")
+
+
 class RigFile(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
@@ -43,6 +56,8 @@ class RigFile(BaseModel):
     drive: DriveModel = Field(default_factory=DriveModel, description="The controller's model "
                               "of the exoskeleton (data sheet, commissioning).")
     sim: SimSection = Field(default_factory=SimSection, description="Simulated rig only.")
+    sensors: SensorLimits = Field(default_factory=SensorLimits,
+                                  description="Freshness limits of the sensors.")
     can: CanSettings | None = Field(None, description="CAN settings (backend can, can_sim).")
 
     @model_validator(mode="after")

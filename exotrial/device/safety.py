@@ -31,13 +31,14 @@ import math
 from dataclasses import dataclass, field
 
 NONFINITE, VELOCITY, ENERGY, OSCILLATION, OPERATOR, WATCHDOG, DEADLINE = (1, 2, 4, 8, 16, 32, 64)
-SENSOR, STALE, RIG, ANGLE_HARD = 1024, 2048, 4096, 8192
+SENSOR, STALE, RIG, ANGLE_HARD, SENSOR_STALE = 1024, 2048, 4096, 8192, 16384
 ANGLE_LIMIT, SATURATED = 256, 512
 TRIP_NAMES = {NONFINITE: "non-finite value", VELOCITY: "velocity limit", ENERGY: "energy budget "
               "(passivity observer)", OSCILLATION: "oscillation above the voluntary band",
               OPERATOR: "operator stop", WATCHDOG: "watchdog", DEADLINE: "deadline misses",
               SENSOR: "sensor value out of range", STALE: "encoder frozen under torque",
-              RIG: "rig fault", ANGLE_HARD: "arm beyond the hard angle limit"}
+              RIG: "rig fault", ANGLE_HARD: "arm beyond the hard angle limit",
+              SENSOR_STALE: "sensor value stale"}
 
 
 @dataclass
@@ -54,6 +55,12 @@ class SafetyLimits:
     stale_s: float = 0.1
     stale_torque_Nm: float = 4.0
     hard_margin_rad: float = 1.0  # beyond the knee's range: only a runaway gets there
+    # freshness (SENSOR_STALE): the newest value of each sensor may be this old, s. Defaults:
+    # 3 control periods for the torque sensor (one lost frame is tolerated, three are not: at
+    # 1 kHz the admittance model would integrate a frozen torque for 3 ms, under 0.1 mrad of
+    # reference motion), 2.5 IMU periods (200 Hz) for the IMU. The rig file sets them.
+    torque_max_age_s: float = 0.003
+    imu_max_age_s: float = 0.0125
 
 
 @dataclass

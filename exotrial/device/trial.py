@@ -13,7 +13,7 @@ import numpy as np
 
 from ..control.controller import Controller
 from ..taskmath import SprintTask
-from .safety import RIG, Safety
+from .safety import RIG, SENSOR_STALE, Safety
 
 #: (name, unit) of every sampled channel, in row order.
 CHANNELS: tuple[tuple[str, str], ...] = (
@@ -68,10 +68,14 @@ class TrialLoop:
             self.events.append((self.k, "I_c", self.I_c))
         rig, ctl = self.rig, self.ctl
         theta, tau_s, acc, gyro = rig.read()
-        fault = getattr(rig, "fault", None)  # a backend's own fault (CAN: heartbeat, EMCY ...)
+        fault = rig.fault  # a backend's own fault (CAN: heartbeat, EMCY ...)
         if fault and self.safety.tripped is None:
             self.safety.trip(RIG, t)
             self.safety.tripped.detail = fault
+        age_tau, age_imu = rig.sensor_ages()
+        lim = self.safety.lim
+        if (self.spec.coupled and age_tau > lim.torque_max_age_s) or age_imu > lim.imu_max_age_s:
+            self._stale(t, age_tau, age_imu)
         if self.spec.coupled:
             ctl.I_c = self.I_c
             tau = ctl.step(theta, tau_s, acc)
@@ -96,6 +100,16 @@ class TrialLoop:
         return (t, theta, omega, acc, tau_s, tau, tau_ic,
                 self.I_c, Om, task.x_ref, task.x_h, task.e_x, ctl.adm.theta, self.safety.flags,
                 dt)
+
+    def _stale(self, t: float, age_tau: float, age_imu: float) -> None:
+        """SENSOR_STALE: a sensor the trial needs has sent nothing new for too long."""
+        if self.safety.tripped is not None:
+            return
+        lim = self.safety.lim
+        which = ("torque sensor", age_tau) if (self.spec.coupled and age_tau
+                                                > lim.torque_max_age_s) else ("IMU", age_imu)
+        self.safety.trip(SENSOR_STALE, t, torque_age_ms=age_tau * 1e3, imu_age_ms=age_imu * 1e3)
+        self.safety.tripped.detail = f"{which[0]}: no new value for {which[1] * 1e3:.1f} ms"
 
     def run_fast(self, stop_when=None) -> np.ndarray:
         """Run to the end (or until ``stop_when()`` is true) as fast as possible."""

@@ -65,7 +65,8 @@ class WorkerConfig:
     max_late_per_1000: int = MAX_LATE_PER_1000
     #: fault injection for tests: {"stall_at_s", "stall_ms"} (real time),
     #: {"sensor_fault": "nan" | "full_scale" | "frozen", "sensor_at_s"} and
-    #: {"idle_stall_after_s", "idle_stall_ms"} (the idle loop freezes once)
+    #: {"idle_stall_after_s", "idle_stall_ms"} (the idle loop freezes once) and
+    #: {"sensor_drop": "torque" | "imu", "sensor_drop_at_s"} (its frames stop)
     inject: dict = field(default_factory=dict)
 
 
@@ -110,6 +111,8 @@ class Worker:
         self.rig, self._drive_sim = open_backend(cfg.backend, truth, SubjectParams.draw(cfg.seed),
                                                  self.params, cfg.seed, cfg.can,
                                                  realtime=cfg.clock == "realtime")
+        if "sensor_drop" in cfg.inject:  # a sensor delivers nothing new from a trial time on
+            self._drop_sensor(cfg.inject["sensor_drop"], cfg.inject["sensor_drop_at_s"])
         if cfg.inject.get("sensor_fault"):
             self.rig = FaultyRig(self.rig, cfg.inject["sensor_fault"], cfg.inject["sensor_at_s"])
         self.safety = Safety(self.limits, self.params.dt)
@@ -118,6 +121,12 @@ class Worker:
         self.last_heard = time.monotonic()
         self.idle_status: dict = {}
         self._started = time.monotonic()
+
+    def _drop_sensor(self, sensor: str, at_s: float) -> None:
+        if self._drive_sim is not None:  # can_sim: the simulated drive stops sending it
+            self._drive_sim.sensor_faults[sensor] = ("stop", at_s)
+        else:
+            setattr(self.rig, f"drop_{sensor}_at", at_s)
 
     def send(self, what: str, **info) -> None:
         with contextlib.suppress(BrokenPipeError, OSError):  # session gone: watchdog handles it

@@ -113,9 +113,13 @@ class SessionRunner:
         self.ctl_params = ControllerParams(I_e_d=p.I_e_d_kgm2, cutoff_hz=p.cutoff_hz,
                                            filter_order=p.filter_order)
         drive = session.rig.drive
+        fresh = session.rig.sensors
         self.limits = SafetyLimits(torque_limit=min(p.torque_limit_Nm, drive.torque_limit),
                                    angle_min=p.angle_min_rad, angle_max=p.angle_max_rad,
-                                   velocity_limit=p.velocity_limit_rad_s)
+                                   velocity_limit=p.velocity_limit_rad_s,
+                                   torque_max_age_s=fresh.torque_max_age_periods
+                                   * self.ctl_params.dt,
+                                   imu_max_age_s=fresh.imu_max_age_periods / drive.imu_rate_hz)
         self.clock = clock
         can_settings = session.rig.can.model_dump() if session.rig.can else None
         self.worker_config = WorkerConfig(drive.model_dump(), self.ctl_params.model_dump(),

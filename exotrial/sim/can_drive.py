@@ -29,7 +29,7 @@ SW = {"switch_on_disabled": 0x0040, "ready": 0x0021, "switched_on": 0x0023,
 
 class SimulatedDrive(can.Listener):
     def __init__(self, bus: can.BusABC, rig: SimRig, node_id: int, sensor_ids: dict,
-                 rated_torque_Nm: float, counts_per_rev: int):
+                 rated_torque_Nm: float, counts_per_rev: int, counter: bool = False):
         self.bus, self.rig, self.id = bus, rig, node_id
         self.sensor_ids, self.rated, self.cpr = sensor_ids, rated_torque_Nm, counts_per_rev
         self.od: dict[tuple[int, int], bytes] = {
@@ -42,6 +42,13 @@ class SimulatedDrive(can.Listener):
         self.t = 0.0
         self.emcy: list[int] = []
         self.inject: set[str] = set()
+        #: sensor frames: "stop" (none sent) or "freeze" (the same bytes again, counter stuck)
+        #: from trial time ``at`` s: {"torque": ("stop", 0.5)}
+        self.sensor_faults: dict[str, tuple[str, float]] = {}
+        self.counter = counter
+        self._n = {"torque": 0, "imu": 0}
+        self._sent: dict[str, bytes] = {}
+        self._syncs = 0
         self.lock = threading.Lock()
         self._alive = True
         self.notifier = can.Notifier(bus, [self], timeout=0.01)
@@ -149,9 +156,25 @@ class SimulatedDrive(can.Listener):
             pos = round(theta / (2 * math.pi) * self.cpr)
             self.send(0x180 + self.id, struct.pack("<Hih", sw, pos,
                                                    round(self.target * 1000 / self.rated)))
-        self.send(self.sensor_ids["torque"], struct.pack("<h", _clip16(tau_s * 100)))
-        self.send(self.sensor_ids["imu"], struct.pack("<hh", _clip16(acc * 100),
-                                                      _clip16(gyro * 1000)))
+        self._sensor("torque", struct.pack("<h", _clip16(tau_s * 100)))
+        self._syncs += 1
+        if self._syncs % self.rig.imu_every == 0:  # the IMU's frame rate (200 Hz), own clock
+            self._sensor("imu", struct.pack("<hh", _clip16(acc * 100), _clip16(gyro * 1000)))
+
+    def _sensor(self, name: str, payload: bytes) -> None:
+        """One sensor frame (with its rolling counter if the rig has them), or the injected
+        fault: nothing ("stop") or the previous frame again ("freeze")."""
+        kind, at = self.sensor_faults.get(name, ("", math.inf))
+        if self.rig._k * self.rig.dt >= at:
+            if kind == "stop" or name not in self._sent:
+                return
+            self.send(self.sensor_ids[name], self._sent[name])
+            return
+        if self.counter:
+            payload += bytes([self._n[name] % 256])
+            self._n[name] += 1
+        self._sent[name] = payload
+        self.send(self.sensor_ids[name], payload)
 
     def shutdown(self) -> None:
         """Stop the drive (its receive thread and heartbeat consumer)."""

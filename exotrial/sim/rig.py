@@ -41,6 +41,11 @@ class SimRig:
         "tau_mus",
         "_screen",
         "waiting",
+        "drop_torque_at",
+        "drop_imu_at",
+        "_torque_t",
+        "_imu_t",
+        "_tau_s_held",
     )
 
     name = "sim"
@@ -55,6 +60,8 @@ class SimRig:
         self.q = 2 * math.pi / truth.counts_per_rev
         self.imu_every = max(1, round(1.0 / (truth.imu_rate_hz * dt)))
         self.trial_count = 0
+        #: fault injection: from this time in each trial a sensor delivers nothing new
+        self.drop_torque_at = self.drop_imu_at = math.inf
         self.start_trial(coupled=True, sprint=False)
 
     def start_trial(self, coupled: bool, sprint: bool) -> None:
@@ -68,11 +75,15 @@ class SimRig:
         self.enabled = coupled
         self.trial_count += 1
         self.waiting = False
+        self._torque_t = self._imu_t = 0.0
+        self._tau_s_held = 0.0
 
     def read(self) -> tuple[float, float, float, float]:
         """(encoder angle rad, sensor torque N·m, IMU acceleration rad/s², IMU gyro rad/s)."""
         m, d, g = self.mech, self.truth, self.rng
-        if self._k % self.imu_every == 0:
+        t = self._k * self.dt
+        if self._k % self.imu_every == 0 and t < self.drop_imu_at:
+            self._imu_t = t
             if m.coupled:
                 self.acc_held = m.acc + d.imu_acc_bias + g(0.0, d.imu_acc_noise)
                 self.gyro_held = m.om + g(0.0, d.imu_gyro_noise)
@@ -80,8 +91,15 @@ class SimRig:
                 self.acc_held = m.acc_h + d.imu_acc_bias + g(0.0, d.imu_acc_noise)
                 self.gyro_held = m.om_h + g(0.0, d.imu_gyro_noise)
         theta = round(m.th / self.q) * self.q
-        tau_s = m.tau_s + g(0.0, d.torque_noise) if m.coupled else 0.0
-        return theta, tau_s, self.acc_held, self.gyro_held
+        if t < self.drop_torque_at:
+            self._torque_t = t
+            self._tau_s_held = m.tau_s + g(0.0, d.torque_noise) if m.coupled else 0.0
+        return theta, self._tau_s_held, self.acc_held, self.gyro_held
+
+    def sensor_ages(self) -> tuple[float, float]:
+        """How old the torque sensor's and the IMU's newest values are, s (call after read)."""
+        t = self._k * self.dt
+        return t - self._torque_t, t - self._imu_t
 
     def write(self, tau: float) -> None:
         """Torque command at the arm (N·m); ignored while the drive is disabled."""
