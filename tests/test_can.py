@@ -191,7 +191,9 @@ def test_fault_reset_refused_while_the_cause_persists(pair):
     assert "still in fault after a fault reset" in pair.rig.fault
 
 
-def _drop(pair, sensor, kind, at_s=0.5, seconds=1.0):
+def _drop(pair, sensor, kind, at_s=0.3, seconds=0.6):
+    # early: over can_sim the coupled loop can trip the oscillation detector after ~0.7 s (the
+    # known can_sim problem, see tests/test_rigfile.py)
     pair.drive.sensor_faults[sensor] = (kind, at_s)
     loop = pair.loop(seconds)
     rows = []
@@ -213,7 +215,7 @@ def test_sensor_frames_stop_mid_trial_trip_stale(pair, sensor, limit_s):
     # within the limit plus one period (and the IMU's own period) of the last frame, on the
     # simulated world's clock (it started before the loop: the presence check before enabling)
     offset = pair.drive.rig._k * 1e-3 - loop.k * 1e-3
-    assert 0.5 < trip.t + offset <= 0.5 + limit_s + 0.0065, (trip.t, offset)
+    assert 0.3 < trip.t + offset <= 0.3 + limit_s + 0.0065, (trip.t, offset)
     assert data[-1, CH["tau_cmd"]] == 0.0 and pair.rig.tau == 0.0
 
 

@@ -158,7 +158,11 @@ class SimulatedDrive(can.Listener):
                                                    round(self.target * 1000 / self.rated)))
         self._sensor("torque", struct.pack("<h", _clip16(tau_s * 100)))
         self._syncs += 1
-        if self._syncs % self.rig.imu_every == 0:  # the IMU's frame rate (200 Hz), own clock
+        # the IMU's frame goes out when the simulated IMU takes a new sample (200 Hz): sent on
+        # another phase, its value reached the host up to 4 ms late, a lag in the compensator
+        # path that the sim rig does not have. Between trials the world waits: own clock.
+        k = self._syncs if self.rig.waiting else self.rig._k
+        if k % self.rig.imu_every == 0:
             self._sensor("imu", struct.pack("<hh", _clip16(acc * 100), _clip16(gyro * 1000)))
 
     def _sensor(self, name: str, payload: bytes) -> None:
