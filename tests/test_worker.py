@@ -128,7 +128,7 @@ def test_worker_frozen_100ms_trips_deadline():
 def _frozen(client):
     def freeze():
         os.kill(client.proc.pid, signal.SIGSTOP)
-        time.sleep(0.12)
+        time.sleep(0.3)  # well past the 80 ms the session side waits, whatever its scheduling
         os.kill(client.proc.pid, signal.SIGCONT)
 
     threading.Timer(0.3, freeze).start()
