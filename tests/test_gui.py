@@ -156,3 +156,18 @@ def test_setup_dialog_validates_on_pick(qtbot, write):
     assert "subject id '../../evil' is not allowed" in d.problems.text()
     d.subject.setText("s01")
     assert start.isEnabled()
+
+
+def test_auto_stops_after_three_faults_of_one_trial(qtbot, tmp_path):
+    """--auto used to press Reset and Start next for ever on a trial that keeps faulting."""
+    from exotrial.gui.app import parse
+    from exotrial.gui.controller import GuiController
+
+    ctl = GuiController(parse(["--auto", "--fast", "--out", str(tmp_path)]))
+    assert ctl.start()
+    qtbot.addWidget(ctl.window)
+    qtbot.addWidget(ctl.subject)
+    ctl.runner.worker_config.inject = {"sensor_fault": "full_scale", "sensor_at_s": 0.2}
+    qtbot.waitUntil(lambda: ctl.finished, timeout=60000)
+    assert ctl.exit_code == 3
+    assert [x.plan.label for x in ctl.runner.results] == ["PREFERRED #1"] * 3

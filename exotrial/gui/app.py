@@ -28,6 +28,9 @@ def parse(argv: list[str]) -> argparse.Namespace:
                     help="run the whole session by itself (simulated subject), then exit")
     ap.add_argument("--fast", action="store_true",
                     help="simulated time instead of the real-time 1 kHz clock")
+    ap.add_argument("--realtime", action="store_true",
+                    help="with no display: keep the real-time 1 kHz clock (default there: "
+                         "simulated time)")
     ap.add_argument("--screenshot", metavar="DIR",
                     help="save PNGs of both windows during the first sprint trial")
     ap.add_argument("--fullscreen-screen", type=int, metavar="N",
@@ -41,8 +44,12 @@ def main(argv: list[str] | None = None) -> int:
                                                           or os.environ.get("WAYLAND_DISPLAY"))
     if headless and os.environ.get("QT_QPA_PLATFORM") != "offscreen":
         os.environ["QT_QPA_PLATFORM"] = "offscreen"
+        # A dry run with the simulated subject: simulated time unless --realtime. On the 2-core
+        # VMs here the real-time loop trips DEADLINE (its late-period limit) while offscreen
+        # rendering shares the cores, which is the safety doing its job, not a dry run.
+        args.fast = args.fast or not args.realtime
         print("exotrial-gui: no display found: running offscreen, the session drives itself "
-              "(--auto)", flush=True)
+              f"(--auto, {'simulated time' if args.fast else 'real time'})", flush=True)
     if os.environ.get("QT_QPA_PLATFORM") == "offscreen":
         args.auto = True
     from PySide6.QtWidgets import QApplication

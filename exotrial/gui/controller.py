@@ -9,7 +9,7 @@ from PySide6.QtGui import QGuiApplication
 from PySide6.QtWidgets import QApplication, QMessageBox
 
 from ..protocol import ProtocolError
-from ..session.runner import State
+from ..session.runner import MAX_TRIES, State
 from ..session.setup import RigChanged, new_session, resume_session
 from ..storage import StorageError
 from ..storage.ids import InvalidId
@@ -78,6 +78,18 @@ class GuiController:
         if r.state is State.DONE and not self.bridge.busy:
             self.finish(0)
         elif r.state is State.FAULT and not self.bridge.busy:
+            last = r.results[-1] if r.results else None
+            tries = 0
+            for res in reversed(r.results):  # consecutive faults of the same trial
+                if last is None or res.plan.seq != last.plan.seq or not res.fault:
+                    break
+                tries += 1
+            if tries >= MAX_TRIES:  # as headless: stop, the session stays resumable
+                print(f"exotrial-gui: {last.plan.label} ended in a fault {tries} times in a "
+                      f"row (last: {last.fault}); resume with --resume "
+                      f"{r.s.store.folder}", flush=True)
+                self.finish(3)
+                return
             w.buttons["reset"].click()
         elif r.state is State.READY and not self.bridge.busy:
             w.buttons["start_next"].click()
