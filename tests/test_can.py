@@ -240,3 +240,48 @@ def test_frozen_frames_with_a_stuck_counter_are_stale():
         assert loop.safety.tripped.detail.startswith("torque sensor")
     finally:
         p.close()
+
+
+def test_a_late_answer_never_passes_for_the_next_ticks(pair):
+    """The drive answers one SYNC 5 ms late: that tick has no new position (the observer
+    predicts), and the late answer, arriving during the next tick, is not taken for that
+    tick's: from then on the host reads what the world shows, tick for tick."""
+    pair.rig.reply_timeout_s = 0.002
+    loop = pair.loop(1.0)
+    world = pair.drive.rig
+    ages, mismatch = [], 0
+    while not loop.done:
+        if loop.k == 300:
+            pair.drive.inject.add("late_tpdo")
+        loop.tick()
+        ages.append(pair.rig.sensor_ages()[2])
+        theta_world = round(world.mech.th / world.q) * world.q
+        if loop.k > 320 and abs(pair.rig.theta - theta_world) > 1e-9:
+            mismatch += 1
+    assert loop.safety.tripped is None
+    late = [k for k, a in enumerate(ages) if a > 0]
+    assert late and late[0] == 300 and len(late) <= 3, late  # the late one, then caught up
+    assert mismatch == 0
+
+
+def test_observer_predicts_through_a_missing_angle():
+    """A tick without a new angle: predicting only keeps the command smooth; the old angle
+    fed again (the arm seemingly stopped) makes the LQ loop answer with a torque spike."""
+    def run(missing):
+        sim = SimRig(PlantTruth(), SubjectParams.draw(2), 1e-3, 2)
+        ctl = Controller(DriveModel(), ControllerParams())
+        taus, last = [], 0.0
+        for k in range(1500):
+            th, tau_s, acc, _ = sim.read()
+            th_in = (None if missing == "none" else last) if k % 100 == 50 else th
+            last = th
+            tau = ctl.step(th_in, tau_s, acc)
+            taus.append(tau)
+            sim.write(tau)
+            sim.advance()
+        jumps = np.abs(np.diff(taus))  # jumps[k]: from tick k to k+1
+        at = [k + d for k in range(50, 1500, 100) for d in (-1, 0)]  # into and out of it
+        return jumps[at].max()
+
+    smooth, spiked = run("none"), run("repeat")
+    assert spiked > 3.0 > smooth, (smooth, spiked)

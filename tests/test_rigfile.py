@@ -40,13 +40,10 @@ def test_bad_rig_files(write, text, path, words):
     assert p.line is not None and str(p).startswith(str(p.file))
 
 
-@pytest.mark.slow  # flaky on the 2-core VMs here: see the note below
 def test_whole_session_over_the_can_code_path(tmp_path):
-    # Known problem (issue 12/19): over can_sim the coupled loop's torque sensor, IMU and
-    # position frames of one SYNC are not always read together (which frame a tick sees
-    # depends on thread timing); on a loaded 2-core VM a BASELINE or ASSIST trial then trips
-    # the oscillation detector (RMS 2.5-2.7 N·m above 6 Hz against 0.67 on the simulated rig)
-    # in about half the runs. The fix is per-frame freshness stamps (issue 19).
+    # Once flaky (half the runs tripped the oscillation detector): a TPDO answering the
+    # previous SYNC was taken for this tick's, so the observer saw the arm stop for a tick.
+    # Answers are now counted against SYNCs and a tick without its own predicts only.
     from exotrial.session.setup import new_session
     from tests.conftest import DEMO_PROTOCOL
 

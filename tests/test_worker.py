@@ -284,17 +284,18 @@ def test_idle_loop_frozen_drive_quick_stops_and_the_session_is_told():
         client.close()
 
 
-@pytest.mark.parametrize("backend", ["sim", "can_sim"])
+@pytest.mark.parametrize("clock,backend", [("fast", "sim"), ("fast", "can_sim"),
+                                           ("realtime", "can_sim")])
 @pytest.mark.parametrize("sensor,limit_s", [("torque", 0.003), ("imu", 0.0125)])
-def test_sensor_stops_mid_assist_trips_stale_and_holds_the_arm(backend, sensor, limit_s):
-    """Simulated time. On the simulated rig the trip tick is exact; over can_sim the world ran
-    the presence check (100 ms) before the loop, so its clock is ahead by that much. Over
-    can_sim the sensor stops early (0.3 s): its coupled loop can trip the oscillation detector
-    after ~0.7 s (the known can_sim problem, see tests/test_rigfile.py)."""
-    can = ({"interface": "virtual", "channel": f"stale-{sensor}", "reply_timeout_ms": 20.0}
+def test_sensor_stops_mid_assist_trips_stale_and_holds_the_arm(clock, backend, sensor, limit_s):
+    """In simulated and in real time, with the rig file's default limits (3 periods for the
+    torque sensor, 2.5 IMU periods). On the simulated rig the trip tick is exact; over can_sim
+    the world ran the presence check (100 ms) before the loop, so its clock is ahead by that
+    much, and in real time a late answer may add a period."""
+    can = ({"interface": "virtual", "channel": f"stale-{sensor}-{clock}"}
            if backend == "can_sim" else None)
-    at = 2.0 if backend == "sim" else 0.3
-    client = DeviceClient(config(backend=backend, can=can,
+    at = 2.0 if backend == "sim" else 1.0
+    client = DeviceClient(config(clock, backend=backend, can=can,
                                  inject={"sensor_drop": sensor, "sensor_drop_at_s": at}))
     try:
         data, info = client.run_trial(TrialSpec(4.0, True, False, ((0.0, -0.12),), 0.0, 1.0))
@@ -305,33 +306,24 @@ def test_sensor_stops_mid_assist_trips_stale_and_holds_the_arm(backend, sensor, 
     t = data[:, CH["t"]]
     t_trip = info["t_end"]
     world_ahead = 0.1 if backend == "can_sim" else 0.0
-    assert at - world_ahead < t_trip <= at - world_ahead + limit_s + 0.0065
+    slack = 0.0065 + (0.002 if clock == "realtime" else 0.0)
+    assert at - world_ahead < t_trip <= at - world_ahead + limit_s + slack, t_trip
     assert data[-1, CH["tau_cmd"]] == 0.0
     after = data[t >= at - world_ahead, CH["theta"]]
     assert np.ptp(after) < 0.05  # the arm moves less than 0.05 rad after the stop
 
 
-@pytest.mark.slow  # real-time can_sim is unreliable on these 2-core VMs (see below)
-def test_torque_sensor_stops_mid_assist_in_real_time_over_can_sim():
-    # Measured here: of 6 runs, 3 passed; the others tripped first on the can_sim path's own
-    # problems: oscillation (0.15-0.2 s, the known can_sim coupled-loop problem) or 11 ms without
-    # frames (a VM stall). The simulated-time variants run in the default suite.
-    can = {"interface": "virtual", "channel": "stale-rt", "reply_timeout_ms": 20.0,
-           "lost_tpdo_limit": 20}  # same reason as the 10 ms limit below
-    cfg = config("realtime", backend="can_sim", can=can,
-                 inject={"sensor_drop": "torque", "sensor_drop_at_s": 0.3})
-    # The in-process simulated drive answers a SYNC in 0.6-0.9 ms on this VM (two Python
-    # threads), so in real time runs of 3-4 late answers happen and the default 3-period limit
-    # trips on them (rightly: that data is stale). Here the limits are 10-20 periods: the test is
-    # that a stopped sensor is caught, which no late answer can mimic for 10 ms.
-    cfg.limits["torque_max_age_s"] = 0.010
-    client = DeviceClient(cfg)
+def test_real_time_assist_trial_over_can_sim_completes():
+    """The whole CAN path in real time (RPDO, SYNC, heartbeats, TPDO, sensor frames) with the
+    rig file's defaults: a late answer is never taken for the next tick's (the observer
+    predicts through it), so the coupled loop is as calm as on the simulated rig."""
+    client = DeviceClient(config("realtime", backend="can_sim",
+                                 can={"interface": "virtual", "channel": "rt-assist"}))
     try:
-        data, info = client.run_trial(TrialSpec(2.5, True, False, ((0.0, -0.12),), 0.0, 1.0))
+        data, info = client.run_trial(short(3.0))
     finally:
         client.close()
-    assert info["fault_code"] == sf.SENSOR_STALE, info["fault"]
-    assert "torque sensor: no new value" in info["fault"]
-    # the world's clock runs ~0.1 s ahead of the loop (the presence check before enabling)
-    assert 0.15 < info["t_end"] < 0.3 + 0.012, info["fault"]
-    assert data[-1, CH["tau_cmd"]] == 0.0
+    assert info["done"] and info["fault"] == "", info["fault"]
+    assert data.shape[0] == 3000 and info["missed_samples"] == 0
+    tau = data[:, CH["tau_cmd"]]
+    assert np.std(np.diff(tau)) < 0.6  # the simulated rig's is 0.45 N·m per tick

@@ -92,10 +92,14 @@ class Controller:
         adm.theta, adm.omega = self.theta_hat, self.omega_hat
         self.xi_hat = adm.xi
 
-    def step(self, theta_meas: float, tau_s: float, acc: float) -> float:
-        """One tick: encoder angle (rad), sensor torque (N·m), IMU acceleration (rad/s²)."""
-        # 1. observer correction
-        innov = theta_meas - self.th_pred
+    def step(self, theta_meas: float | None, tau_s: float, acc: float) -> float:
+        """One tick: encoder angle (rad), sensor torque (N·m), IMU acceleration (rad/s²).
+
+        ``theta_meas`` None: no new angle this tick (a CAN answer came late); the observer
+        then predicts only. Fed the previous angle instead, it would see the arm stop for a
+        tick and the LQ loop answer that phantom with a full-scale torque spike."""
+        # 1. observer correction (none without a new measurement)
+        innov = 0.0 if theta_meas is None else theta_meas - self.th_pred
         th = self.th_pred + self.M1 * innov
         om = self.om_pred + self.M2 * innov
         self.xi_hat += 0.5 * self.T * (self.theta_hat + th)

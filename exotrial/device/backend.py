@@ -52,9 +52,10 @@ class RigBackend(Protocol):
     def disable(self) -> None:
         """Zero torque and the drive disabled, now."""
 
-    def sensor_ages(self) -> tuple[float, float]:
-        """How old the torque sensor's and the IMU's newest values are, s (the loop trips
-        SENSOR_STALE beyond the rig file's limits)."""
+    def sensor_ages(self) -> tuple[float, float, float]:
+        """How old the torque sensor's, the IMU's and the position's newest values are, s (the
+        loop trips SENSOR_STALE beyond the rig file's limits; an old position is not used to
+        correct the observer)."""
 
     def idle(self) -> dict:
         """One period between trials: drive disabled, zero torque, the bus kept alive; returns

@@ -133,7 +133,13 @@ class CanRig(can.Listener):
         self._imu_theta = 0.0
         self._reply = threading.Event()
         # freshness: SYNCs sent, and the SYNC count at each sensor's newest good frame
-        self._cycle = self._torque_at = self._imu_at = 0
+        self._cycle = self._torque_at = self._imu_at = self._pos_at = 0
+        #: SYNCs whose TPDO has not come yet: the drive answers them in order, so a TPDO is
+        #: this tick's answer only once every older one has arrived (a late answer to the
+        #: previous SYNC must never pass for this one's: the observer would see the arm stop)
+        self._owed = 0
+        self._owed_lock = threading.Lock()  # the loop adds, the receive thread takes away
+        self._want_torque = False  # this tick's wait also waits for the torque sensor's frame
         self._counts = {"torque": 0, "imu": 0}  # good frames received, for the presence check
         self._last_counter: dict[str, int | None] = {"torque": None, "imu": None}
         self._resetting = False  # a fault reset is under way: the fault bit is expected
@@ -147,12 +153,17 @@ class CanRig(can.Listener):
         elif a == 0x180 + c.node_id and len(d) >= 6:
             sw, pos = struct.unpack_from("<Hi", d)
             self.statusword, self.theta = sw, pos * 2 * math.pi / c.counts_per_rev
-            self._reply.set()
+            with self._owed_lock:
+                self._owed = max(0, self._owed - 1)
+                if self._owed == 0:
+                    self._pos_at = self._cycle
+            self._answered()
             if sw & SW_FAULT and not self._resetting:
                 self._set_fault(f"drive statusword fault bit set (0x{sw:04x})")
         elif a == c.torque_frame_id and len(d) >= 2 and self._good("torque", d, 2):
             self.tau_s = struct.unpack_from("<h", d)[0] / 100.0
             self._torque_at = self._cycle
+            self._answered()
         elif a == c.imu_frame_id and len(d) >= 4 and self._good("imu", d, 4):
             acc, gyro = struct.unpack_from("<hh", d)
             self.acc, self.gyro = acc / 100.0, gyro / 1000.0
@@ -163,6 +174,13 @@ class CanRig(can.Listener):
                 self._set_fault(f"drive EMCY 0x{code:04x}")
         elif a == 0x700 + c.node_id:
             self._drive_hb = time.monotonic()
+
+    def _answered(self) -> None:
+        """Wake the tick once its SYNC is answered: the drive's TPDO and, when the torque
+        sensor delivered last tick, its frame too (which arrives first is the bus's choice)."""
+        if self._pos_at == self._cycle and (not self._want_torque
+                                            or self._torque_at == self._cycle):
+            self._reply.set()
 
     def _good(self, sensor: str, d: bytes, at: int) -> bool:
         """A frame is new data unless its rolling counter repeats or skips (when the rig file
@@ -177,10 +195,12 @@ class CanRig(can.Listener):
         self._counts[sensor] += 1
         return True
 
-    def sensor_ages(self) -> tuple[float, float]:
-        """How old the torque sensor's and the IMU's newest good values are, s: the SYNCs sent
-        since each last delivered (0 when it answered the latest)."""
-        return ((self._cycle - self._torque_at) * self.dt, (self._cycle - self._imu_at) * self.dt)
+    def sensor_ages(self) -> tuple[float, float, float]:
+        """How old the torque sensor's, the IMU's and the drive's position's newest good values
+        are, s: the SYNCs sent since each last delivered (0 when it answered the latest)."""
+        c = self._cycle
+        return ((c - self._torque_at) * self.dt, (c - self._imu_at) * self.dt,
+                (c - self._pos_at) * self.dt)
 
     def on_error(self, exc: Exception) -> None:
         self._set_fault(f"CAN receive thread died: {exc}")
@@ -359,7 +379,12 @@ class CanRig(can.Listener):
     def _send_cyclic(self, controlword: int, per_mille: int) -> None:
         c = self.cfg
         self._reply.clear()
-        self._cycle += 1
+        self._want_torque = self._torque_at == self._cycle
+        with self._owed_lock:
+            if self._owed >= c.lost_tpdo_limit:  # those answers are lost, not late
+                self._owed = 0
+            self._owed += 1
+            self._cycle += 1
         try:
             self.bus.send(can.Message(arbitration_id=0x200 + c.node_id, is_extended_id=False,
                                       data=struct.pack("<Hh", controlword, per_mille)))
@@ -370,11 +395,9 @@ class CanRig(can.Listener):
             self._set_fault(f"CAN transmit failed: {e}")
 
     def _wait_reply(self) -> bool:
-        # Tried: counting SYNCs against answers so that a late answer could never pass for
-        # this tick's. Over can_sim it made the coupled loop worse (oscillation RMS 1.6-1.9 N·m
-        # against 0.67 on the simulated rig; the plain wait gives 0.67); left for the sensor-
-        # freshness work, which stamps every value with the tick it arrived in.
-        return self._reply.wait(self.reply_timeout_s)
+        """Wait for this SYNC's answer; False when the drive's TPDO for it has not come."""
+        self._reply.wait(self.reply_timeout_s)
+        return self._pos_at == self._cycle
 
     def _check_drive_heartbeat(self) -> None:
         silent = time.monotonic() - self._drive_hb

@@ -72,13 +72,14 @@ class TrialLoop:
         if fault and self.safety.tripped is None:
             self.safety.trip(RIG, t)
             self.safety.tripped.detail = fault
-        age_tau, age_imu = rig.sensor_ages()
+        age_tau, age_imu, age_pos = rig.sensor_ages()
         lim = self.safety.lim
         if (self.spec.coupled and age_tau > lim.torque_max_age_s) or age_imu > lim.imu_max_age_s:
             self._stale(t, age_tau, age_imu)
         if self.spec.coupled:
             ctl.I_c = self.I_c
-            tau = ctl.step(theta, tau_s, acc)
+            # no new position this tick (its answer late): the observer predicts only
+            tau = ctl.step(theta if age_pos == 0.0 else None, tau_s, acc)
             omega, tau_ic = ctl.omega_hat, ctl.tau_ic
         else:  # UNCOUPLED: the drive stays off; the IMU on the ankle measures the leg
             tau, omega, tau_ic = 0.0, gyro, 0.0

@@ -7,7 +7,7 @@ torque mode, takes RPDO1 (controlword, target torque) and answers each SYNC with
 (statusword, position, torque actual) plus the torque-sensor and IMU frames — with the physics of
 :class:`~exotrial.sim.rig.SimRig` (the same plant and simulated subject) advanced one period
 per SYNC. Faults can be injected: stop heartbeating, send an EMCY, raise the statusword fault bit,
-go silent, drop TPDOs.
+go silent, drop TPDOs, answer one SYNC late.
 """
 
 from __future__ import annotations
@@ -152,6 +152,9 @@ class SimulatedDrive(can.Listener):
         self.rig.advance()
         theta, tau_s, acc, gyro = self.rig.read()
         sw = SW[self.state] | (SW_FAULT if "fault_bit" in self.inject else 0)
+        if "late_tpdo" in self.inject:  # once: this SYNC's answer comes 5 ms late
+            self.inject.discard("late_tpdo")
+            time.sleep(0.005)
         if "drop_tpdo" not in self.inject:
             pos = round(theta / (2 * math.pi) * self.cpr)
             self.send(0x180 + self.id, struct.pack("<Hih", sw, pos,

@@ -96,10 +96,11 @@ class SimRig:
             self._tau_s_held = m.tau_s + g(0.0, d.torque_noise) if m.coupled else 0.0
         return theta, self._tau_s_held, self.acc_held, self.gyro_held
 
-    def sensor_ages(self) -> tuple[float, float]:
-        """How old the torque sensor's and the IMU's newest values are, s (call after read)."""
+    def sensor_ages(self) -> tuple[float, float, float]:
+        """How old the torque sensor's, the IMU's and the encoder's newest values are, s (call
+        after read); the encoder is read every tick."""
         t = self._k * self.dt
-        return t - self._torque_t, t - self._imu_t
+        return t - self._torque_t, t - self._imu_t, 0.0
 
     def write(self, tau: float) -> None:
         """Torque command at the arm (N·m); ignored while the drive is disabled."""
