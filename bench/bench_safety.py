@@ -15,14 +15,18 @@ def normal_minutes(subjects, ics=(0.0, -0.12, -0.15), with_peaks=False):
     """(trips, simulated minutes[, detector peaks]) over normal trials of simulated subjects."""
     d = PlantTruth()
     ctl = Controller(DriveModel(), ControllerParams())
-    trips, seconds, peaks = [], 0.0, {"energy": 0.0, "osc": 0.0}
+    trips, seconds = [], 0.0
+    peaks = {"energy": 0.0, "osc": 0.0, "imu": 0.0, "torque": 0.0}
     for seed in subjects:
         rig = SimRig(d, SubjectParams.draw(seed), 1e-3, seed)
         for ic in ics:
             for sprint in (True, False):
                 s = Safety(SafetyLimits(), 1e-3)
-                TrialLoop(TrialSpec(15.0, True, sprint, ((0.0, ic),), 2.4, 1.0), rig, ctl, s,
-                          1e-3).run_fast()
+                loop = TrialLoop(TrialSpec(15.0, True, sprint, ((0.0, ic),), 2.4, 1.0), rig,
+                                 ctl, s, 1e-3)
+                loop.run_fast()
+                peaks["imu"] = max(peaks["imu"], loop.plausibility.peak_imu)
+                peaks["torque"] = max(peaks["torque"], loop.plausibility.peak_torque)
                 seconds += 15.0
                 peaks["energy"] = max(peaks["energy"], s.peak_energy_J)
                 peaks["osc"] = max(peaks["osc"], s.peak_osc_Nm)

@@ -71,3 +71,23 @@ def test_bad_truth_is_refused_with_its_field(write, truth, words):
     with pytest.raises(ProtocolError) as info:
         load_rig(write(f"backend: sim\nsim:\n  truth: {truth}\n", "r.yaml"))
     assert any(words in p.message for p in info.value.problems), info.value.problems
+
+
+def test_the_rig_files_sensor_limits_reach_the_loop(write, tmp_path):
+    """Freshness and plausibility limits of the rig file's ``sensors:`` are what the worker's
+    safety uses (ages in periods become seconds)."""
+    from exotrial.session.setup import new_session
+    from tests.conftest import DEMO_PROTOCOL
+
+    rig = write("backend: sim\nsensors:\n  torque_max_age_periods: 5\n  imu_max_age_periods: 3\n"
+                "  imu_disagree_max: 6.5\n  torque_disagree_max: 0.8\n  disagree_for_ms: 400\n",
+                "r.yaml")
+    r = new_session(DEMO_PROTOCOL, rig, "lim1", tmp_path / "out", 1)
+    try:
+        lim = r.worker_config.limits
+        assert lim["torque_max_age_s"] == pytest.approx(0.005)
+        assert lim["imu_max_age_s"] == pytest.approx(0.015)
+        assert (lim["imu_disagree_max"], lim["torque_disagree_max"]) == (6.5, 0.8)
+        assert lim["plausible_for_s"] == pytest.approx(0.4)
+    finally:
+        r.close()

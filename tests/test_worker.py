@@ -327,3 +327,28 @@ def test_real_time_assist_trial_over_can_sim_completes():
     assert data.shape[0] == 3000 and info["missed_samples"] == 0
     tau = data[:, CH["tau_cmd"]]
     assert np.std(np.diff(tau)) < 0.6  # the simulated rig's is 0.45 N·m per tick
+
+
+@pytest.mark.parametrize("clock,backend", [("fast", "sim"), ("fast", "can_sim"),
+                                           ("realtime", "can_sim")])
+@pytest.mark.parametrize("sensor,rate,words", [("imu", 3.0, "IMU"),
+                                               ("torque", 1.0, "torque sensor")])
+def test_drifting_sensor_trips_implausible(clock, backend, sensor, rate, words):
+    """A sensor's zero ramps away from 0.5 s: the IMU by 3 rad/s² per s (a bias ramp), the
+    torque sensor by 1 N·m per s. The cross-check trips SENSOR_IMPLAUSIBLE once the drift has
+    passed its bound (4 rad/s², 1.5 N·m) for 0.25 s, with zero torque, before the other checks."""
+    can = {"interface": "virtual", "channel": f"drift-{sensor}-{clock}"}
+    inject = {"sensor_drift": sensor, "sensor_drift_at_s": 0.5, "sensor_drift_rate": rate}
+    client = DeviceClient(config(clock, backend=backend, inject=inject,
+                                 **({"can": can} if backend == "can_sim" else {})))
+    try:
+        data, info = client.run_trial(TrialSpec(6.0, True, False, ((0.0, -0.12),), 0.0, 1.0))
+    finally:
+        client.close()
+    assert info["fault_code"] == sf.SENSOR_IMPLAUSIBLE, info["fault"]
+    assert words in info["fault"]
+    bound = {"imu": 4.0, "torque": 1.5}[sensor]
+    at = 0.5 - (0.1 if backend == "can_sim" else 0.0)  # can_sim's world is 0.1 s ahead
+    passed = at + bound / rate  # the drift passes the bound here (the swing's own error aside)
+    assert passed < info["t_end"] < passed + 0.25 + 0.25, info["t_end"]  # + low-pass lag
+    assert data[-1, CH["tau_cmd"]] == 0.0

@@ -34,7 +34,8 @@ class SimSection(BaseModel):
 
 
 class SensorLimits(BaseModel):
-    """How old a sensor's newest value may be before the loop trips SENSOR_STALE."""
+    """How old a sensor's newest value may be before the loop trips SENSOR_STALE, and how far
+    the sensors may disagree with each other before it trips SENSOR_IMPLAUSIBLE."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)
 
@@ -44,6 +45,20 @@ class SensorLimits(BaseModel):
     imu_max_age_periods: float = Field(
         2.5, gt=0, description="IMU, IMU periods (1 / drive.imu_rate_hz): one late or lost "
         "frame is tolerated, a stopped IMU is caught within 12.5 ms at 200 Hz.")
+    imu_disagree_max: float = Field(
+        4.0, gt=0, description="rad/s²: the IMU's angular acceleration against the encoder's "
+        "second difference, both low-passed at 5 Hz. Normal swings of 20 simulated subjects "
+        "peak at 1.8 (the IMU's 200 Hz sample-and-hold lag; bench/safety.py): 2.2x margin. "
+        "At I_c = -0.15 a 4 rad/s² bias is a 0.6 N·m push.")
+    torque_disagree_max: float = Field(
+        1.5, gt=0, description="N·m: the torque sensor against the drive model's prediction "
+        "J_d θ̈ + b_m θ̇ - τ_m, low-passed at 5 Hz. The simulated rig peaks at 0.06 (its plant "
+        "is the model); a real drive adds friction and model error: commissioning "
+        "(`exotrial-rig identify`) measures them, set this above their peak.")
+    disagree_for_ms: float = Field(
+        250.0, gt=0, description="A disagreement must persist this long to trip: longer than "
+        "any transient of the 5 Hz filters (~100 ms), short enough that a 0.6 N·m push "
+        "cannot move the arm far.")
 
 
 class RigFile(BaseModel):

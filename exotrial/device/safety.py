@@ -20,6 +20,9 @@ Applied to every torque command before it reaches the drive, every tick:
 * hard angle limit (``ANGLE_HARD``): the arm ``hard_margin_rad`` beyond a soft limit means it
   is running away although torque into the limit was zeroed — e.g. the strap came off and the
   non-passive ASSIST controller drives the arm alone (tests/test_worker.py, strap-off);
+* in the trial loop (device/trial.py), with these limits: a sensor value older than its limit
+  (``SENSOR_STALE``), and the sensors disagreeing with each other, IMU against encoder and
+  torque sensor against the drive model (``SENSOR_IMPLAUSIBLE``, device/plausibility.py);
 * an operator stop (``OPERATOR``) latches like any trip until :meth:`reset`.
 
 Once tripped, the command is 0 until reset. Every trip records what, when and the values.
@@ -32,13 +35,15 @@ from dataclasses import dataclass, field
 
 NONFINITE, VELOCITY, ENERGY, OSCILLATION, OPERATOR, WATCHDOG, DEADLINE = (1, 2, 4, 8, 16, 32, 64)
 SENSOR, STALE, RIG, ANGLE_HARD, SENSOR_STALE = 1024, 2048, 4096, 8192, 16384
+SENSOR_IMPLAUSIBLE = 32768
 ANGLE_LIMIT, SATURATED = 256, 512
 TRIP_NAMES = {NONFINITE: "non-finite value", VELOCITY: "velocity limit", ENERGY: "energy budget "
               "(passivity observer)", OSCILLATION: "oscillation above the voluntary band",
               OPERATOR: "operator stop", WATCHDOG: "watchdog", DEADLINE: "deadline misses",
               SENSOR: "sensor value out of range", STALE: "encoder frozen under torque",
               RIG: "rig fault", ANGLE_HARD: "arm beyond the hard angle limit",
-              SENSOR_STALE: "sensor value stale"}
+              SENSOR_STALE: "sensor value stale",
+              SENSOR_IMPLAUSIBLE: "sensors disagree"}
 
 
 @dataclass
@@ -61,6 +66,12 @@ class SafetyLimits:
     # reference motion), 2.5 IMU periods (200 Hz) for the IMU. The rig file sets them.
     torque_max_age_s: float = 0.003
     imu_max_age_s: float = 0.0125
+    # plausibility (SENSOR_IMPLAUSIBLE, device/plausibility.py): low-passed disagreements
+    # beyond these bounds for ``plausible_for_s`` trip. Reasoning with the rig file's fields
+    # (device/rigfile.py, SensorLimits), which set them.
+    imu_disagree_max: float = 4.0  # rad/s²: IMU against the encoder's second difference
+    torque_disagree_max: float = 1.5  # N·m: torque sensor against the drive model
+    plausible_for_s: float = 0.25
 
 
 @dataclass

@@ -13,7 +13,8 @@ import numpy as np
 
 from ..control.controller import Controller
 from ..taskmath import SprintTask
-from .safety import RIG, SENSOR_STALE, Safety
+from .plausibility import Plausibility
+from .safety import RIG, SENSOR_IMPLAUSIBLE, SENSOR_STALE, Safety
 
 #: (name, unit) of every sampled channel, in row order.
 CHANNELS: tuple[tuple[str, str], ...] = (
@@ -54,6 +55,7 @@ class TrialLoop:
         th, tau_s, _acc, _gyro = rig.read()
         controller.reset(th, 0.0, tau_s)
         controller.I_c = self.I_c if spec.coupled else 0.0
+        self.plausibility = Plausibility(safety.lim, controller.d.J_d, controller.d.b_m, dt, th)
 
     @property
     def done(self) -> bool:
@@ -91,6 +93,8 @@ class TrialLoop:
         if sent != tau and self.spec.coupled:
             ctl.resync()
         tau = sent
+        if self.spec.coupled:  # no new angle this tick: the observer's prediction stands in
+            self._cross_check(t, theta if age_pos == 0.0 else ctl.theta_hat, acc, tau_s, tau)
         rig.write(tau)
         task = self.task
         Om = task.step(omega)
@@ -101,6 +105,14 @@ class TrialLoop:
         return (t, theta, omega, acc, tau_s, tau, tau_ic,
                 self.I_c, Om, task.x_ref, task.x_h, task.e_x, ctl.adm.theta, self.safety.flags,
                 dt)
+
+    def _cross_check(self, t: float, theta: float, acc: float, tau_s: float, tau: float) -> None:
+        """SENSOR_IMPLAUSIBLE: the sensors persistently disagree with each other."""
+        p = self.plausibility
+        why = p.step(theta, acc, tau_s, tau)
+        if why and self.safety.tripped is None:
+            self.safety.trip(SENSOR_IMPLAUSIBLE, t, imu_err=p.imu_err, torque_err=p.torque_err)
+            self.safety.tripped.detail = why
 
     def _stale(self, t: float, age_tau: float, age_imu: float) -> None:
         """SENSOR_STALE: a sensor the trial needs has sent nothing new for too long."""

@@ -66,7 +66,9 @@ class WorkerConfig:
     #: fault injection for tests: {"stall_at_s", "stall_ms"} (real time),
     #: {"sensor_fault": "nan" | "full_scale" | "frozen", "sensor_at_s"} and
     #: {"idle_stall_after_s", "idle_stall_ms"} (the idle loop freezes once) and
-    #: {"sensor_drop": "torque" | "imu", "sensor_drop_at_s"} (its frames stop)
+    #: {"sensor_drop": "torque" | "imu", "sensor_drop_at_s"} (its frames stop) and
+    #: {"sensor_drift": "torque" | "imu", "sensor_drift_at_s", "sensor_drift_rate"} (its zero
+    #: ramps away, per s)
     inject: dict = field(default_factory=dict)
 
 
@@ -113,6 +115,10 @@ class Worker:
                                                  realtime=cfg.clock == "realtime")
         if "sensor_drop" in cfg.inject:  # a sensor delivers nothing new from a trial time on
             self._drop_sensor(cfg.inject["sensor_drop"], cfg.inject["sensor_drop_at_s"])
+        if "sensor_drift" in cfg.inject:  # a sensor's zero drifts from a trial time on
+            world = self._drive_sim.rig if self._drive_sim is not None else self.rig
+            world.drift[cfg.inject["sensor_drift"]] = (cfg.inject["sensor_drift_at_s"],
+                                                       cfg.inject["sensor_drift_rate"])
         if cfg.inject.get("sensor_fault"):
             self.rig = FaultyRig(self.rig, cfg.inject["sensor_fault"], cfg.inject["sensor_at_s"])
         self.safety = Safety(self.limits, self.params.dt)

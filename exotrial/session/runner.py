@@ -119,7 +119,10 @@ class SessionRunner:
                                    velocity_limit=p.velocity_limit_rad_s,
                                    torque_max_age_s=fresh.torque_max_age_periods
                                    * self.ctl_params.dt,
-                                   imu_max_age_s=fresh.imu_max_age_periods / drive.imu_rate_hz)
+                                   imu_max_age_s=fresh.imu_max_age_periods / drive.imu_rate_hz,
+                                   imu_disagree_max=fresh.imu_disagree_max,
+                                   torque_disagree_max=fresh.torque_disagree_max,
+                                   plausible_for_s=fresh.disagree_for_ms / 1000.0)
         self.clock = clock
         can_settings = session.rig.can.model_dump() if session.rig.can else None
         self.worker_config = WorkerConfig(drive.model_dump(), self.ctl_params.model_dump(),

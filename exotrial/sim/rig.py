@@ -46,6 +46,7 @@ class SimRig:
         "_torque_t",
         "_imu_t",
         "_tau_s_held",
+        "drift",
     )
 
     name = "sim"
@@ -62,6 +63,9 @@ class SimRig:
         self.trial_count = 0
         #: fault injection: from this time in each trial a sensor delivers nothing new
         self.drop_torque_at = self.drop_imu_at = math.inf
+        #: fault injection: a sensor's zero drifts from a time in each trial, {sensor: (at_s,
+        #: rate per s)}: "imu" in rad/s² per s (a bias ramp), "torque" in N·m per s
+        self.drift: dict[str, tuple[float, float]] = {}
         self.start_trial(coupled=True, sprint=False)
 
     def start_trial(self, coupled: bool, sprint: bool) -> None:
@@ -90,11 +94,17 @@ class SimRig:
             else:
                 self.acc_held = m.acc_h + d.imu_acc_bias + g(0.0, d.imu_acc_noise)
                 self.gyro_held = m.om_h + g(0.0, d.imu_gyro_noise)
+            self.acc_held += self._drifted("imu", t)
         theta = round(m.th / self.q) * self.q
         if t < self.drop_torque_at:
             self._torque_t = t
-            self._tau_s_held = m.tau_s + g(0.0, d.torque_noise) if m.coupled else 0.0
+            self._tau_s_held = (m.tau_s + g(0.0, d.torque_noise) + self._drifted("torque", t)
+                                if m.coupled else 0.0)
         return theta, self._tau_s_held, self.acc_held, self.gyro_held
+
+    def _drifted(self, sensor: str, t: float) -> float:
+        at, rate = self.drift.get(sensor, (math.inf, 0.0))
+        return rate * (t - at) if t > at else 0.0
 
     def sensor_ages(self) -> tuple[float, float, float]:
         """How old the torque sensor's, the IMU's and the encoder's newest values are, s (call
