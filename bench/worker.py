@@ -3,8 +3,11 @@
 Prints the worker's period error (median / p99 / p99.9 / max, periods over 1.5 ms), the same
 for a plain C clock_nanosleep 1 kHz loop run right after (the platform; compiled with gcc),
 stream latency (sample produced -> readable on the session side) and operator-stop latency
-(command sent -> zero torque commanded). Targets (issue 4): period error p99 <= 100 us; worker
-p99.9 <= 2x the platform's; stream latency p99 <= 2 ms; stop latency p99 <= 2 ms.
+(command sent -> zero torque commanded); then the same trial over can_sim (the CAN code against
+the simulated drive on a virtual bus): period error and compute per tick, which includes the
+wait for the SYNC's answer. Targets (issue 4): period error p99 <= 100 us; worker p99.9 <= 2x
+the platform's; stream latency p99 <= 2 ms; stop latency p99 <= 2 ms; (issue 12) can_sim
+compute p99 <= 300 us.
 Run: python bench/worker.py [seconds, default 30]
 """
 
@@ -65,6 +68,22 @@ def platform(seconds: float) -> np.ndarray:
     return np.array(out.split(), dtype=float) / 1e9
 
 
+def can_sim(spec: TrialSpec, lim: dict) -> None:
+    c = DeviceClient(WorkerConfig(DriveModel().model_dump(), ControllerParams().model_dump(),
+                                  lim, 1, "realtime", "can_sim",
+                                  can={"interface": "virtual", "channel": "bench"}))
+    load = c.ready_info["bus_load"]
+    try:
+        data, info = c.run_trial(spec)
+    finally:
+        c.close()
+    describe("worker over can_sim", data[1:, CH["period"]])
+    print(f"{'':<28} compute per tick median {info['compute_median_s'] * 1e6:.0f} us  p99 "
+          f"{info['compute_p99_s'] * 1e6:.0f} us  max {info['compute_max_s'] * 1e6:.0f} us "
+          f"(target p99 <= 300 us); fault: {info['fault'] or 'none'}; bus load estimate "
+          f"{load['share']:.0%} ({load['frames_per_s']:.0f} frames/s)")
+
+
 def main(seconds: float) -> None:
     lim = asdict(SafetyLimits(energy_budget_J=1e9))  # measure timing, not the subject
     c = DeviceClient(WorkerConfig(DriveModel().model_dump(), ControllerParams().model_dump(),
@@ -98,6 +117,7 @@ def main(seconds: float) -> None:
     print(f"operator stop -> zero torque: median {np.median(stop_ms):.1f} ms  max "
           f"{stop_ms.max():.1f} ms (ticks after the command)")
     c.close()
+    can_sim(spec, lim)
     p99 = describe("platform (C clock_nanosleep)", platform(seconds))
     print(f"worker p99.9 / platform p99.9 = {w99 / max(p99, 1e-9):.2f} (target <= 2)")
 

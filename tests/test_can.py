@@ -285,3 +285,118 @@ def test_observer_predicts_through_a_missing_angle():
 
     smooth, spiked = run("none"), run("repeat")
     assert spiked > 3.0 > smooth, (smooth, spiked)
+
+
+def _refused(setup, words):
+    p = Pair()
+    try:
+        setup(p)
+        with pytest.raises(CanSetupError, match=words):
+            p.rig.connect()
+        assert p.drive.state != "enabled" and p.rig.enabled is False
+    finally:
+        p.close()
+
+
+def test_startup_refuses_a_drive_without_cst():
+    def no_cst(p):
+        p.drive.od[(0x6502, 0)] = struct.pack("<I", 1 << 7)  # CSP only
+    _refused(no_cst, r"0x6502 \(supported drive modes\) reads 0x00000080, without cyclic "
+                     r"synchronous torque")
+
+
+def test_startup_refuses_when_0x6061_never_follows():
+    _refused(lambda p: p.drive.inject.add("mode_stuck"),
+             r"0x6061 \(modes of operation display\) shows 0, not 10")
+
+
+class AbortsMapping(SimulatedDrive):
+    """A drive that refuses the TPDO mapping (e.g. the object is not mappable on it)."""
+
+    def _refuse_write(self, index, sub):
+        return "access" if (index, sub) == (0x1A00, 2) else super()._refuse_write(index, sub)
+
+
+def test_startup_sdo_abort_names_the_object_and_the_code():
+    p = Pair(drive_cls=AbortsMapping)
+    try:
+        with pytest.raises(CanSetupError) as e:
+            p.rig.connect()
+    finally:
+        p.close()
+    assert str(e.value) == ("drive 1: writing TPDO1 mapping parameter (0x1A00:02) failed: "
+                            "Code 0x06010000, Unsupported access to an object")
+
+
+def test_the_drive_refuses_what_cia301_forbids(pair):
+    """The simulated drive enforces the rules the start-up must follow (so a wrong order
+    fails here as on a real drive): mapping while the PDO is valid, PDO parameters while
+    OPERATIONAL, unknown and read-only objects."""
+    sdo = pair.rig.node.sdo
+    from canopen.sdo.exceptions import SdoAbortedError
+
+    cases = [((0x1A00, 0, b"\0"), 0x08000022),  # operational: no PDO configuration
+             ((0x2000, 0, b"\0"), 0x06020000), ((0x6061, 0, b"\x0a"), 0x06010002)]
+    for (index, sub, data), code in cases:
+        with pytest.raises(SdoAbortedError) as e:
+            sdo.download(index, sub, data)
+        assert e.value.code == code
+    pair.rig.node.nmt.send_command(0x80)  # pre-operational
+    time.sleep(0.01)
+    with pytest.raises(SdoAbortedError) as e:  # TPDO1 still valid: its mapping is locked
+        sdo.download(0x1A00, 0, b"\0")
+    assert e.value.code == 0x06010000
+    sdo.download(0x1800, 1, struct.pack("<I", 0x181 | 0x80000000))
+    with pytest.raises(SdoAbortedError) as e:  # invalid, but the count is not 0 yet
+        sdo.download(0x1A00, 1, struct.pack("<I", 0x60410010))
+    assert e.value.code == 0x06010000
+
+
+def test_startup_configures_pdos_for_sync_and_reads_the_identity(pair):
+    od = pair.drive.od
+    assert od[(0x1800, 2)] == b"\x01" and od[(0x1400, 2)] == b"\x01"  # every SYNC
+    assert struct.unpack("<I", od[(0x1800, 1)])[0] == 0x181  # valid again
+    assert od[(0x6061, 0)] == b"\x0a" and od[(0x60C2, 1)] == b"\x01"
+    assert struct.unpack("<b", od[(0x60C2, 2)])[0] == -3  # 1 · 10^-3 s
+    assert struct.unpack("<h", od[(0x605A, 0)])[0] == 2
+    assert pair.rig.identity == {"vendor_id": 0x00EC0001, "product_code": 0x402,
+                                 "revision": 0x00010000, "serial": 1}
+
+
+def test_bus_load_estimate_and_refusal():
+    from exotrial.device.can_rig import bus_load, frame_bits, interpolation_period
+
+    assert frame_bits(8) == 135 and frame_bits(0) == 55  # 47 + 64 + 24 stuff bits; SYNC
+    load = bus_load(SETTINGS, 1e-3)
+    assert 5000 < load["frames_per_s"] < 5400 and 0.40 < load["share"] < 0.50
+    assert interpolation_period(1e-3) == (1, -3) and interpolation_period(2.5e-4) == (25, -5)
+    slow = SETTINGS.model_copy(update={"bitrate": 500_000})
+    p = Pair(settings=slow)
+    try:
+        with pytest.raises(CanSetupError, match=r"bus load 9\d% at 500000 bit/s"):
+            p.rig.connect()
+    finally:
+        p.close()
+
+
+@pytest.mark.parametrize("why", ["powered off", "wrong node id"])
+def test_a_drive_that_does_not_answer_is_one_line_with_what_to_check(why):
+    from exotrial.device.unreachable import rig_error
+
+    settings = SETTINGS.model_copy(update={"node_id": 5} if why == "wrong node id" else {})
+    p = Pair(settings=settings)
+    if why == "powered off":
+        p.drive.inject.add("silent")
+    if why == "wrong node id":  # the drive is node 1; the rig file says 5
+        p.drive.id = 1
+    try:
+        with pytest.raises(CanSetupError) as e:
+            p.rig.connect()
+    finally:
+        p.close()
+    line = rig_error("rigs/lab.yaml", settings.model_dump(), e.value)
+    node = settings.node_id
+    assert line == (f"rig rigs/lab.yaml: drive {node}: reading Identity object (0x1018:01) "
+                    f"failed: No SDO response received; the drive does not answer: check it "
+                    f"is powered, its node id is {node} and the bus runs at 1000000 bit/s "
+                    f"with termination")

@@ -53,3 +53,20 @@ def test_progress_in_a_log_is_one_plain_line_per_trial(tmp_path):
     assert "\r" not in ana.stdout
     assert sum(ln.startswith(tuple(f"{i}/7 " for i in range(1, 8)))
                for ln in ana.stdout.splitlines()) == 7
+
+
+def test_a_rig_that_cannot_be_reached_is_one_line_and_leaves_no_session(tmp_path):
+    """exotrial-run against the CAN example rig with no can0 here: one line naming the rig
+    file, what failed and what to check; no traceback; no session folder."""
+    import subprocess
+
+    out = subprocess.run([sys.executable, "-m", "exotrial.cli.run", "--protocol", "demo",
+                          "--rig", "can-example", "--subject", "x1", "--out", str(tmp_path)],
+                         capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    assert out.returncode == 1, out.stderr
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in out.stderr, out.stderr
+    assert lines[0].startswith("exotrial-run: rig ") and "can-example.yaml" in lines[0]
+    assert "CAN interface socketcan:can0 cannot be opened" in lines[0]
+    assert "check" in lines[0] or "sudo ip link" in lines[0]
+    assert sorted(p.name for p in tmp_path.iterdir()) == []

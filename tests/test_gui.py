@@ -167,7 +167,23 @@ def test_auto_stops_after_three_faults_of_one_trial(qtbot, tmp_path):
     assert ctl.start()
     qtbot.addWidget(ctl.window)
     qtbot.addWidget(ctl.subject)
+    ctl.runner.close()  # start() brought the rig up; the next trial starts a worker with:
     ctl.runner.worker_config.inject = {"sensor_fault": "full_scale", "sensor_at_s": 0.2}
     qtbot.waitUntil(lambda: ctl.finished, timeout=60000)
     assert ctl.exit_code == 3
     assert [x.plan.label for x in ctl.runner.results] == ["PREFERRED #1"] * 3
+
+
+def test_a_rig_that_cannot_be_reached_is_one_line_and_leaves_no_session(tmp_path, capsys):
+    """--auto with the CAN example rig on a machine without can0: one line naming the rig
+    file, exit code 1, and no session folder."""
+    from exotrial.gui.app import parse
+    from exotrial.gui.controller import GuiController
+
+    ctl = GuiController(parse(["--auto", "--fast", "--rig", "can-example", "--out",
+                               str(tmp_path)]))
+    assert not ctl.start() and ctl.exit_code == 1
+    line = capsys.readouterr().out.strip()
+    assert line.startswith("exotrial-gui: rig ") and "can-example.yaml" in line
+    assert "Traceback" not in line and "\n" not in line
+    assert list(tmp_path.iterdir()) == []

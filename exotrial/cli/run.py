@@ -90,7 +90,7 @@ def progress(runner, label: str = "") -> Progress:
 def run_one(args, seed: int, subject: str, out: str) -> int:
     from ..device.client import WorkerDied
     from ..session.runner import ActionRefused
-    from ..session.setup import new_session, resume_session
+    from ..session.setup import bring_up, new_session, resume_session
 
     clock = "realtime" if args.realtime else "fast"
     runner = (resume_session(args.resume, clock, args.rig) if args.resume
@@ -98,6 +98,11 @@ def run_one(args, seed: int, subject: str, out: str) -> int:
                                args.operator, clock))
     for notice in runner.notices:
         print(f"exotrial-run: {notice}", file=sys.stderr)
+    bring_up(runner, new=not args.resume)  # a rig that never came up: RigUnreachable
+    load = runner.device.ready_info.get("bus_load")
+    if load:
+        print(f"exotrial-run: CAN bus load {load['share']:.0%} ({load['frames_per_s']:.0f} "
+              f"frames/s, {load['bits_per_s'] / 1000:.0f} kbit/s)", file=sys.stderr)
     bar = progress(runner, f"{subject} " if args.subjects else "")
     t0 = time.perf_counter()
     try:
@@ -132,6 +137,7 @@ def main(argv: list[str] | None = None) -> int:
         print("exotrial-run: give --protocol P, --resume SESSION, --check FILE... or --schema",
               file=sys.stderr)
         return EXIT_USAGE
+    from ..device.unreachable import RigUnreachable
     from ..session.setup import RigChanged  # imported here: --check and --schema stay light
 
     try:
@@ -143,7 +149,7 @@ def main(argv: list[str] | None = None) -> int:
     except ProtocolError as e:
         print(f"exotrial-run: invalid input:\n{e}", file=sys.stderr)
         return EXIT_INVALID
-    except (StorageError, InvalidId, RigChanged) as e:
+    except (StorageError, InvalidId, RigChanged, RigUnreachable) as e:
         print(f"exotrial-run: {e}", file=sys.stderr)
         return EXIT_INVALID
 

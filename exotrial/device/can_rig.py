@@ -3,11 +3,16 @@
 Same calls as the simulated rig (``start_trial``, ``read``, ``write``, ``advance``,
 ``disable``), so :class:`~exotrial.device.trial.TrialLoop` and the safety run unchanged.
 
-Start-up (:meth:`CanRig.connect`): NMT reset to pre-operational; by SDO set the drive's
-heartbeat producer time, its heartbeat consumer time for the host, the abort-connection option
-(quick stop on heartbeat loss), cyclic synchronous torque mode, and the PDO mappings; read the
-consumer time and abort option back and **refuse to enable** unless they are what was written;
-NMT start; wait for the drive's heartbeat.
+Start-up (:meth:`CanRig.connect`), in the order CiA 301/402 drives require: the bus load
+estimated (refused above 70 %); NMT reset communication (pre-operational); the drive's
+identity (0x1018) read; 0x6502 must list cyclic synchronous torque; by SDO the heartbeat
+producer time, the consumer time for the host, the abort-connection option (quick stop on
+heartbeat loss), the quick-stop option code, the interpolation period (the control period);
+each PDO configured as CiA 301 says (COB-ID invalidated, mapping count 0, transmission type
+1 = every SYNC, entries, count, COB-ID valid again); 0x6060 = 10 and 0x6061 polled until it
+shows 10; the consumer time and abort option read back; **refuse to enable** unless all is as
+written; NMT start; wait for the drive's heartbeat. Every SDO abort is reported with the
+object's name, its index and the abort code's meaning.
 
 Every tick, from the control loop itself (never a background periodic sender that would keep
 the last torque going if the loop froze): RPDO1 (controlword, target torque), SYNC, the host's
@@ -29,11 +34,26 @@ import time
 import can
 import canopen
 from canopen.objectdictionary import ObjectDictionary
+from canopen.sdo.exceptions import SdoError
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 CW_SHUTDOWN, CW_SWITCH_ON, CW_ENABLE, CW_QUICK_STOP, CW_FAULT_RESET = 0x06, 0x07, 0x0F, 0x02, 0x80
 SW_FAULT = 0x0008
 CST_MODE = 10  # cyclic synchronous torque (CiA 402)
+CST_SUPPORTED = 1 << 9  # 0x6502 bit 9: cyclic synchronous torque mode supported
+MODE_TIMEOUT_S = 0.5  # 0x6061 must show the mode asked for by then
+MAX_BUS_LOAD = 0.70  # above this share of the bit rate the rig refuses (CiA 301 practice)
+PDO_INVALID = 0x80000000  # COB-ID bit 31: the PDO does not exist (configurable)
+RPDO1 = (0x1400, 0x1600, 0x200, (0x60400010, 0x60710010))  # controlword, target torque
+TPDO1 = (0x1800, 0x1A00, 0x180, (0x60410010, 0x60640020, 0x60770010))  # status, position, torque
+#: names of the objects the start-up touches (CiA 301, CiA 402), for messages
+OBJECT_NAMES = {0x1016: "Consumer heartbeat time", 0x1017: "Producer heartbeat time",
+                0x1018: "Identity object", 0x1400: "RPDO1 communication parameter",
+                0x1600: "RPDO1 mapping parameter", 0x1800: "TPDO1 communication parameter",
+                0x1A00: "TPDO1 mapping parameter", 0x6007: "Abort connection option code",
+                0x605A: "Quick stop option code", 0x6060: "Modes of operation",
+                0x6061: "Modes of operation display", 0x60C2: "Interpolation time period",
+                0x6502: "Supported drive modes"}
 STATE_TIMEOUT_S = 0.1  # a CiA 402 transition the drive has not shown by then is a fault
 PRESENCE_SHARE = 0.8  # of the frames expected in the presence window, at least this many
 
@@ -69,6 +89,10 @@ class CanSettings(BaseModel):
                                  "counter is stale data.")
     presence_ms: float = Field(100.0, gt=0, description="Before enabling, every sensor the "
                                "trial needs must deliver frames at its rate for this long.")
+    quick_stop_option: int = Field(
+        2, ge=0, le=8, description="0x605A, what the drive does on a quick stop. Default 2: "
+        "stop on the quick-stop ramp, then switch on disabled (motor unpowered): the leg "
+        "strapped in is left free, never held. 6 would stay in quick stop active.")
 
     @model_validator(mode="after")
     def _ids_distinct(self) -> CanSettings:
@@ -144,6 +168,8 @@ class CanRig(can.Listener):
         self._last_counter: dict[str, int | None] = {"torque": None, "imu": None}
         self._resetting = False  # a fault reset is under way: the fault bit is expected
         self.simulation = None  # can_sim only: the simulated drive's rig (the subject's world)
+        self.identity: dict = {}  # 0x1018, read at connect
+        self.bus_load: dict = {}  # the estimate made at connect
 
     # ---- receive thread (python-can notifier) ---------------------------------------------
     def on_message_received(self, msg: can.Message) -> None:
@@ -211,26 +237,32 @@ class CanRig(can.Listener):
 
     # ---- start-up -------------------------------------------------------------------------
     def connect(self, timeout: float = 2.0) -> None:
-        """NMT, SDO configuration with read-back, PDO mapping, NMT start, drive heartbeat."""
-        c, sdo = self.cfg, self.node.sdo
+        """Bring the drive up (see the module docstring); CanSetupError says what failed."""
+        c = self.cfg
+        self.bus_load = bus_load(c, self.dt)
+        if self.bus_load["share"] > MAX_BUS_LOAD:
+            raise CanSetupError(f"bus load {self.bus_load['share']:.0%} at {c.bitrate} bit/s "
+                                f"(over {MAX_BUS_LOAD:.0%}): raise the bit rate or the period")
         self.node.nmt.send_command(0x82)  # reset communication -> pre-operational
         time.sleep(0.01)
-        try:
-            sdo.download(0x1017, 0, struct.pack("<H", c.drive_heartbeat_ms))
-            sdo.download(0x1016, 1, struct.pack("<I", (c.host_id << 16)
-                                                 | c.host_heartbeat_timeout_ms))
-            sdo.download(0x6007, 0, struct.pack("<h", c.abort_connection_option))
-            sdo.download(0x6060, 0, struct.pack("<b", CST_MODE))
-            for index, entries in ((0x1600, (0x60400010, 0x60710010)),
-                                   (0x1A00, (0x60410010, 0x60640020, 0x60770010))):
-                sdo.download(index, 0, b"\0")
-                for i, e in enumerate(entries, 1):
-                    sdo.download(index, i, struct.pack("<I", e))
-                sdo.download(index, 0, bytes([len(entries)]))
-            consumer = struct.unpack("<I", sdo.upload(0x1016, 1).ljust(4, b"\0"))[0]
-            abort = struct.unpack("<h", sdo.upload(0x6007, 0)[:2].ljust(2, b"\0"))[0]
-        except canopen.SdoError as e:
-            raise CanSetupError(f"drive {c.node_id}: SDO configuration failed: {e}") from e
+        self.identity = self._identity()
+        supported = self._read(0x6502, 0, "<I")
+        if not supported & CST_SUPPORTED:
+            raise CanSetupError(f"drive {c.node_id}: 0x6502 (supported drive modes) reads "
+                                f"0x{supported:08x}, without cyclic synchronous torque (bit 9)")
+        self._write(0x1017, 0, "<H", c.drive_heartbeat_ms)
+        self._write(0x1016, 1, "<I", (c.host_id << 16) | c.host_heartbeat_timeout_ms)
+        self._write(0x6007, 0, "<h", c.abort_connection_option)
+        self._write(0x605A, 0, "<h", c.quick_stop_option)
+        value, exponent = interpolation_period(self.dt)
+        self._write(0x60C2, 1, "<B", value)
+        self._write(0x60C2, 2, "<b", exponent)
+        for comm, mapping, base, entries in (RPDO1, TPDO1):
+            self._configure_pdo(comm, mapping, base + c.node_id, entries)
+        self._write(0x6060, 0, "<b", CST_MODE)
+        self._await_mode(CST_MODE)
+        consumer = self._read(0x1016, 1, "<I")
+        abort = self._read(0x6007, 0, "<h")
         if consumer & 0xFFFF != c.host_heartbeat_timeout_ms or consumer >> 16 != c.host_id:
             raise CanSetupError(f"drive {c.node_id}: heartbeat consumer read back as "
                                 f"0x{consumer:08x}; refusing to enable without it")
@@ -245,6 +277,52 @@ class CanRig(can.Listener):
             if time.monotonic() > deadline:
                 raise CanSetupError(f"drive {c.node_id}: no heartbeat after NMT start")
             time.sleep(0.005)
+
+    def _configure_pdo(self, comm: int, mapping: int, cob_id: int, entries: tuple) -> None:
+        """CiA 301 order: invalidate, count 0, transmission type, entries, count, validate."""
+        self._write(comm, 1, "<I", cob_id | PDO_INVALID)
+        self._write(mapping, 0, "<B", 0)
+        self._write(comm, 2, "<B", 1)  # synchronous, every SYNC
+        for i, entry in enumerate(entries, 1):
+            self._write(mapping, i, "<I", entry)
+        self._write(mapping, 0, "<B", len(entries))
+        self._write(comm, 1, "<I", cob_id)
+
+    def _await_mode(self, mode: int) -> None:
+        """0x6061 must follow 0x6060 (canopen's own mode setter only logs on a timeout)."""
+        deadline = time.monotonic() + MODE_TIMEOUT_S
+        shown = self._read(0x6061, 0, "<b")
+        while shown != mode:
+            if time.monotonic() > deadline:
+                raise CanSetupError(f"drive {self.cfg.node_id}: 0x6061 (modes of operation "
+                                    f"display) shows {shown}, not {mode} (cyclic synchronous "
+                                    f"torque), {MODE_TIMEOUT_S * 1000:.0f} ms after 0x6060 "
+                                    f"was set")
+            time.sleep(0.01)
+            shown = self._read(0x6061, 0, "<b")
+
+    def _identity(self) -> dict:
+        """0x1018: vendor id, product code, revision, serial (for the session manifest)."""
+        fields = ("vendor_id", "product_code", "revision", "serial")
+        return {name: self._read(0x1018, i, "<I") for i, name in enumerate(fields, 1)}
+
+    def _write(self, index: int, sub: int, fmt: str, value: int) -> None:
+        try:
+            self.node.sdo.download(index, sub, struct.pack(fmt, value))
+        except SdoError as e:
+            raise CanSetupError(self._sdo_failed("writing", index, sub, e)) from e
+
+    def _read(self, index: int, sub: int, fmt: str) -> int:
+        try:
+            raw = self.node.sdo.upload(index, sub)
+        except SdoError as e:
+            raise CanSetupError(self._sdo_failed("reading", index, sub, e)) from e
+        size = struct.calcsize(fmt)
+        return struct.unpack(fmt, raw[:size].ljust(size, b"\0"))[0]
+
+    def _sdo_failed(self, doing: str, index: int, sub: int, e: Exception) -> str:
+        name = OBJECT_NAMES.get(index, "object")
+        return f"drive {self.cfg.node_id}: {doing} {name} (0x{index:04X}:{sub:02X}) failed: {e}"
 
     # ---- the rig interface ----------------------------------------------------------------
     def start_trial(self, coupled: bool, sprint: bool) -> None:
@@ -403,6 +481,37 @@ class CanRig(can.Listener):
         silent = time.monotonic() - self._drive_hb
         if silent > 3 * self.cfg.drive_heartbeat_ms / 1000.0:
             self._set_fault(f"drive heartbeat lost ({silent * 1000:.0f} ms)")
+
+
+def interpolation_period(dt: float) -> tuple[int, int]:
+    """0x60C2 for a period dt: (value, exponent) with dt = value · 10^exponent s (CiA 402)."""
+    for exponent in (-3, -4, -5, -6):
+        value = dt / 10.0**exponent
+        if abs(value - round(value)) < 1e-6 and 1 <= round(value) <= 255:
+            return round(value), exponent
+    raise CanSetupError(f"control period {dt} s cannot be written to 0x60C2")
+
+
+def frame_bits(data_bytes: int) -> int:
+    """Bits on the wire of a standard (11-bit id) data frame, with worst-case bit stuffing:
+    47 bits of frame overhead and 8 per data byte, one stuff bit per 4 of the 34 + 8n that
+    can be stuffed (CAN 2.0A; the usual worst-case estimate)."""
+    return 47 + 8 * data_bytes + (34 + 8 * data_bytes - 1) // 4
+
+
+def bus_load(c: CanSettings, dt: float) -> dict:
+    """The rig's estimated bus traffic: frames and bits per second and their share of the
+    bit rate. Per period: RPDO1 (4 bytes), SYNC (0), host heartbeat (1), TPDO1 (8), the
+    torque-sensor frame (2, +1 with a counter); the IMU frame (4, +1) at its own rate and the
+    drive's heartbeat (1) at its producer time."""
+    extra = 1 if c.sensor_counter else 0
+    per_period = [4, 0, 1, 8, 2 + extra]
+    rate = 1.0 / dt
+    frames = len(per_period) * rate + 1000.0 / c.imu_period_ms + 1000.0 / c.drive_heartbeat_ms
+    bits = (sum(frame_bits(n) for n in per_period) * rate
+            + frame_bits(4 + extra) * 1000.0 / c.imu_period_ms
+            + frame_bits(1) * 1000.0 / c.drive_heartbeat_ms)
+    return {"frames_per_s": frames, "bits_per_s": bits, "share": bits / c.bitrate}
 
 
 def can_sim_rig(settings: CanSettings, truth, subject, dt: float, seed: int):

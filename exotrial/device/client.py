@@ -22,6 +22,7 @@ import numpy as np
 
 from .ring import SampleRing
 from .trial import CHANNELS, TrialSpec
+from .unreachable import RigUnreachable
 from .worker import CLIENT_TIMEOUT_S, DEAD_AFTER_S, WorkerConfig, worker_main
 
 
@@ -59,11 +60,13 @@ class DeviceClient:
         self._hb = threading.Thread(target=self._heartbeat, daemon=True)
         try:
             what, info = self.wait_for("ready", timeout=60)
-        except WorkerDied:
+        except (WorkerDied, RigUnreachable):
+            self._alive = False
             self.proc.join(timeout=1)
             self.ring.close()
             raise
         self.policy = info["policy"]
+        self.ready_info = info  # the rig as it came up: drive identity, bus load
         self._hb.start()
 
     def _heartbeat(self) -> None:
@@ -109,6 +112,8 @@ class DeviceClient:
                 out.append(self._inbox.get_nowait())
         except queue.Empty:
             pass
+        if out:  # what the worker said before it went (e.g. why it could not start) comes first
+            return out
         if self._closed:
             raise WorkerDied(f"device worker closed its pipe ({self._closed})")
         if not self.proc.is_alive():
@@ -121,6 +126,8 @@ class DeviceClient:
             for ev in self.poll_events(0.05):
                 if ev[0] == what:
                     return ev
+                if ev[0] == "failed":  # the worker could not bring the rig up
+                    raise RigUnreachable(ev[1]["reason"])
                 self.events.append(ev)
         raise WorkerDied(f"device worker did not answer '{what}' within {timeout} s")
 

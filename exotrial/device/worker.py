@@ -39,6 +39,7 @@ from .backend import open_backend
 from .ring import SampleRing
 from .safety import Safety, SafetyLimits
 from .trial import CHANNELS, TrialLoop, TrialSpec
+from .unreachable import rig_error
 
 WATCHDOG_S = 0.5  # worker side: session silent this long -> safe stop
 CLIENT_TIMEOUT_S = 0.08  # session side: worker silent this long -> the operator is told (<100 ms)
@@ -60,6 +61,7 @@ class WorkerConfig:
     backend: str = "sim"
     can: dict | None = None  # CanSettings for backend can / can_sim
     truth: dict | None = None  # the simulated plant (PlantTruth); None: the model itself
+    rig_file: str = ""  # named in the message when the rig cannot be brought up
     watchdog_s: float = WATCHDOG_S
     max_period_s: float = MAX_PERIOD_S  # one period longer than this trips DEADLINE
     max_late_per_1000: int = MAX_LATE_PER_1000
@@ -83,7 +85,7 @@ class TrialTiming:
         c = np.array(self.compute) if self.compute else np.array([0.0])
         return {"period_median_s": float(np.median(p)), "period_p99_s": float(np.percentile(p, 99)),
                 "period_max_s": float(p.max()), "compute_median_s": float(np.median(c)),
-                "compute_max_s": float(c.max()),
+                "compute_p99_s": float(np.percentile(c, 99)), "compute_max_s": float(c.max()),
                 "missed_deadlines": int(np.count_nonzero(p > LATE_FACTOR * dt))}
 
 
@@ -140,7 +142,9 @@ class Worker:
 
     def serve(self) -> None:
         """Between trials: the idle loop at the bus cycle, commands, the watchdog."""
-        self.send("ready", policy=self.policy, pid=os.getpid(), spin_us=self.spin_s * 1e6)
+        self.send("ready", policy=self.policy, pid=os.getpid(), spin_us=self.spin_s * 1e6,
+                  drive_identity=getattr(self.rig, "identity", {}),
+                  bus_load=getattr(self.rig, "bus_load", {}))
         dt, last_status = self.params.dt, 0.0
         next_tick = time.perf_counter()
         try:
@@ -381,4 +385,10 @@ def worker_main(cfg: WorkerConfig, conn, ring_name: str) -> None:
     # periods overrun. 100 µs hands the GIL over within a tenth of a period.
     if cfg.clock == "realtime":
         sys.setswitchinterval(GIL_SWITCH_S)
-    Worker(cfg, conn, ring_name).serve()
+    try:
+        worker = Worker(cfg, conn, ring_name)
+    except Exception as e:  # the rig never came up: one line for the operator, then exit
+        with contextlib.suppress(BrokenPipeError, OSError):
+            conn.send(("failed", {"reason": rig_error(cfg.rig_file, cfg.can, e)}))
+        return
+    worker.serve()

@@ -10,7 +10,8 @@ from PySide6.QtWidgets import QApplication, QMessageBox
 
 from ..protocol import ProtocolError
 from ..session.runner import MAX_TRIES, State
-from ..session.setup import RigChanged, new_session, resume_session
+from ..device.unreachable import RigUnreachable
+from ..session.setup import RigChanged, bring_up, new_session, resume_session
 from ..storage import StorageError
 from ..storage.ids import InvalidId
 from .bridge import RunnerBridge
@@ -30,22 +31,21 @@ class GuiController:
         a = self.args
         values = {"subject": a.subject, "operator": a.operator, "protocol": a.protocol,
                   "rig": a.rig, "out": a.out, "resume": a.resume}
-        if not a.auto:
-            dlg = SetupDialog(a.protocol, a.rig, a.subject, a.out)
-            if dlg.exec() != SetupDialog.Accepted:
-                return False
-            values = dlg.values()
-        clock = "fast" if a.fast else "realtime"
-        try:
-            self.runner = (resume_session(values["resume"], clock) if values["resume"] else
-                           new_session(values["protocol"], values["rig"], values["subject"],
-                                       values["out"], a.seed, values["operator"], clock))
-        except (ProtocolError, StorageError, InvalidId, RigChanged) as e:
-            print(f"exotrial-gui: {e}")
+        while True:  # the setup dialog until a session opens with its rig up
             if not a.auto:
-                QMessageBox.critical(None, "exotrial", str(e))
-            self.exit_code = 1  # invalid input, as exotrial-run says it
-            return False
+                dlg = SetupDialog(values["protocol"], values["rig"], values["subject"],
+                                  values["out"])
+                if dlg.exec() != SetupDialog.Accepted:
+                    return False
+                values = dlg.values()
+            problem = self._open(values)
+            if problem is None:
+                break
+            print(f"exotrial-gui: {problem}")
+            if a.auto:
+                self.exit_code = 1  # invalid input, as exotrial-run says it
+                return False
+            QMessageBox.critical(None, "exotrial", problem)
         self.bridge = RunnerBridge(self.runner)
         self.subject = SubjectView()
         self.window = OperatorWindow(self.bridge, self.subject)
@@ -61,6 +61,23 @@ class GuiController:
             self.auto.timeout.connect(self.drive)
             self.auto.start(50)
         return True
+
+    def _open(self, values: dict) -> str | None:
+        """Open the session and bring its rig up; the one-line problem, or None."""
+        a = self.args
+        clock = "fast" if a.fast else "realtime"
+        try:
+            self.runner = (resume_session(values["resume"], clock) if values["resume"] else
+                           new_session(values["protocol"], values["rig"], values["subject"],
+                                       values["out"], a.seed, values["operator"], clock))
+        except (ProtocolError, StorageError, InvalidId, RigChanged) as e:
+            return str(e)
+        try:
+            bring_up(self.runner, new=not values["resume"])
+        except RigUnreachable as e:
+            self.runner.close()
+            return str(e)
+        return None
 
     def _place_subject(self, screen_no: int | None) -> None:
         screens = QGuiApplication.screens()

@@ -128,7 +128,8 @@ class SessionRunner:
         self.worker_config = WorkerConfig(drive.model_dump(), self.ctl_params.model_dump(),
                                           asdict(self.limits), session.seed, clock,
                                           session.rig.backend, can=can_settings,
-                                          truth=session.rig.plant_truth().model_dump())
+                                          truth=session.rig.plant_truth().model_dump(),
+                                          rig_file=session.store.manifest.get("rig_file", ""))
         self.device: DeviceClient | None = None
         self.poll_s = 0.0005  # session-side read interval (a GUI sets a few ms: fewer wake-ups)
         self.live: list[Callable[[np.ndarray], None]] = []  # sample taps (the GUI's plots)
@@ -144,11 +145,21 @@ class SessionRunner:
     def _open_device(self) -> DeviceClient:
         if self.device is None:
             self.device = DeviceClient(self.worker_config)
+            self._record_rig(self.device.ready_info)
             self.device.poll_s = self.poll_s
             self.device.on_idle = self._idle_event
             self.emit("device", backend=self.worker_config.backend, clock=self.clock,
                       policy=self.device.policy)
         return self.device
+
+    def _record_rig(self, info: dict) -> None:
+        """The rig as it came up (CAN: the drive's 0x1018 identity, the bus load estimate)
+        goes into the manifest: which drive ran this session's trials."""
+        store = self.s.store
+        came_up = {k: info[k] for k in ("drive_identity", "bus_load") if info.get(k)}
+        if came_up and store.manifest.get("rig_came_up") != came_up:
+            store.manifest["rig_came_up"] = came_up
+            store.save_manifest()
 
     def close(self) -> None:
         if self.device is not None:

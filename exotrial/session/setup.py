@@ -6,11 +6,24 @@ import hashlib
 from pathlib import Path
 
 from ..device.rigfile import RigFile, load_rig
+from ..device.unreachable import RigUnreachable
 from ..protocol import ProtocolError, load_protocol, parse_protocol
 from ..protocol.bundled import resolve
 from ..storage import SessionStore, open_session
 from .provenance import git_commit
 from .runner import Session, SessionRunner
+
+
+def bring_up(runner: SessionRunner, new: bool = True) -> None:
+    """Start the device worker and bring the rig up before anything runs. A rig that never
+    came up raises RigUnreachable (one line for the operator); for a ``new`` session its
+    folder, which holds nothing yet, is removed: no session exists for a rig that never ran."""
+    try:
+        runner.open_device()
+    except RigUnreachable:
+        if new:
+            runner.s.store.discard()
+        raise
 
 
 def new_session(protocol: str | Path, rig: str | Path, subject: str, out: str | Path,

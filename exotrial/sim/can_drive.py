@@ -1,7 +1,11 @@
 """A simulated CiA 402 servo drive (and the rig's CAN sensors) on a real python-can bus.
 
-It is the CAN rig's test partner: it answers expedited SDOs for the objects the host
-configures, follows NMT, consumes the host's heartbeat (and faults, torque off, EMCY 0x8130,
+It is the CAN rig's test partner: it answers expedited SDOs for the objects it has (and
+refuses the rest as real drives do: unknown object 0x06020000, read-only 0x06010002, a PDO
+mapping written while the PDO is valid or its count non-zero 0x06010000, PDO parameters
+outside PRE-OPERATIONAL 0x08000022), sends TPDO1 on SYNC only for transmission types 1-240,
+lets 0x6061 follow 0x6060 only for a mode 0x6502 lists, follows NMT (reset communication
+restores the communication objects' defaults), consumes the host's heartbeat (and faults, torque off, EMCY 0x8130,
 when it stops), produces its own heartbeat, runs the CiA 402 state machine in cyclic synchronous
 torque mode, takes RPDO1 (controlword, target torque) and answers each SYNC with TPDO1
 (statusword, position, torque actual) plus the torque-sensor and IMU frames — with the physics of
@@ -22,6 +26,12 @@ import can
 from .rig import SimRig
 
 SW_FAULT = 0x0008
+#: 0x6502 bit of each mode of operation (CiA 402): PP, PV, TQ, HM, IP, CSP, CSV, CST
+MODE_BITS = {1: 0, 3: 2, 4: 3, 6: 5, 7: 6, 8: 7, 9: 8, 10: 9}
+READ_ONLY = {0x1018, 0x6061, 0x6502}
+PDO_OBJECTS = (0x1400, 0x1600, 0x1800, 0x1A00)
+ABORT = {"no object": 0x06020000, "read only": 0x06010002, "access": 0x06010000,
+         "state": 0x08000022}
 # statusword per CiA 402 state (low bits)
 SW = {"switch_on_disabled": 0x0040, "ready": 0x0021, "switched_on": 0x0023,
       "enabled": 0x0027, "quick_stop": 0x0007, "fault": 0x0008}
@@ -33,8 +43,13 @@ class SimulatedDrive(can.Listener):
         self.bus, self.rig, self.id = bus, rig, node_id
         self.sensor_ids, self.rated, self.cpr = sensor_ids, rated_torque_Nm, counts_per_rev
         self.od: dict[tuple[int, int], bytes] = {
-            (0x1016, 1): struct.pack("<I", 0), (0x1017, 0): struct.pack("<H", 0),
-            (0x6007, 0): struct.pack("<h", 0), (0x6060, 0): struct.pack("<b", 0)}
+            (0x1018, 1): struct.pack("<I", 0x00EC0001), (0x1018, 2): struct.pack("<I", 0x402),
+            (0x1018, 3): struct.pack("<I", 0x00010000), (0x1018, 4): struct.pack("<I", 1),
+            (0x6007, 0): struct.pack("<h", 1), (0x605A, 0): struct.pack("<h", 2),
+            (0x6060, 0): struct.pack("<b", 0), (0x6061, 0): struct.pack("<b", 0),
+            (0x6502, 0): struct.pack("<I", (1 << 7) | (1 << 8) | (1 << 9)),
+            (0x60C2, 1): struct.pack("<B", 1), (0x60C2, 2): struct.pack("<b", -3)}
+        self.od.update(self._communication_defaults())
         self.nmt = "PRE-OPERATIONAL"
         self.state = "switch_on_disabled"
         self.target = 0.0
@@ -54,6 +69,23 @@ class SimulatedDrive(can.Listener):
         self.notifier = can.Notifier(bus, [self], timeout=0.01)
         self._watch = threading.Thread(target=self._consumer, daemon=True)
         self._watch.start()
+
+    def _communication_defaults(self) -> dict:
+        """CiA 301 communication objects at power-on (and after reset communication): no
+        heartbeats, RPDO1/TPDO1 valid with a default mapping, TPDO1 event-driven (255)."""
+        n = self.id
+        return {(0x1016, 1): struct.pack("<I", 0), (0x1017, 0): struct.pack("<H", 0),
+                (0x1400, 1): struct.pack("<I", 0x200 + n), (0x1400, 2): bytes([255]),
+                (0x1600, 0): bytes([1]), (0x1600, 1): struct.pack("<I", 0x60400010),
+                (0x1600, 2): struct.pack("<I", 0), (0x1800, 1): struct.pack("<I", 0x180 + n),
+                (0x1800, 2): bytes([255]), (0x1A00, 0): bytes([1]),
+                (0x1A00, 1): struct.pack("<I", 0x60410010), (0x1A00, 2): struct.pack("<I", 0),
+                (0x1A00, 3): struct.pack("<I", 0)}
+
+    def _u(self, index: int, sub: int, fmt: str = "<I") -> int:
+        raw = self.od[(index, sub)]
+        size = struct.calcsize(fmt)
+        return struct.unpack(fmt, raw[:size].ljust(size, b"\0"))[0]
 
     def _consumer(self) -> None:
         """Heartbeat consumer on the drive's own clock: the host silent -> fault, torque off."""
@@ -89,7 +121,7 @@ class SimulatedDrive(can.Listener):
                 self._nmt(d[0])
             elif a == 0x600 + self.id:
                 self._sdo(d)
-            elif a == 0x200 + self.id and self.nmt == "OPERATIONAL":
+            elif a == 0x200 + self.id and self.nmt == "OPERATIONAL" and self._mapped(0x1400):
                 self._rpdo(d)
             elif a == 0x080 and self.nmt == "OPERATIONAL":
                 self._sync()
@@ -101,6 +133,8 @@ class SimulatedDrive(can.Listener):
                     0x81: "PRE-OPERATIONAL", 0x82: "PRE-OPERATIONAL"}.get(cmd, self.nmt)
         if cmd in (0x81, 0x82):
             self.state, self.target = "switch_on_disabled", 0.0
+            self.od.update(self._communication_defaults())
+            self.host_seen = None
         self.send(0x700 + self.id, bytes([{"OPERATIONAL": 5, "STOPPED": 4}.get(self.nmt, 127)]))
 
     def _sdo(self, d: bytes) -> None:
@@ -115,8 +149,38 @@ class SimulatedDrive(can.Listener):
                       + value.ljust(4, b"\0"))
         elif cmd & 0xE0 == 0x20:  # expedited download
             n = 4 - ((cmd >> 2) & 3) if cmd & 0x01 else 4
+            refused = self._refuse_write(index, sub)
+            if refused:
+                self.send(0x580 + self.id, bytes([0x80]) + d[1:4]
+                          + struct.pack("<I", ABORT[refused]))
+                return
             self.od[(index, sub)] = d[4:4 + n]
+            if index == 0x6060:
+                self._mode_requested()
             self.send(0x580 + self.id, bytes([0x60]) + d[1:4] + b"\0\0\0\0")
+
+    def _refuse_write(self, index: int, sub: int) -> str:
+        """Why a real drive would refuse this write ("" when it accepts it)."""
+        if (index, sub) not in self.od:
+            return "no object"
+        if index in READ_ONLY:
+            return "read only"
+        if index in PDO_OBJECTS:
+            if self.nmt != "PRE-OPERATIONAL":
+                return "state"
+            if index in (0x1600, 0x1A00):
+                valid = not self._u(index - 0x200, 1) & 0x80000000
+                if (sub == 0 and valid) or (sub > 0 and self._u(index, 0, "<B")):
+                    return "access"
+        return ""
+
+    def _mode_requested(self) -> None:
+        """0x6061 follows 0x6060 for a mode 0x6502 lists (unless injected: never)."""
+        mode = self._u(0x6060, 0, "<b")
+        bit = MODE_BITS.get(mode)
+        if (bit is not None and self._u(0x6502, 0) >> bit & 1
+                and "mode_stuck" not in self.inject):
+            self.od[(0x6061, 0)] = struct.pack("<b", mode)
 
     def _rpdo(self, d: bytes) -> None:
         control, torque = struct.unpack_from("<Hh", d)
@@ -127,8 +191,11 @@ class SimulatedDrive(can.Listener):
             return
         if control & 0x02 == 0:  # disable voltage
             self.state = "switch_on_disabled"
-        elif control & 0x06 == 0x02:  # quick stop
-            self.state = "quick_stop"
+        elif control & 0x06 == 0x02:  # quick stop (the ramp is instant here); 0x605A
+            # 5-8: stay in quick stop active; 0-4: on to switch on disabled (motor unpowered)
+            stay = self._u(0x605A, 0, "<h") in (5, 6, 7, 8)
+            self.state = ("quick_stop" if stay and self.state in ("enabled", "quick_stop")
+                          else "switch_on_disabled")
         elif control & 0x0F == 0x06:  # shutdown
             self.state = "ready"
         elif control & 0x0F == 0x07:  # switch on
@@ -155,7 +222,7 @@ class SimulatedDrive(can.Listener):
         if "late_tpdo" in self.inject:  # once: this SYNC's answer comes 5 ms late
             self.inject.discard("late_tpdo")
             time.sleep(0.005)
-        if "drop_tpdo" not in self.inject:
+        if "drop_tpdo" not in self.inject and self._tpdo_due():
             pos = round(theta / (2 * math.pi) * self.cpr)
             self.send(0x180 + self.id, struct.pack("<Hih", sw, pos,
                                                    round(self.target * 1000 / self.rated)))
@@ -167,6 +234,21 @@ class SimulatedDrive(can.Listener):
         k = self._syncs if self.rig.waiting else self.rig._k
         if k % self.rig.imu_every == 0:
             self._sensor("imu", struct.pack("<hh", _clip16(acc * 100), _clip16(gyro * 1000)))
+
+    def _tpdo_due(self) -> bool:
+        """TPDO1 goes out on this SYNC only if valid, mapped as this drive sends it, and
+        synchronous (transmission types 1-240: every n-th SYNC)."""
+        kind = self._u(0x1800, 2, "<B")
+        return self._mapped(0x1800) and 1 <= kind <= 240 and self._syncs % kind == 0
+
+    def _mapped(self, comm: int) -> bool:
+        """The PDO is valid and mapped with the entries this drive packs (RPDO1: controlword,
+        target torque; TPDO1: statusword, position, torque)."""
+        entries = {0x1400: (0x60400010, 0x60710010),
+                   0x1800: (0x60410010, 0x60640020, 0x60770010)}[comm]
+        mapping = comm + 0x200
+        return (not self._u(comm, 1) & 0x80000000 and self._u(mapping, 0, "<B") == len(entries)
+                and all(self._u(mapping, i) == e for i, e in enumerate(entries, 1)))
 
     def _sensor(self, name: str, payload: bytes) -> None:
         """One sensor frame (with its rolling counter if the rig has them), or the injected

@@ -8,6 +8,7 @@ intact and at worst a ``.tmp`` file that is never read. Existing files are never
 
 from __future__ import annotations
 
+import contextlib
 import datetime as _dt
 import hashlib
 import json
@@ -74,6 +75,17 @@ class SessionStore:
         store = cls(folder, manifest)
         store.save_manifest()
         return store
+
+    def discard(self) -> bool:
+        """Remove a session folder that holds nothing but its manifest (a session whose rig
+        never came up); True if removed. A folder with any trial in it is never touched."""
+        if any(p.name != "session.json" for p in self.folder.iterdir()):
+            return False
+        (self.folder / "session.json").unlink()
+        self.folder.rmdir()
+        with contextlib.suppress(OSError):  # the subject's folder, if this was its only one
+            self.folder.parent.rmdir()
+        return True
 
     def save_manifest(self) -> None:
         data = json.dumps(self.manifest, indent=2, default=str).encode()
