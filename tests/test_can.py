@@ -72,7 +72,8 @@ def test_streaming_trial_over_can(pair):
     assert np.ptp(data[:, CH["theta"]]) > 0.01  # the leg swings; the encoder follows
     pair.rig.disable()
     time.sleep(0.02)  # the drive handles the frame on its own thread
-    assert pair.drive.state == "quick_stop"
+    # quick stop with 0x605A = 2 (the default): the ramp, then switch on disabled, motor off
+    assert pair.drive.state == "switch_on_disabled" and pair.drive.target == 0.0
 
 
 class NoConsumer(SimulatedDrive):
@@ -373,7 +374,7 @@ def test_bus_load_estimate_and_refusal():
     slow = SETTINGS.model_copy(update={"bitrate": 500_000})
     p = Pair(settings=slow)
     try:
-        with pytest.raises(CanSetupError, match=r"bus load 9\d% at 500000 bit/s"):
+        with pytest.raises(CanSetupError, match=r"bus load 89% at 500000 bit/s \(over 70%\)"):
             p.rig.connect()
     finally:
         p.close()

@@ -59,6 +59,7 @@ def test_a_rig_that_cannot_be_reached_is_one_line_and_leaves_no_session(tmp_path
     """exotrial-run against the CAN example rig with no can0 here: one line naming the rig
     file, what failed and what to check; no traceback; no session folder."""
     import subprocess
+    import sys
 
     out = subprocess.run([sys.executable, "-m", "exotrial.cli.run", "--protocol", "demo",
                           "--rig", "can-example", "--subject", "x1", "--out", str(tmp_path)],

@@ -8,9 +8,9 @@ from PySide6.QtCore import QTimer
 from PySide6.QtGui import QGuiApplication
 from PySide6.QtWidgets import QApplication, QMessageBox
 
+from ..device.unreachable import RigUnreachable
 from ..protocol import ProtocolError
 from ..session.runner import MAX_TRIES, State
-from ..device.unreachable import RigUnreachable
 from ..session.setup import RigChanged, bring_up, new_session, resume_session
 from ..storage import StorageError
 from ..storage.ids import InvalidId

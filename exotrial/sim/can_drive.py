@@ -1,17 +1,18 @@
 """A simulated CiA 402 servo drive (and the rig's CAN sensors) on a real python-can bus.
 
-It is the CAN rig's test partner: it answers expedited SDOs for the objects it has (and
-refuses the rest as real drives do: unknown object 0x06020000, read-only 0x06010002, a PDO
-mapping written while the PDO is valid or its count non-zero 0x06010000, PDO parameters
-outside PRE-OPERATIONAL 0x08000022), sends TPDO1 on SYNC only for transmission types 1-240,
-lets 0x6061 follow 0x6060 only for a mode 0x6502 lists, follows NMT (reset communication
-restores the communication objects' defaults), consumes the host's heartbeat (and faults, torque off, EMCY 0x8130,
-when it stops), produces its own heartbeat, runs the CiA 402 state machine in cyclic synchronous
-torque mode, takes RPDO1 (controlword, target torque) and answers each SYNC with TPDO1
-(statusword, position, torque actual) plus the torque-sensor and IMU frames — with the physics of
-:class:`~exotrial.sim.rig.SimRig` (the same plant and simulated subject) advanced one period
-per SYNC. Faults can be injected: stop heartbeating, send an EMCY, raise the statusword fault bit,
-go silent, drop TPDOs, answer one SYNC late.
+It is the CAN rig's test partner, refusing what real drives refuse: it answers expedited SDOs
+for the objects it has (unknown object 0x06020000, read-only 0x06010002, a PDO mapping written
+while the PDO is valid or its count non-zero 0x06010000, PDO parameters outside
+PRE-OPERATIONAL 0x08000022); sends TPDO1 on SYNC only for transmission types 1-240; lets
+0x6061 follow 0x6060 only for a mode 0x6502 lists; follows NMT (reset communication restores
+the communication objects' defaults); consumes the host's heartbeat (and faults, torque off,
+EMCY 0x8130, when it stops); produces its own heartbeat; runs the CiA 402 state machine in
+cyclic synchronous torque mode (quick stop as 0x605A says); takes RPDO1 (controlword, target
+torque) and answers each SYNC with TPDO1 (statusword, position, torque actual) plus the
+torque-sensor and IMU frames, with the physics of :class:`~exotrial.sim.rig.SimRig` (the same
+plant and simulated subject) advanced one period per SYNC. Faults can be injected: stop
+heartbeating, send an EMCY, raise the statusword fault bit, go silent, drop TPDOs, answer one
+SYNC late, never follow 0x6060.
 """
 
 from __future__ import annotations
