@@ -24,3 +24,9 @@ def write(tmp_path):
         return p
 
     return _write
+
+
+@pytest.fixture(autouse=True)
+def _own_settings(tmp_path_factory, monkeypatch):
+    """QSettings (the GUI's remembered choices) in a folder of the test's own, never ~/.config."""
+    monkeypatch.setenv("XDG_CONFIG_HOME", str(tmp_path_factory.mktemp("config")))

@@ -187,3 +187,55 @@ def test_a_rig_that_cannot_be_reached_is_one_line_and_leaves_no_session(tmp_path
     assert line.startswith("exotrial-gui: rig ") and "can-example.yaml" in line
     assert "Traceback" not in line and "\n" not in line
     assert list(tmp_path.iterdir()) == []
+
+
+def test_session_overview_after_trials_and_frame_timing_in_the_files(fast, qtbot, tmp_path):
+    """Three trials in: the overview holds them (t_c of the sprints; the UNCOUPLED one
+    point of its condition), the schedule has a one-line summary, each trial file
+    has the window's frame timing, and a STOP leaves the subject display saying 'Stopped'."""
+    from exotrial.storage import read_trial
+
+    runner, bridge, win, subject = fast
+    for n in (1, 2, 3):
+        qtbot.waitUntil(lambda: win.buttons["start_next"].isEnabled(), timeout=10000)
+        win.buttons["start_next"].click()
+        qtbot.waitUntil(lambda n=n: len(win.overview.points) == n, timeout=30000)
+    points = win.overview.points
+    assert [p["trial"] for p in points] == [1, 2, 3]
+    assert [p["condition"] for p in points] == ["PREFERRED", "UNCOUPLED", "BASELINE"]
+    assert points[1]["t_c"] is not None and not points[1]["dropped"]
+    assert "Omega_ref:</b> " in win.overview.values.text() and "trial 1" in \
+        win.overview.values.text()
+    line = win.schedule.item(1).text()
+    assert "t_c=" in line and "max Ω_h=" in line
+    attrs, _ = read_trial(runner.results[1].path)
+    assert attrs["frames"] >= 2 and attrs["frame_interval_median_s"] > 0.0  # fast: ~0.3 s
+    assert attrs["frames_dropped"] >= 0 and attrs["frame_interval_max_s"] >= \
+        attrs["frame_interval_median_s"]
+    win.grab().save(str(tmp_path / "overview.png"))
+    qtbot.waitUntil(lambda: win.buttons["start_next"].isEnabled(), timeout=10000)
+    runner.stop()
+    qtbot.waitUntil(lambda: subject.message == "Stopped", timeout=5000)
+
+
+def test_idle_status_shows_the_rig_between_trials(fast, qtbot):
+    runner, bridge, win, subject = fast
+    runner.open_device()
+    qtbot.waitUntil(lambda: bool(runner.idle_status), timeout=10000)
+    win._render_status()
+    text = win.status_label.text()
+    assert "Rig (idle):</b> θ" in text and "drive disabled" in text and "bus simulated" in text
+
+
+def test_setup_dialog_remembers_and_shows_whole_paths(qtbot, tmp_path):
+    from exotrial.gui.setup_dialog import SetupDialog
+
+    d = SetupDialog("demo", "sim", "s01", str(tmp_path / "d1"))
+    qtbot.addWidget(d)
+    full = str((ROOT / "exotrial/bundled/protocols/demo.yaml").resolve())
+    assert d.protocol.toolTip() == full and d.shown["protocols"].toolTip() == full
+    assert d.shown["protocols"].text().endswith("demo.yaml")  # elided in the middle
+    d.rig.setText(str(ROOT / "rigs/can-sim.yaml"))
+    d.buttons.accepted.emit()
+    assert SetupDialog.remembered() == {"protocol": "demo", "rig": str(ROOT / "rigs/can-sim.yaml"),
+                                        "out": str(tmp_path / "d1")}

@@ -91,3 +91,19 @@ def test_the_rig_files_sensor_limits_reach_the_loop(write, tmp_path):
         assert lim["plausible_for_s"] == pytest.approx(0.4)
     finally:
         r.close()
+
+
+def test_the_eds_is_relative_to_the_rig_file_and_must_be_readable(write, tmp_path):
+    from exotrial.protocol import ProtocolError
+    from exotrial.sim.drive_eds import EDS_PATH
+
+    (tmp_path / "eds").mkdir()
+    (tmp_path / "eds" / "drive.eds").write_text(EDS_PATH.read_text())
+    rig = load_rig(write("backend: can_sim\ncan:\n  eds: eds/drive.eds\n", "r.yaml"))
+    assert rig.can.eds == str((tmp_path / "eds" / "drive.eds").resolve())
+    with pytest.raises(ProtocolError) as e:
+        load_rig(write("backend: can_sim\ncan:\n  eds: eds/missing.eds\n", "m.yaml"))
+    assert "m.yaml:3:" in str(e.value) and "no such EDS file" in str(e.value)
+    (tmp_path / "bad.eds").write_text("[1000]\nParameterName=x\nObjectType=0x7\nDataType=zz\n")
+    with pytest.raises(ProtocolError, match="not a readable EDS"):
+        load_rig(write("backend: can_sim\ncan:\n  eds: bad.eds\n", "b.yaml"))

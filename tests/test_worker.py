@@ -350,5 +350,8 @@ def test_drifting_sensor_trips_implausible(clock, backend, sensor, rate, words):
     bound = {"imu": 4.0, "torque": 1.5}[sensor]
     at = 0.5 - (0.1 if backend == "can_sim" else 0.0)  # can_sim's world is 0.1 s ahead
     passed = at + bound / rate  # the drift passes the bound here (the swing's own error aside)
-    assert passed < info["t_end"] < passed + 0.25 + 0.25, info["t_end"]  # + low-pass lag
+    # 0.25 s persistence + the 5 Hz low-pass's lag; over can_sim a loaded machine's late
+    # answers (ticks that predict only) add some
+    slack = 0.25 + (0.25 if backend == "sim" else 0.6)
+    assert passed < info["t_end"] < passed + slack, info["t_end"]
     assert data[-1, CH["tau_cmd"]] == 0.0

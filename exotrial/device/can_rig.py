@@ -26,14 +26,17 @@ message; the trial loop trips on it the same tick.
 
 from __future__ import annotations
 
+import contextlib
+import hashlib
 import math
 import struct
 import threading
 import time
+from pathlib import Path
 
 import can
 import canopen
-from canopen.objectdictionary import ObjectDictionary
+from canopen.objectdictionary import ObjectDictionary, ODVariable, import_od
 from canopen.sdo.exceptions import SdoError
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
@@ -89,6 +92,11 @@ class CanSettings(BaseModel):
                                  "counter is stale data.")
     presence_ms: float = Field(100.0, gt=0, description="Before enabling, every sensor the "
                                "trial needs must deliver frames at its rate for this long.")
+    eds: str | None = Field(
+        None, description="The drive's EDS or DCF file (CiA 306), relative to the rig file. "
+        "Start-up checks it has every object the rig uses, that the drive's identity (0x1018) "
+        "is the EDS's, and names each SDO abort's object from it; its SHA-256 goes into the "
+        "session manifest. can_sim without it: the simulated drive's own EDS.")
     quick_stop_option: int = Field(
         2, ge=0, le=8, description="0x605A, what the drive does on a quick stop. Default 2: "
         "stop on the quick-stop ramp, then switch on disabled (motor unpowered): the leg "
@@ -142,7 +150,12 @@ class CanRig(can.Listener):
         self.bus = bus or can.Bus(interface=settings.interface, channel=settings.channel,
                                   bitrate=settings.bitrate)
         self.network = canopen.Network(self.bus)
-        self.node = self.network.add_node(canopen.RemoteNode(settings.node_id, ObjectDictionary()))
+        #: the drive's object dictionary from its EDS (empty without one: nothing to check)
+        self.od = (import_od(settings.eds, settings.node_id) if settings.eds
+                   else ObjectDictionary())
+        self.eds_info = ({"eds": settings.eds, "eds_sha256": hashlib.sha256(
+            Path(settings.eds).read_bytes()).hexdigest()} if settings.eds else {})
+        self.node = self.network.add_node(canopen.RemoteNode(settings.node_id, self.od))
         self.network.connect()
         self.network.notifier.add_listener(self)
         self.fault: str | None = None
@@ -243,9 +256,11 @@ class CanRig(can.Listener):
         if self.bus_load["share"] > MAX_BUS_LOAD:
             raise CanSetupError(f"bus load {self.bus_load['share']:.0%} at {c.bitrate} bit/s "
                                 f"(over {MAX_BUS_LOAD:.0%}): raise the bit rate or the period")
+        self._check_eds()
         self.node.nmt.send_command(0x82)  # reset communication -> pre-operational
         time.sleep(0.01)
         self.identity = self._identity()
+        self._check_identity()
         supported = self._read(0x6502, 0, "<I")
         if not supported & CST_SUPPORTED:
             raise CanSetupError(f"drive {c.node_id}: 0x6502 (supported drive modes) reads "
@@ -301,6 +316,31 @@ class CanRig(can.Listener):
             time.sleep(0.01)
             shown = self._read(0x6061, 0, "<b")
 
+    def _check_eds(self) -> None:
+        """The EDS must describe every object the start-up and the PDOs use (PDO-mappable
+        where mapped): a drive without them cannot run this rig, an EDS without them is
+        another drive's."""
+        if not len(self.od):
+            return
+        missing = [f"0x{i:04X} ({OBJECT_NAMES[i]})" for i in OBJECT_NAMES if i not in self.od]
+        mapped = [e >> 16 for *_, entries in (RPDO1, TPDO1) for e in entries]
+        missing += [f"0x{i:04X} (PDO-mappable)" for i in mapped
+                    if i not in self.od or not self.od[i].pdo_mappable]
+        if missing:
+            raise CanSetupError(f"drive {self.cfg.node_id}: its EDS ({self.cfg.eds}) lacks "
+                                f"{', '.join(missing)}: is it this drive's EDS?")
+
+    def _check_identity(self) -> None:
+        """0x1018 vendor and product must be the EDS's (a wrong EDS, or a wrong drive)."""
+        info = self.od.device_information
+        want = {"vendor_id": info.vendor_number, "product_code": info.product_number}
+        for key, value in want.items():
+            if value is not None and self.identity[key] != value:
+                raise CanSetupError(
+                    f"drive {self.cfg.node_id}: 0x1018 reads {key.replace('_', ' ')} "
+                    f"0x{self.identity[key]:08X}, its EDS ({self.cfg.eds}) says 0x{value:08X}: "
+                    f"the wrong EDS in the rig file, or another drive at node {self.cfg.node_id}")
+
     def _identity(self) -> dict:
         """0x1018: vendor id, product code, revision, serial (for the session manifest)."""
         fields = ("vendor_id", "product_code", "revision", "serial")
@@ -322,6 +362,12 @@ class CanRig(can.Listener):
 
     def _sdo_failed(self, doing: str, index: int, sub: int, e: Exception) -> str:
         name = OBJECT_NAMES.get(index, "object")
+        if index in self.od:  # the EDS's name, down to the sub-index
+            obj = self.od[index]
+            name = obj.name
+            if not isinstance(obj, ODVariable):
+                with contextlib.suppress(KeyError):
+                    name = f"{obj.name}: {obj[sub].name}"
         return f"drive {self.cfg.node_id}: {doing} {name} (0x{index:04X}:{sub:02X}) failed: {e}"
 
     # ---- the rig interface ----------------------------------------------------------------
@@ -518,11 +564,15 @@ def can_sim_rig(settings: CanSettings, truth, subject, dt: float, seed: int):
     """The CAN rig code against a simulated CiA 402 drive on an in-process virtual bus.
 
     A dry run of the whole CAN path (start-up, PDOs, SYNC, heartbeats) with nobody on the rig.
+    The host checks the drive against the rig file's EDS, by default the simulated drive's own.
     Returns (rig, simulated drive).
     """
     from ..sim.can_drive import SimulatedDrive
+    from ..sim.drive_eds import EDS_PATH
     from ..sim.rig import SimRig
 
+    if not settings.eds:
+        settings = settings.model_copy(update={"eds": str(EDS_PATH)})
     channel = f"exotrial-can-sim-{id(settings)}"
     host = can.Bus(interface="virtual", channel=channel)
     peer = can.Bus(interface="virtual", channel=channel)

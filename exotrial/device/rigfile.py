@@ -5,11 +5,12 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Literal
 
+from canopen.objectdictionary import import_od
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from ..control.params import DriveModel
 from ..protocol.bundled import resolve
-from ..protocol.loader import load_model, model_vocabulary
+from ..protocol.loader import model_vocabulary, read_text, validate_text
 from ..sim.truth import PlantTruth
 from .can_rig import CanSettings
 
@@ -98,5 +99,30 @@ class RigFile(BaseModel):
 
 def load_rig(path: str | Path) -> RigFile:
     """Load a rig file (a path, or a bundled rig's name); raise ProtocolError listing every
-    problem with file:line:column."""
-    return load_model(resolve("rigs", path), RigFile, model_vocabulary(RigFile), "rig file")
+    problem with file:line:column. A ``can.eds`` path is relative to the rig file; it comes
+    back absolute, checked to be a readable EDS."""
+    path = resolve("rigs", path)
+    text = read_text(path, "rig file")
+    base = path.resolve().parent
+    rig = validate_text(text, str(path), RigFile, model_vocabulary(RigFile),
+                        semantic=lambda r: _eds_problems(r, base))
+    if rig.can is not None and rig.can.eds:
+        eds = str((base / rig.can.eds).resolve())
+        rig = rig.model_copy(update={"can": rig.can.model_copy(update={"eds": eds})})
+    return rig
+
+
+def _eds_problems(rig: RigFile, base: Path) -> list[tuple]:
+    """The EDS named in the rig file must exist and parse (canopen's own EDS reader)."""
+    if rig.can is None or not rig.can.eds:
+        return []
+    eds = base / rig.can.eds
+    expected = "an EDS or DCF file (CiA 306), relative to the rig file"
+    if not eds.is_file():
+        return [(("can", "eds"), "no such EDS file", expected, str(eds))]
+    try:
+        import_od(str(eds), rig.can.node_id)
+    except Exception as e:  # noqa: BLE001 - any parse failure is the file's problem
+        return [(("can", "eds"), f"not a readable EDS ({type(e).__name__}: {e})", expected,
+                 str(eds))]
+    return []

@@ -144,7 +144,8 @@ class Worker:
         """Between trials: the idle loop at the bus cycle, commands, the watchdog."""
         self.send("ready", policy=self.policy, pid=os.getpid(), spin_us=self.spin_s * 1e6,
                   drive_identity=getattr(self.rig, "identity", {}),
-                  bus_load=getattr(self.rig, "bus_load", {}))
+                  bus_load=getattr(self.rig, "bus_load", {}),
+                  eds=getattr(self.rig, "eds_info", {}))
         dt, last_status = self.params.dt, 0.0
         next_tick = time.perf_counter()
         try:

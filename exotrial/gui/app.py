@@ -10,18 +10,17 @@ import argparse
 import os
 import sys
 
-from ..protocol.bundled import bundled_dir
-
 
 def parse(argv: list[str]) -> argparse.Namespace:
     ap = argparse.ArgumentParser(prog="exotrial-gui")
-    ap.add_argument("--protocol", default=str(bundled_dir("protocols") / "demo.yaml"),
-                    help="protocol file, or a bundled protocol's name (default: demo)")
-    ap.add_argument("--rig", default=str(bundled_dir("rigs") / "sim.yaml"),
-                    help="rig file, or a bundled rig's name (default: sim)")
+    ap.add_argument("--protocol", help="protocol file, or a bundled protocol's name (default: "
+                    "the setup dialog's last choice, else demo)")
+    ap.add_argument("--rig", help="rig file, or a bundled rig's name (default: the setup "
+                    "dialog's last choice, else sim)")
     ap.add_argument("--subject", default="demo01")
     ap.add_argument("--operator", default="")
-    ap.add_argument("--out", default="data")
+    ap.add_argument("--out", help="data folder (default: the setup dialog's last choice, "
+                    "else ./data)")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--resume", help="session folder to continue")
     ap.add_argument("--auto", action="store_true",
@@ -32,7 +31,7 @@ def parse(argv: list[str]) -> argparse.Namespace:
                     help="with no display: keep the real-time 1 kHz clock (default there: "
                          "simulated time)")
     ap.add_argument("--screenshot", metavar="DIR",
-                    help="save PNGs of both windows during the first sprint trial")
+                    help="save PNGs of both windows mid-session (a sprint trial, 3 trials done)")
     ap.add_argument("--fullscreen-screen", type=int, metavar="N",
                     help="show the subject display full screen on screen N")
     return ap.parse_args(argv)
@@ -60,4 +59,7 @@ def main(argv: list[str] | None = None) -> int:
     ctl = GuiController(args)
     if not ctl.start():
         return ctl.exit_code or 2  # 1 invalid input; 2 the setup dialog was cancelled
-    return app.exec() if not ctl.finished else ctl.exit_code
+    if ctl.finished:
+        return ctl.exit_code
+    ctl.looping = True
+    return app.exec()

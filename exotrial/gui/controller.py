@@ -10,6 +10,7 @@ from PySide6.QtWidgets import QApplication, QMessageBox
 
 from ..device.unreachable import RigUnreachable
 from ..protocol import ProtocolError
+from ..protocol.bundled import bundled_dir
 from ..session.runner import MAX_TRIES, State
 from ..session.setup import RigChanged, bring_up, new_session, resume_session
 from ..storage import StorageError
@@ -19,6 +20,9 @@ from .operator import OperatorWindow
 from .setup_dialog import SetupDialog
 from .subject_view import SubjectView
 
+DEFAULTS = {"protocol": str(bundled_dir("protocols") / "demo.yaml"),
+            "rig": str(bundled_dir("rigs") / "sim.yaml"), "out": "data"}
+
 
 class GuiController:
     def __init__(self, args):
@@ -26,11 +30,16 @@ class GuiController:
         self.finished = False
         self.exit_code = 0
         self.shots_taken = False
+        self.looping = False  # app.exec() is running (main sets it)
 
     def start(self) -> bool:
         a = self.args
-        values = {"subject": a.subject, "operator": a.operator, "protocol": a.protocol,
-                  "rig": a.rig, "out": a.out, "resume": a.resume}
+        # explicit arguments first; then (in the dialog) what the operator chose last time;
+        # then the bundled demo on the simulated rig. --auto never uses the remembered ones.
+        remembered = {} if a.auto else SetupDialog.remembered()
+        values = {"subject": a.subject, "operator": a.operator, "resume": a.resume}
+        for key, default in DEFAULTS.items():
+            values[key] = getattr(a, key) or remembered.get(key) or default
         while True:  # the setup dialog until a session opens with its rig up
             if not a.auto:
                 dlg = SetupDialog(values["protocol"], values["rig"], values["subject"],
@@ -110,8 +119,11 @@ class GuiController:
             w.buttons["reset"].click()
         elif r.state is State.READY and not self.bridge.busy:
             w.buttons["start_next"].click()
+        # mid-session: a sprint trial running with three trials in the overview (or the
+        # last trials, in a shorter session)
+        enough = len(r.results) >= min(3, len(r.s.plans) - 1)
         if (self.args.screenshot and not self.shots_taken and r.state is State.RUNNING
-                and r._running is not None and r._running.task == "sprint"
+                and r._running is not None and r._running.task == "sprint" and enough
                 and len(self.bridge.samples) > 2500):
             self.screenshots(Path(self.args.screenshot))
 
@@ -138,4 +150,5 @@ class GuiController:
         self.runner.close()
         n = len(self.runner.results)
         print(f"exotrial-gui: {n} trials recorded in {self.runner.s.store.folder}", flush=True)
-        QApplication.instance().exit(code)
+        if self.looping:  # only an event loop of ours is ended: an exit() with none running
+            QApplication.instance().exit(code)  # (a test's) stops queued signals arriving

@@ -1,11 +1,19 @@
-"""The operator window: schedule, live plots, device status, controls, alarm banner.
+"""The operator window: schedule, live plots, session overview, rig status, controls, banner.
 
 A view over :class:`SessionRunner`: every control calls a runner action and is enabled only
 when ``runner.check(action)`` allows it (the reason is in the tooltip otherwise). Plots are fed
-from the bridge's sample buffer at the frame rate, decimated for display only.
+from the bridge's sample buffer at the frame rate, decimated for display only. Between trials
+the status panel shows the rig as the worker's idle loop reports it. One dark theme for every
+panel (pyqtgraph's black plots, and the lists and labels beside them), see ``THEME``.
+
+Frame timing (as PsychoPy counts dropped frames): the interval of every frame of the window's
+60 Hz loop while a trial runs, summarised into the trial's HDF5 attributes
+(``frame_interval_*``, ``frames_dropped``: intervals over 1.5x the nominal 16.7 ms).
 """
 
 from __future__ import annotations
+
+import time
 
 import numpy as np
 import pyqtgraph as pg
@@ -20,6 +28,7 @@ from PySide6.QtWidgets import (
     QListWidgetItem,
     QMainWindow,
     QPushButton,
+    QSplitter,
     QVBoxLayout,
     QWidget,
 )
@@ -27,6 +36,7 @@ from PySide6.QtWidgets import (
 from ..device.trial import CH
 from ..session.runner import State
 from .bridge import RunnerBridge
+from .overview import SessionOverview
 from .subject_view import SubjectView
 
 PLOTS = (("theta", "θ (rad)", (-1.6, 1.6)), ("Omega_h", "Ω_h (rad/s)", (0, 6)),
@@ -38,6 +48,12 @@ CONTROLS = (("start_next", "Start next"), ("pause", "Pause"), ("resume", "Resume
 STATE_COLORS = {"pending": "#888", "running": "#1f77b4", "complete": "#2ca02c",
                 "aborted": "#d62728", "incomplete": "#ff7f0e", "skipped": "#aaa"}
 DISPLAY_POINTS = 600  # per curve on screen: decimated for display only
+FRAME_S = 1 / 60.0  # the display's nominal refresh interval
+#: the whole window in pyqtgraph's dark palette, so lists and labels match the plots
+THEME = ("QWidget{background:#101010;color:#dddddd}QListWidget{background:#181818;"
+         "border:1px solid #333}QLineEdit{background:#181818;border:1px solid #444}"
+         "QPushButton{background:#2a2a2a;border:1px solid #555;padding:5px}"
+         "QPushButton:disabled{color:#666}QToolTip{color:#111;background:#ffffe0}")
 
 
 class OperatorWindow(QMainWindow):
@@ -50,6 +66,11 @@ class OperatorWindow(QMainWindow):
         self._frame = 0
         self.t_c: dict[int, float | None] = {}
         self.status = {"backend": self.runner.worker_config.backend, "clock": self.runner.clock}
+        self.summary: dict[int, str] = {}  # one line per ended trial: t_c, max Ω_h, fault
+        self.frame_intervals: list[float] = []  # this trial's, for its HDF5 attributes
+        self._last_frame = 0.0
+        self.runner.trial_extras.append(self.frame_stats)
+        self.setStyleSheet(THEME)
         root = QWidget()
         self.setCentralWidget(root)
         outer = QVBoxLayout(root)
@@ -63,7 +84,12 @@ class OperatorWindow(QMainWindow):
         self.schedule.setMinimumWidth(330)
         body.addWidget(self.schedule)
         self.plots = self._make_plots()
-        body.addWidget(self.plots, 3)
+        self.overview = SessionOverview(self.runner)
+        middle = QSplitter(Qt.Vertical)
+        middle.addWidget(self.plots)
+        middle.addWidget(self.overview)
+        middle.setSizes([560, 240])
+        body.addWidget(middle, 3)
         body.addLayout(self._make_side(), 1)
         self._fill_schedule()
         self._render_status()
@@ -81,6 +107,7 @@ class OperatorWindow(QMainWindow):
         for i, (key, label, yr) in enumerate(PLOTS):
             plot = glw.addPlot(row=i, col=0)
             plot.setLabel("left", label)
+            plot.getAxis("left").enableAutoSIPrefix(False)  # the unit is in the label
             plot.enableAutoRange(False)
             plot.setYRange(*yr, padding=0)
             plot.setXRange(0, 15, padding=0)
@@ -89,10 +116,13 @@ class OperatorWindow(QMainWindow):
             plot.setMenuEnabled(False)
             plot.hideButtons()
             if key == "tau":
+                legend = plot.addLegend(offset=(-10, 2), labelTextSize="8pt")
                 self.curves["tau_s"] = plot.plot(pen=pg.mkPen("#ff7f0e", width=1),
-                                                 skipFiniteCheck=True)
+                                                 skipFiniteCheck=True, name="τ_s (sensor)")
                 self.curves["tau_cmd"] = plot.plot(pen=pg.mkPen("#1f77b4", width=1),
-                                                   skipFiniteCheck=True)
+                                                   skipFiniteCheck=True, name="τ_cmd")
+                legend.setColumnCount(2)
+                plot.setLabel("bottom", "t (s)")
             else:
                 self.curves[key] = plot.plot(pen=pg.mkPen("#1f77b4", width=1),
                                              skipFiniteCheck=True)
@@ -147,7 +177,9 @@ class OperatorWindow(QMainWindow):
             tc = self.t_c.get(plan.seq)
             tc_txt = f"  t_c={tc:.2f} s" if tc is not None else ""
             item = self.schedule.item(plan.seq)
-            item.setText(f"{plan.seq + 1:>2}. {plan.label}{catch}  — {state}{tc_txt}")
+            summary = self.summary.get(plan.seq, tc_txt)
+            item.setText(f"{plan.seq + 1:>2}. {plan.label}{catch}  — {state}{summary}")
+            item.setToolTip(item.text())
             item.setForeground(QColor(STATE_COLORS.get(state, "#000")))
 
     # ---- actions --------------------------------------------------------------------------
@@ -197,8 +229,11 @@ class OperatorWindow(QMainWindow):
             if res is not None:
                 self.trial_state[res.plan.seq] = res.outcome
                 self.t_c[res.plan.seq] = res.t_c
+                data = self.bridge.snapshot()
+                self.summary[res.plan.seq] = trial_summary(res, data)
+                self.overview.trial_ended(res, data)
             self.log_line(f"ended {info['plan']}: {info['outcome']}")
-            self.subject.show_message("Rest")
+            self.subject.show_message("Stopped" if r.state is State.FAULT else "Rest")
         elif what == "skipped":
             self.trial_state[info["seq"]] = "skipped"
         elif what in ("fault", "error"):
@@ -206,6 +241,7 @@ class OperatorWindow(QMainWindow):
                                 "far is saved. Press 'Reset after fault' to continue.")
             self.banner.show()
             self.log_line(f"FAULT: {info.get('reason')}")
+            self.subject.show_message("Stopped")
         elif what == "state" and info["new"] == "READY":
             self.banner.hide()
         elif what == "calibrated":
@@ -218,7 +254,29 @@ class OperatorWindow(QMainWindow):
         self.update_controls()
 
     # ---- frame ----------------------------------------------------------------------------
+    def frame_stats(self) -> dict:
+        """This trial's frame timing, for its HDF5 attributes (the runner asks at its end)."""
+        f = np.array(self.frame_intervals)
+        self.frame_intervals = []
+        if len(f) == 0:
+            return {}
+        return {"frame_interval_median_s": float(np.median(f)),
+                "frame_interval_p99_s": float(np.percentile(f, 99)),
+                "frame_interval_max_s": float(f.max()),
+                "frames_dropped": int(np.count_nonzero(f > 1.5 * FRAME_S)),
+                "frames": len(f) + 1}
+
+    def _count_frame(self) -> None:
+        now = time.perf_counter()
+        if self.bridge.busy and self.runner.state is State.RUNNING:
+            if self._last_frame:
+                self.frame_intervals.append(now - self._last_frame)
+            self._last_frame = now
+        else:
+            self._last_frame = 0.0
+
     def refresh(self) -> None:
+        self._count_frame()
         data = self.bridge.snapshot()
         if len(data):
             step = max(1, len(data) // DISPLAY_POINTS)
@@ -249,9 +307,43 @@ class OperatorWindow(QMainWindow):
         ic = "—" if r.I_c_calibrated is None else f"{r.I_c_calibrated:.3f}"
         oref = "—" if r.Omega_ref is None else f"{r.Omega_ref:.2f}"
         self.status_label.setText(
-            f"<b>State:</b> {r.state.value}<br><b>Backend:</b> {s.get('backend')} "
+            f"<b>State:</b> {r.state.value}<br>{self._rig_line()}<b>Backend:</b> "
+            f"{s.get('backend')} "
             f"({s.get('clock')}, {s.get('policy', '')})<br><b>Loop:</b> {rate:.0f} Hz, jitter "
             f"{s.get('jitter_us', 0):.0f} µs, late periods (last 1 s) {s.get('late', 0)}<br>"
             f"<b>Safety flags:</b> {s.get('flags', 0)}<br><b>Ω_ref:</b> {oref} rad/s &nbsp; "
             f"<b>I_c calibrated:</b> {ic} kg·m²<br><b>Progress:</b> {r.next_index}/"
-            f"{len(r.s.plans)}")
+            f"{len(r.s.plans)}{self._frames_line()}")
+
+    def _rig_line(self) -> str:
+        """Between trials: the rig as the worker's idle loop sees it (is it alive?)."""
+        if self.bridge.busy:
+            return ""
+        idle = self.runner.idle_status
+        if not idle:
+            return "<b>Rig:</b> not started<br>"
+        hb = idle.get("heartbeat_age_ms")
+        return (f"<b>Rig (idle):</b> θ {idle['theta']:+.3f} rad, τ_s {idle['tau_s']:+.2f} N·m, "
+                f"IMU {idle['acc']:+.1f} rad/s², {idle['gyro']:+.2f} rad/s; drive "
+                f"{idle.get('drive', '?')}" + (f", heartbeat {hb:.0f} ms ago" if hb is not None
+                                               else "") + f"; bus {idle.get('bus', '?')}<br>")
+
+    def _frames_line(self) -> str:
+        f = self.frame_intervals
+        if len(f) < 2:
+            return ""
+        dropped = sum(1 for x in f if x > 1.5 * FRAME_S)
+        return (f"<br><b>Frames:</b> median {np.median(f) * 1e3:.1f} ms, max "
+                f"{max(f) * 1e3:.0f} ms, dropped {dropped}")
+
+
+def trial_summary(res, data: np.ndarray) -> str:
+    """The schedule's one line for an ended trial: t_c, max Ω_h, the fault if any."""
+    parts = []
+    if res.t_c is not None:
+        parts.append(f"t_c={res.t_c:.2f} s")
+    if len(data):
+        parts.append(f"max Ω_h={np.max(data[:, CH['Omega_h']]):.2f}")
+    if res.fault:
+        parts.append(f"fault: {res.fault[:40]}")
+    return ("  " + ", ".join(parts)) if parts else ""

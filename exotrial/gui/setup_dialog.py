@@ -1,9 +1,14 @@
-"""Session setup: subject, operator, protocol (validated on pick), rig, data folder, resume."""
+"""Session setup: subject, operator, protocol (validated on pick), rig, data folder, resume.
+
+Paths are shown whole, elided in the middle (the full path in the tooltip); the last protocol,
+rig and data folder are remembered between launches (``QSettings``, organisation "exotrial").
+"""
 
 from __future__ import annotations
 
 from pathlib import Path
 
+from PySide6.QtCore import QSettings, Qt
 from PySide6.QtWidgets import (
     QDialog,
     QDialogButtonBox,
@@ -18,6 +23,7 @@ from PySide6.QtWidgets import (
 
 from ..device.rigfile import load_rig
 from ..protocol import ProtocolError, expand, expected_duration_s, load_protocol
+from ..protocol.bundled import resolve
 from ..storage.ids import id_problem
 
 
@@ -27,7 +33,9 @@ class SetupDialog(QDialog):
     def __init__(self, protocol: str, rig: str, subject: str, out: str):
         super().__init__()
         self.setWindowTitle("exotrial — new session")
+        self.setMinimumWidth(640)
         form = QFormLayout(self)
+        self.shown: dict[str, QLabel] = {}  # the resolved path under each path field
         self.subject = QLineEdit(subject)
         self.operator = QLineEdit()
         self.protocol = self._path_row(form, "Protocol", protocol, "YAML (*.yaml *.yml)")
@@ -45,12 +53,39 @@ class SetupDialog(QDialog):
         form.addRow(self.problems)
         self.buttons = QDialogButtonBox(QDialogButtonBox.Ok | QDialogButtonBox.Cancel)
         self.buttons.button(QDialogButtonBox.Ok).setText("Start")
+        self.buttons.accepted.connect(self._remember)
         self.buttons.accepted.connect(self.accept)
         self.buttons.rejected.connect(self.reject)
         form.addRow(self.buttons)
         for edit in (self.protocol, self.rig, self.subject, self.operator):
             edit.textChanged.connect(self.validate)
+        for edit in (self.protocol, self.rig):
+            edit.textChanged.connect(lambda _t, e=edit: self._show_path(e))
+            self._show_path(edit)
         self.validate()
+
+    @staticmethod
+    def remembered() -> dict:
+        """The protocol, rig and data folder chosen at the last Start (empty the first time)."""
+        s = QSettings("exotrial", "exotrial-gui")
+        return {k: s.value(k) for k in ("protocol", "rig", "out") if s.value(k)}
+
+    def _remember(self) -> None:
+        s = QSettings("exotrial", "exotrial-gui")
+        for key, edit in (("protocol", self.protocol), ("rig", self.rig), ("out", self.out)):
+            s.setValue(key, edit.text())
+
+    def _show_path(self, edit: QLineEdit) -> None:
+        """The whole path (a bundled name resolved), elided in the middle; full in the tooltip."""
+        kind = "protocols" if edit is self.protocol else "rigs"
+        try:
+            full = str(resolve(kind, edit.text()).resolve())
+        except (OSError, ValueError):
+            full = edit.text()
+        label = self.shown[kind]
+        label.setText(label.fontMetrics().elidedText(full, Qt.ElideMiddle, 560))
+        label.setToolTip(full)
+        edit.setToolTip(full)
 
     def _path_row(self, form: QFormLayout, label: str, value: str, filt: str) -> QLineEdit:
         edit = QLineEdit(value)
@@ -62,6 +97,10 @@ class SetupDialog(QDialog):
         lay.addWidget(edit, 1)
         lay.addWidget(browse)
         form.addRow(label, row)
+        shown = QLabel()
+        shown.setStyleSheet("color:#777")
+        form.addRow("", shown)
+        self.shown["protocols" if label == "Protocol" else "rigs"] = shown
         return edit
 
     def _browse(self, edit: QLineEdit, filt: str) -> None:

@@ -133,6 +133,9 @@ class SessionRunner:
         self.device: DeviceClient | None = None
         self.poll_s = 0.0005  # session-side read interval (a GUI sets a few ms: fewer wake-ups)
         self.live: list[Callable[[np.ndarray], None]] = []  # sample taps (the GUI's plots)
+        #: more attributes for each trial's file, asked for as it is written (a view's own
+        #: measurements of the trial, e.g. the GUI's frame timing)
+        self.trial_extras: list[Callable[[], dict]] = []
         self._restore_values()
 
     def open_device(self) -> DeviceClient:
@@ -153,10 +156,11 @@ class SessionRunner:
         return self.device
 
     def _record_rig(self, info: dict) -> None:
-        """The rig as it came up (CAN: the drive's 0x1018 identity, the bus load estimate)
+        """The rig as it came up (CAN: the drive's 0x1018 identity, its EDS and the EDS's
+        SHA-256, the bus load estimate)
         goes into the manifest: which drive ran this session's trials."""
         store = self.s.store
-        came_up = {k: info[k] for k in ("drive_identity", "bus_load") if info.get(k)}
+        came_up = {k: info[k] for k in ("drive_identity", "eds", "bus_load") if info.get(k)}
         if came_up and store.manifest.get("rig_came_up") != came_up:
             store.manifest["rig_came_up"] = came_up
             store.save_manifest()
@@ -379,6 +383,8 @@ class SessionRunner:
                  "difficulty_reported": bool(difficulty),
                  "operator_notes": "\n".join(self._trial_notes)}
         self._trial_notes = []
+        for extra in self.trial_extras:  # e.g. the GUI's frame timing of this trial
+            attrs.update(extra())
         try:
             path = self.s.store.write_trial(plan_attrs(plan), CHANNELS, data, attrs,
                                             info.get("events", []))

@@ -1,7 +1,8 @@
 """A simulated CiA 402 servo drive (and the rig's CAN sensors) on a real python-can bus.
 
-It is the CAN rig's test partner, refusing what real drives refuse: it answers expedited SDOs
-for the objects it has (unknown object 0x06020000, read-only 0x06010002, a PDO mapping written
+It is the CAN rig's test partner, refusing what real drives refuse. Its object dictionary is
+loaded from its EDS (:mod:`exotrial.sim.drive_eds`, or another drive's). It answers expedited
+SDOs for the objects it has (unknown object 0x06020000, read-only 0x06010002, a PDO mapping written
 while the PDO is valid or its count non-zero 0x06010000, PDO parameters outside
 PRE-OPERATIONAL 0x08000022); sends TPDO1 on SYNC only for transmission types 1-240; lets
 0x6061 follow 0x6060 only for a mode 0x6502 lists; follows NMT (reset communication restores
@@ -21,15 +22,30 @@ import math
 import struct
 import threading
 import time
+from pathlib import Path
 
 import can
+from canopen.objectdictionary import ODVariable, import_od
 
+from .drive_eds import EDS_PATH
 from .rig import SimRig
+
+
+def eds_dictionary(eds: Path, node_id: int) -> tuple[dict, set]:
+    """Every variable of an EDS with its default value encoded, and the read-only ones."""
+    od = import_od(str(eds), node_id)
+    values, read_only = {}, set()
+    for obj in od.values():
+        for var in [obj] if isinstance(obj, ODVariable) else obj.values():
+            key = (var.index, var.subindex)
+            values[key] = var.encode_raw(var.default if var.default is not None else 0)
+            if var.access_type in ("ro", "const"):
+                read_only.add(key)
+    return values, read_only
 
 SW_FAULT = 0x0008
 #: 0x6502 bit of each mode of operation (CiA 402): PP, PV, TQ, HM, IP, CSP, CSV, CST
 MODE_BITS = {1: 0, 3: 2, 4: 3, 6: 5, 7: 6, 8: 7, 9: 8, 10: 9}
-READ_ONLY = {0x1018, 0x6061, 0x6502}
 PDO_OBJECTS = (0x1400, 0x1600, 0x1800, 0x1A00)
 ABORT = {"no object": 0x06020000, "read only": 0x06010002, "access": 0x06010000,
          "state": 0x08000022}
@@ -40,17 +56,14 @@ SW = {"switch_on_disabled": 0x0040, "ready": 0x0021, "switched_on": 0x0023,
 
 class SimulatedDrive(can.Listener):
     def __init__(self, bus: can.BusABC, rig: SimRig, node_id: int, sensor_ids: dict,
-                 rated_torque_Nm: float, counts_per_rev: int, counter: bool = False):
+                 rated_torque_Nm: float, counts_per_rev: int, counter: bool = False,
+                 eds: Path | None = None):
         self.bus, self.rig, self.id = bus, rig, node_id
         self.sensor_ids, self.rated, self.cpr = sensor_ids, rated_torque_Nm, counts_per_rev
-        self.od: dict[tuple[int, int], bytes] = {
-            (0x1018, 1): struct.pack("<I", 0x00EC0001), (0x1018, 2): struct.pack("<I", 0x402),
-            (0x1018, 3): struct.pack("<I", 0x00010000), (0x1018, 4): struct.pack("<I", 1),
-            (0x6007, 0): struct.pack("<h", 1), (0x605A, 0): struct.pack("<h", 2),
-            (0x6060, 0): struct.pack("<b", 0), (0x6061, 0): struct.pack("<b", 0),
-            (0x6502, 0): struct.pack("<I", (1 << 7) | (1 << 8) | (1 << 9)),
-            (0x60C2, 1): struct.pack("<B", 1), (0x60C2, 2): struct.pack("<b", -3)}
-        self.od.update(self._communication_defaults())
+        #: the object dictionary from the drive's EDS: (index, sub) -> value bytes, as a drive
+        #: holds it at power-on; the EDS's read-only objects refuse writes
+        self.od, self.read_only = eds_dictionary(eds or EDS_PATH, node_id)
+        self._power_on = dict(self.od)
         self.nmt = "PRE-OPERATIONAL"
         self.state = "switch_on_disabled"
         self.target = 0.0
@@ -72,16 +85,9 @@ class SimulatedDrive(can.Listener):
         self._watch.start()
 
     def _communication_defaults(self) -> dict:
-        """CiA 301 communication objects at power-on (and after reset communication): no
-        heartbeats, RPDO1/TPDO1 valid with a default mapping, TPDO1 event-driven (255)."""
-        n = self.id
-        return {(0x1016, 1): struct.pack("<I", 0), (0x1017, 0): struct.pack("<H", 0),
-                (0x1400, 1): struct.pack("<I", 0x200 + n), (0x1400, 2): bytes([255]),
-                (0x1600, 0): bytes([1]), (0x1600, 1): struct.pack("<I", 0x60400010),
-                (0x1600, 2): struct.pack("<I", 0), (0x1800, 1): struct.pack("<I", 0x180 + n),
-                (0x1800, 2): bytes([255]), (0x1A00, 0): bytes([1]),
-                (0x1A00, 1): struct.pack("<I", 0x60410010), (0x1A00, 2): struct.pack("<I", 0),
-                (0x1A00, 3): struct.pack("<I", 0)}
+        """CiA 301 communication objects (0x1000-0x1FFF) as at power-on: what reset
+        communication restores (no heartbeats, PDOs valid with the EDS's default mapping)."""
+        return {k: v for k, v in self._power_on.items() if 0x1000 <= k[0] < 0x2000}
 
     def _u(self, index: int, sub: int, fmt: str = "<I") -> int:
         raw = self.od[(index, sub)]
@@ -164,7 +170,7 @@ class SimulatedDrive(can.Listener):
         """Why a real drive would refuse this write ("" when it accepts it)."""
         if (index, sub) not in self.od:
             return "no object"
-        if index in READ_ONLY:
+        if (index, sub) in self.read_only:
             return "read only"
         if index in PDO_OBJECTS:
             if self.nmt != "PRE-OPERATIONAL":

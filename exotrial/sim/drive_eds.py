@@ -1,0 +1,111 @@
+"""The simulated drive's electronic data sheet (EDS, CiA 306), written by the project.
+
+The simulated drive (:mod:`exotrial.sim.can_drive`) loads its object dictionary from this file
+(objects, access types, defaults) exactly as a real drive's EDS describes a real one, and the
+CAN rig checks its start-up against it. It holds the CiA 301 communication objects and the CiA
+402 objects the rig uses. ``python -m exotrial.sim.drive_eds`` rewrites the bundled file;
+tests/test_can.py checks that the committed file is what this module writes.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+EDS_PATH = Path(__file__).resolve().parent.parent / "bundled" / "eds" / "exotrial-sim-drive.eds"
+IDENTITY = {"vendor_id": 0x00EC0001, "product_code": 0x00000402, "revision": 0x00010000}
+U8, U16, U32, I8, I16, I32 = 0x0005, 0x0006, 0x0007, 0x0002, 0x0003, 0x0004
+
+#: (index, name, [(sub, name, data type, access, default, PDO-mappable)]); sub None: a variable
+OBJECTS: list[tuple[int, str, list]] = [
+    (0x1000, "Device type", [(None, "", U32, "ro", "0x00020192", 0)]),
+    (0x1001, "Error register", [(None, "", U8, "ro", "0", 0)]),
+    (0x1016, "Consumer heartbeat time", [(0, "Highest sub-index supported", U8, "ro", "1", 0),
+                                         (1, "Consumer heartbeat time 1", U32, "rw", "0", 0)]),
+    (0x1017, "Producer heartbeat time", [(None, "", U16, "rw", "0", 0)]),
+    (0x1018, "Identity object", [
+        (0, "Highest sub-index supported", U8, "ro", "4", 0),
+        (1, "Vendor-ID", U32, "ro", f"0x{IDENTITY['vendor_id']:08X}", 0),
+        (2, "Product code", U32, "ro", f"0x{IDENTITY['product_code']:08X}", 0),
+        (3, "Revision number", U32, "ro", f"0x{IDENTITY['revision']:08X}", 0),
+        (4, "Serial number", U32, "ro", "0x00000001", 0)]),
+    (0x1400, "RPDO1 communication parameter", [
+        (0, "Highest sub-index supported", U8, "ro", "2", 0),
+        (1, "COB-ID used by RPDO", U32, "rw", "$NODEID+0x200", 0),
+        (2, "Transmission type", U8, "rw", "255", 0)]),
+    (0x1600, "RPDO1 mapping parameter", [
+        (0, "Number of mapped objects", U8, "rw", "1", 0),
+        (1, "Mapped object 1", U32, "rw", "0x60400010", 0),
+        (2, "Mapped object 2", U32, "rw", "0x00000000", 0)]),
+    (0x1800, "TPDO1 communication parameter", [
+        (0, "Highest sub-index supported", U8, "ro", "2", 0),
+        (1, "COB-ID used by TPDO", U32, "rw", "$NODEID+0x180", 0),
+        (2, "Transmission type", U8, "rw", "255", 0)]),
+    (0x1A00, "TPDO1 mapping parameter", [
+        (0, "Number of mapped objects", U8, "rw", "1", 0),
+        (1, "Mapped object 1", U32, "rw", "0x60410010", 0),
+        (2, "Mapped object 2", U32, "rw", "0x00000000", 0),
+        (3, "Mapped object 3", U32, "rw", "0x00000000", 0)]),
+    (0x6007, "Abort connection option code", [(None, "", I16, "rw", "1", 0)]),
+    (0x603F, "Error code", [(None, "", U16, "ro", "0", 1)]),
+    (0x6040, "Controlword", [(None, "", U16, "rw", "0", 1)]),
+    (0x6041, "Statusword", [(None, "", U16, "ro", "0", 1)]),
+    (0x605A, "Quick stop option code", [(None, "", I16, "rw", "2", 0)]),
+    (0x6060, "Modes of operation", [(None, "", I8, "rw", "0", 0)]),
+    (0x6061, "Modes of operation display", [(None, "", I8, "ro", "0", 1)]),
+    (0x6064, "Position actual value", [(None, "", I32, "ro", "0", 1)]),
+    (0x6071, "Target torque", [(None, "", I16, "rw", "0", 1)]),
+    (0x6077, "Torque actual value", [(None, "", I16, "ro", "0", 1)]),
+    (0x60C2, "Interpolation time period", [
+        (0, "Highest sub-index supported", U8, "ro", "2", 0),
+        (1, "Interpolation time period value", U8, "rw", "1", 0),
+        (2, "Interpolation time index", I8, "rw", "-3", 0)]),
+    (0x6502, "Supported drive modes", [(None, "", U32, "ro", "0x00000380", 0)]),  # CSP CSV CST
+]
+
+
+def _entry(section: str, name: str, dtype: int, access: str, default: str, pdo: int) -> str:
+    return (f"[{section}]\nParameterName={name}\nObjectType=0x7\nDataType=0x{dtype:04X}\n"
+            f"AccessType={access}\nDefaultValue={default}\nPDOMapping={pdo}\n")
+
+
+def eds_text() -> str:
+    """The EDS, as CiA 306 lays it out."""
+    ident = IDENTITY
+    head = ("[FileInfo]\nFileName=exotrial-sim-drive.eds\nFileVersion=1\nFileRevision=0\n"
+            "EDSVersion=4.0\nDescription=exotrial's simulated CiA 402 knee-exoskeleton drive\n"
+            "CreatedBy=exotrial\n\n[DeviceInfo]\nVendorName=exotrial (simulated)\n"
+            f"VendorNumber=0x{ident['vendor_id']:08X}\nProductName=Simulated CiA 402 drive\n"
+            f"ProductNumber=0x{ident['product_code']:08X}\n"
+            f"RevisionNumber=0x{ident['revision']:08X}\nOrderCode=\n"
+            + "".join(f"BaudRate_{b}={int(b == 1000)}\n"
+                      for b in (10, 20, 50, 125, 250, 500, 800, 1000))
+            + "SimpleBootUpMaster=0\nSimpleBootUpSlave=1\nGranularity=8\n"
+            "DynamicChannelsSupported=0\nGroupMessaging=0\nNrOfRXPDO=1\nNrOfTXPDO=1\n"
+            "LSS_Supported=0\n\n[DummyUsage]\n"
+            + "".join(f"Dummy000{i}=0\n" for i in range(1, 8)) + "\n[Comments]\nLines=0\n\n")
+    mandatory = [0x1000, 0x1001, 0x1018]
+    optional = [i for i, _, _ in OBJECTS if i < 0x2000 and i not in mandatory]
+    profile = [i for i, _, _ in OBJECTS if i >= 0x6000]
+    lists = ""
+    for title, indices in (("MandatoryObjects", mandatory),
+                           ("OptionalObjects", optional + profile)):
+        lists += f"[{title}]\nSupportedObjects={len(indices)}\n"
+        lists += "".join(f"{n}=0x{i:04X}\n" for n, i in enumerate(indices, 1)) + "\n"
+    lists += "[ManufacturerObjects]\nSupportedObjects=0\n\n"
+    body = ""
+    for index, name, entries in OBJECTS:
+        if entries[0][0] is None:
+            _, _, dtype, access, default, pdo = entries[0]
+            body += _entry(f"{index:04X}", name, dtype, access, default, pdo) + "\n"
+            continue
+        body += f"[{index:04X}]\nParameterName={name}\nObjectType=0x9\nSubNumber={len(entries)}\n\n"
+        for sub, sub_name, dtype, access, default, pdo in entries:
+            body += _entry(f"{index:04X}sub{sub}", sub_name, dtype, access, default, pdo) + "\n"
+    return head + lists + body
+
+
+if __name__ == "__main__":
+    EDS_PATH.parent.mkdir(parents=True, exist_ok=True)
+    EDS_PATH.write_text(eds_text(), encoding="utf-8")
+    print(f"wrote {EDS_PATH}", file=sys.stderr)
