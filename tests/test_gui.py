@@ -239,3 +239,18 @@ def test_setup_dialog_remembers_and_shows_whole_paths(qtbot, tmp_path):
     d.buttons.accepted.emit()
     assert SetupDialog.remembered() == {"protocol": "demo", "rig": str(ROOT / "rigs/can-sim.yaml"),
                                         "out": str(tmp_path / "d1")}
+
+
+def test_on_one_screen_the_subject_display_is_beside_the_operator_window(fast, qtbot):
+    """A lab monitor and a laptop screen: side by side, neither over the other."""
+    from PySide6.QtCore import QRect
+
+    from exotrial.gui.controller import place_side_by_side
+
+    runner, bridge, win, subject = fast
+    for w, h in ((1920, 1080), (1366, 768)):
+        place_side_by_side(win, subject, QRect(0, 0, w, h))
+        qtbot.wait(50)
+        op, subj = win.geometry(), subject.geometry()
+        assert not op.intersects(subj), (w, op, subj)
+        assert subj.right() <= w and subj.width() >= w // 3 - 1

@@ -24,6 +24,15 @@ sys.path.insert(0, str(ROOT / "bench"))
 ASSIST = TrialSpec(15.0, True, True, ((0.0, -0.14),), 2.4, 1.0)
 
 
+def can_sim_limits(cfg):
+    """A test over can_sim that is not about freshness: the limits of rigs/can-sim.yaml (its
+    simulated drive is a thread here and on a loaded 2-core VM sometimes answers 4-10 ms late;
+    a real drive never does, and the real rig keeps 3 periods)."""
+    cfg.limits["torque_max_age_s"] = 0.010
+    cfg.can = {**(cfg.can or {}), "lost_tpdo_limit": 20}
+    return cfg
+
+
 def config(clock="fast", **kw):
     # Tests not about deadlines tolerate this VM's rare >20 ms stalls and, under load, its
     # late periods (deadline tests set max_period_s and keep the real late-period limit).
@@ -294,7 +303,7 @@ def test_sensor_stops_mid_assist_trips_stale_and_holds_the_arm(clock, backend, s
     much, and in real time a late answer may add a period."""
     can = ({"interface": "virtual", "channel": f"stale-{sensor}-{clock}"}
            if backend == "can_sim" else None)
-    at = 2.0 if backend == "sim" else 1.0
+    at = 2.0 if backend == "sim" else 0.5  # can_sim: early, less time for a VM stall first
     client = DeviceClient(config(clock, backend=backend, can=can,
                                  inject={"sensor_drop": sensor, "sensor_drop_at_s": at}))
     try:
@@ -314,11 +323,12 @@ def test_sensor_stops_mid_assist_trips_stale_and_holds_the_arm(clock, backend, s
 
 
 def test_real_time_assist_trial_over_can_sim_completes():
-    """The whole CAN path in real time (RPDO, SYNC, heartbeats, TPDO, sensor frames) with the
-    rig file's defaults: a late answer is never taken for the next tick's (the observer
+    """The whole CAN path in real time (RPDO, SYNC, heartbeats, TPDO, sensor frames) with
+    rigs/can-sim.yaml's limits: a late answer is never taken for the next tick's (the observer
     predicts through it), so the coupled loop is as calm as on the simulated rig."""
-    client = DeviceClient(config("realtime", backend="can_sim",
-                                 can={"interface": "virtual", "channel": "rt-assist"}))
+    client = DeviceClient(can_sim_limits(config("realtime", backend="can_sim",
+                                                can={"interface": "virtual",
+                                                     "channel": "rt-assist"})))
     try:
         data, info = client.run_trial(short(3.0))
     finally:
@@ -339,8 +349,9 @@ def test_drifting_sensor_trips_implausible(clock, backend, sensor, rate, words):
     passed its bound (4 rad/s², 1.5 N·m) for 0.25 s, with zero torque, before the other checks."""
     can = {"interface": "virtual", "channel": f"drift-{sensor}-{clock}"}
     inject = {"sensor_drift": sensor, "sensor_drift_at_s": 0.5, "sensor_drift_rate": rate}
-    client = DeviceClient(config(clock, backend=backend, inject=inject,
-                                 **({"can": can} if backend == "can_sim" else {})))
+    cfg = config(clock, backend=backend, inject=inject,
+                 **({"can": can} if backend == "can_sim" else {}))
+    client = DeviceClient(can_sim_limits(cfg) if backend == "can_sim" else cfg)
     try:
         data, info = client.run_trial(TrialSpec(6.0, True, False, ((0.0, -0.12),), 0.0, 1.0))
     finally:
@@ -354,4 +365,21 @@ def test_drifting_sensor_trips_implausible(clock, backend, sensor, rate, words):
     # answers (ticks that predict only) add some
     slack = 0.25 + (0.25 if backend == "sim" else 0.6)
     assert passed < info["t_end"] < passed + slack, info["t_end"]
+    assert data[-1, CH["tau_cmd"]] == 0.0
+
+
+@pytest.mark.parametrize("clock", ["fast", "realtime"])
+def test_delayed_imu_frames_trip_implausible_over_can_sim(clock):
+    """The IMU's frames keep coming, counters in order, but 20 frames (100 ms) late: fresh
+    by every freshness test, wrong by the encoder's second difference."""
+    can = {"interface": "virtual", "channel": f"delay-{clock}", "sensor_counter": True}
+    inject = {"sensor_drop": "imu", "sensor_drop_at_s": 1.0, "sensor_drop_kind": "delay:20"}
+    client = DeviceClient(can_sim_limits(config(clock, backend="can_sim", can=can,
+                                                inject=inject)))
+    try:
+        data, info = client.run_trial(TrialSpec(8.0, True, False, ((0.0, -0.12),), 0.0, 1.0))
+    finally:
+        client.close()
+    assert info["fault_code"] == sf.SENSOR_IMPLAUSIBLE, info["fault"]
+    assert "IMU" in info["fault"] and 0.9 < info["t_end"] < 8.0
     assert data[-1, CH["tau_cmd"]] == 0.0

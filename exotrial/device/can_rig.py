@@ -156,6 +156,14 @@ class CanRig(can.Listener):
         self.eds_info = ({"eds": settings.eds, "eds_sha256": hashlib.sha256(
             Path(settings.eds).read_bytes()).hexdigest()} if settings.eds else {})
         self.node = self.network.add_node(canopen.RemoteNode(settings.node_id, self.od))
+        self._last_sdo = (0, 0)  # the object of the latest SDO download, for messages
+        download = self.node.sdo.download
+
+        def tracked(index, subindex, data, force_segment=False):
+            self._last_sdo = (index, subindex)
+            return download(index, subindex, data, force_segment)
+
+        self.node.sdo.download = tracked  # canopen's PdoMap.save() writes through it
         self.network.connect()
         self.network.notifier.add_listener(self)
         self.fault: str | None = None
@@ -273,7 +281,10 @@ class CanRig(can.Listener):
         self._write(0x60C2, 1, "<B", value)
         self._write(0x60C2, 2, "<b", exponent)
         for comm, mapping, base, entries in (RPDO1, TPDO1):
-            self._configure_pdo(comm, mapping, base + c.node_id, entries)
+            if len(self.od):  # canopen's PDO maps, from the EDS
+                self._save_pdo_map(comm, base + c.node_id, entries)
+            else:  # no EDS: the same CiA 301 sequence by plain SDO
+                self._configure_pdo(comm, mapping, base + c.node_id, entries)
         self._write(0x6060, 0, "<b", CST_MODE)
         self._await_mode(CST_MODE)
         consumer = self._read(0x1016, 1, "<I")
@@ -302,6 +313,22 @@ class CanRig(can.Listener):
             self._write(mapping, i, "<I", entry)
         self._write(mapping, 0, "<B", len(entries))
         self._write(comm, 1, "<I", cob_id)
+
+    def _save_pdo_map(self, comm: int, cob_id: int, entries: tuple) -> None:
+        """One PDO through canopen's PdoMap (its save(): COB-ID invalidated, transmission
+        type, mapping count 0, entries, count, COB-ID valid again), every SYNC."""
+        pdo = (self.node.rpdo if comm == RPDO1[0] else self.node.tpdo)[1]
+        pdo.clear()
+        for entry in entries:
+            pdo.add_variable(entry >> 16, (entry >> 8) & 0xFF, entry & 0xFF)
+        pdo.cob_id, pdo.trans_type, pdo.enabled = cob_id, 1, True
+        try:
+            pdo.save()
+        except SdoError as e:
+            raise CanSetupError(self._sdo_failed("writing", *self._last_sdo, e)) from e
+        # the loop reads TPDO1 itself (on_message_received): canopen's own decoding of every
+        # frame would only cost the receive thread time
+        self.network.unsubscribe(pdo.cob_id, pdo.on_message)
 
     def _await_mode(self, mode: int) -> None:
         """0x6061 must follow 0x6060 (canopen's own mode setter only logs on a timeout)."""

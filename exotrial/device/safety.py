@@ -88,7 +88,7 @@ class Trip:
     def __str__(self) -> str:
         vals = ", ".join(f"{k}={v:.3g}" for k, v in self.values.items())
         detail = f": {self.detail}" if self.detail else ""
-        return f"{self.reason}{detail} at t={self.t:.3f} s ({vals})"
+        return f"{self.reason}{detail} at t={self.t:.3f} s" + (f" ({vals})" if vals else "")
 
 
 class Safety:

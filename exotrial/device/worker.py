@@ -68,7 +68,8 @@ class WorkerConfig:
     #: fault injection for tests: {"stall_at_s", "stall_ms"} (real time),
     #: {"sensor_fault": "nan" | "full_scale" | "frozen", "sensor_at_s"} and
     #: {"idle_stall_after_s", "idle_stall_ms"} (the idle loop freezes once) and
-    #: {"sensor_drop": "torque" | "imu", "sensor_drop_at_s"} (its frames stop) and
+    #: {"sensor_drop": "torque" | "imu", "sensor_drop_at_s"} (its frames stop; can_sim:
+    #: "sensor_drop_kind" "freeze" or "delay:N" frames instead) and
     #: {"sensor_drift": "torque" | "imu", "sensor_drift_at_s", "sensor_drift_rate"} (its zero
     #: ramps away, per s)
     inject: dict = field(default_factory=dict)
@@ -132,7 +133,8 @@ class Worker:
 
     def _drop_sensor(self, sensor: str, at_s: float) -> None:
         if self._drive_sim is not None:  # can_sim: the simulated drive stops sending it
-            self._drive_sim.sensor_faults[sensor] = ("stop", at_s)
+            kind = self.cfg.inject.get("sensor_drop_kind", "stop")  # or "freeze", "delay:N"
+            self._drive_sim.sensor_faults[sensor] = (kind, at_s)
         else:
             setattr(self.rig, f"drop_{sensor}_at", at_s)
 

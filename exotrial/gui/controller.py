@@ -24,6 +24,17 @@ DEFAULTS = {"protocol": str(bundled_dir("protocols") / "demo.yaml"),
             "rig": str(bundled_dir("rigs") / "sim.yaml"), "out": "data"}
 
 
+def place_side_by_side(operator, subject, area) -> None:
+    """The operator window on the left of ``area``, the subject display on its right, sized
+    so that neither covers the other (the subject display gets at least a third)."""
+    gap = 8  # room for a window manager's frame
+    subject_w = max(area.width() // 3, min(640, area.width() - 900))
+    operator_w = area.width() - subject_w - gap
+    operator.setGeometry(area.x(), area.y(), operator_w, area.height())
+    subject.setGeometry(area.x() + operator_w + gap, area.y(), subject_w,
+                        min(area.height(), subject_w * 9 // 16 + 1))
+
+
 class GuiController:
     def __init__(self, args):
         self.args = args
@@ -89,14 +100,18 @@ class GuiController:
         return None
 
     def _place_subject(self, screen_no: int | None) -> None:
+        """Full screen on the chosen screen (default: the second, if there is one); on one
+        screen, a window beside the operator window, never over its controls."""
         screens = QGuiApplication.screens()
+        if screen_no is None and len(screens) > 1:
+            screen_no = 1
         if screen_no is not None and 0 <= screen_no < len(screens):
             self.subject.setScreen(screens[screen_no])
             self.subject.move(screens[screen_no].geometry().topLeft())
             self.subject.showFullScreen()
-        else:
-            self.subject.resize(960, 540)
-            self.subject.show()
+            return
+        place_side_by_side(self.window, self.subject, screens[0].availableGeometry())
+        self.subject.show()
 
     def drive(self) -> None:
         """--auto: press what an operator would press, through the same buttons."""

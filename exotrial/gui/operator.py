@@ -42,9 +42,10 @@ from .subject_view import SubjectView
 PLOTS = (("theta", "θ (rad)", (-1.6, 1.6)), ("Omega_h", "Ω_h (rad/s)", (0, 6)),
          ("e_x", "e_x (rad)", (-4, 4)), ("I_c", "I_c (kg·m²)", (-0.25, 0.05)),
          ("tau", "τ_s, τ_cmd (N·m)", (-20, 20)))  # fixed ranges: static axes redraw cheaply
-CONTROLS = (("start_next", "Start next"), ("pause", "Pause"), ("resume", "Resume"),
-            ("abort", "Abort trial"), ("repeat", "Repeat trial"), ("skip", "Skip"),
-            ("reset", "Reset after fault"), ("mark_difficulty", "Subject reports difficulty"))
+#: action, button text with its Alt mnemonic (an operator's hands stay on the keyboard)
+CONTROLS = (("start_next", "&Start next"), ("pause", "&Pause"), ("resume", "Res&ume"),
+            ("abort", "&Abort trial"), ("repeat", "Re&peat trial"), ("skip", "S&kip"),
+            ("reset", "&Reset after fault"), ("mark_difficulty", "Subject reports &difficulty"))
 STATE_COLORS = {"pending": "#888", "running": "#1f77b4", "complete": "#2ca02c",
                 "aborted": "#d62728", "incomplete": "#ff7f0e", "skipped": "#aaa"}
 DISPLAY_POINTS = 600  # per curve on screen: decimated for display only

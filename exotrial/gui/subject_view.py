@@ -15,7 +15,7 @@ class SubjectView(QWidget):
     def __init__(self):
         super().__init__()
         self.setWindowTitle("exotrial — subject display")
-        self.setMinimumSize(640, 360)
+        self.setMinimumSize(320, 180)  # beside the operator window on a small screen
         self.x_ref = self.x_h = 0.0
         self.message = "Please wait"
         self.running = False

@@ -22,6 +22,7 @@ import math
 import struct
 import threading
 import time
+from collections import deque
 from pathlib import Path
 
 import can
@@ -71,12 +72,13 @@ class SimulatedDrive(can.Listener):
         self.t = 0.0
         self.emcy: list[int] = []
         self.inject: set[str] = set()
-        #: sensor frames: "stop" (none sent) or "freeze" (the same bytes again, counter stuck)
-        #: from trial time ``at`` s: {"torque": ("stop", 0.5)}
+        #: sensor frames: "stop" (none sent), "freeze" (the same bytes again, counter stuck) or
+        #: "delay:N" (N frames late) from trial time ``at`` s: {"torque": ("stop", 0.5)}
         self.sensor_faults: dict[str, tuple[str, float]] = {}
         self.counter = counter
         self._n = {"torque": 0, "imu": 0}
         self._sent: dict[str, bytes] = {}
+        self._history: dict[str, deque] = {}  # recent values, for "delay:N"
         self._syncs = 0
         self.lock = threading.Lock()
         self._alive = True
@@ -259,13 +261,20 @@ class SimulatedDrive(can.Listener):
 
     def _sensor(self, name: str, payload: bytes) -> None:
         """One sensor frame (with its rolling counter if the rig has them), or the injected
-        fault: nothing ("stop") or the previous frame again ("freeze")."""
+        fault: nothing ("stop"), the previous frame again ("freeze"), or the value of N frames
+        ago ("delay:N": frames at their rate, counters in order, old values: a sensor whose
+        data lag, which no freshness test can see)."""
         kind, at = self.sensor_faults.get(name, ("", math.inf))
-        if self.rig._k * self.rig.dt >= at:
+        faulty = self.rig._k * self.rig.dt >= at
+        if faulty and kind in ("stop", "freeze"):
             if kind == "stop" or name not in self._sent:
                 return
             self.send(self.sensor_ids[name], self._sent[name])
             return
+        history = self._history.setdefault(name, deque(maxlen=256))
+        history.append(payload)
+        if faulty and kind.startswith("delay:"):
+            payload = history[max(0, len(history) - 1 - int(kind.split(":")[1]))]
         if self.counter:
             payload += bytes([self._n[name] % 256])
             self._n[name] += 1
