@@ -53,6 +53,23 @@ def test_whole_session_over_the_can_code_path(tmp_path):
     assert r.I_c_calibrated is not None and r.I_c_calibrated < 0
 
 
+@pytest.mark.slow  # ~75 s: the demo protocol at the real-time clock
+def test_whole_demo_in_real_time_over_can_sim(tmp_path):
+    """The issue's check: the demo protocol over can_sim at the real-time clock, every trial
+    complete (VM stalls over 20 ms are tolerated here: they are the VM's, not the CAN path's)."""
+    from exotrial.session.setup import new_session
+    from tests.conftest import DEMO_PROTOCOL
+
+    r = new_session(DEMO_PROTOCOL, ROOT / "rigs/can-sim.yaml", "rt1", tmp_path, 1,
+                    clock="realtime")
+    r.worker_config.max_period_s, r.worker_config.max_late_per_1000 = 0.5, 1000
+    try:
+        results = r.run_all()
+    finally:
+        r.close()
+    assert [x.outcome for x in results] == ["complete"] * 7, [x.fault for x in results]
+
+
 def test_simulated_plant_truth_may_differ_from_the_model(write):
     rig = load_rig(write("backend: sim\nsim:\n  truth: {I_arm: 0.23, b_arm: 0.15}\n", "r.yaml"))
     assert rig.drive.I_arm == 0.185 and rig.drive.b_arm == 0.08  # the controller's model

@@ -2,8 +2,10 @@
 
 Not offscreen: the setup dialog, the operator window and the subject display are real X
 windows on an Xvfb server, driven by key presses from xdotool (the buttons' Alt mnemonics,
-Esc for STOP). Run with ``pytest -m xvfb`` after ``apt-get install xvfb xdotool``; skipped
-without them. Screenshots of the whole X screen are saved and checked.
+Esc for STOP). Run with ``pytest -m xvfb`` after ``apt-get install xvfb xdotool`` (and Qt's
+xcb libraries, see the README); skipped without them. Screenshots of the whole X screen are
+saved and checked. Simulated time (``--fast``) with 600 s trials (a few seconds of wall time),
+so a STOP lands mid-trial: in real time the 2-core VMs here trip DEADLINE under Xvfb.
 """
 
 from __future__ import annotations
@@ -26,7 +28,7 @@ pytestmark = [pytest.mark.xvfb, pytest.mark.skipif(
 SHORT = """\
 name: xvfb
 version: "1"
-task: {trial_duration_s: 6, countdown_s: 0, rest_s: 0}
+task: {trial_duration_s: 600, countdown_s: 0, rest_s: 0}
 preferred_velocity: {duration_s: 3, discard_initial_s: 1}
 blocks:
   - {kind: uncoupled, trials: 3, drop_first: false}
@@ -84,6 +86,25 @@ def wait_trials(out: Path, n: int, timeout: float = 60.0) -> list[Path]:
     raise AssertionError(f"{n} trial files did not appear in {out}")
 
 
+def next_trial(display: str, operator: str, out: Path, stop_after_s: float | None = None):
+    """Alt+S (Start next), optionally Esc (STOP) after a while; the new trial's attributes.
+    A trial the real-time loop aborted on a VM stall (DEADLINE) is reset (Alt+R) and run
+    again: that is the safety working, not the operator's path under test."""
+    for _ in range(4):
+        before = len(sorted(out.glob("xv01/*/trial-*.h5")))
+        press(display, operator, "alt+s")
+        if stop_after_s is not None:
+            time.sleep(stop_after_s)
+            press(display, operator, "Escape")
+        attrs = read_trial(wait_trials(out, before + 1)[-1])[0]
+        time.sleep(0.5)
+        if "deadline" not in attrs["fault"]:
+            return attrs
+        press(display, operator, "alt+r")
+        time.sleep(0.5)
+    raise AssertionError("four DEADLINE faults in a row")
+
+
 def test_operator_clicks_through_setup_start_stop_reset(display, tmp_path):
     protocol = tmp_path / "short.yaml"
     protocol.write_text(SHORT)
@@ -91,37 +112,32 @@ def test_operator_clicks_through_setup_start_stop_reset(display, tmp_path):
     env = {k: v for k, v in os.environ.items() if k != "QT_QPA_PLATFORM"}
     env.update(DISPLAY=display, XDG_CONFIG_HOME=str(tmp_path / "config"))
     app = subprocess.Popen([sys.executable, "-m", "exotrial.cli.gui", "--protocol", str(protocol),
-                            "--subject", "xv01", "--out", str(out), "--realtime"],
+                            "--subject", "xv01", "--out", str(out), "--fast"],
                            env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
         dialog = wait_window(display, "new session")
         press(display, dialog, "Return")  # Start
         operator = wait_window(display, "operator")
         wait_window(display, "subject display")
-        press(display, operator, "alt+s")  # Start next: PREFERRED
-        wait_trials(out, 1)
-        time.sleep(0.5)
-        press(display, operator, "alt+s")  # UNCOUPLED #1
-        time.sleep(2.0)
-        shot = screenshot(display, tmp_path / "mid-trial.png")
-        press(display, operator, "Escape")  # STOP
-        wait_trials(out, 2)
-        time.sleep(0.5)
-        stopped = screenshot(display, tmp_path / "stopped.png")
+        first = next_trial(display, operator, out)  # PREFERRED
+        assert first["outcome"] == "complete", first["fault"]
+        stopped = next_trial(display, operator, out, stop_after_s=1.0)  # UNCOUPLED #1, STOP
+        assert stopped["outcome"] == "aborted" and "operator stop" in stopped["fault"]
+        shot = screenshot(display, tmp_path / "stopped.png")
         press(display, operator, "alt+r")  # Reset after fault
         time.sleep(0.5)
-        press(display, operator, "alt+s")  # the stopped trial again
-        files = wait_trials(out, 3)
+        again = next_trial(display, operator, out, stop_after_s=1.0)  # the next, stopped too
+        after = screenshot(display, tmp_path / "after-reset.png")
     finally:
         app.terminate()
         log = app.communicate(timeout=10)[0]
-    outcomes = [read_trial(f)[0]["outcome"] for f in files]
-    assert outcomes[:2] == ["complete", "aborted"], (outcomes, log)
-    assert "operator stop" in read_trial(files[1])[0]["fault"]
-    assert outcomes[2] == "complete" or len(files) >= 3, log
-    store = open_session(files[0].parent)
-    assert [t["outcome"] for t in store.manifest["trials"]][:2] == ["complete", "aborted"]
-    for img in (shot, stopped):
+    # UNCOUPLED trials are not required: after Reset, Start next goes on to the next one
+    assert again["seq"] == stopped["seq"] + 1 and "operator stop" in again["fault"], log
+    store = open_session(next(out.glob("xv01/*")))
+    # the manifest lists every run: PREFERRED complete, then the two stopped trials
+    assert [t["outcome"] for t in store.manifest["trials"]][-3:] == ["complete", "aborted",
+                                                                    "aborted"]
+    for img in (shot, after):
         assert img.std() > 10  # not blank
         red = np.all(np.abs(img.astype(int) - (0xD0, 0, 0)) < 30, axis=-1)
         assert red.sum() > 2000  # the STOP button is on screen

@@ -1,17 +1,23 @@
-"""Qt bridge: session-runner events (from its thread) to Qt signals; samples to a buffer.
+"""Qt bridge: session-runner events (from its threads) to a Qt signal; samples to a buffer.
 
-The runner knows nothing of Qt; it calls listeners and sample taps. This bridge turns events
-into a queued Qt signal (safe across threads) and keeps the latest samples in a bounded deque the
-GUI drains at its frame rate — the GUI never blocks the runner or the worker.
+The runner knows nothing of Qt; it calls listeners and sample taps from its own threads (the
+trial thread, the device client's event thread). This bridge never emits a Qt signal from
+those threads: it puts each event on a plain thread-safe queue, and a timer in the GUI thread
+drains it every 10 ms and emits ``event`` there (events of the GUI thread's own actions are
+emitted at once). (Emitting from a Python thread to slots in the
+GUI thread was the suite's intermittent segfault in pytest-qt's event processing: PySide6 >= 6.8,
+PYSIDE-3124.) It keeps the latest samples in a bounded buffer the GUI drains at its frame rate:
+the GUI never blocks the runner or the worker.
 """
 
 from __future__ import annotations
 
+import queue
 import threading
 import time
 
 import numpy as np
-from PySide6.QtCore import QObject, Signal
+from PySide6.QtCore import QObject, QTimer, Signal
 
 from ..session.runner import SessionRunner
 
@@ -30,8 +36,31 @@ class RunnerBridge(QObject):
         self.last_arrival = 0.0  # perf_counter when the newest rows arrived
         self._lock = threading.Lock()
         self._thread: threading.Thread | None = None
-        runner.listeners.append(lambda what, info: self.event.emit(what, dict(info)))
+        self._events: queue.SimpleQueue = queue.SimpleQueue()  # filled from other threads
+        self._gui_thread = threading.current_thread()
+        runner.listeners.append(self._on_event)
         runner.live.append(self._on_rows)
+        self._pump = QTimer(self)
+        self._pump.timeout.connect(self.pump)
+        self._pump.start(10)
+
+    def _on_event(self, what: str, info: dict) -> None:
+        """From the runner, on whichever thread: the GUI thread's own actions (STOP, Reset,
+        Skip) are emitted at once, after anything queued before them; other threads queue."""
+        if threading.current_thread() is self._gui_thread:
+            self.pump()
+            self.event.emit(what, dict(info))
+        else:
+            self._events.put((what, dict(info)))
+
+    def pump(self) -> None:
+        """In the GUI thread: emit every event that has arrived, in order."""
+        while True:
+            try:
+                what, info = self._events.get_nowait()
+            except queue.Empty:
+                return
+            self.event.emit(what, info)
 
     def _on_rows(self, rows: np.ndarray) -> None:
         cap = len(self._buf)
@@ -74,7 +103,7 @@ class RunnerBridge(QObject):
             try:
                 self.runner.start_next()
             except Exception as e:  # noqa: BLE001 - shown to the operator, never swallowed
-                self.event.emit("error", {"reason": f"{type(e).__name__}: {e}"})
+                self._events.put(("error", {"reason": f"{type(e).__name__}: {e}"}))
 
         self._thread = threading.Thread(target=work, daemon=True, name="exotrial-trial")
         self._thread.start()

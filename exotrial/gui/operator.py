@@ -70,6 +70,7 @@ class OperatorWindow(QMainWindow):
         self.summary: dict[int, str] = {}  # one line per ended trial: t_c, max Ω_h, fault
         self.frame_intervals: list[float] = []  # this trial's, for its HDF5 attributes
         self._last_frame = 0.0
+        self._was_busy = False
         self.runner.trial_extras.append(self.frame_stats)
         self.setStyleSheet(THEME)
         root = QWidget()
@@ -278,6 +279,10 @@ class OperatorWindow(QMainWindow):
 
     def refresh(self) -> None:
         self._count_frame()
+        busy = self.bridge.busy
+        if busy != self._was_busy:  # the trial thread ended after its last event: Start
+            self._was_busy = busy   # next comes back now, not at the next event
+            self.update_controls()
         data = self.bridge.snapshot()
         if len(data):
             step = max(1, len(data) // DISPLAY_POINTS)
