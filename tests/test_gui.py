@@ -254,3 +254,45 @@ def test_on_one_screen_the_subject_display_is_beside_the_operator_window(fast, q
         op, subj = win.geometry(), subject.geometry()
         assert not op.intersects(subj), (w, op, subj)
         assert subj.right() <= w and subj.width() >= w // 3 - 1
+
+
+PLACE = """
+import sys
+from PySide6.QtWidgets import QApplication
+from exotrial.gui.app import parse
+from exotrial.gui.controller import GuiController
+if __name__ == "__main__":  # the worker process is spawned: it imports this file
+    app = QApplication([])
+    ctl = GuiController(parse(["--auto", "--fast", "--out", sys.argv[1]]))
+    assert ctl.start()
+    app.processEvents()
+    s, w = ctl.subject, ctl.window
+    print(s.screen().name(), s.isFullScreen(), w.geometry().intersects(s.geometry()), flush=True)
+    ctl.finish(0)
+    import os
+    os._exit(0)  # skip the teardown of module-level Qt objects at exit (a test script only)
+"""
+
+
+@pytest.mark.parametrize("screens,expect", [
+    ([("lab", 0, 1920, 1080), ("subject", 1920, 1280, 720)], "subject True"),
+    ([("lab", 0, 1920, 1080)], "lab False False")])
+def test_subject_display_full_screen_on_the_second_screen_else_beside(tmp_path, screens,
+                                                                      expect):
+    """Two screens: full screen on the second by default; one: beside, not over."""
+    import json
+    import subprocess
+    import sys
+
+    config = tmp_path / "screens.json"
+    config.write_text(json.dumps({"screens": [
+        {"name": n, "x": x, "y": 0, "width": w, "height": h, "logicalDpi": 96,
+         "logicalBaseDpi": 96, "dpr": 1} for n, x, w, h in screens]}))
+    env = {**__import__("os").environ, "QT_QPA_PLATFORM": f"offscreen:configfile={config}"}
+    script = tmp_path / "place.py"
+    script.write_text(PLACE)
+    out = subprocess.run([sys.executable, str(script), str(tmp_path / "d")], env=env,
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    [line] = [x for x in out.stdout.splitlines() if not x.startswith("exotrial-gui:")]
+    assert line.startswith(expect), out.stdout

@@ -262,10 +262,10 @@ def test_idle_between_trials_over_can_sim_stays_healthy_and_streams_status():
     try:
         seen = []
         client.on_idle = lambda what, info: seen.append((what, info))
-        time.sleep(2.5)  # 50 consumer times between connect and the first trial
+        time.sleep(10.0)  # 10 s between trials: 200 heartbeat-consumer times
         assert not [s for s in seen if s[0] == "fault"]
         statuses = [i for w, i in seen if w == "idle"]
-        assert len(statuses) >= 20  # ~20 Hz
+        assert len(statuses) >= 150  # ~20 Hz
         assert statuses[-1]["drive"] == "ready to switch on" and statuses[-1]["bus"] == "ACTIVE"
         data, info = client.run_trial(short(0.5))
         assert info["done"] and not info["fault"]
