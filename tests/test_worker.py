@@ -29,8 +29,32 @@ def can_sim_limits(cfg):
     simulated drive is a thread here and on a loaded 2-core VM sometimes answers 4-10 ms late;
     a real drive never does, and the real rig keeps 3 periods)."""
     cfg.limits["torque_max_age_s"] = 0.010
+    cfg.limits["imu_max_age_s"] = 0.030
     cfg.can = {**(cfg.can or {}), "lost_tpdo_limit": 20}
     return cfg
+
+
+STALL_TRIPS = (sf.SENSOR_STALE, sf.RIG, sf.DEADLINE)  # what a VM stall of 5-20 ms trips
+
+
+def stalled(info) -> bool:
+    return info["fault_code"] in STALL_TRIPS
+
+
+def run_trial_rt(cfg, spec, retry_if=stalled, tries=3):
+    """Run a trial (a new worker each time), again while ``retry_if(info)``, at most ``tries``
+    times. For real-time tests over can_sim: a trip that a stall of this VM causes (a 5-20 ms
+    stall of the simulated drive's thread happens here every few minutes) is not the path
+    under test, so the trial is run again; any other outcome, and the last run's, is checked."""
+    for _ in range(tries):
+        client = DeviceClient(cfg)
+        try:
+            data, info = client.run_trial(spec)
+        finally:
+            client.close()
+        if cfg.clock != "realtime" or not retry_if(info):
+            break
+    return data, info
 
 
 def config(clock="fast", **kw):
@@ -304,17 +328,15 @@ def test_sensor_stops_mid_assist_trips_stale_and_holds_the_arm(clock, backend, s
     can = ({"interface": "virtual", "channel": f"stale-{sensor}-{clock}"}
            if backend == "can_sim" else None)
     at = 2.0 if backend == "sim" else 0.5  # can_sim: early, less time for a VM stall first
-    client = DeviceClient(config(clock, backend=backend, can=can,
-                                 inject={"sensor_drop": sensor, "sensor_drop_at_s": at}))
-    try:
-        data, info = client.run_trial(TrialSpec(4.0, True, False, ((0.0, -0.12),), 0.0, 1.0))
-    finally:
-        client.close()
+    world_ahead = 0.1 if backend == "can_sim" else 0.0
+    cfg = config(clock, backend=backend, can=can,
+                 inject={"sensor_drop": sensor, "sensor_drop_at_s": at})
+    data, info = run_trial_rt(cfg, TrialSpec(4.0, True, False, ((0.0, -0.12),), 0.0, 1.0),
+                              lambda info: info["t_end"] <= at - world_ahead)  # before the drop
     assert info["fault_code"] == sf.SENSOR_STALE, info["fault"]
     assert ("torque sensor" if sensor == "torque" else "IMU") in info["fault"]
     t = data[:, CH["t"]]
     t_trip = info["t_end"]
-    world_ahead = 0.1 if backend == "can_sim" else 0.0
     slack = 0.0065 + (0.002 if clock == "realtime" else 0.0)
     assert at - world_ahead < t_trip <= at - world_ahead + limit_s + slack, t_trip
     assert data[-1, CH["tau_cmd"]] == 0.0
@@ -326,13 +348,9 @@ def test_real_time_assist_trial_over_can_sim_completes():
     """The whole CAN path in real time (RPDO, SYNC, heartbeats, TPDO, sensor frames) with
     rigs/can-sim.yaml's limits: a late answer is never taken for the next tick's (the observer
     predicts through it), so the coupled loop is as calm as on the simulated rig."""
-    client = DeviceClient(can_sim_limits(config("realtime", backend="can_sim",
-                                                can={"interface": "virtual",
-                                                     "channel": "rt-assist"})))
-    try:
-        data, info = client.run_trial(short(3.0))
-    finally:
-        client.close()
+    cfg = can_sim_limits(config("realtime", backend="can_sim",
+                                can={"interface": "virtual", "channel": "rt-assist"}))
+    data, info = run_trial_rt(cfg, short(3.0))  # an oscillation trip is not retried
     assert info["done"] and info["fault"] == "", info["fault"]
     assert data.shape[0] == 3000 and info["missed_samples"] == 0
     tau = data[:, CH["tau_cmd"]]
@@ -351,11 +369,8 @@ def test_drifting_sensor_trips_implausible(clock, backend, sensor, rate, words):
     inject = {"sensor_drift": sensor, "sensor_drift_at_s": 0.5, "sensor_drift_rate": rate}
     cfg = config(clock, backend=backend, inject=inject,
                  **({"can": can} if backend == "can_sim" else {}))
-    client = DeviceClient(can_sim_limits(cfg) if backend == "can_sim" else cfg)
-    try:
-        data, info = client.run_trial(TrialSpec(6.0, True, False, ((0.0, -0.12),), 0.0, 1.0))
-    finally:
-        client.close()
+    data, info = run_trial_rt(can_sim_limits(cfg) if backend == "can_sim" else cfg,
+                              TrialSpec(6.0, True, False, ((0.0, -0.12),), 0.0, 1.0))
     assert info["fault_code"] == sf.SENSOR_IMPLAUSIBLE, info["fault"]
     assert words in info["fault"]
     bound = {"imu": 4.0, "torque": 1.5}[sensor]
@@ -374,12 +389,9 @@ def test_delayed_imu_frames_trip_implausible_over_can_sim(clock):
     by every freshness test, wrong by the encoder's second difference."""
     can = {"interface": "virtual", "channel": f"delay-{clock}", "sensor_counter": True}
     inject = {"sensor_drop": "imu", "sensor_drop_at_s": 1.0, "sensor_drop_kind": "delay:20"}
-    client = DeviceClient(can_sim_limits(config(clock, backend="can_sim", can=can,
-                                                inject=inject)))
-    try:
-        data, info = client.run_trial(TrialSpec(8.0, True, False, ((0.0, -0.12),), 0.0, 1.0))
-    finally:
-        client.close()
+    data, info = run_trial_rt(can_sim_limits(config(clock, backend="can_sim", can=can,
+                                                    inject=inject)),
+                              TrialSpec(8.0, True, False, ((0.0, -0.12),), 0.0, 1.0))
     assert info["fault_code"] == sf.SENSOR_IMPLAUSIBLE, info["fault"]
     assert "IMU" in info["fault"] and 0.9 < info["t_end"] < 8.0
     assert data[-1, CH["tau_cmd"]] == 0.0

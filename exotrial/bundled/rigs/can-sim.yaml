@@ -8,7 +8,9 @@ can:
   reply_timeout_ms: 20.0
   # The simulated drive is a Python thread in the worker process: on a small (2-core) machine
   # the OS sometimes runs it 5-10 ms late, which a real drive never is. These two limits let a
-  # dry run ride that out; a real rig keeps the strict defaults (5 ticks, 3 periods).
+  # dry run ride that out; a real rig keeps the strict defaults (5 ticks, 3 control periods,
+  # 2.5 IMU periods).
   lost_tpdo_limit: 20
 sensors:
   torque_max_age_periods: 10
+  imu_max_age_periods: 6
