@@ -322,15 +322,26 @@ class AbortsMapping(SimulatedDrive):
         return "access" if (index, sub) == (0x1A00, 2) else super()._refuse_write(index, sub)
 
 
-def test_startup_sdo_abort_names_the_object_and_the_code():
-    p = Pair(drive_cls=AbortsMapping)
+def connect_fails(p: Pair) -> str:
+    """Connect must refuse; the message (the pair is closed either way)."""
     try:
         with pytest.raises(CanSetupError) as e:
             p.rig.connect()
     finally:
         p.close()
-    assert str(e.value) == ("drive 1: writing TPDO1 mapping parameter (0x1A00:02) failed: "
-                            "Code 0x06010000, Unsupported access to an object")
+    return str(e.value)
+
+
+@pytest.mark.parametrize("eds,name", [
+    (False, "TPDO1 mapping parameter"),  # no EDS: the start-up's own table of names
+    (True, "TPDO1 mapping parameter: Mapped object 2")])  # the EDS's, down to the sub-index
+def test_startup_sdo_abort_names_the_object_and_the_code(eds, name):
+    from exotrial.sim.drive_eds import EDS_PATH
+
+    settings = SETTINGS.model_copy(update={"eds": str(EDS_PATH)}) if eds else SETTINGS
+    assert connect_fails(Pair(drive_cls=AbortsMapping, settings=settings)) == (
+        f"drive 1: writing {name} (0x1A00:02) failed: Code 0x06010000, Unsupported access to "
+        "an object")
 
 
 def test_the_drive_refuses_what_cia301_forbids(pair):
@@ -376,12 +387,7 @@ def test_bus_load_estimate_and_refusal():
     assert 5000 < load["frames_per_s"] < 5400 and 0.40 < load["share"] < 0.50
     assert interpolation_period(1e-3) == (1, -3) and interpolation_period(2.5e-4) == (25, -5)
     slow = SETTINGS.model_copy(update={"bitrate": 500_000})
-    p = Pair(settings=slow)
-    try:
-        with pytest.raises(CanSetupError, match=r"bus load 89% at 500000 bit/s \(over 70%\)"):
-            p.rig.connect()
-    finally:
-        p.close()
+    assert connect_fails(Pair(settings=slow)).startswith("bus load 89% at 500000 bit/s (over 70%)")
 
 
 @pytest.mark.parametrize("why", ["powered off", "wrong node id"])
@@ -399,7 +405,7 @@ def test_a_drive_that_does_not_answer_is_one_line_with_what_to_check(why):
             p.rig.connect()
     finally:
         p.close()
-    line = rig_error("rigs/lab.yaml", settings.model_dump(), e.value)
+    line = rig_error("rigs/lab.yaml", settings.model_dump(), e.value)  # (the exception itself)
     node = settings.node_id
     assert line == (f"rig rigs/lab.yaml: drive {node}: reading Identity object (0x1018:01) "
                     f"failed: No SDO response received; the drive does not answer: check it "
@@ -440,12 +446,8 @@ def test_startup_checks_the_drive_against_its_eds(tmp_path):
         p.close()
     wrong, _ = _eds_pair(tmp_path, lambda t: t.replace("VendorNumber=0x00EC0001",
                                                        "VendorNumber=0x000000FB"))
-    try:
-        with pytest.raises(CanSetupError, match=r"0x1018 reads vendor id 0x00EC0001, its EDS "
-                                                r"\(.*drive.eds\) says 0x000000FB: the wrong EDS"):
-            wrong.rig.connect()
-    finally:
-        wrong.close()
+    assert re.search(r"0x1018 reads vendor id 0x00EC0001, its EDS \(.*drive.eds\) says "
+                     r"0x000000FB: the wrong EDS", connect_fails(wrong))
 
 
 def test_startup_refuses_an_eds_without_the_objects_it_needs(tmp_path):
@@ -454,23 +456,4 @@ def test_startup_refuses_an_eds_without_the_objects_it_needs(tmp_path):
         return text[:start] + text[text.index("[6502]"):]
 
     p, _ = _eds_pair(tmp_path, drop_60c2)
-    try:
-        with pytest.raises(CanSetupError, match=r"lacks 0x60C2 \(Interpolation time period\): "
-                                                r"is it this drive's EDS"):
-            p.rig.connect()
-    finally:
-        p.close()
-
-
-def test_sdo_abort_names_the_object_from_the_eds(tmp_path):
-    from exotrial.sim.drive_eds import EDS_PATH
-
-    settings = SETTINGS.model_copy(update={"eds": str(EDS_PATH)})
-    p = Pair(drive_cls=AbortsMapping, settings=settings)
-    try:
-        with pytest.raises(CanSetupError) as e:
-            p.rig.connect()
-    finally:
-        p.close()
-    assert str(e.value) == ("drive 1: writing TPDO1 mapping parameter: Mapped object 2 "
-                            "(0x1A00:02) failed: Code 0x06010000, Unsupported access to an object")
+    assert "lacks 0x60C2 (Interpolation time period): is it this drive's EDS" in connect_fails(p)
