@@ -80,11 +80,15 @@ def test_streaming_trial_over_can(pair):
 
 
 class NoConsumer(SimulatedDrive):
-    def _sdo(self, d):
-        if struct.unpack_from("<H", d, 1)[0] == 0x1016 and d[0] & 0xE0 == 0x20:
+    """A drive that acknowledges the heartbeat consumer time but does not keep it."""
+
+    def on_message_received(self, msg):
+        d = bytes(msg.data)
+        if (msg.arbitration_id == 0x600 + self.id and d[0] & 0xE0 == 0x20
+                and struct.unpack_from("<H", d, 1)[0] == 0x1016):
             self.send(0x580 + self.id, bytes([0x60]) + d[1:4] + b"\0\0\0\0")  # acked, ignored
             return
-        super()._sdo(d)
+        super().on_message_received(msg)
 
 
 def test_refuses_to_enable_without_heartbeat_consumer():

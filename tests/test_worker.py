@@ -30,7 +30,7 @@ def can_sim_limits(cfg):
     a real drive never does, and the real rig keeps 3 periods)."""
     cfg.limits["torque_max_age_s"] = 0.010
     cfg.limits["imu_max_age_s"] = 0.030
-    cfg.can = {**(cfg.can or {}), "lost_tpdo_limit": 20}
+    cfg.can = {**(cfg.can or {}), "lost_tpdo_limit": 20, "reply_timeout_ms": 20.0}
     return cfg
 
 
@@ -52,7 +52,7 @@ def run_trial_rt(cfg, spec, retry_if=stalled, tries=3):
             data, info = client.run_trial(spec)
         finally:
             client.close()
-        if cfg.clock != "realtime" or not retry_if(info):
+        if cfg.backend != "can_sim" or not retry_if(info):  # its drive thread can stall
             break
     return data, info
 
@@ -151,11 +151,16 @@ def test_worker_killed_mid_trial_is_known_at_once(client):
 
 
 def test_worker_frozen_100ms_trips_deadline():
-    client = DeviceClient(config("realtime", max_period_s=0.020))
-    try:
-        _frozen(client)
-    finally:
-        client.close()
+    for _ in range(3):  # a VM stall over 20 ms before the freeze trips first: not this test
+        client = DeviceClient(config("realtime", max_period_s=0.020))
+        try:
+            info, events, data = _frozen(client)
+        finally:
+            client.close()
+        if info["t_end"] >= 0.25:
+            break
+    assert info["fault_code"] == sf.DEADLINE and data[-1, CH["tau_cmd"]] == 0.0
+    assert "worker_silent" in events  # the session side noticed (after 80 ms of silence)
 
 
 def _frozen(client):
@@ -167,8 +172,7 @@ def _frozen(client):
     threading.Timer(0.3, freeze).start()
     events = []
     data, info = client.run_trial(short(2.0), on_event=lambda w, i: events.append(w))
-    assert info["fault_code"] == sf.DEADLINE and data[-1, CH["tau_cmd"]] == 0.0
-    assert "worker_silent" in events  # the session side noticed (after 80 ms of silence)
+    return info, events, data
 
 
 @pytest.mark.parametrize("client", [("realtime",)], indirect=True)

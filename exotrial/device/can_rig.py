@@ -501,6 +501,8 @@ class CanRig(can.Listener):
         if self.fault is None:
             return
         self.fault, self._lost, self._resetting = None, 0, True
+        with self._owed_lock:  # a fresh start: answers lost before the fault are not owed
+            self._owed = 0
         self._drive_hb = time.monotonic()  # a fresh window to hear the drive's heartbeat
         try:
             self._send_cyclic(0x0000, 0)  # bit 7 low, then high: the rising edge
@@ -531,10 +533,8 @@ class CanRig(can.Listener):
         c = self.cfg
         self._reply.clear()
         self._want_torque = self._torque_at == self._cycle
-        with self._owed_lock:
-            if self._owed >= c.lost_tpdo_limit:  # those answers are lost, not late
-                self._owed = 0
-            self._owed += 1
+        with self._owed_lock:  # never forgiven: an answer that never comes is a fault (the
+            self._owed += 1     # lost-TPDO limit), and one that comes late stays old
             self._cycle += 1
         try:
             self.bus.send(can.Message(arbitration_id=0x200 + c.node_id, is_extended_id=False,

@@ -1,19 +1,19 @@
 """A simulated CiA 402 servo drive (and the rig's CAN sensors) on a real python-can bus.
 
-It is the CAN rig's test partner, refusing what real drives refuse. Its object dictionary is
-loaded from its EDS (:mod:`exotrial.sim.drive_eds`, or another drive's). It answers expedited
-SDOs for the objects it has (unknown object 0x06020000, read-only 0x06010002, a PDO mapping written
-while the PDO is valid or its count non-zero 0x06010000, PDO parameters outside
-PRE-OPERATIONAL 0x08000022); sends TPDO1 on SYNC only for transmission types 1-240; lets
-0x6061 follow 0x6060 only for a mode 0x6502 lists; follows NMT (reset communication restores
-the communication objects' defaults); consumes the host's heartbeat (and faults, torque off,
-EMCY 0x8130, when it stops); produces its own heartbeat; runs the CiA 402 state machine in
-cyclic synchronous torque mode (quick stop as 0x605A says); takes RPDO1 (controlword, target
-torque) and answers each SYNC with TPDO1 (statusword, position, torque actual) plus the
-torque-sensor and IMU frames, with the physics of :class:`~exotrial.sim.rig.SimRig` (the same
-plant and simulated subject) advanced one period per SYNC. Faults can be injected: stop
-heartbeating, send an EMCY, raise the statusword fault bit, go silent, drop TPDOs, answer one
-SYNC late, never follow 0x6060.
+It is the CAN rig's test partner, refusing what real drives refuse. It is a canopen
+``LocalNode`` with the object dictionary of its EDS (:mod:`exotrial.sim.drive_eds`, or another
+drive's), whose SDO server answers with canopen's checks (unknown object 0x06020000, read-only
+0x06010002, wrong length 0x06070010) and this drive's (a PDO mapping written while the PDO is
+valid or its count non-zero 0x06010000, PDO parameters outside PRE-OPERATIONAL 0x08000022).
+It sends TPDO1 on SYNC only for transmission types 1-240; lets 0x6061 follow 0x6060 only for
+a mode 0x6502 lists; follows NMT (reset communication restores the communication objects'
+defaults); consumes the host's heartbeat (and faults, torque off, EMCY 0x8130, when it stops);
+produces its own heartbeat; runs the CiA 402 state machine in cyclic synchronous torque mode
+(quick stop as 0x605A says); takes RPDO1 (controlword, target torque) and answers each SYNC
+with TPDO1 (statusword, position, torque actual) plus the torque-sensor and IMU frames, with
+the physics of :class:`~exotrial.sim.rig.SimRig` (the same plant and simulated subject)
+advanced one period per SYNC. Faults can be injected: stop heartbeating, send an EMCY, raise
+the statusword fault bit, go silent, drop TPDOs, answer one SYNC late, never follow 0x6060.
 """
 
 from __future__ import annotations
@@ -26,33 +26,60 @@ from collections import deque
 from pathlib import Path
 
 import can
-from canopen.objectdictionary import ODVariable, import_od
+import canopen
+from canopen.objectdictionary import import_od
+from canopen.sdo.exceptions import SdoAbortedError
 
 from .drive_eds import EDS_PATH
 from .rig import SimRig
-
-
-def eds_dictionary(eds: Path, node_id: int) -> tuple[dict, set]:
-    """Every variable of an EDS with its default value encoded, and the read-only ones."""
-    od = import_od(str(eds), node_id)
-    values, read_only = {}, set()
-    for obj in od.values():
-        for var in [obj] if isinstance(obj, ODVariable) else obj.values():
-            key = (var.index, var.subindex)
-            values[key] = var.encode_raw(var.default if var.default is not None else 0)
-            if var.access_type in ("ro", "const"):
-                read_only.add(key)
-    return values, read_only
 
 SW_FAULT = 0x0008
 #: 0x6502 bit of each mode of operation (CiA 402): PP, PV, TQ, HM, IP, CSP, CSV, CST
 MODE_BITS = {1: 0, 3: 2, 4: 3, 6: 5, 7: 6, 8: 7, 9: 8, 10: 9}
 PDO_OBJECTS = (0x1400, 0x1600, 0x1800, 0x1A00)
-ABORT = {"no object": 0x06020000, "read only": 0x06010002, "access": 0x06010000,
-         "state": 0x08000022}
+ABORT = {"access": 0x06010000, "state": 0x08000022}  # the refusals canopen does not make
 # statusword per CiA 402 state (low bits)
 SW = {"switch_on_disabled": 0x0040, "ready": 0x0021, "switched_on": 0x0023,
       "enabled": 0x0027, "quick_stop": 0x0007, "fault": 0x0008}
+
+
+class DriveValues:
+    """The drive's object values as ``(index, sub) -> bytes``, held by its canopen LocalNode:
+    what an SDO wrote, else the EDS's default. Reset communication forgets what was written
+    to the communication objects (0x1000-0x1FFF): they are back at their EDS defaults."""
+
+    def __init__(self, node: canopen.LocalNode):
+        self.node = node
+
+    def __getitem__(self, key: tuple[int, int]) -> bytes:
+        return self.node.get_data(*key)
+
+    def __setitem__(self, key: tuple[int, int], value: bytes) -> None:
+        self.node.data_store.setdefault(key[0], {})[key[1]] = bytes(value)
+
+    def reset_communication(self) -> None:
+        for index in [i for i in self.node.data_store if 0x1000 <= i < 0x2000]:
+            del self.node.data_store[index]
+
+
+class _Replies:
+    """What canopen's SDO server and NMT slave send through: the drive's own ``send`` (so
+    an injected silence silences them too). Heartbeats come from the drive's own producer
+    on its own clock, so canopen's periodic heartbeat task is not started."""
+
+    def __init__(self, drive: SimulatedDrive):
+        self.drive = drive
+
+    def send_message(self, can_id: int, data, remote: bool = False) -> None:
+        self.drive.send(can_id, bytes(data))
+
+    def send_periodic(self, *args, **kwargs):
+        return _NoTask()
+
+
+class _NoTask:
+    def stop(self) -> None:
+        """Nothing runs."""
 
 
 class SimulatedDrive(can.Listener):
@@ -61,10 +88,14 @@ class SimulatedDrive(can.Listener):
                  eds: Path | None = None):
         self.bus, self.rig, self.id = bus, rig, node_id
         self.sensor_ids, self.rated, self.cpr = sensor_ids, rated_torque_Nm, counts_per_rev
-        #: the object dictionary from the drive's EDS: (index, sub) -> value bytes, as a drive
-        #: holds it at power-on; the EDS's read-only objects refuse writes
-        self.od, self.read_only = eds_dictionary(eds or EDS_PATH, node_id)
-        self._power_on = dict(self.od)
+        #: canopen's LocalNode holds the object dictionary loaded from the drive's EDS and
+        #: serves SDO (expedited and segmented) with canopen's own checks: unknown object
+        #: 0x06020000, read-only 0x06010002, wrong length 0x06070010; this drive's rules are
+        #: a write callback (``_refuse_write``)
+        self.node = canopen.LocalNode(node_id, import_od(str(eds or EDS_PATH), node_id))
+        self.node.sdo.network = self.node.nmt.network = _Replies(self)
+        self.node.add_write_callback(self._on_write)
+        self.od = DriveValues(self.node)
         self.nmt = "PRE-OPERATIONAL"
         self.state = "switch_on_disabled"
         self.target = 0.0
@@ -85,11 +116,6 @@ class SimulatedDrive(can.Listener):
         self.notifier = can.Notifier(bus, [self], timeout=0.01)
         self._watch = threading.Thread(target=self._consumer, daemon=True)
         self._watch.start()
-
-    def _communication_defaults(self) -> dict:
-        """CiA 301 communication objects (0x1000-0x1FFF) as at power-on: what reset
-        communication restores (no heartbeats, PDOs valid with the EDS's default mapping)."""
-        return {k: v for k, v in self._power_on.items() if 0x1000 <= k[0] < 0x2000}
 
     def _u(self, index: int, sub: int, fmt: str = "<I") -> int:
         raw = self.od[(index, sub)]
@@ -129,7 +155,7 @@ class SimulatedDrive(can.Listener):
             if a == 0x000 and len(d) >= 2 and d[1] in (0, self.id):
                 self._nmt(d[0])
             elif a == 0x600 + self.id:
-                self._sdo(d)
+                self.node.sdo.on_request(a, d, msg.timestamp)
             elif a == 0x200 + self.id and self.nmt == "OPERATIONAL" and self._mapped(0x1400):
                 self._rpdo(d)
             elif a == 0x080 and self.nmt == "OPERATIONAL":
@@ -142,38 +168,21 @@ class SimulatedDrive(can.Listener):
                     0x81: "PRE-OPERATIONAL", 0x82: "PRE-OPERATIONAL"}.get(cmd, self.nmt)
         if cmd in (0x81, 0x82):
             self.state, self.target = "switch_on_disabled", 0.0
-            self.od.update(self._communication_defaults())
+            self.od.reset_communication()
             self.host_seen = None
         self.send(0x700 + self.id, bytes([{"OPERATIONAL": 5, "STOPPED": 4}.get(self.nmt, 127)]))
 
-    def _sdo(self, d: bytes) -> None:
-        cmd, index, sub = d[0], struct.unpack_from("<H", d, 1)[0], d[3]
-        if cmd & 0xE0 == 0x40:  # upload request
-            value = self.od.get((index, sub))
-            if value is None:
-                self.send(0x580 + self.id, bytes([0x80]) + d[1:4] + struct.pack("<I", 0x06020000))
-                return
-            n = len(value)
-            self.send(0x580 + self.id, bytes([0x43 | ((4 - n) << 2)]) + d[1:4]
-                      + value.ljust(4, b"\0"))
-        elif cmd & 0xE0 == 0x20:  # expedited download
-            n = 4 - ((cmd >> 2) & 3) if cmd & 0x01 else 4
-            refused = self._refuse_write(index, sub)
-            if refused:
-                self.send(0x580 + self.id, bytes([0x80]) + d[1:4]
-                          + struct.pack("<I", ABORT[refused]))
-                return
-            self.od[(index, sub)] = d[4:4 + n]
-            if index == 0x6060:
-                self._mode_requested()
-            self.send(0x580 + self.id, bytes([0x60]) + d[1:4] + b"\0\0\0\0")
+    def _on_write(self, index: int, subindex: int, od, data: bytes) -> None:
+        """canopen's write callback: refuse as real drives do (SdoAbortedError), and let
+        0x6061 follow a mode written to 0x6060."""
+        refused = self._refuse_write(index, subindex)
+        if refused:
+            raise SdoAbortedError(ABORT[refused])
+        if index == 0x6060:
+            self._mode_requested(struct.unpack("<b", data[:1])[0])
 
     def _refuse_write(self, index: int, sub: int) -> str:
-        """Why a real drive would refuse this write ("" when it accepts it)."""
-        if (index, sub) not in self.od:
-            return "no object"
-        if (index, sub) in self.read_only:
-            return "read only"
+        """Why this drive refuses a write canopen's own checks let through ("" if none)."""
         if index in PDO_OBJECTS:
             if self.nmt != "PRE-OPERATIONAL":
                 return "state"
@@ -183,9 +192,8 @@ class SimulatedDrive(can.Listener):
                     return "access"
         return ""
 
-    def _mode_requested(self) -> None:
+    def _mode_requested(self, mode: int) -> None:
         """0x6061 follows 0x6060 for a mode 0x6502 lists (unless injected: never)."""
-        mode = self._u(0x6060, 0, "<b")
         bit = MODE_BITS.get(mode)
         if (bit is not None and self._u(0x6502, 0) >> bit & 1
                 and "mode_stuck" not in self.inject):
