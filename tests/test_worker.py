@@ -27,7 +27,7 @@ ASSIST = TrialSpec(15.0, True, True, ((0.0, -0.14),), 2.4, 1.0)
 def can_sim_limits(cfg):
     """A test over can_sim that is not about freshness: the limits of rigs/can-sim.yaml (its
     simulated drive is a thread here and on a loaded 2-core VM sometimes answers 4-10 ms late;
-    a real drive never does, and the real rig keeps 3 periods)."""
+    a real drive never does, and the real rig keeps 3 periods and 5 lost TPDOs)."""
     cfg.limits["torque_max_age_s"] = 0.010
     cfg.limits["imu_max_age_s"] = 0.030
     cfg.can = {**(cfg.can or {}), "lost_tpdo_limit": 20, "reply_timeout_ms": 20.0}
@@ -361,8 +361,13 @@ def test_real_time_assist_trial_over_can_sim_completes():
     assert np.std(np.diff(tau)) < 0.6  # the simulated rig's is 0.45 N·m per tick
 
 
+# real time over can_sim: slow-marked, since a stall of this VM's in-process drive thread
+# (5-20 ms, every few minutes) can upset the loop first; measured passing here (see the note)
+RT_CAN_SIM_SLOW = pytest.param("realtime", "can_sim", marks=pytest.mark.slow)
+
+
 @pytest.mark.parametrize("clock,backend", [("fast", "sim"), ("fast", "can_sim"),
-                                           ("realtime", "can_sim")])
+                                           RT_CAN_SIM_SLOW])
 @pytest.mark.parametrize("sensor,rate,words", [("imu", 3.0, "IMU"),
                                                ("torque", 1.0, "torque sensor")])
 def test_drifting_sensor_trips_implausible(clock, backend, sensor, rate, words):
@@ -387,7 +392,7 @@ def test_drifting_sensor_trips_implausible(clock, backend, sensor, rate, words):
     assert data[-1, CH["tau_cmd"]] == 0.0
 
 
-@pytest.mark.parametrize("clock", ["fast", "realtime"])
+@pytest.mark.parametrize("clock", ["fast", pytest.param("realtime", marks=pytest.mark.slow)])
 def test_delayed_imu_frames_trip_implausible_over_can_sim(clock):
     """The IMU's frames keep coming, counters in order, but 20 frames (100 ms) late: fresh
     by every freshness test, wrong by the encoder's second difference."""

@@ -533,8 +533,13 @@ class CanRig(can.Listener):
         c = self.cfg
         self._reply.clear()
         self._want_torque = self._torque_at == self._cycle
-        with self._owed_lock:  # never forgiven: an answer that never comes is a fault (the
-            self._owed += 1     # lost-TPDO limit), and one that comes late stays old
+        with self._owed_lock:
+            # that many owed: they are lost, not late. The loop has gone as many ticks without
+            # a fresh angle and faults on the same tick (the lost-TPDO limit), so an old answer
+            # arriving after this can never steer a running trial
+            if self._owed >= c.lost_tpdo_limit:
+                self._owed = 0
+            self._owed += 1
             self._cycle += 1
         try:
             self.bus.send(can.Message(arbitration_id=0x200 + c.node_id, is_extended_id=False,

@@ -7,7 +7,7 @@ can:
   channel: exotrial
   reply_timeout_ms: 20.0
   # The simulated drive is a Python thread in the worker process: on a small (2-core) machine
-  # the OS sometimes runs it 5-10 ms late, which a real drive never is. These two limits let a
+  # the OS sometimes runs it 5-10 ms late, which a real drive never is. These limits let a
   # dry run ride that out; a real rig keeps the strict defaults (5 ticks, 3 control periods,
   # 2.5 IMU periods).
   lost_tpdo_limit: 20
