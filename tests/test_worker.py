@@ -25,11 +25,11 @@ ASSIST = TrialSpec(15.0, True, True, ((0.0, -0.14),), 2.4, 1.0)
 
 
 def can_sim_limits(cfg):
-    """A test over can_sim that is not about freshness: the limits of rigs/can-sim.yaml (its
-    simulated drive is a thread here and on a loaded 2-core VM sometimes answers 4-10 ms late;
-    a real drive never does, and the real rig keeps 3 periods and 5 lost TPDOs)."""
-    cfg.limits["torque_max_age_s"] = 0.010
-    cfg.limits["imu_max_age_s"] = 0.030
+    """A test over can_sim that is not about freshness: limits wider than rigs/can-sim.yaml's
+    (its simulated drive is a thread here and on a loaded 2-core VM sometimes answers 5-20 ms
+    late; a real drive never does, and the real rig keeps 3 periods and 5 lost TPDOs)."""
+    cfg.limits["torque_max_age_s"] = 0.025
+    cfg.limits["imu_max_age_s"] = 0.040
     cfg.can = {**(cfg.can or {}), "lost_tpdo_limit": 20, "reply_timeout_ms": 20.0}
     return cfg
 
@@ -41,7 +41,7 @@ def stalled(info) -> bool:
     return info["fault_code"] in STALL_TRIPS
 
 
-def run_trial_rt(cfg, spec, retry_if=stalled, tries=3):
+def run_trial_rt(cfg, spec, retry_if=stalled, tries=4):
     """Run a trial (a new worker each time), again while ``retry_if(info)``, at most ``tries``
     times. For real-time tests over can_sim: a trip that a stall of this VM causes (a 5-20 ms
     stall of the simulated drive's thread happens here every few minutes) is not the path
@@ -115,12 +115,15 @@ def test_operator_stop_zeroes_torque_and_latches(client):
 
 @pytest.mark.parametrize("stall_ms,trips", [(2, False), (5, False), (25, True)])
 def test_deadline_misses(stall_ms, trips):
-    c = DeviceClient(config("realtime", inject={"stall_at_s": 0.2, "stall_ms": stall_ms},
-                            max_period_s=0.020))
-    try:
-        data, info = c.run_trial(short(0.5))
-    finally:
-        c.close()
+    for _ in range(3):  # a VM stall over 20 ms before the injected one trips first: again
+        c = DeviceClient(config("realtime", inject={"stall_at_s": 0.2, "stall_ms": stall_ms},
+                                max_period_s=0.020))
+        try:
+            data, info = c.run_trial(short(0.5))
+        finally:
+            c.close()
+        if not (info["fault_code"] == sf.DEADLINE and info["t_end"] < 0.199):
+            break
     assert info["missed_deadlines"] >= 1
     assert data[:, CH["period"]].max() >= stall_ms / 1000 * 0.9  # the true period was used
     assert (info["fault_code"] == sf.DEADLINE) is trips
