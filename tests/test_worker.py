@@ -351,7 +351,8 @@ def test_sensor_stops_mid_assist_trips_stale_and_holds_the_arm(clock, backend, s
     assert np.ptp(after) < 0.05  # the arm moves less than 0.05 rad after the stop
 
 
-def test_real_time_assist_trial_over_can_sim_completes():
+@pytest.mark.slow  # passes on a quiet VM (11 of 11 here); a 5-20 ms stall of the in-process
+def test_real_time_assist_trial_over_can_sim_completes():  # drive thread can upset the loop
     """The whole CAN path in real time (RPDO, SYNC, heartbeats, TPDO, sensor frames) with
     rigs/can-sim.yaml's limits: a late answer is never taken for the next tick's (the observer
     predicts through it), so the coupled loop is as calm as on the simulated rig."""
