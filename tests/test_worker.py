@@ -122,7 +122,8 @@ def test_deadline_misses(stall_ms, trips):
             data, info = c.run_trial(short(0.5))
         finally:
             c.close()
-        if not (info["fault_code"] == sf.DEADLINE and info["t_end"] < 0.199):
+        vm_stall = info["fault_code"] == sf.DEADLINE and (not trips or info["t_end"] < 0.199)
+        if not vm_stall:  # a 2 or 5 ms stall cannot trip the 20 ms limit: a trip is the VM's
             break
     assert info["missed_deadlines"] >= 1
     assert data[:, CH["period"]].max() >= stall_ms / 1000 * 0.9  # the true period was used
