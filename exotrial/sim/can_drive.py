@@ -279,10 +279,11 @@ class SimulatedDrive(can.Listener):
                 return
             self.send(self.sensor_ids[name], self._sent[name])
             return
-        history = self._history.setdefault(name, deque(maxlen=256))
-        history.append(payload)
-        if faulty and kind.startswith("delay:"):
-            payload = history[max(0, len(history) - 1 - int(kind.split(":")[1]))]
+        if kind.startswith("delay:"):  # recent values kept only for a delay injected
+            history = self._history.setdefault(name, deque(maxlen=256))
+            history.append(payload)
+            if faulty:
+                payload = history[max(0, len(history) - 1 - int(kind.split(":")[1]))]
         if self.counter:
             payload += bytes([self._n[name] % 256])
             self._n[name] += 1
