@@ -41,7 +41,7 @@ def p99_period(runner) -> float:
     from exotrial.storage import read_trial
 
     f = sorted(folder.glob("trial-*-BASELINE-*.h5"))[-1]
-    attrs, _ = read_trial(f)
+    attrs = read_trial(f).attrs
     return float(attrs["period_p99_s"])
 
 

@@ -5,3 +5,15 @@ compensation: effects on the agility of leg swing motion" (see ../shared/paper).
 """
 
 __version__ = "0.1.0"
+
+__all__ = ["__version__", "read_session", "read_trial"]
+
+
+def __getattr__(name: str):
+    """``exotrial.read_trial`` and ``exotrial.read_session`` without importing h5py and pandas
+    into every process that imports exotrial (the device worker does not need them)."""
+    if name in ("read_trial", "read_session"):
+        from .storage import reader
+
+        return getattr(reader, name)
+    raise AttributeError(f"module 'exotrial' has no attribute {name!r}")

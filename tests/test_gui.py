@@ -83,7 +83,7 @@ def test_notes_are_recorded(fast, qtbot):
     qtbot.keyClick(win.note_edit, Qt.Key_Return)
     assert "subject adjusted the strap" in runner.s.store.manifest["notes"]
     res = runner.start_next()
-    attrs, _ = __import__("exotrial.storage", fromlist=["read_trial"]).read_trial(res.path)
+    attrs = __import__("exotrial.storage", fromlist=["read_trial"]).read_trial(res.path).attrs
     assert attrs["operator_notes"] == "subject adjusted the strap"  # kept with its trial
 
 
@@ -208,7 +208,7 @@ def test_session_overview_after_trials_and_frame_timing_in_the_files(fast, qtbot
         win.overview.values.text()
     line = win.schedule.item(1).text()
     assert "t_c=" in line and "max Ω_h=" in line
-    attrs, _ = read_trial(runner.results[1].path)
+    attrs = read_trial(runner.results[1].path).attrs
     assert attrs["frames"] >= 2 and attrs["frame_interval_median_s"] > 0.0  # fast: ~0.3 s
     assert attrs["frames_dropped"] >= 0 and attrs["frame_interval_max_s"] >= \
         attrs["frame_interval_median_s"]

@@ -39,13 +39,14 @@ def test_demo_session_end_to_end(runner):
     assert -0.2 < ic["value"] < 0 and ic["set_by"] == "simulated subject reported difficulty"
     assert m["protocol_sha256"] and "blocks" in m["protocol_text"]
     for t in m["trials"]:
-        attrs, ch = read_trial(runner.s.store.folder / t["file"])
+        rec = read_trial(runner.s.store.folder / t["file"])
+        attrs, ch = rec.attrs, rec.arrays
         assert attrs["outcome"] == "complete" and len(ch["t"]) > 1000
         assert set(ch) >= {"theta", "Omega_h", "e_x", "tau_cmd", "I_c", "tau_s"}
     catch = [r for r in results if r.plan.catch]
     assert {r.plan.catch.value for r in catch} == {"ic_off_window", "ic_off"}
     window = next(r for r in catch if r.plan.catch.value == "ic_off_window")
-    _, ch = read_trial(window.path)
+    ch = read_trial(window.path).arrays
     t, I_c = ch["t"], ch["I_c"]
     assert np.all(I_c[(t > 5.01) & (t < 7.99)] == 0) and np.all(I_c[t < 4.99] == ic["value"])
     assert "trial_ended" in events and "calibrated" in events
@@ -137,7 +138,8 @@ def test_sigkill_mid_session_leaves_completed_trials_readable(tmp_path, delay):
     open_session(folder)  # lists a trial whose manifest update the kill interrupted
     m = json.loads((folder / "session.json").read_text())
     for t in m["trials"]:
-        attrs, ch = read_trial(folder / t["file"])
+        rec = read_trial(folder / t["file"])
+        attrs, ch = rec.attrs, rec.arrays
         assert attrs["outcome"] == "complete" and len(ch["t"]) > 0
     assert not [p for p in folder.iterdir() if p.suffix == ".h5" and p.name not in
                 {t["file"] for t in m["trials"]}]  # no listed-less finished files
@@ -159,7 +161,7 @@ def test_io_error_marks_that_trial_failed_and_keeps_the_others(runner, monkeypat
     res = runner.start_next()
     assert res.outcome == "failed" and "No space left" in res.fault
     assert runner.state is State.FAULT
-    attrs, _ = read_trial(first)
+    attrs = read_trial(first).attrs
     assert attrs["outcome"] == "complete"
     assert not list(runner.s.store.folder.glob("*.tmp"))
 
@@ -191,7 +193,8 @@ def test_worker_killed_mid_trial_trial_incomplete_session_goes_on(tmp_path, kill
         res = r.start_next()
         assert res.outcome == "incomplete" and "worker" in res.fault
         assert r.state is State.FAULT
-        attrs, ch = read_trial(res.path)
+        rec = read_trial(res.path)
+        attrs, ch = rec.attrs, rec.arrays
         assert attrs["outcome"] == "incomplete" and len(ch["t"]) < 3000
         r.reset()  # a new worker
         assert r.start_next().outcome == "complete" and r.state is State.DONE

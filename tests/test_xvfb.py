@@ -96,7 +96,7 @@ def next_trial(display: str, operator: str, out: Path, stop_after_s: float | Non
         if stop_after_s is not None:
             time.sleep(stop_after_s)
             press(display, operator, "Escape")
-        attrs = read_trial(wait_trials(out, before + 1)[-1])[0]
+        attrs = read_trial(wait_trials(out, before + 1)[-1]).attrs
         time.sleep(0.5)
         if "deadline" not in attrs["fault"]:
             return attrs

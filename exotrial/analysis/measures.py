@@ -38,8 +38,8 @@ class Trial:
 
 
 def load(path: Path, subject: str, session: str) -> Trial:
-    attrs, ch = read_trial(path)
-    return Trial(subject, session, attrs, ch, Path(path))
+    rec = read_trial(path)
+    return Trial(subject, session, rec.attrs, rec.arrays, Path(path))
 
 
 def transient_mean(t: np.ndarray, x: np.ndarray, t_c: float) -> float:

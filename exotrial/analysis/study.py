@@ -10,10 +10,10 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from ..storage import StorageError, open_session
+from ..storage import StorageError, find_sessions, read_session
 from ..taskmath import cursors, omega_h
 from .hilbert import swing_mode
-from .measures import COLUMNS, load, measure
+from .measures import COLUMNS, Trial, measure
 from .stats import anova, catch_ratios, percentage_variations
 
 SERIES_RATE_HZ = 20.0  # time histories for Figures 9 and 11, averaged on a common grid
@@ -41,54 +41,35 @@ class Study:
     skipped: list[dict] = field(default_factory=list)
 
 
-def find_sessions(paths: list[str | Path]) -> list[Path]:
-    """Session folders at or below each path (a session, a subject folder or a study folder)."""
-    found: list[Path] = []
-    for p in map(Path, paths):
-        if not p.exists():
-            raise StorageError(f"{p}: no such file or folder")
-        if (p / "session.json").exists():
-            found.append(p)
-        elif p.is_dir():
-            found += sorted(q.parent for q in p.rglob("session.json"))
-        else:
-            raise StorageError(f"{p}: not a session folder; give a folder with session.json")
-    if not found:
-        raise StorageError(f"no sessions (session.json) under {', '.join(map(str, paths))}")
-    return found
-
-
 def analyse(paths: list[str | Path], progress=None) -> Study:
     """Measure every trial of every session; gather time histories for the figures."""
     rows, sessions = [], []
     series: dict[str, dict[str, list[np.ndarray]]] = {}
     example = None
     skipped: list[dict] = []
-    stores = []
+    sessions_read = []
     for folder in find_sessions(paths):
         try:
-            store = open_session(folder)
+            rs = read_session(folder)
         except StorageError as e:  # named, left out, reported; the rest goes on
             skipped.append({"file": str(folder / "session.json"), "problem": str(e)})
             continue
-        if not store.manifest["trials"]:
+        if not rs.entries:
             skipped.append({"file": str(folder), "problem": "no trials recorded"})
             continue
-        stores.append((folder, store))
-    total = sum(len(store.manifest["trials"]) for _, store in stores)
+        sessions_read.append(rs)
+    total = sum(len(rs.entries) for rs in sessions_read)
     done = 0
-    for folder, store in stores:
-        m = store.manifest
-        subject, sid = m["subject"], folder.name
-        sessions.append({"subject": subject, "session": sid, "folder": str(folder),
-                         "values": m.get("values", {})})
-        for t in m["trials"]:
+    for rs in sessions_read:
+        subject, sid = rs.subject, rs.folder.name
+        sessions.append({"subject": subject, "session": sid, "folder": str(rs.folder),
+                         "values": rs.manifest.get("values", {})})
+        for st in rs.iter_trials():
             done += 1
-            try:
-                tr = load(folder / t["file"], subject, sid)
-            except StorageError as e:
-                skipped.append({"file": str(folder / t["file"]), "problem": str(e)})
+            if st.trial is None:
+                skipped.append({"file": str(rs.folder / st.file), "problem": st.problem})
                 continue
+            tr = Trial(subject, sid, st.trial.attrs, st.trial.arrays, st.trial.path)
             row = measure(tr)
             rows.append(row)
             _collect_series(series, tr, row)

@@ -7,6 +7,7 @@ Events go to subscribers (the CLI's progress line, the GUI, tests).
 
 from __future__ import annotations
 
+import datetime as _dt
 import threading
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
@@ -353,6 +354,7 @@ class SessionRunner:
             for fn in self.live:
                 fn(rows)
 
+        started_at = _dt.datetime.now().astimezone().isoformat(timespec="milliseconds")
         try:
             data, info = dev.run_trial(spec, tap, self._device_event, calibrating=calib)
         except TrialRefused as e:  # nothing ran (a fault latched, e.g. between trials)
@@ -369,7 +371,8 @@ class SessionRunner:
         fault = info["fault"] or ("operator stop" if self._stopped else "")
         t_c = (time_to_zero_error(data[:, CH["t"]], data[:, CH["e_x"]])
                if plan.task == "sprint" and len(data) > 1 else None)
-        attrs = {"outcome": outcome, "planned_duration_s": plan.duration_s,
+        attrs = {"outcome": outcome, "started_at": started_at,
+                 "planned_duration_s": plan.duration_s,
                  "actual_duration_s": len(data) * self.ctl_params.dt,
                  "Omega_ref": spec.Omega_ref, "I_c_profile": np.array(spec.ic_profile),
                  "fault": fault, "stop_reason": info.get("stop_reason", ""),
@@ -499,10 +502,11 @@ class SessionRunner:
             if t.get("outcome") != "complete":
                 continue
             if plan.condition is Condition.PREFERRED and self.Omega_ref is None:
-                _, ch = read_trial(self.s.store.folder / t["file"])
+                ch = read_trial(self.s.store.folder / t["file"]).arrays
                 self._set_omega_ref(plan, np.column_stack([ch[n] for n, _ in CHANNELS]))
             if plan.condition is Condition.CALIBRATION and self.I_c_calibrated is None:
-                attrs, ch = read_trial(self.s.store.folder / t["file"])
+                rec = read_trial(self.s.store.folder / t["file"])
+                attrs, ch = rec.attrs, rec.arrays
                 if attrs.get("difficulty_reported"):
                     self._set_ic(float(ch["I_c"][-1]), plan, float(ch["t"][-1]),
                                  "subject reported difficulty (recovered on resume)")

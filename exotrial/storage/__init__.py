@@ -1,5 +1,16 @@
-"""HDF5 recording: one file per trial written atomically, plus a session manifest."""
+"""HDF5 recording: one file per trial written atomically, plus a session manifest; and the one
+reader of what was recorded."""
 
-from .store import SessionStore, StorageError, open_session, read_trial
+from .errors import StorageError
+from .reader import (
+    RecordedSession,
+    RecordedTrial,
+    SessionTrial,
+    find_sessions,
+    read_session,
+    read_trial,
+)
+from .store import SessionStore, open_session
 
-__all__ = ["SessionStore", "StorageError", "open_session", "read_trial"]
+__all__ = ["RecordedSession", "RecordedTrial", "SessionStore", "SessionTrial", "StorageError",
+           "find_sessions", "open_session", "read_session", "read_trial"]

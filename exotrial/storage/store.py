@@ -20,15 +20,11 @@ import h5py
 import numpy as np
 
 from .. import __version__
+from .errors import StorageError
 from .ids import InvalidId, check_id, inside
+from .reader import FORMAT, SESSION_FORMAT, read_manifest, read_trial
 
 MIN_FREE_BYTES = 200 * 1024 * 1024  # a trial is ~2 MB; refuse to start with < 200 MB free
-FORMAT = "exotrial-trial/1"
-SESSION_FORMAT = "exotrial-session/1"
-
-
-class StorageError(RuntimeError):
-    """A file that cannot be read or written, named with the problem and the fix."""
 
 
 def _atomic_write_bytes(path: Path, data: bytes) -> None:
@@ -60,7 +56,8 @@ class SessionStore:
         check_id(subject)
         if meta.get("operator"):
             check_id(meta["operator"], "operator id")
-        stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
+        now = _dt.datetime.now().astimezone()
+        stamp = now.strftime("%Y%m%d-%H%M%S")
         folder = Path(root) / subject / stamp
         if (Path(root) / subject).exists() and not inside(Path(root), Path(root) / subject):
             raise InvalidId(f"subject folder {Path(root) / subject} resolves outside the data "
@@ -71,6 +68,7 @@ class SessionStore:
             folder = Path(root) / subject / f"{stamp}-{n}"
         folder.mkdir(parents=True)
         manifest = {"format": SESSION_FORMAT, "subject": subject, "created": stamp,
+                    "created_at": now.isoformat(timespec="seconds"),
                     "software_version": __version__, **meta, "values": {}, "trials": []}
         store = cls(folder, manifest)
         store.save_manifest()
@@ -156,7 +154,7 @@ class SessionStore:
         listed = {t["file"] for t in self.manifest["trials"]}
         orphans = sorted(p for p in self.folder.glob("trial-*.h5") if p.name not in listed)
         for p in orphans:
-            attrs, _ = read_trial(p)
+            attrs = read_trial(p).attrs
             keys = ("seq", "block", "condition", "index", "catch", "dropped", "coupled", "task")
             self.manifest["trials"].append({"file": p.name, **{k: attrs.get(k) for k in keys},
                                             "outcome": attrs.get("outcome")})
@@ -164,42 +162,12 @@ class SessionStore:
             self.manifest["trials"].sort(key=lambda t: t["seq"])
             self.save_manifest()
 
+
 def open_session(folder: str | Path) -> SessionStore:
-    """Open an existing session folder (for resume or analysis) with clear errors."""
-    folder = Path(folder)
-    mf = folder / "session.json"
-    if not mf.exists():
-        raise StorageError(f"{folder}: not a session folder (no session.json)")
-    try:
-        manifest = json.loads(mf.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as e:
-        raise StorageError(f"{mf}: corrupt manifest ({e}); the trial files are intact") from e
-    fmt = manifest.get("format")
-    if isinstance(fmt, str) and fmt.startswith("exotrial-session/") and fmt != SESSION_FORMAT:
-        raise StorageError(f"{mf}: session format {fmt!r}, this exotrial reads "
-                           f"{SESSION_FORMAT!r}: open it with the exotrial version that wrote "
-                           f"it ({manifest.get('software_version', 'unknown')}) or a newer one")
-    if fmt != SESSION_FORMAT:
-        raise StorageError(f"{mf}: not an exotrial session manifest")
-    store = SessionStore(folder, manifest)
+    """Open an existing session folder to resume it, with clear errors; adopts orphan trials."""
+    store = SessionStore(Path(folder), read_manifest(folder))
     store.adopt_orphans()
     return store
-
-
-def read_trial(path: str | Path) -> tuple[dict, dict[str, np.ndarray]]:
-    """(attributes, channels) of one trial file; StorageError names the file and the problem."""
-    path = Path(path)
-    try:
-        with h5py.File(path, "r") as f:
-            if f.attrs.get("format") != FORMAT:
-                raise StorageError(f"{path}: not an exotrial trial file (format "
-                                   f"{f.attrs.get('format')!r})")
-            attrs = {k: (v.item() if getattr(v, "size", 0) == 1 else v)
-                     for k, v in f.attrs.items()}
-            chans = {k: f["channels"][k][()] for k in f["channels"]}
-    except OSError as e:
-        raise StorageError(f"{path}: cannot be read as HDF5 ({e}); it may be truncated") from e
-    return attrs, chans
 
 
 def file_sha256(path: Path) -> str:
