@@ -98,12 +98,7 @@ class Controller:
         ``theta_meas`` None: no new angle this tick (a CAN answer came late); the observer
         then predicts only. Fed the previous angle instead, it would see the arm stop for a
         tick and the LQ loop answer that phantom with a full-scale torque spike."""
-        # 1. observer correction (none without a new measurement)
-        innov = 0.0 if theta_meas is None else theta_meas - self.th_pred
-        th = self.th_pred + self.M1 * innov
-        om = self.om_pred + self.M2 * innov
-        self.xi_hat += 0.5 * self.T * (self.theta_hat + th)
-        self.theta_hat, self.omega_hat = th, om
+        th, om = self.correct(theta_meas)  # 1. observer correction
         # 2. inertia compensator, §2.2.2
         a_f = self.lp.step(acc)
         self.a_f = a_f
@@ -122,8 +117,21 @@ class Controller:
             tau = lim if tau > 0 else -lim
             self.resync()
         self.tau_cmd = tau
-        # 5. observer prediction with what was commanded
+        self.predict(tau, tau_s)  # 5. observer prediction with what was commanded
+        return tau
+
+    def correct(self, theta_meas: float | None) -> tuple[float, float]:
+        """The Kalman observer's correction by this tick's angle (none without one)."""
+        innov = 0.0 if theta_meas is None else theta_meas - self.th_pred
+        th = self.th_pred + self.M1 * innov
+        om = self.om_pred + self.M2 * innov
+        self.xi_hat += 0.5 * self.T * (self.theta_hat + th)
+        self.theta_hat, self.omega_hat = th, om
+        return th, om
+
+    def predict(self, tau: float, tau_s: float) -> None:
+        """The observer's prediction for the next tick with the torque sent this tick."""
         ua = tau + tau_s
+        th, om = self.theta_hat, self.omega_hat
         self.th_pred = th + self.a12 * om + self.bu1 * ua
         self.om_pred = self.a22 * om + self.bu2 * ua
-        return tau

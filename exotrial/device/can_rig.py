@@ -190,6 +190,7 @@ class CanRig(can.Listener):
         self._resetting = False  # a fault reset is under way: the fault bit is expected
         self.simulation = None  # can_sim only: the simulated drive's rig (the subject's world)
         self.identity: dict = {}  # 0x1018, read at connect
+        self.error_history: list[int] | None = None  # 0x1003, read at connect
         self.bus_load: dict = {}  # the estimate made at connect
 
     # ---- receive thread (python-can notifier) ---------------------------------------------
@@ -269,6 +270,7 @@ class CanRig(can.Listener):
         time.sleep(0.01)
         self.identity = self._identity()
         self._check_identity()
+        self.error_history = self._error_history()
         supported = self._read(0x6502, 0, "<I")
         if not supported & CST_SUPPORTED:
             raise CanSetupError(f"drive {c.node_id}: 0x6502 (supported drive modes) reads "
@@ -372,6 +374,17 @@ class CanRig(can.Listener):
         """0x1018: vendor id, product code, revision, serial (for the session manifest)."""
         fields = ("vendor_id", "product_code", "revision", "serial")
         return {name: self._read(0x1018, i, "<I") for i, name in enumerate(fields, 1)}
+
+    def _error_history(self) -> list[int] | None:
+        """0x1003, the drive's error history, newest first (None: the drive has no 0x1003,
+        which CiA 301 leaves optional)."""
+        if len(self.od) and 0x1003 not in self.od:
+            return None
+        try:
+            n = struct.unpack("<B", self.node.sdo.upload(0x1003, 0)[:1])[0]
+        except SdoError:
+            return None
+        return [self._read(0x1003, i, "<I") for i in range(1, n + 1)]
 
     def _write(self, index: int, sub: int, fmt: str, value: int) -> None:
         try:

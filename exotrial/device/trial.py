@@ -36,6 +36,11 @@ class TrialSpec:
     ic_profile: tuple[tuple[float, float], ...]  # (t_start_s, I_c) pairs
     Omega_ref: float  # rad/s; 0 in free swing
     rms_window_s: float
+    #: commissioning: the torque command at the arm, N·m, one value per tick, sent open loop
+    #: (the controller's observer still runs for the safety's velocity; I_c is 0). The safety
+    #: limits all apply; the sensors' cross-check does not (finding a mis-wired sensor is the
+    #: point of the run, and the torque stays within a few N·m).
+    excitation: tuple[float, ...] | None = None
 
 
 class TrialLoop:
@@ -51,6 +56,9 @@ class TrialLoop:
         self.I_c = spec.ic_profile[0][1]
         self.theta_imu = 0.0  # UNCOUPLED: leg angle from the ankle gyroscope
         self.events: list[tuple[int, str, float]] = []  # (sample index, what, value)
+        #: sensor freshness over the trial: ticks with a new torque / IMU value, oldest ages
+        self.fresh = {"torque_new": 0, "imu_new": 0, "torque_age_max_s": 0.0,
+                      "imu_age_max_s": 0.0}
         rig.start_trial(spec.coupled, spec.sprint)
         th, tau_s, _acc, _gyro = rig.read()
         controller.reset(th, 0.0, tau_s)
@@ -75,10 +83,15 @@ class TrialLoop:
             self.safety.trip(RIG, t)
             self.safety.tripped.detail = fault
         age_tau, age_imu, age_pos = rig.sensor_ages()
+        self._count_fresh(age_tau, age_imu)
         lim = self.safety.lim
         if (self.spec.coupled and age_tau > lim.torque_max_age_s) or age_imu > lim.imu_max_age_s:
             self._stale(t, age_tau, age_imu)
-        if self.spec.coupled:
+        ex = self.spec.excitation
+        if ex is not None:  # commissioning: open loop, the observer told what was sent
+            ctl.correct(theta if age_pos == 0.0 else None)
+            tau, omega, tau_ic = (ex[self.k] if self.k < len(ex) else 0.0), ctl.omega_hat, 0.0
+        elif self.spec.coupled:
             ctl.I_c = self.I_c
             # no new position this tick (its answer late): the observer predicts only
             tau = ctl.step(theta if age_pos == 0.0 else None, tau_s, acc)
@@ -90,10 +103,13 @@ class TrialLoop:
             self.theta_imu += dt * (gyro - self.theta_imu / 20.0)
             theta = self.theta_imu
         sent = self.safety.check(t, tau, theta, omega, tau_s, tau_ic, dt)
-        if sent != tau and self.spec.coupled:
+        if ex is not None:
+            ctl.predict(sent, tau_s)
+        elif sent != tau and self.spec.coupled:
             ctl.resync()
         tau = sent
-        if self.spec.coupled:  # no new angle this tick: the observer's prediction stands in
+        if self.spec.coupled and self.spec.excitation is None:
+            # no new angle this tick: the observer's prediction stands in
             self._cross_check(t, theta if age_pos == 0.0 else ctl.theta_hat, acc, tau_s, tau)
         rig.write(tau)
         task = self.task
@@ -105,6 +121,13 @@ class TrialLoop:
         return (t, theta, omega, acc, tau_s, tau, tau_ic,
                 self.I_c, Om, task.x_ref, task.x_h, task.e_x, ctl.adm.theta, self.safety.flags,
                 dt)
+
+    def _count_fresh(self, age_tau: float, age_imu: float) -> None:
+        f = self.fresh
+        f["torque_new"] += age_tau == 0.0
+        f["imu_new"] += age_imu == 0.0
+        f["torque_age_max_s"] = max(f["torque_age_max_s"], age_tau)
+        f["imu_age_max_s"] = max(f["imu_age_max_s"], age_imu)
 
     def _cross_check(self, t: float, theta: float, acc: float, tau_s: float, tau: float) -> None:
         """SENSOR_IMPLAUSIBLE: the sensors persistently disagree with each other."""

@@ -62,6 +62,7 @@ class WorkerConfig:
     can: dict | None = None  # CanSettings for backend can / can_sim
     truth: dict | None = None  # the simulated plant (PlantTruth); None: the model itself
     rig_file: str = ""  # named in the message when the rig cannot be brought up
+    nobody: bool = False  # commissioning: nobody on the rig (simulated: no subject, brace open)
     watchdog_s: float = WATCHDOG_S
     max_period_s: float = MAX_PERIOD_S  # one period longer than this trips DEADLINE
     max_late_per_1000: int = MAX_LATE_PER_1000
@@ -113,11 +114,16 @@ class Worker:
         self.limits = SafetyLimits(**cfg.limits)
         self.ctl = Controller(model, self.params, self.limits.torque_limit)
         truth = PlantTruth(**cfg.truth) if cfg.truth else PlantTruth.from_model(model)
-        self.rig, self._drive_sim = open_backend(cfg.backend, truth, SubjectParams.draw(cfg.seed),
+        subject = None if cfg.nobody else SubjectParams.draw(cfg.seed)
+        self.rig, self._drive_sim = open_backend(cfg.backend, truth, subject,
                                                  self.params, cfg.seed, cfg.can,
                                                  realtime=cfg.clock == "realtime")
         if "sensor_drop" in cfg.inject:  # a sensor delivers nothing new from a trial time on
             self._drop_sensor(cfg.inject["sensor_drop"], cfg.inject["sensor_drop_at_s"])
+        if "drive_errors" in cfg.inject and self._drive_sim is not None:
+            for code in cfg.inject["drive_errors"]:  # the history a serviced drive may have
+                self._drive_sim.log_error(code)
+            self.rig.error_history = self.rig._error_history()  # as if read at this connect
         if "sensor_drift" in cfg.inject:  # a sensor's zero drifts from a trial time on
             world = self._drive_sim.rig if self._drive_sim is not None else self.rig
             world.drift[cfg.inject["sensor_drift"]] = (cfg.inject["sensor_drift_at_s"],
@@ -147,7 +153,9 @@ class Worker:
         self.send("ready", policy=self.policy, pid=os.getpid(), spin_us=self.spin_s * 1e6,
                   drive_identity=getattr(self.rig, "identity", {}),
                   bus_load=getattr(self.rig, "bus_load", {}),
-                  eds=getattr(self.rig, "eds_info", {}))
+                  eds=getattr(self.rig, "eds_info", {}),
+                  error_history=getattr(self.rig, "error_history", None),
+                  heartbeat=_heartbeat_settings(self.cfg.can) if self.cfg.can else {})
         dt, last_status = self.params.dt, 0.0
         next_tick = time.perf_counter()
         try:
@@ -323,7 +331,14 @@ class Worker:
         self.send("trial_ended", n=loop.k, done=loop.done, stop_reason=stop_reason,
                   difficulty=difficulty, t_end=loop.t,
                   fault=str(trip) if trip else "", fault_code=trip.code if trip else 0,
-                  events=loop.events, **timing.stats(periods, self.params.dt))
+                  events=loop.events, fresh=dict(loop.fresh),
+                  **timing.stats(periods, self.params.dt))
+
+
+def _heartbeat_settings(can: dict) -> dict:
+    """The heartbeats both ways as configured (and read back at connect)."""
+    return {"drive_producer_ms": can.get("drive_heartbeat_ms"),
+            "drive_consumer_of_host_ms": can.get("host_heartbeat_timeout_ms")}
 
 
 class FaultyRig:

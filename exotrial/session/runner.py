@@ -10,7 +10,7 @@ from __future__ import annotations
 import datetime as _dt
 import threading
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from enum import StrEnum
 from pathlib import Path
 
@@ -18,10 +18,9 @@ import numpy as np
 
 from ..control.params import ControllerParams
 from ..device.client import DeviceClient, TrialRefused, WorkerDied
+from ..device.config import safety_limits, worker_config
 from ..device.rigfile import RigFile
-from ..device.safety import SafetyLimits
 from ..device.trial import CH, CHANNELS, TrialSpec
-from ..device.worker import WorkerConfig
 from ..protocol import Condition, Protocol, TrialPlan, expand, ic_at
 from ..storage import SessionStore, StorageError
 from ..taskmath import time_to_zero_error
@@ -113,24 +112,12 @@ class SessionRunner:
         p = session.protocol.controller
         self.ctl_params = ControllerParams(I_e_d=p.I_e_d_kgm2, cutoff_hz=p.cutoff_hz,
                                            filter_order=p.filter_order)
-        drive = session.rig.drive
-        fresh = session.rig.sensors
-        self.limits = SafetyLimits(torque_limit=min(p.torque_limit_Nm, drive.torque_limit),
-                                   angle_min=p.angle_min_rad, angle_max=p.angle_max_rad,
-                                   velocity_limit=p.velocity_limit_rad_s,
-                                   torque_max_age_s=fresh.torque_max_age_periods
-                                   * self.ctl_params.dt,
-                                   imu_max_age_s=fresh.imu_max_age_periods / drive.imu_rate_hz,
-                                   imu_disagree_max=fresh.imu_disagree_max,
-                                   torque_disagree_max=fresh.torque_disagree_max,
-                                   plausible_for_s=fresh.disagree_for_ms / 1000.0)
+        self.limits = safety_limits(session.rig, self.ctl_params, p.torque_limit_Nm,
+                                    p.angle_min_rad, p.angle_max_rad, p.velocity_limit_rad_s)
         self.clock = clock
-        can_settings = session.rig.can.model_dump() if session.rig.can else None
-        self.worker_config = WorkerConfig(drive.model_dump(), self.ctl_params.model_dump(),
-                                          asdict(self.limits), session.seed, clock,
-                                          session.rig.backend, can=can_settings,
-                                          truth=session.rig.plant_truth().model_dump(),
-                                          rig_file=session.store.manifest.get("rig_file", ""))
+        self.worker_config = worker_config(session.rig, self.ctl_params, self.limits,
+                                           session.seed, clock,
+                                           session.store.manifest.get("rig_file", ""))
         self.device: DeviceClient | None = None
         self.poll_s = 0.0005  # session-side read interval (a GUI sets a few ms: fewer wake-ups)
         self.live: list[Callable[[np.ndarray], None]] = []  # sample taps (the GUI's plots)

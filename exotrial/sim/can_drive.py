@@ -58,7 +58,8 @@ class DriveValues:
         self.node.data_store.setdefault(key[0], {})[key[1]] = bytes(value)
 
     def reset_communication(self) -> None:
-        for index in [i for i in self.node.data_store if 0x1000 <= i < 0x2000]:
+        # the error history (0x1003) is kept, as drives keep it in non-volatile memory
+        for index in [i for i in self.node.data_store if 0x1000 <= i < 0x2000 and i != 0x1003]:
             del self.node.data_store[index]
 
 
@@ -222,7 +223,16 @@ class SimulatedDrive(can.Listener):
 
     def _fault(self, code: int) -> None:
         self.state, self.target = "fault", 0.0
+        self.log_error(code)
         self.send(0x080 + self.id, struct.pack("<HB5x", code, 0x01))
+
+    def log_error(self, code: int) -> None:
+        """Into the error history 0x1003, newest first (CiA 301), at most 4 kept."""
+        n = self._u(0x1003, 0, "<B")
+        for i in range(min(n, 3), 0, -1):
+            self.od[0x1003, i + 1] = self.od[0x1003, i]
+        self.od[0x1003, 1] = struct.pack("<I", code)
+        self.od[0x1003, 0] = bytes([min(n + 1, 4)])
 
     def _sync(self) -> None:
         dt = self.rig.dt

@@ -20,6 +20,8 @@ U8, U16, U32, I8, I16, I32 = 0x0005, 0x0006, 0x0007, 0x0002, 0x0003, 0x0004
 OBJECTS: list[tuple[int, str, list]] = [
     (0x1000, "Device type", [(None, "", U32, "ro", "0x00020192", 0)]),
     (0x1001, "Error register", [(None, "", U8, "ro", "0", 0)]),
+    (0x1003, "Pre-defined error field", [(0, "Number of errors", U8, "rw", "0", 0)]
+     + [(i, f"Standard error field {i}", U32, "ro", "0", 0) for i in range(1, 5)]),
     (0x1016, "Consumer heartbeat time", [(0, "Highest sub-index supported", U8, "ro", "1", 0),
                                          (1, "Consumer heartbeat time 1", U32, "rw", "0", 0)]),
     (0x1017, "Producer heartbeat time", [(None, "", U16, "rw", "0", 0)]),

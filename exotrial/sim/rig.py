@@ -47,12 +47,16 @@ class SimRig:
         "_imu_t",
         "_tau_s_held",
         "drift",
+        "nobody",
     )
 
     name = "sim"
     fault = None  # the simulated rig has no faults of its own (the CAN rig does)
 
-    def __init__(self, truth: PlantTruth, subject: SubjectParams, dt: float, seed: int):
+    def __init__(self, truth: PlantTruth, subject: SubjectParams | None, dt: float, seed: int):
+        #: nobody on the rig (commissioning): the brace open, the arm free, no muscle torque
+        self.nobody = subject is None
+        subject = subject or SubjectParams.draw(seed)
         self.truth, self.subject_params, self.dt, self.seed = truth, subject, dt, seed
         self.rng = Gauss(seed * 7919 + 1)
         # the simulated person acts at 250 Hz (a neural command every 4 ms, smoothed by 40 ms
@@ -71,6 +75,8 @@ class SimRig:
     def start_trial(self, coupled: bool, sprint: bool) -> None:
         """Leg at rest hanging; the drive enabled only when coupled."""
         self.mech = Mechanics(self.truth, self.subject_params.leg, coupled)
+        if self.nobody:  # the arm alone: nothing at the brace
+            self.mech.dr = self.truth.model_copy(update={"k_b": 0.0, "b_b": 0.0})
         self.subject.start_trial(sprint)
         self._k = 0
         self.acc_held = self.gyro_held = 0.0
@@ -94,11 +100,12 @@ class SimRig:
             else:
                 self.acc_held = m.acc_h + d.imu_acc_bias + g(0.0, d.imu_acc_noise)
                 self.gyro_held = m.om_h + g(0.0, d.imu_gyro_noise)
-            self.acc_held += self._drifted("imu", t)
-        theta = round(m.th / self.q) * self.q
+            self.acc_held = d.imu_gain * (self.acc_held + self._drifted("imu", t))
+        theta = round(d.encoder_gain * m.th / self.q) * self.q
         if t < self.drop_torque_at:
             self._torque_t = t
-            self._tau_s_held = (m.tau_s + g(0.0, d.torque_noise) + self._drifted("torque", t)
+            self._tau_s_held = (d.torque_gain * (m.tau_s + g(0.0, d.torque_noise)
+                                                 + self._drifted("torque", t))
                                 if m.coupled else 0.0)
         return theta, self._tau_s_held, self.acc_held, self.gyro_held
 
@@ -148,7 +155,7 @@ class SimRig:
         if self.waiting:
             return
         m = self.mech
-        if self._k % SUBJECT_EVERY == 0:
+        if self._k % SUBJECT_EVERY == 0 and not self.nobody:
             self.subject.see(*self._screen)
             self.tau_mus = self.subject.step(m.th_h, m.om_h, m.tau_b)
         m.step(self.tau_cmd, self.tau_mus, self.dt)

@@ -27,6 +27,11 @@ class PlantTruth(ExoskeletonFields):
     imu_acc_bias: float = Field(0.05, description="Angular-acceleration bias, rad/s².")
     imu_gyro_noise: float = Field(0.01, ge=0, description="Gyroscope noise, rad/s RMS.")
     torque_noise: float = Field(0.03, ge=0, description="Torque-sensor noise, N·m RMS.")
+    # wiring: sign and scale of each sensor as the host receives it (1: right; -1: reversed,
+    # e.g. a swapped encoder channel; 1.2: a wrong scale). Commissioning must catch them.
+    encoder_gain: float = Field(1.0, description="Encoder sign and scale as wired.")
+    imu_gain: float = Field(1.0, description="IMU angular acceleration sign and scale.")
+    torque_gain: float = Field(1.0, description="Torque-sensor sign and scale as wired.")
 
     @classmethod
     def from_model(cls, model: DriveModel | None = None, **overrides: float) -> PlantTruth:

@@ -1,0 +1,169 @@
+"""`exotrial-rig`: commission a rig before the first subject (nobody on the rig, arm free).
+
+  exotrial-rig check --rig R [--out DIR]
+  exotrial-rig identify --rig R --out NEW_RIG.yaml [--data DIR]
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as _dt
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ..protocol.errors import ProtocolError
+from ._common import EXIT_INVALID, EXIT_OK
+
+EXIT_FAILED = 1  # a check row failed, or the rig could not be brought up
+
+
+def _parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="exotrial-rig", description="Commission a rig with nobody "
+                                 "on it and the arm free: check its sensors, identify its arm.")
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    c = sub.add_parser("check", help="sensors present, fresh, at rest, right sign and scale")
+    c.add_argument("--rig", required=True, help="rig file (path or bundled name)")
+    c.add_argument("--out", default="data", help="folder for commissioning-<date-time>.json "
+                   "and the run's HDF5 (default data/)")
+    c.add_argument("--pulse", type=float, default=1.5, help="pulse torque, N m (at most 2)")
+    i = sub.add_parser("identify", help="fit I_arm, b_arm, k_arm, friction; write a rig file")
+    i.add_argument("--rig", required=True, help="rig file (path or bundled name)")
+    i.add_argument("--out", required=True, help="the new rig file to write (NEW_RIG.yaml)")
+    i.add_argument("--data", default="data", help="folder for the run's HDF5, the report "
+                   "and the frequency-response plot (default data/)")
+    i.add_argument("--torque-cap", type=float, default=2.0, help="peak torque, N m (<= 5)")
+    i.add_argument("--periods", type=int, default=4, help="multisine periods of 10 s fitted "
+                   "(one more settles first)")
+    for p in (c, i):
+        p.add_argument("--realtime", action="store_true", help="the 1 kHz wall clock (always "
+                       "for backend can; sim and can_sim default to simulated time)")
+        p.add_argument("--seed", type=int, default=1, help="simulated rigs: the noise seed")
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    args = _parser().parse_args(argv)
+    from ..device.unreachable import RigUnreachable
+
+    try:
+        if args.cmd == "check":
+            return check(args)
+        return identify(args)
+    except ProtocolError as e:  # the rig file, every problem located
+        print(str(e), file=sys.stderr)
+        return EXIT_INVALID
+    except (RigUnreachable, ValueError, OSError) as e:
+        print(f"exotrial-rig: {e}", file=sys.stderr)
+        return EXIT_FAILED
+
+
+def _session(args, cap: float, inject: dict | None = None):
+    from ..commissioning.rig_session import RigSession
+
+    clock = "realtime" if args.realtime else None
+    data_dir = args.out if args.cmd == "check" else args.data
+    return RigSession(args.rig, data_dir, cap, clock, args.seed, inject)
+
+
+def check(args, inject: dict | None = None) -> int:
+    from ..commissioning import check as ck
+
+    rs = _session(args, args.pulse, inject)
+    torque, t_pulses = ck.signal_for_check(rs.ctl.dt, args.pulse)
+    print(f"exotrial-rig check: rig {rs.rig.name} ({rs.rig.backend}, {rs.clock} clock); nobody "
+          f"on the rig, the arm free; {len(torque) * rs.ctl.dt:.0f} s, pulses of "
+          f"± {args.pulse} N m")
+    with rs:
+        idle_before = dict(rs.device.idle_status)
+        data, info, path = rs.run(torque, "CHECK")
+        time.sleep(0.3)  # a few idle cycles: the drive's state after the run
+        idle_after = dict(rs.device.idle_status) or idle_before
+        rows = ck.bus_rows(rs.rig.backend, rs.ready_info, idle_after)
+        rows.append(ck.state_row(info, idle_after))
+    dt = rs.ctl.dt
+    if not info["done"]:
+        rows.append(ck.Row("run", "pulse run", f"stopped at {len(data) * dt:.2f} s",
+                           "complete", False, info.get("fault") or info.get("stop_reason")))
+    rest_vals: dict = {}
+    if len(data) > round(ck.REST_S / dt):
+        rows += ck.sensor_rows(info.get("fresh", {}), len(data), dt, rs.rig.drive.imu_rate_hz)
+        rest, rest_vals = ck.rest_rows(data, dt)
+        rows += rest
+    if info["done"]:
+        d = rs.rig.drive
+        rows += ck.sign_rows(data, dt, d.J_m + d.J_p, d.b_m, d.I_arm, t_pulses)
+    print(ck.format_table(rows))
+    ok = all(r.ok for r in rows)
+    report = {"rig_file": str(rs.rig_path), "rig": rs.rig.name, "backend": rs.rig.backend,
+              "clock": rs.clock, "date": _dt.datetime.now().astimezone().isoformat(),
+              "passed": ok, "rows": [r.as_dict() for r in rows], "rest": rest_vals,
+              "drive_identity": rs.ready_info.get("drive_identity"), "data_file": str(path)}
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    dest = out / f"commissioning-{_dt.datetime.now().strftime('%Y%m%d-%H%M%S')}.json"
+    n = 1
+    while dest.exists():  # never overwrite a report
+        n += 1
+        dest = dest.with_name(f"{dest.stem.split('~')[0]}~{n}.json")
+    dest.write_text(json.dumps(report, indent=2, default=str))
+    failed = [r.name for r in rows if not r.ok]
+    print(f"{'all checks passed' if ok else 'FAILED: ' + ', '.join(failed)} -> {dest}")
+    return EXIT_OK if ok else EXIT_FAILED
+
+
+def identify(args, inject: dict | None = None) -> int:
+    from ..commissioning import identify as idf
+    from ..commissioning.excitation import PERIOD_S
+    from ..commissioning.fit import UNITS, fit_arm, plot_frf
+    from ..device.rigfile import load_rig
+    from ..device.trial import CH
+
+    if not 0 < args.torque_cap <= 5.0:
+        raise ValueError(f"--torque-cap {args.torque_cap}: it must be in (0, 5] N m")
+    out = Path(args.out)
+    if out.exists():
+        raise ValueError(f"{out}: already exists; exotrial-rig never overwrites a rig file")
+    rs = _session(args, args.torque_cap, inject)
+    dt = rs.ctl.dt
+    torque, freqs, peak = idf.excitation(rs.rig, dt, args.torque_cap, args.periods,
+                                         rs.limits.angle_min, rs.limits.angle_max)
+    print(f"exotrial-rig identify: rig {rs.rig.name} ({rs.rig.backend}, {rs.clock} clock); "
+          f"nobody on the rig, the arm free; multisine {freqs[0]:.1f}-{freqs[-1]:.0f} Hz, "
+          f"{len(freqs)} lines, peak {np.max(np.abs(torque)):.2f} N m, predicted swing "
+          f"± {peak:.2f} rad, {len(torque) * dt:.0f} s")
+    with rs:
+        data, info, path = rs.run(torque, "IDENTIFY")
+    if not info["done"]:
+        raise ValueError(f"the excitation run stopped at {len(data) * dt:.1f} s: "
+                         f"{info.get('fault') or info.get('stop_reason')}; nothing was fitted")
+    t0 = time.perf_counter()
+    win = idf.fit_window(args.periods, dt)
+    fit = fit_arm(data[win, CH["theta"]], data[win, CH["tau_s"]], dt, freqs, PERIOD_S)
+    fit_s = time.perf_counter() - t0
+    before = rs.rig.drive
+    for k in ("I_arm", "b_arm", "k_arm", "coulomb", "tau_offset"):
+        was = f"   (rig file: {getattr(before, k):.4g})" if hasattr(before, k) else ""
+        print(f"  {k:<10} {fit.values[k]:>9.5g} ± {fit.ci95[k]:.2g} {UNITS[k]}{was}")
+    print(f"  VAF {fit.vaf_percent:.2f} %, residual {fit.residual_rms:.3f} N m RMS, fit "
+          f"{fit_s:.2f} s")
+    text = idf.new_rig_text(rs.rig_path, out, fit, path, rs.rig.name)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(text)
+    load_rig(out)  # the file written must load (ProtocolError otherwise)
+    stem = Path(args.data) / f"identify-{_dt.datetime.now().strftime('%Y%m%d-%H%M%S')}"
+    plot_frf(fit, stem.with_suffix(".png"), before.model_dump())
+    stem.with_suffix(".json").write_text(json.dumps(
+        {"rig_file": str(rs.rig_path), "new_rig_file": str(out), "data_file": str(path),
+         "fit": fit.as_dict(), "fit_s": fit_s, "excitation_s": len(torque) * dt,
+         "rig_before": before.model_dump()}, indent=2))
+    print(f"-> {out} (the new rig file), {stem}.png (frequency response), {stem}.json")
+    return EXIT_OK
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,35 @@
+"""From a rig file to what the worker process is started with: the safety's limits and the
+worker's configuration. One mapping, used by the session runner and by commissioning."""
+
+from __future__ import annotations
+
+from dataclasses import asdict
+
+from ..control.params import ControllerParams
+from .rigfile import RigFile
+from .safety import SafetyLimits
+from .worker import WorkerConfig
+
+
+def safety_limits(rig: RigFile, ctl: ControllerParams, torque_limit: float, angle_min: float,
+                  angle_max: float, velocity_limit: float) -> SafetyLimits:
+    """The limits a run needs (the protocol's, or commissioning's own), the rig's torque
+    ceiling and sensor limits applied: a run may lower the drive's torque limit, never raise
+    it."""
+    fresh = rig.sensors
+    return SafetyLimits(torque_limit=min(torque_limit, rig.drive.torque_limit),
+                        angle_min=angle_min, angle_max=angle_max,
+                        velocity_limit=velocity_limit,
+                        torque_max_age_s=fresh.torque_max_age_periods * ctl.dt,
+                        imu_max_age_s=fresh.imu_max_age_periods / rig.drive.imu_rate_hz,
+                        imu_disagree_max=fresh.imu_disagree_max,
+                        torque_disagree_max=fresh.torque_disagree_max,
+                        plausible_for_s=fresh.disagree_for_ms / 1000.0)
+
+
+def worker_config(rig: RigFile, ctl: ControllerParams, limits: SafetyLimits, seed: int,
+                  clock: str, rig_file: str = "", nobody: bool = False) -> WorkerConfig:
+    return WorkerConfig(rig.drive.model_dump(), ctl.model_dump(), asdict(limits), seed, clock,
+                        rig.backend, can=rig.can.model_dump() if rig.can else None,
+                        truth=rig.plant_truth().model_dump(), rig_file=rig_file,
+                        nobody=nobody)

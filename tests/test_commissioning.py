@@ -1,0 +1,168 @@
+"""Commissioning: `exotrial-rig check` finds mis-wired sensors, `identify` recovers the
+simulated rig's truth, and a controller built from the new rig file meets the closed form."""
+
+import json
+
+import numpy as np
+import pytest
+
+from exotrial.cli.rig import main as rig_cli
+from exotrial.commissioning.identify import _move_eds, _set_drive
+from exotrial.control.impedance import port_impedance
+from exotrial.device.rigfile import load_rig
+from exotrial.sim.impedance import measure_impedance
+from exotrial.storage import read_session
+from tests.conftest import ROOT
+
+TRUTH = {"I_arm": 0.23, "b_arm": 0.15, "k_arm": 4.0}
+
+
+def _rig(tmp_path, truth: dict, base: str = "sim", name: str = "rig.yaml"):
+    text = (ROOT / "rigs" / f"{base}.yaml").read_text()
+    assert "\nsim:" not in text  # the bundled rig has no sim: section of its own
+    text += "\nsim:\n  truth: {" + ", ".join(f"{k}: {v}" for k, v in truth.items()) + "}\n"
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+def _report(out):
+    return json.loads(next(out.glob("commissioning-*.json")).read_text())
+
+
+def test_check_passes_on_a_well_wired_rig_and_records_the_run(tmp_path, capsys):
+    out = tmp_path / "data"
+    assert rig_cli(["check", "--rig", "sim", "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "all checks passed" in text and "FAIL" not in text
+    rep = _report(out)
+    assert rep["passed"] and len(rep["rows"]) >= 11 and all(r["ok"] for r in rep["rows"])
+    names = {r["name"] for r in rep["rows"]}
+    assert {"torque sensor frames", "IMU frames", "torque-sensor offset", "IMU bias",
+            "encoder sign", "IMU vs encoder (scale)"} <= names
+    assert abs(rep["rest"]["tau_offset"]) < 0.05 and 0.01 < rep["rest"]["imu_noise"] < 3
+    session = read_session(next(out.glob("rig-sim/*")))
+    assert [st.status for st in session.trials] == ["complete"]
+    rec = session.trials[0].trial
+    assert rec.attrs["condition"] == "CHECK" and np.max(np.abs(rec.arrays["tau_cmd"])) <= 1.5
+
+
+@pytest.mark.parametrize("wiring, fails", [
+    ({"encoder_gain": -1.0}, {"encoder sign", "IMU vs encoder (scale)"}),
+    ({"imu_gain": -1.0}, {"IMU vs encoder (scale)"}),
+    ({"imu_gain": 1.2}, {"IMU vs encoder (scale)"}),
+    ({"torque_gain": -1.0}, {"torque sensor vs drive (sign, scale)"}),
+])
+def test_check_fails_the_row_of_a_miswired_sensor_and_names_it(tmp_path, capsys, wiring,
+                                                               fails):
+    out = tmp_path / "data"
+    assert rig_cli(["check", "--rig", str(_rig(tmp_path, wiring)), "--out", str(out)]) == 1
+    rep = _report(out)
+    failed = {r["name"] for r in rep["rows"] if not r["ok"]}
+    assert failed == fails
+    text = capsys.readouterr().out
+    word = "reversed" if next(iter(wiring.values())) < 0 else "IMU's scale is 1.1"
+    assert word in text and "FAILED: " in text
+
+
+def test_check_over_can_sim_reads_the_drive_and_its_error_history(tmp_path, capsys):
+    from exotrial.cli import rig as rig_mod
+
+    class Args:
+        cmd, rig, out, pulse, realtime, seed = "check", "can-sim", str(tmp_path), 1.5, False, 1
+
+    assert rig_mod.check(Args(), inject={"drive_errors": [0x2310, 0x8130]}) == 1
+    rows = {r["name"]: r for r in _report(tmp_path)["rows"]}
+    hist = rows["error history (0x1003)"]
+    assert not hist["ok"] and "0x8130, 0x2310" in hist["value"]  # newest first
+    assert rows["drive identity (0x1018)"]["ok"] and "0x00EC0001" in rows[
+        "drive identity (0x1018)"]["value"]
+    assert rows["heartbeat, drive -> host"]["ok"] and rows["state machine"]["ok"]
+    others = [r for n, r in rows.items() if n != "error history (0x1003)"]
+    assert all(r["ok"] for r in others), [r for r in others if not r["ok"]]
+
+
+def test_a_run_the_safety_stops_fails_the_check(tmp_path, capsys):
+    from exotrial.cli import rig as rig_mod
+
+    class Args:
+        cmd, rig, out, pulse, realtime, seed = "check", "sim", str(tmp_path), 1.5, False, 1
+
+    assert rig_mod.check(Args(), inject={"sensor_fault": "nan", "sensor_at_s": 3.0}) == 1
+    rows = {r["name"]: r for r in _report(tmp_path)["rows"]}
+    assert not rows["pulse run"]["ok"] and "non-finite" in rows["pulse run"]["message"]
+
+
+def test_identify_recovers_the_truth_and_writes_a_rig_file_that_meets_the_closed_form(
+        tmp_path, capsys):
+    rig = _rig(tmp_path, TRUTH)
+    new = tmp_path / "new" / "NEW_RIG.yaml"
+    data = tmp_path / "data"
+    assert rig_cli(["identify", "--rig", str(rig), "--out", str(new), "--data", str(data)]) == 0
+    d = load_rig(new).drive
+    assert d.I_arm == pytest.approx(TRUTH["I_arm"], rel=0.03)
+    assert d.b_arm == pytest.approx(TRUTH["b_arm"], rel=0.10)
+    assert d.k_arm == pytest.approx(TRUTH["k_arm"], rel=0.10)
+    text = new.read_text()
+    assert "# Identified by exotrial-rig identify" in text and "VAF" in text
+    assert "trial-0000-IDENTIFY-1.h5" in text  # provenance: the data file
+    report = json.loads(next(data.glob("identify-*.json")).read_text())
+    assert report["fit"]["vaf_percent"] > 95 and report["excitation_s"] < 60
+    assert all(report["fit"]["ci95"][k] < 0.05 * abs(report["fit"]["values"][k])
+               for k in ("I_arm", "k_arm"))
+    png = next(data.glob("identify-*.png"))
+    assert png.stat().st_size > 20000
+    assert read_session(next(data.glob("rig-*/*"))).trials[0].status == "complete"
+    # the controller built from the new rig file meets the closed form on the truth rig;
+    # the rig file before identification misses it
+    truth = load_rig(rig).plant_truth()
+    for model, worst in ((load_rig(new).drive, 0.05), (load_rig(rig).drive, None)):
+        errs = []
+        for f, ic in ((0.5, 0.0), (1.0, 0.0), (1.0, -0.1), (2.0, -0.1)):
+            Z, _ = measure_impedance(f, ic, model=model, truth=truth, cycles=4, settle_cycles=2)
+            Zc = port_impedance([f], ic, I_arm=truth.I_arm, as_implemented=True)[0]
+            errs.append(abs(Z - Zc) / abs(Zc))
+        if worst is not None:
+            assert max(errs) < worst, errs
+        else:
+            assert max(errs) > 0.3, errs  # 39 % at 0.5 Hz: gravity and damping not cancelled
+    # never overwrites a rig file
+    assert rig_cli(["identify", "--rig", str(rig), "--out", str(new), "--data", str(data)]) == 1
+    assert "never overwrites" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_identify_over_can_sim(tmp_path):
+    rig = _rig(tmp_path, TRUTH, base="can-sim")
+    new = tmp_path / "NEW.yaml"
+    assert rig_cli(["identify", "--rig", str(rig), "--out", str(new), "--data",
+                    str(tmp_path / "d"), "--periods", "2"]) == 0
+    d = load_rig(new).drive
+    assert d.I_arm == pytest.approx(TRUTH["I_arm"], rel=0.03)
+    assert d.k_arm == pytest.approx(TRUTH["k_arm"], rel=0.10)
+
+
+def test_rig_file_editing_keeps_everything_else():
+    text = ("# my rig\nname: r\ndrive:\n  I_arm: 0.185  # data sheet\n  J_m: 0.015\n"
+            "can:\n  eds: x.eds\n")
+    out = _set_drive(text, {"I_arm": 0.2, "b_arm": 0.1})
+    assert "# my rig" in out and "  J_m: 0.015" in out and "  I_arm: 0.2  # identified" in out
+    assert "  b_arm: 0.1  # identified" in out and out.index("b_arm") < out.index("can:")
+    assert "0.185" not in out
+    assert "drive:\n  I_arm: 0.3  # identified" in _set_drive("name: r\n", {"I_arm": 0.3})
+
+
+def test_a_relative_eds_path_follows_the_new_rig_file(tmp_path):
+    (tmp_path / "a").mkdir()
+    (tmp_path / "b" / "c").mkdir(parents=True)
+    out = _move_eds("can:\n  eds: drive.eds\n", tmp_path / "a", tmp_path / "b" / "c")
+    assert "eds: ../../a/drive.eds" in out
+
+
+def test_bad_input_is_refused_with_a_reason(tmp_path, capsys):
+    assert rig_cli(["check", "--rig", "nonexistent-rig", "--out", str(tmp_path)]) == 1
+    assert "nonexistent-rig" in capsys.readouterr().err
+    assert rig_cli(["check", "--rig", "sim", "--pulse", "3", "--out", str(tmp_path)]) == 1
+    assert "must be in (0, 2.0]" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        rig_cli(["identify", "--rig", "sim"])  # --out is required
