@@ -47,22 +47,24 @@ def test_check_passes_on_a_well_wired_rig_and_records_the_run(tmp_path, capsys):
     assert rec.attrs["condition"] == "CHECK" and np.max(np.abs(rec.arrays["tau_cmd"])) <= 1.5
 
 
-@pytest.mark.parametrize("wiring, fails", [
-    ({"encoder_gain": -1.0}, {"encoder sign", "IMU vs encoder (scale)"}),
-    ({"imu_gain": -1.0}, {"IMU vs encoder (scale)"}),
-    ({"imu_gain": 1.2}, {"IMU vs encoder (scale)"}),
-    ({"torque_gain": -1.0}, {"torque sensor vs drive (sign, scale)"}),
+@pytest.mark.parametrize("wiring, fails, words", [
+    ({"encoder_gain": -1.0}, {"encoder sign", "IMU vs encoder (scale)"},
+     ["encoder angle accelerates against the commanded torque: encoder reversed"]),
+    ({"imu_gain": -1.0, "torque_gain": 1.5},  # each row names its own sensor
+     {"IMU vs encoder (scale)", "torque sensor vs drive (sign, scale)"},
+     ["wrong sign against the encoder: IMU reversed", "torque sensor reads 1.50"]),
+    ({"torque_gain": -1.0}, {"torque sensor vs drive (sign, scale)"},
+     ["torque sensor's sign is reversed"]),
 ])
 def test_check_fails_the_row_of_a_miswired_sensor_and_names_it(tmp_path, capsys, wiring,
-                                                               fails):
+                                                               fails, words):
     out = tmp_path / "data"
     assert rig_cli(["check", "--rig", str(_rig(tmp_path, wiring)), "--out", str(out)]) == 1
     rep = _report(out)
     failed = {r["name"] for r in rep["rows"] if not r["ok"]}
     assert failed == fails
     text = capsys.readouterr().out
-    word = "reversed" if next(iter(wiring.values())) < 0 else "IMU's scale is 1.1"
-    assert word in text and "FAILED: " in text
+    assert all(w in text for w in words) and "FAILED: " in text
 
 
 def test_check_over_can_sim_reads_the_drive_and_its_error_history(tmp_path, capsys):
@@ -166,3 +168,60 @@ def test_bad_input_is_refused_with_a_reason(tmp_path, capsys):
     assert "must be in (0, 2.0]" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         rig_cli(["identify", "--rig", "sim"])  # --out is required
+
+
+@pytest.mark.parametrize("mount_deg", [0.0, 30.0])
+def test_two_axis_imu_geometry_round_trip(mount_deg):
+    from exotrial.control.imu_geometry import (
+        angular_from_axes,
+        axes_from_motion,
+        radial_residual,
+    )
+
+    for theta, omega, acc in ((0.0, 0.0, 0.0), (0.6, -2.5, 14.0), (-1.0, 4.0, -30.0)):
+        f = axes_from_motion(theta, omega, acc, 0.3, mount_deg)
+        assert angular_from_axes(*f, theta, omega, 0.3, mount_deg) == pytest.approx(acc)
+        assert radial_residual(*f, theta, omega, 0.3, mount_deg) == pytest.approx(0, abs=1e-9)
+    # gravity is in the axes: at 0.6 rad and rest the tangential axis reads g sin θ
+    assert axes_from_motion(0.6, 0.0, 0.0, 0.3)[0] == pytest.approx(9.81 * np.sin(0.6))
+
+
+def _two_axis_rig(tmp_path, base: str, radius: float, name: str):
+    text = (ROOT / "rigs" / f"{base}.yaml").read_text()
+    text += f"\nimu:\n  mode: two_axis_linear\n  radius_m: {radius}\n"
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+@pytest.mark.parametrize("base", ["sim", "can-sim"])
+def test_two_axis_imu_passes_the_check_and_a_wrong_radius_fails_it(tmp_path, capsys, base):
+    good = _two_axis_rig(tmp_path, base, 0.30, "good.yaml")  # the simulated IMU sits at 0.3 m
+    assert rig_cli(["check", "--rig", str(good), "--out", str(tmp_path / "g")]) == 0
+    if base == "sim":
+        bad = _two_axis_rig(tmp_path, base, 0.25, "bad.yaml")
+        assert rig_cli(["check", "--rig", str(bad), "--out", str(tmp_path / "b")]) == 1
+        rows = {r["name"]: r for r in _report(tmp_path / "b")["rows"]}
+        assert not rows["IMU vs encoder (scale)"]["ok"]
+        slope = float(rows["IMU vs encoder (scale)"]["value"].split()[-1])
+        assert slope == pytest.approx(0.30 / 0.25, abs=0.03)  # the radius's error
+
+
+def test_two_axis_imu_needs_its_radius(tmp_path):
+    from exotrial.protocol.errors import ProtocolError
+
+    p = tmp_path / "r.yaml"
+    p.write_text("name: r\nimu:\n  mode: two_axis_linear\n")
+    with pytest.raises(ProtocolError, match="radius_m"):
+        load_rig(p)
+
+
+def test_a_session_on_a_two_axis_rig_runs_assist_without_trips(tmp_path):
+    from exotrial.session.setup import new_session
+    from tests.conftest import DEMO_PROTOCOL
+
+    rig = _two_axis_rig(tmp_path, "sim", 0.30, "r.yaml")
+    runner = new_session(DEMO_PROTOCOL, rig, "ta1", tmp_path / "data", seed=2)
+    runner.run_all()
+    assert [r.outcome for r in runner.results] == ["complete"] * len(runner.s.plans)
+    assert all(not r.fault for r in runner.results)

@@ -52,6 +52,48 @@ def test_demo_session_end_to_end(runner):
     assert "trial_ended" in events and "calibrated" in events
 
 
+def test_sensor_zero_taken_before_the_first_coupled_trial_recorded_and_applied(tmp_path):
+    rig = tmp_path / "rig.yaml"  # a torque sensor 0.3 N m off zero, an IMU 0.4 rad/s² off
+    rig.write_text(RIG.read_text() + "\nsim:\n  truth: {imu_acc_bias: 0.4}\n")
+    r = new_session(DEMO_PROTOCOL, rig, "z1", tmp_path / "d", seed=3)
+    events = []
+    r.listeners.append(lambda what, info: events.append((what, info)))
+    r.run_all()
+    v = r.s.store.manifest["values"]
+    first_coupled = next(p.seq for p in r.s.plans if p.coupled)
+    assert v["tau_offset"]["before_trial"] == first_coupled == v["imu_bias"]["before_trial"]
+    assert v["imu_bias"]["value"] == pytest.approx(0.4, abs=3 * v["imu_bias"]["standard_error"])
+    assert abs(v["tau_offset"]["value"]) < 0.01 and "at rest" in v["tau_offset"]["how"]
+    assert [w for w, _ in events].count("tared") == 1
+    for res in r.results:
+        a = read_trial(res.path).attrs
+        applied = a["imu_bias_applied"]
+        assert applied == (v["imu_bias"]["value"] if res.plan.seq >= first_coupled else 0.0)
+    again = resume_session(r.s.store.folder)  # a resumed session keeps its zero
+    assert again.sensor_zero == (v["tau_offset"]["value"], v["imu_bias"]["value"])
+    again.close()
+
+
+@pytest.mark.parametrize("applied", [0.0, 0.4])
+def test_the_loop_subtracts_the_sensor_zero(applied):
+    from exotrial.control.controller import Controller
+    from exotrial.control.params import ControllerParams, DriveModel
+    from exotrial.device.safety import Safety, SafetyLimits
+    from exotrial.device.trial import CH, TrialLoop, TrialSpec
+    from exotrial.sim.rig import SimRig
+    from exotrial.sim.truth import PlantTruth
+
+    truth = PlantTruth.from_model(DriveModel(), imu_acc_bias=0.4, imu_acc_noise=0.2)
+    rig = SimRig(truth, None, 1e-3, 5)
+    spec = TrialSpec(2.0, True, False, ((0.0, 0.0),), 0.0, 1.0, excitation=(0.0,) * 2000,
+                     imu_bias=applied, tau_offset=0.25, rest=True)
+    loop = TrialLoop(spec, rig, Controller(DriveModel(), ControllerParams()),
+                     Safety(SafetyLimits(), 1e-3), 1e-3)
+    data = loop.run_fast()
+    assert np.mean(data[:, CH["acc"]]) == pytest.approx(0.4 - applied, abs=0.05)
+    assert np.mean(data[:, CH["tau_s"]]) == pytest.approx(-0.25, abs=0.01)
+
+
 def test_actions_refused_with_reasons(runner):
     with pytest.raises(ActionRefused, match="not allowed while READY"):
         runner.resume()

@@ -82,6 +82,9 @@ def progress(runner, label: str = "") -> Progress:
             bar.note(f"{label}  calibrated I_c = {info['I_c']:.3f} kg m^2 ({info['why']})")
         elif what == "fault":
             bar.note(f"{label}  FAULT: {info['reason']}")
+        elif what == "tared":
+            bar.note(f"{label}  sensor zero: torque {info['tau_offset']:+.3f} N m, IMU "
+                     f"{info['imu_bias']:+.3f} rad/s^2")
 
     runner.listeners.append(on)
     return bar

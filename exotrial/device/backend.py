@@ -72,11 +72,13 @@ class RigBackend(Protocol):
 
 def open_backend(backend: str, truth: PlantTruth, subject: SubjectParams,
                  ctl: ControllerParams, seed: int, can: dict | None = None,
-                 realtime: bool = False):
+                 realtime: bool = False, two_axis_imu: bool = False):
     """Build the named backend (imported lazily: the CAN stack only when asked for).
 
     Returns (rig, extra) where extra is the simulated drive for ``can_sim`` (else None).
-    In real time a CAN rig waits at most 0.8 periods for the SYNC's answer."""
+    In real time a CAN rig waits at most 0.8 periods for the SYNC's answer. ``two_axis_imu``:
+    the IMU frame carries two linear axes (CAN: int16 f_x, f_y in 0.002 m/s², gyro at byte 5)
+    and the rig offers ``imu_linear()``."""
     if backend == "sim":
         from ..sim.rig import SimRig
 
@@ -87,9 +89,10 @@ def open_backend(backend: str, truth: PlantTruth, subject: SubjectParams,
 
     settings = CanSettings(**(can or {}))
     if backend == "can_sim":
-        rig, drive = can_sim_rig(settings, truth, subject, ctl.dt, seed)
+        rig, drive = can_sim_rig(settings, truth, subject, ctl.dt, seed, two_axis_imu)
     else:
         rig, drive = CanRig(settings, ctl.dt), None
+        rig.imu_two_axis = two_axis_imu
         rig.connect()
     if realtime:
         rig.reply_timeout_s = min(rig.reply_timeout_s, REPLY_FRACTION * ctl.dt)

@@ -58,6 +58,7 @@ OBJECT_NAMES = {0x1016: "Consumer heartbeat time", 0x1017: "Producer heartbeat t
                 0x6061: "Modes of operation display", 0x60C2: "Interpolation time period",
                 0x6502: "Supported drive modes"}
 STATE_TIMEOUT_S = 0.1  # a CiA 402 transition the drive has not shown by then is a fault
+AXIS_LSB = 0.002  # m/s² per count: the two-axis IMU frame (rig file imu: two_axis_linear)
 PRESENCE_SHARE = 0.8  # of the frames expected in the presence window, at least this many
 
 
@@ -191,6 +192,8 @@ class CanRig(can.Listener):
         self.simulation = None  # can_sim only: the simulated drive's rig (the subject's world)
         self.identity: dict = {}  # 0x1018, read at connect
         self.error_history: list[int] | None = None  # 0x1003, read at connect
+        self.imu_two_axis = False  # the IMU frame carries two linear axes (rig file imu:)
+        self.axes = (0.0, 0.0)
         self.bus_load: dict = {}  # the estimate made at connect
 
     # ---- receive thread (python-can notifier) ---------------------------------------------
@@ -212,6 +215,12 @@ class CanRig(can.Listener):
             self.tau_s = struct.unpack_from("<h", d)[0] / 100.0
             self._torque_at = self._cycle
             self._answered()
+        elif a == c.imu_frame_id and self.imu_two_axis and len(d) >= 7 and self._good(
+                "imu", d, 4):  # f_x, f_y int16 0.002 m/s²; [counter]; gyro int16 at byte 5
+            f_x, f_y = struct.unpack_from("<hh", d)
+            self.axes = (f_x * AXIS_LSB, f_y * AXIS_LSB)
+            self.gyro = struct.unpack_from("<h", d, 5)[0] / 1000.0
+            self._imu_at = self._cycle
         elif a == c.imu_frame_id and len(d) >= 4 and self._good("imu", d, 4):
             acc, gyro = struct.unpack_from("<hh", d)
             self.acc, self.gyro = acc / 100.0, gyro / 1000.0
@@ -466,6 +475,15 @@ class CanRig(can.Listener):
             return self._imu_theta, 0.0, self.acc, self.gyro
         return self.theta, self.tau_s, self.acc, self.gyro
 
+    def keep_still(self) -> None:
+        """A person is asked by the operator; can_sim's simulated subject here."""
+        if self.simulation is not None:
+            self.simulation.keep_still()
+
+    def imu_linear(self) -> tuple[float, float]:
+        """The two-axis IMU's newest sample (f_x, f_y), m/s²."""
+        return self.axes
+
     def write(self, tau: float) -> None:
         self.tau = tau if self.enabled and self.fault is None else 0.0
 
@@ -605,7 +623,8 @@ def bus_load(c: CanSettings, dt: float) -> dict:
     return {"frames_per_s": frames, "bits_per_s": bits, "share": bits / c.bitrate}
 
 
-def can_sim_rig(settings: CanSettings, truth, subject, dt: float, seed: int):
+def can_sim_rig(settings: CanSettings, truth, subject, dt: float, seed: int,
+                two_axis_imu: bool = False):
     """The CAN rig code against a simulated CiA 402 drive on an in-process virtual bus.
 
     A dry run of the whole CAN path (start-up, PDOs, SYNC, heartbeats) with nobody on the rig.
@@ -625,8 +644,9 @@ def can_sim_rig(settings: CanSettings, truth, subject, dt: float, seed: int):
     drive_sim = SimulatedDrive(peer, sim, settings.node_id,
                                {"torque": settings.torque_frame_id, "imu": settings.imu_frame_id},
                                settings.rated_torque_Nm, settings.counts_per_rev,
-                               counter=settings.sensor_counter)
+                               counter=settings.sensor_counter, two_axis_imu=two_axis_imu)
     rig = CanRig(settings, dt, bus=host)
+    rig.imu_two_axis = two_axis_imu
     rig.simulation = sim
     rig.connect()
     return rig, drive_sim

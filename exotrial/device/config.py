@@ -32,4 +32,4 @@ def worker_config(rig: RigFile, ctl: ControllerParams, limits: SafetyLimits, see
     return WorkerConfig(rig.drive.model_dump(), ctl.model_dump(), asdict(limits), seed, clock,
                         rig.backend, can=rig.can.model_dump() if rig.can else None,
                         truth=rig.plant_truth().model_dump(), rig_file=rig_file,
-                        nobody=nobody)
+                        nobody=nobody, imu=rig.imu.model_dump())

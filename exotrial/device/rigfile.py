@@ -62,6 +62,29 @@ class SensorLimits(BaseModel):
         "cannot move the arm far.")
 
 
+class ImuSettings(BaseModel):
+    """What the rig's IMU delivers: angular acceleration (``angular``, the default) or, as the
+    paper's MT9, two linear accelerometer axes in the arm's plane (``two_axis_linear``) that
+    the host turns into angular acceleration (device/imu.py)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    mode: Literal["angular", "two_axis_linear"] = Field(
+        "angular", description="'angular' (θ̈ in the IMU frame) or 'two_axis_linear' (two "
+        "linear axes, gravity and centripetal terms removed with the encoder's angle).")
+    radius_m: float | None = Field(
+        None, gt=0, description="two_axis_linear: the IMU's distance from the knee axis, m.")
+    mount_deg: float = Field(0.0, ge=-180, le=180, description="two_axis_linear: the axes "
+                             "turned from (tangential, radial outward), degrees.")
+
+    @model_validator(mode="after")
+    def _radius_needed(self) -> ImuSettings:
+        if self.mode == "two_axis_linear" and self.radius_m is None:
+            raise ValueError("mode two_axis_linear needs radius_m (the IMU's distance from "
+                             "the knee axis, m)")
+        return self
+
+
 class RigFile(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
@@ -74,6 +97,8 @@ class RigFile(BaseModel):
     sim: SimSection = Field(default_factory=SimSection, description="Simulated rig only.")
     sensors: SensorLimits = Field(default_factory=SensorLimits,
                                   description="Freshness limits of the sensors.")
+    imu: ImuSettings = Field(default_factory=ImuSettings,
+                             description="What the IMU delivers (angular, or two linear axes).")
     can: CanSettings | None = Field(None, description="CAN settings (backend can, can_sim).")
 
     @model_validator(mode="after")

@@ -41,6 +41,10 @@ class TrialSpec:
     #: limits all apply; the sensors' cross-check does not (finding a mis-wired sensor is the
     #: point of the run, and the torque stays within a few N·m).
     excitation: tuple[float, ...] | None = None
+    #: the sensors' zero, subtracted from every reading (the session's tare, taken at rest)
+    tau_offset: float = 0.0  # N·m, torque sensor
+    imu_bias: float = 0.0  # rad/s², IMU angular acceleration
+    rest: bool = False  # the subject keeps still (a tare); a simulated one is told to
 
 
 class TrialLoop:
@@ -60,7 +64,10 @@ class TrialLoop:
         self.fresh = {"torque_new": 0, "imu_new": 0, "torque_age_max_s": 0.0,
                       "imu_age_max_s": 0.0}
         rig.start_trial(spec.coupled, spec.sprint)
+        if spec.rest:
+            getattr(rig, "keep_still", lambda: None)()
         th, tau_s, _acc, _gyro = rig.read()
+        tau_s -= spec.tau_offset
         controller.reset(th, 0.0, tau_s)
         controller.I_c = self.I_c if spec.coupled else 0.0
         self.plausibility = Plausibility(safety.lim, controller.d.J_d, controller.d.b_m, dt, th)
@@ -78,6 +85,7 @@ class TrialLoop:
             self.events.append((self.k, "I_c", self.I_c))
         rig, ctl = self.rig, self.ctl
         theta, tau_s, acc, gyro = rig.read()
+        tau_s, acc = tau_s - self.spec.tau_offset, acc - self.spec.imu_bias
         fault = rig.fault  # a backend's own fault (CAN: heartbeat, EMCY ...)
         if fault and self.safety.tripped is None:
             self.safety.trip(RIG, t)

@@ -36,6 +36,7 @@ from ..sim.subject import SubjectParams
 from ..sim.truth import PlantTruth
 from . import safety as sf
 from .backend import open_backend
+from .imu import TwoAxisImu
 from .ring import SampleRing
 from .safety import Safety, SafetyLimits
 from .trial import CHANNELS, TrialLoop, TrialSpec
@@ -63,6 +64,7 @@ class WorkerConfig:
     truth: dict | None = None  # the simulated plant (PlantTruth); None: the model itself
     rig_file: str = ""  # named in the message when the rig cannot be brought up
     nobody: bool = False  # commissioning: nobody on the rig (simulated: no subject, brace open)
+    imu: dict | None = None  # ImuSettings: angular (default) or two_axis_linear
     watchdog_s: float = WATCHDOG_S
     max_period_s: float = MAX_PERIOD_S  # one period longer than this trips DEADLINE
     max_late_per_1000: int = MAX_LATE_PER_1000
@@ -115,9 +117,12 @@ class Worker:
         self.ctl = Controller(model, self.params, self.limits.torque_limit)
         truth = PlantTruth(**cfg.truth) if cfg.truth else PlantTruth.from_model(model)
         subject = None if cfg.nobody else SubjectParams.draw(cfg.seed)
+        imu = cfg.imu or {}
+        two_axis = imu.get("mode") == "two_axis_linear"
         self.rig, self._drive_sim = open_backend(cfg.backend, truth, subject,
                                                  self.params, cfg.seed, cfg.can,
-                                                 realtime=cfg.clock == "realtime")
+                                                 realtime=cfg.clock == "realtime",
+                                                 two_axis_imu=two_axis)
         if "sensor_drop" in cfg.inject:  # a sensor delivers nothing new from a trial time on
             self._drop_sensor(cfg.inject["sensor_drop"], cfg.inject["sensor_drop_at_s"])
         if "drive_errors" in cfg.inject and self._drive_sim is not None:
@@ -128,6 +133,8 @@ class Worker:
             world = self._drive_sim.rig if self._drive_sim is not None else self.rig
             world.drift[cfg.inject["sensor_drift"]] = (cfg.inject["sensor_drift_at_s"],
                                                        cfg.inject["sensor_drift_rate"])
+        if two_axis:  # the loop sees angular acceleration, converted from the two axes
+            self.rig = TwoAxisImu(self.rig, imu["radius_m"], imu.get("mount_deg", 0.0))
         if cfg.inject.get("sensor_fault"):
             self.rig = FaultyRig(self.rig, cfg.inject["sensor_fault"], cfg.inject["sensor_at_s"])
         self.safety = Safety(self.limits, self.params.dt)

@@ -250,6 +250,12 @@ class OperatorWindow(QMainWindow):
             self.log_line(f"calibrated I_c = {info['I_c']:.3f} kg·m² ({info['why']})")
         elif what == "countdown":
             self.subject.show_message(f"{int(info['left_s']) + 1}")
+        elif what == "tare":
+            self.subject.show_message("Keep still")
+            self.log_line(f"{info['message']} ({info['duration_s']:.1f} s)")
+        elif what == "tared":
+            self.log_line(f"sensor zero: torque {info['tau_offset']:+.3f} N·m, IMU "
+                          f"{info['imu_bias']:+.3f} rad/s²")
         elif what == "worker_silent":
             self.log_line(f"worker silent for {info['silent_s'] * 1e3:.0f} ms")
         self._render_schedule()

@@ -10,7 +10,7 @@ from __future__ import annotations
 import datetime as _dt
 import threading
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from enum import StrEnum
 from pathlib import Path
 
@@ -54,6 +54,9 @@ ACTIONS: dict[str, set[State]] = {
 
 
 MAX_TRIES = 3  # headless: consecutive faults of one trial before the session stops
+#: the sensors' tare before the first coupled trial: 0.3 s for the drive's enable transient,
+#: then 1.2 s averaged (torque noise 0.03 N·m RMS -> its mean to ~1e-3; ours, not the paper's)
+TARE_S, TARE_SETTLE_S = 1.5, 0.3
 #: trials that later ones depend on: one that did not complete is next again (never skipped)
 REQUIRED = {Condition.PREFERRED: "Omega_ref", Condition.CALIBRATION: "the calibrated I_c"}
 
@@ -99,6 +102,9 @@ class SessionRunner:
         self.listeners: list[Callable[[str, dict], None]] = []
         self.Omega_ref: float | None = None
         self.I_c_calibrated: float | None = None
+        #: the sensors' zero (torque offset N·m, IMU bias rad/s²), taken before the first
+        #: coupled trial and subtracted in the worker from then on
+        self.sensor_zero: tuple[float, float] | None = None
         self._stopped = False
         self._marked = False  # the operator pressed "subject reports difficulty" this trial
         self._trial_notes: list[str] = []
@@ -331,6 +337,13 @@ class SessionRunner:
     def _run(self, plan: TrialPlan) -> TrialResult:
         spec = self._spec(plan)
         dev = self.open_device()
+        if plan.coupled and self.sensor_zero is None:
+            why = self._tare(dev, plan)
+            if why:
+                self.emit("fault", reason=why)
+                return TrialResult(plan, "refused", None, None, why)
+        if self.sensor_zero is not None:
+            spec = replace(spec, tau_offset=self.sensor_zero[0], imu_bias=self.sensor_zero[1])
         calib = plan.condition is Condition.CALIBRATION
         if self.clock == "realtime":
             self._wait("countdown", self.s.protocol.task.countdown_s, plan)
@@ -371,6 +384,7 @@ class SessionRunner:
                  "compute_max_s": float(info.get("compute_max_s", np.nan)),
                  "clock": self.clock, "policy": getattr(dev, "policy", ""),
                  "difficulty_reported": bool(difficulty),
+                 "tau_offset_applied": spec.tau_offset, "imu_bias_applied": spec.imu_bias,
                  "operator_notes": "\n".join(self._trial_notes)}
         self._trial_notes = []
         for extra in self.trial_extras:  # e.g. the GUI's frame timing of this trial
@@ -441,6 +455,40 @@ class SessionRunner:
                 self._set_ic(last, plan, plan.duration_s, "ramp limit reached, no report")
         return nxt
 
+    def _tare(self, dev: DeviceClient, plan: TrialPlan) -> str:
+        """The sensors' zero at rest, before the first coupled trial: the drive enabled at zero
+        torque, the subject keeping still, 1.5 s; the means of the last 1.2 s are subtracted
+        from every later reading. Returns why it failed ("" when done)."""
+        dt = self.ctl_params.dt
+        n = round(TARE_S / dt)
+        self.emit("tare", plan=plan.label, duration_s=TARE_S,
+                  message="sensor zero: the subject keeps the leg still")
+        spec = TrialSpec(TARE_S, True, False, ((0.0, 0.0),), 0.0, 1.0, excitation=(0.0,) * n,
+                         rest=True)
+        try:
+            data, info = dev.run_trial(spec)
+        except (TrialRefused, WorkerDied) as e:
+            return f"sensor zero before {plan.label} failed: {e}"
+        if not info["done"] or len(data) < n // 2:
+            return (f"sensor zero before {plan.label} did not complete: "
+                    f"{info.get('fault') or info.get('stop_reason') or 'stopped'}")
+        rest = data[round(TARE_SETTLE_S / dt):]
+        tau, acc = rest[:, CH["tau_s"]], rest[:, CH["acc"]]
+        self.sensor_zero = (float(np.mean(tau)), float(np.mean(acc)))
+        how = {"before_trial": plan.seq, "at": _dt.datetime.now().astimezone().isoformat(
+            timespec="seconds"), "how": f"mean over {TARE_S - TARE_SETTLE_S:.1f} s at rest, "
+            "drive enabled at zero torque, before the first coupled trial; subtracted from "
+            "every later reading"}
+        imu_samples = max(1.0, (TARE_S - TARE_SETTLE_S) * self.s.rig.drive.imu_rate_hz)
+        self.s.store.set_value("tau_offset", self.sensor_zero[0], {
+            **how, "noise_rms": float(np.std(tau)), "unit": "N m",
+            "standard_error": float(np.std(tau) / np.sqrt(len(tau)))})
+        self.s.store.set_value("imu_bias", self.sensor_zero[1], {
+            **how, "noise_rms": float(np.std(acc)), "unit": "rad/s^2",
+            "standard_error": float(np.std(acc) / np.sqrt(imu_samples))})
+        self.emit("tared", tau_offset=self.sensor_zero[0], imu_bias=self.sensor_zero[1])
+        return ""
+
     def _set_omega_ref(self, plan: TrialPlan, data: np.ndarray) -> None:
         pv, task = self.s.protocol.preferred_velocity, self.s.protocol.task
         t, Om = data[:, CH["t"]], data[:, CH["Omega_h"]]
@@ -463,6 +511,8 @@ class SessionRunner:
         v = m.get("values", {})
         self.Omega_ref = v.get("Omega_ref", {}).get("value")
         self.I_c_calibrated = v.get("I_c_calibrated", {}).get("value")
+        if "tau_offset" in v and "imu_bias" in v:
+            self.sensor_zero = (v["tau_offset"]["value"], v["imu_bias"]["value"])
         done = [t["seq"] for t in m.get("trials", [])]
         self._recover_values(m)
         if done:

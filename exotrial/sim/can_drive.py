@@ -86,6 +86,7 @@ class _NoTask:
 class SimulatedDrive(can.Listener):
     def __init__(self, bus: can.BusABC, rig: SimRig, node_id: int, sensor_ids: dict,
                  rated_torque_Nm: float, counts_per_rev: int, counter: bool = False,
+                 two_axis_imu: bool = False,
                  eds: Path | None = None):
         self.bus, self.rig, self.id = bus, rig, node_id
         self.sensor_ids, self.rated, self.cpr = sensor_ids, rated_torque_Nm, counts_per_rev
@@ -108,6 +109,7 @@ class SimulatedDrive(can.Listener):
         #: "delay:N" (N frames late) from trial time ``at`` s: {"torque": ("stop", 0.5)}
         self.sensor_faults: dict[str, tuple[str, float]] = {}
         self.counter = counter
+        self.two_axis_imu = two_axis_imu  # the IMU frame: two linear axes, gyro at byte 5
         self._n = {"torque": 0, "imu": 0}
         self._sent: dict[str, bytes] = {}
         self._history: dict[str, deque] = {}  # recent values, for "delay:N"
@@ -259,7 +261,12 @@ class SimulatedDrive(can.Listener):
         # another phase, its value reached the host up to 4 ms late, a lag in the compensator
         # path that the sim rig does not have. Between trials the world waits: own clock.
         k = self._syncs if self.rig.waiting else self.rig._k
-        if k % self.rig.imu_every == 0:
+        if k % self.rig.imu_every == 0 and self.two_axis_imu:
+            f_x, f_y = self.rig.imu_linear()
+            self._sensor("imu", struct.pack("<hh", _clip16(f_x / AXIS_LSB),
+                                            _clip16(f_y / AXIS_LSB)),
+                         tail=struct.pack("<h", _clip16(gyro * 1000)))
+        elif k % self.rig.imu_every == 0:
             self._sensor("imu", struct.pack("<hh", _clip16(acc * 100), _clip16(gyro * 1000)))
 
     def _tpdo_due(self) -> bool:
@@ -277,7 +284,7 @@ class SimulatedDrive(can.Listener):
         return (not self._u(comm, 1) & 0x80000000 and self._u(mapping, 0, "<B") == len(entries)
                 and all(self._u(mapping, i) == e for i, e in enumerate(entries, 1)))
 
-    def _sensor(self, name: str, payload: bytes) -> None:
+    def _sensor(self, name: str, payload: bytes, tail: bytes | None = None) -> None:
         """One sensor frame (with its rolling counter if the rig has them), or the injected
         fault: nothing ("stop"), the previous frame again ("freeze"), or the value of N frames
         ago ("delay:N": frames at their rate, counters in order, old values: a sensor whose
@@ -297,6 +304,10 @@ class SimulatedDrive(can.Listener):
         if self.counter:
             payload += bytes([self._n[name] % 256])
             self._n[name] += 1
+        elif tail is not None:  # the counter's byte, unused
+            payload += b"\0"
+        if tail is not None:
+            payload += tail
         self._sent[name] = payload
         self.send(self.sensor_ids[name], payload)
 
@@ -304,6 +315,9 @@ class SimulatedDrive(can.Listener):
         """Stop the drive (its receive thread and heartbeat consumer)."""
         self._alive = False
         self.notifier.stop()
+
+
+AXIS_LSB = 0.002  # m/s² per count of the two-axis IMU's frame (±65 m/s²)
 
 
 def _clip16(x: float) -> int:

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 
+from ..control.imu_geometry import axes_from_motion
 from .noise import Gauss
 from .plant import Mechanics
 from .subject import Subject, SubjectParams
@@ -48,6 +49,8 @@ class SimRig:
         "_tau_s_held",
         "drift",
         "nobody",
+        "axes",
+        "still",
     )
 
     name = "sim"
@@ -70,6 +73,7 @@ class SimRig:
         #: fault injection: a sensor's zero drifts from a time in each trial, {sensor: (at_s,
         #: rate per s)}: "imu" in rad/s² per s (a bias ramp), "torque" in N·m per s
         self.drift: dict[str, tuple[float, float]] = {}
+        self.axes = (0.0, 0.0)  # the two-axis IMU's newest sample, m/s² (imu_linear)
         self.start_trial(coupled=True, sprint=False)
 
     def start_trial(self, coupled: bool, sprint: bool) -> None:
@@ -85,6 +89,7 @@ class SimRig:
         self.enabled = coupled
         self.trial_count += 1
         self.waiting = False
+        self.still = False
         self._torque_t = self._imu_t = 0.0
         self._tau_s_held = 0.0
 
@@ -101,6 +106,9 @@ class SimRig:
                 self.acc_held = m.acc_h + d.imu_acc_bias + g(0.0, d.imu_acc_noise)
                 self.gyro_held = m.om_h + g(0.0, d.imu_gyro_noise)
             self.acc_held = d.imu_gain * (self.acc_held + self._drifted("imu", t))
+            th_i, om_i = (m.th, m.om) if m.coupled else (m.th_h, m.om_h)
+            self.axes = axes_from_motion(th_i, om_i, self.acc_held, d.imu_radius_m,
+                                         d.imu_mount_deg)
         theta = round(d.encoder_gain * m.th / self.q) * self.q
         if t < self.drop_torque_at:
             self._torque_t = t
@@ -108,6 +116,16 @@ class SimRig:
                                                  + self._drifted("torque", t))
                                 if m.coupled else 0.0)
         return theta, self._tau_s_held, self.acc_held, self.gyro_held
+
+    def keep_still(self) -> None:
+        """The subject is asked to keep the leg still for this trial (a tare): no muscle
+        torque; the leg and the arm hang."""
+        self.still = True
+        self.tau_mus = 0.0
+
+    def imu_linear(self) -> tuple[float, float]:
+        """The two-axis IMU's newest sample (f_x, f_y), m/s² (rigs with ``imu: two_axis``)."""
+        return self.axes
 
     def _drifted(self, sensor: str, t: float) -> float:
         at, rate = self.drift.get(sensor, (math.inf, 0.0))
@@ -155,7 +173,7 @@ class SimRig:
         if self.waiting:
             return
         m = self.mech
-        if self._k % SUBJECT_EVERY == 0 and not self.nobody:
+        if self._k % SUBJECT_EVERY == 0 and not (self.nobody or self.still):
             self.subject.see(*self._screen)
             self.tau_mus = self.subject.step(m.th_h, m.om_h, m.tau_b)
         m.step(self.tau_cmd, self.tau_mus, self.dt)

@@ -27,6 +27,11 @@ class PlantTruth(ExoskeletonFields):
     imu_acc_bias: float = Field(0.05, description="Angular-acceleration bias, rad/s².")
     imu_gyro_noise: float = Field(0.01, ge=0, description="Gyroscope noise, rad/s RMS.")
     torque_noise: float = Field(0.03, ge=0, description="Torque-sensor noise, N·m RMS.")
+    imu_radius_m: float = Field(
+        0.30, gt=0, description="The IMU's distance from the knee axis, m (two-axis IMU; the "
+        "paper's MT9 sits on the arm, its radius not given: 0.3 m, near the ankle brace).")
+    imu_mount_deg: float = Field(0.0, description="The IMU's axes turned from (tangential, "
+                                 "radial) by this angle, degrees.")
     # wiring: sign and scale of each sensor as the host receives it (1: right; -1: reversed,
     # e.g. a swapped encoder channel; 1.2: a wrong scale). Commissioning must catch them.
     encoder_gain: float = Field(1.0, description="Encoder sign and scale as wired.")
