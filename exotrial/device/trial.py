@@ -61,8 +61,7 @@ class TrialLoop:
         self.theta_imu = 0.0  # UNCOUPLED: leg angle from the ankle gyroscope
         self.events: list[tuple[int, str, float]] = []  # (sample index, what, value)
         #: sensor freshness over the trial: ticks with a new torque / IMU value, oldest ages
-        self.fresh = {"torque_new": 0, "imu_new": 0, "torque_age_max_s": 0.0,
-                      "imu_age_max_s": 0.0}
+        self._fresh = [0, 0, 0.0, 0.0]
         rig.start_trial(spec.coupled, spec.sprint)
         if spec.rest:
             getattr(rig, "keep_still", lambda: None)()
@@ -91,7 +90,15 @@ class TrialLoop:
             self.safety.trip(RIG, t)
             self.safety.tripped.detail = fault
         age_tau, age_imu, age_pos = rig.sensor_ages()
-        self._count_fresh(age_tau, age_imu)
+        f = self._fresh
+        if age_tau == 0.0:
+            f[0] += 1
+        elif age_tau > f[2]:
+            f[2] = age_tau
+        if age_imu == 0.0:
+            f[1] += 1
+        elif age_imu > f[3]:
+            f[3] = age_imu
         lim = self.safety.lim
         if (self.spec.coupled and age_tau > lim.torque_max_age_s) or age_imu > lim.imu_max_age_s:
             self._stale(t, age_tau, age_imu)
@@ -130,12 +137,12 @@ class TrialLoop:
                 self.I_c, Om, task.x_ref, task.x_h, task.e_x, ctl.adm.theta, self.safety.flags,
                 dt)
 
-    def _count_fresh(self, age_tau: float, age_imu: float) -> None:
-        f = self.fresh
-        f["torque_new"] += age_tau == 0.0
-        f["imu_new"] += age_imu == 0.0
-        f["torque_age_max_s"] = max(f["torque_age_max_s"], age_tau)
-        f["imu_age_max_s"] = max(f["imu_age_max_s"], age_imu)
+    @property
+    def fresh(self) -> dict:
+        """Ticks with a new torque / IMU value, and the oldest value each had to use, s."""
+        f = self._fresh
+        return {"torque_new": f[0], "imu_new": f[1], "torque_age_max_s": f[2],
+                "imu_age_max_s": f[3]}
 
     def _cross_check(self, t: float, theta: float, acc: float, tau_s: float, tau: float) -> None:
         """SENSOR_IMPLAUSIBLE: the sensors persistently disagree with each other."""

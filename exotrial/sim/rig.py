@@ -73,7 +73,7 @@ class SimRig:
         #: fault injection: a sensor's zero drifts from a time in each trial, {sensor: (at_s,
         #: rate per s)}: "imu" in rad/s² per s (a bias ramp), "torque" in N·m per s
         self.drift: dict[str, tuple[float, float]] = {}
-        self.axes = (0.0, 0.0)  # the two-axis IMU's newest sample, m/s² (imu_linear)
+        self.axes = (0.0, 0.0)  # the motion at the IMU's newest sample (θ, θ̇), for imu_linear
         self.start_trial(coupled=True, sprint=False)
 
     def start_trial(self, coupled: bool, sprint: bool) -> None:
@@ -106,9 +106,8 @@ class SimRig:
                 self.acc_held = m.acc_h + d.imu_acc_bias + g(0.0, d.imu_acc_noise)
                 self.gyro_held = m.om_h + g(0.0, d.imu_gyro_noise)
             self.acc_held = d.imu_gain * (self.acc_held + self._drifted("imu", t))
-            th_i, om_i = (m.th, m.om) if m.coupled else (m.th_h, m.om_h)
-            self.axes = axes_from_motion(th_i, om_i, self.acc_held, d.imu_radius_m,
-                                         d.imu_mount_deg)
+            # the motion the two-axis IMU samples (its axes are worked out if asked for)
+            self.axes = (m.th, m.om) if m.coupled else (m.th_h, m.om_h)
         theta = round(d.encoder_gain * m.th / self.q) * self.q
         if t < self.drop_torque_at:
             self._torque_t = t
@@ -124,8 +123,11 @@ class SimRig:
         self.tau_mus = 0.0
 
     def imu_linear(self) -> tuple[float, float]:
-        """The two-axis IMU's newest sample (f_x, f_y), m/s² (rigs with ``imu: two_axis``)."""
-        return self.axes
+        """The two-axis IMU's newest sample (f_x, f_y), m/s² (rigs with ``imu: two_axis``):
+        the held angular acceleration (noise, bias, wiring and all) at its radius, with gravity
+        and the centripetal term of the motion it was sampled at."""
+        d = self.truth
+        return axes_from_motion(*self.axes, self.acc_held, d.imu_radius_m, d.imu_mount_deg)
 
     def _drifted(self, sensor: str, t: float) -> float:
         at, rate = self.drift.get(sensor, (math.inf, 0.0))
