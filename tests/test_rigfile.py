@@ -47,10 +47,21 @@ def test_whole_session_over_the_can_code_path(tmp_path):
     from exotrial.session.setup import new_session
     from tests.conftest import DEMO_PROTOCOL
 
-    r = new_session(DEMO_PROTOCOL, ROOT / "rigs/can-sim.yaml", "c1", tmp_path, 1)
+    # the demo's every step with shorter trials (can_sim runs at about the wall clock; the
+    # demo itself over can_sim, in real time, is the slow test below)
+    short = (DEMO_PROTOCOL.read_text().replace("trial_duration_s: 8.0", "trial_duration_s: 4.0")
+             .replace("duration_s: 8.0", "duration_s: 4.0").replace("dwell_s: 2.0", "dwell_s: 1.0")
+             .replace("discard_initial_s: 3.0", "discard_initial_s: 1.5")
+             .replace("t_on_s: 5.0, t_off_s: 8.0, duration_s: 10.0",
+                      "t_on_s: 2.0, t_off_s: 3.0, duration_s: 4.0"))
+    assert short.count("4.0") >= 3
+    (tmp_path / "short.yaml").write_text(short)
+    r = new_session(tmp_path / "short.yaml", ROOT / "rigs/can-sim.yaml", "c1", tmp_path, 1)
     results = r.run_all()
     assert [x.outcome for x in results] == ["complete"] * 7
     assert r.I_c_calibrated is not None and r.I_c_calibrated < 0
+    zero = r.s.store.manifest["values"]  # the sensor zero, taken over the CAN path too
+    assert abs(zero["tau_offset"]["value"]) < 0.02 and abs(zero["imu_bias"]["value"]) < 0.5
 
 
 @pytest.mark.slow  # ~75 s: the demo protocol at the real-time clock

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 from dataclasses import dataclass, field
@@ -41,44 +42,112 @@ class Study:
     skipped: list[dict] = field(default_factory=list)
 
 
-def analyse(paths: list[str | Path], progress=None) -> Study:
-    """Measure every trial of every session; gather time histories for the figures."""
-    rows, sessions = [], []
-    series: dict[str, dict[str, list[np.ndarray]]] = {}
-    example = None
-    skipped: list[dict] = []
-    sessions_read = []
-    for folder in find_sessions(paths):
+@dataclass
+class SessionPart:
+    """One session's share of a study: what :func:`analyse` merges, in session order."""
+
+    session: dict | None
+    rows: list[dict]
+    series: dict
+    example: dict | None
+    skipped: list[dict]
+
+
+def measure_session(folder: Path, on_row=None) -> SessionPart:
+    """Every trial of one session folder measured (``on_row(row)`` after each)."""
+    try:
+        rs = read_session(folder)
+    except StorageError as e:  # named, left out, reported; the rest goes on
+        return SessionPart(None, [], {}, None, [{"file": str(Path(folder) / "session.json"),
+                                                 "problem": str(e)}])
+    if not rs.entries:
+        return SessionPart(None, [], {}, None, [{"file": str(folder),
+                                                 "problem": "no trials recorded"}])
+    subject, sid = rs.subject, rs.folder.name
+    part = SessionPart({"subject": subject, "session": sid, "folder": str(rs.folder),
+                        "values": rs.manifest.get("values", {})}, [], {}, None, [])
+    for st in rs.iter_trials():
+        if st.trial is None:
+            part.skipped.append({"file": str(rs.folder / st.file), "problem": st.problem})
+            if on_row:
+                on_row(None)
+            continue
+        tr = Trial(subject, sid, st.trial.attrs, st.trial.arrays, st.trial.path)
+        row = measure(tr)
+        part.rows.append(row)
+        _collect_series(part.series, tr, row)
+        if part.example is None and row["condition"] == "ASSIST" and row["catch"] == \
+                "ic_off_window":
+            part.example = _example(tr)
+        if on_row:
+            on_row(row)
+    return part
+
+
+def analyse(paths: list[str | Path], progress=None, jobs: int = 1) -> Study:
+    """Measure every trial of every session; gather time histories for the figures.
+
+    ``jobs`` > 1 measures sessions in that many processes; the result is the serial one
+    (sessions are merged in order). ``progress(done, total, row)`` after each trial (in
+    parallel: as each session's results arrive)."""
+    folders = find_sessions(paths)
+    total = _count_trials(folders)
+    done = [0]
+
+    def on_row(row) -> None:
+        done[0] += 1
+        if progress:
+            progress(done[0], total, row or {})
+
+    if jobs <= 1 or len(folders) < 2:
+        parts = [measure_session(f, on_row) for f in folders]
+    else:
+        parts = _measure_parallel(folders, jobs, on_row)
+    study = Study(pd.DataFrame([], columns=list(COLUMNS)), [], {}, None, [])
+    rows = []
+    for part in parts:
+        if part.session is not None:
+            study.sessions.append(part.session)
+        rows += part.rows
+        study.skipped += part.skipped
+        for cond, by_name in part.series.items():
+            for name, arrays in by_name.items():
+                study.series.setdefault(cond, {}).setdefault(name, []).extend(arrays)
+        if study.example is None:
+            study.example = part.example
+    study.trials = pd.DataFrame(rows, columns=list(COLUMNS))
+    return study
+
+
+def _count_trials(folders: list[Path]) -> int:
+    n = 0
+    for f in folders:
+        with contextlib.suppress(OSError, ValueError, AttributeError):  # counted when read
+            n += len(json.loads((Path(f) / "session.json").read_text()).get("trials", []))
+    return n
+
+
+def _measure_parallel(folders: list[Path], jobs: int, on_row) -> list[SessionPart]:
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor
+
+    parts: list[SessionPart | None] = [None] * len(folders)
+    with ProcessPoolExecutor(min(jobs, len(folders)), mp_context=mp.get_context("spawn")) as ex:
+        futures = {ex.submit(measure_session, f): i for i, f in enumerate(folders)}
         try:
-            rs = read_session(folder)
-        except StorageError as e:  # named, left out, reported; the rest goes on
-            skipped.append({"file": str(folder / "session.json"), "problem": str(e)})
-            continue
-        if not rs.entries:
-            skipped.append({"file": str(folder), "problem": "no trials recorded"})
-            continue
-        sessions_read.append(rs)
-    total = sum(len(rs.entries) for rs in sessions_read)
-    done = 0
-    for rs in sessions_read:
-        subject, sid = rs.subject, rs.folder.name
-        sessions.append({"subject": subject, "session": sid, "folder": str(rs.folder),
-                         "values": rs.manifest.get("values", {})})
-        for st in rs.iter_trials():
-            done += 1
-            if st.trial is None:
-                skipped.append({"file": str(rs.folder / st.file), "problem": st.problem})
-                continue
-            tr = Trial(subject, sid, st.trial.attrs, st.trial.arrays, st.trial.path)
-            row = measure(tr)
-            rows.append(row)
-            _collect_series(series, tr, row)
-            if example is None and row["condition"] == "ASSIST" and row["catch"] == "ic_off_window":
-                example = _example(tr)
-            if progress:
-                progress(done, total, row)
-    df = pd.DataFrame(rows, columns=list(COLUMNS))
-    return Study(df, sessions, series, example, skipped)
+            from concurrent.futures import as_completed
+
+            for fut in as_completed(futures):
+                part = fut.result()
+                parts[futures[fut]] = part
+                for row in part.rows:
+                    on_row(row)
+                for _ in part.skipped:
+                    on_row(None)
+        except BaseException:
+            ex.shutdown(wait=True, cancel_futures=True)
+            raise
+    return parts
 
 
 def _collect_series(series: dict, tr, row: dict) -> None:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from pathlib import Path
@@ -10,6 +11,8 @@ from pathlib import Path
 from ..storage import StorageError
 from ._common import EXIT_INVALID, EXIT_OK
 from ._progress import Progress
+
+EXIT_INTERRUPTED = 130  # Ctrl-C, as shells report it
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -20,6 +23,8 @@ def main(argv: list[str] | None = None) -> int:
         "most negative I_c a passive leg stays stable with.")
     ap.add_argument("paths", nargs="+", metavar="PATH")
     ap.add_argument("--out", default="analysis", help="output folder (default analysis/)")
+    ap.add_argument("--jobs", type=int, default=0, help="sessions measured at once (default: "
+                    "the number of cores); the result is the serial one")
     args = ap.parse_args(argv)
     out = Path(args.out)
     if args.paths == ["impedance"]:
@@ -45,13 +50,17 @@ def main(argv: list[str] | None = None) -> int:
         if not bars:
             bars.append(Progress(total, "trial"))
         bars[0].step(f"{done}/{total} {row.get('subject', '')} {row.get('condition', '')} "
-                     f"#{row.get('trial', '')}")
+                     f"#{row.get('trial', '')}" if row else f"{done}/{total} (left out)")
 
+    jobs = args.jobs or os.cpu_count() or 1
     try:
-        study = analyse(args.paths, progress)
+        study = analyse(args.paths, progress, jobs)
     except StorageError as e:
         print(f"exotrial-analyze: {e}", file=sys.stderr)
         return EXIT_INVALID
+    except KeyboardInterrupt:
+        print("exotrial-analyze: interrupted; nothing was written", file=sys.stderr)
+        return EXIT_INTERRUPTED
     finally:
         for b in bars:
             b.close()

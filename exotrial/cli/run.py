@@ -4,11 +4,15 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
+import threading
 import time
+from concurrent.futures import ThreadPoolExecutor, wait
 from pathlib import Path
 
 from ..protocol import ProtocolError, expand, expected_duration_s, load_protocol, protocol_schema
+from ..protocol.bundled import resolve
 from ..storage import StorageError
 from ..storage.ids import InvalidId
 from ._common import EXIT_INVALID, EXIT_OK, EXIT_UNFINISHED, EXIT_USAGE
@@ -29,6 +33,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--out", default="data", help="data folder (default data/)")
     ap.add_argument("--subjects", type=int, default=0,
                     help="run N simulated subjects (seeds seed..seed+N-1) into --out")
+    ap.add_argument("--jobs", type=int, default=0, help="--subjects: sessions at once "
+                    "(default: the number of cores); results are the serial run's")
     ap.add_argument("--resume", metavar="SESSION", help="continue an interrupted session")
     ap.add_argument("--realtime", action="store_true",
                     help="run the worker at wall-clock 1 kHz with countdown and rest "
@@ -68,10 +74,11 @@ def summary(f: str, p) -> str:
     return "\n".join(lines)
 
 
-def progress(runner, label: str = "") -> Progress:
-    """A progress bar in a terminal (one plain line per finished trial otherwise)."""
+def progress(runner, label: str = "", bar: Progress | None = None) -> Progress:
+    """A progress bar in a terminal (one plain line per finished trial otherwise); a study
+    passes its own bar, shared by its sessions."""
     total = len(runner.s.plans)
-    bar = Progress(total - runner.next_index, "trial", label)
+    bar = bar or Progress(total - runner.next_index, "trial", label)
 
     def on(what: str, info: dict) -> None:
         if what == "trial_ended":
@@ -90,15 +97,19 @@ def progress(runner, label: str = "") -> Progress:
     return bar
 
 
-def run_one(args, seed: int, subject: str, out: str) -> int:
+def run_one(args, seed: int, subject: str, out: str, study: Study | None = None) -> int:
     from ..device.client import WorkerDied
     from ..session.runner import ActionRefused
     from ..session.setup import bring_up, new_session, resume_session
 
     clock = "realtime" if args.realtime else "fast"
+    if study is not None and study.cancelled:
+        return EXIT_UNFINISHED  # the study was stopped before this subject began
     runner = (resume_session(args.resume, clock, args.rig) if args.resume
               else new_session(args.protocol, args.rig or "sim", subject, out, seed,
                                args.operator, clock))
+    if study is not None:
+        study.started(runner)
     for notice in runner.notices:
         print(f"exotrial-run: {notice}", file=sys.stderr)
     bring_up(runner, new=not args.resume)  # a rig that never came up: RigUnreachable
@@ -106,21 +117,79 @@ def run_one(args, seed: int, subject: str, out: str) -> int:
     if load:
         print(f"exotrial-run: CAN bus load {load['share']:.0%} ({load['frames_per_s']:.0f} "
               f"frames/s, {load['bits_per_s'] / 1000:.0f} kbit/s)", file=sys.stderr)
-    bar = progress(runner, f"{subject} " if args.subjects else "")
+    bar = progress(runner, f"{subject} " if args.subjects else "",
+                   study.bar if study is not None else None)
+    own_bar = study is None
     t0 = time.perf_counter()
     try:
         runner.run_all()
     except (ActionRefused, WorkerDied, RuntimeError) as e:  # never a traceback to an operator
-        bar.close()
-        print(f"exotrial-run: session stopped: {e}\n  the session is kept and resumable: "
-              f"exotrial-run --resume {runner.s.store.folder}", file=sys.stderr)
+        if own_bar:
+            bar.close()
+        print(f"exotrial-run: {subject}: session stopped: {e}\n  the session is kept and "
+              f"resumable: exotrial-run --resume {runner.s.store.folder}", file=sys.stderr)
         return EXIT_UNFINISHED
-    bar.close()
+    if own_bar:
+        bar.close()
     wall = time.perf_counter() - t0
     size = sum(f.stat().st_size for f in runner.s.store.folder.iterdir())
-    print(f"{subject}: {len(runner.results)} trials in {wall:.1f} s wall, "
-          f"{size / 2**20:.1f} MB -> {runner.s.store.folder}")
+    bar.note(f"{subject}: {len(runner.results)} trials in {wall:.1f} s wall, "
+             f"{size / 2**20:.1f} MB -> {runner.s.store.folder}")
     return EXIT_OK
+
+
+class Study:
+    """Simulated subjects run ``jobs`` at a time (threads: each session's work is in its own
+    worker process), one progress bar over every trial, and a clean stop on Ctrl-C: each
+    running session aborts its trial and stops (every finished trial kept, resumable), no
+    subject not yet begun is started, and no worker process is left behind."""
+
+    def __init__(self, args, trials_per_subject: int):
+        self.args = args
+        self.seeds = [args.seed + i for i in range(args.subjects)]
+        self.jobs = max(1, min(args.jobs or os.cpu_count() or 1, len(self.seeds)))
+        self.bar = Progress(trials_per_subject * len(self.seeds), "trial", "study")
+        self.runners: list = []
+        self.cancelled = False
+        self._lock = threading.Lock()
+
+    def started(self, runner) -> None:
+        with self._lock:
+            self.runners.append(runner)
+            if self.cancelled:
+                runner.cancel("the study was interrupted (Ctrl-C)")
+
+    def cancel(self) -> None:
+        with self._lock:
+            self.cancelled = True
+            for r in self.runners:
+                r.cancel("the study was interrupted (Ctrl-C)")
+
+    def run(self) -> int:
+        t0 = time.perf_counter()
+        with ThreadPoolExecutor(self.jobs, thread_name_prefix="subject") as ex:
+            futures = [ex.submit(run_one, self.args, seed, f"sim{seed:02d}", self.args.out, self)
+                       for seed in self.seeds]
+            try:
+                while not all(f.done() for f in futures):
+                    wait(futures, timeout=0.2)
+            except KeyboardInterrupt:
+                self.bar.note("exotrial-run: interrupted: stopping every session (finished "
+                              "trials are kept)")
+                self.cancel()
+                wait(futures)
+        self.bar.close()
+        codes = [f.result() if f.exception() is None else _code(f.exception())
+                 for f in futures]
+        done = codes.count(EXIT_OK)
+        print(f"study: {done} of {len(self.seeds)} subjects complete, {self.jobs} at a time, "
+              f"in {time.perf_counter() - t0:.1f} s wall -> {self.args.out}")
+        return max(codes)
+
+
+def _code(e: BaseException) -> int:
+    print(f"exotrial-run: {e}", file=sys.stderr)
+    return EXIT_INVALID
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -145,9 +214,8 @@ def main(argv: list[str] | None = None) -> int:
 
     try:
         if args.subjects:
-            codes = [run_one(args, args.seed + i, f"sim{args.seed + i:02d}", args.out)
-                     for i in range(args.subjects)]
-            return max(codes)
+            plans = expand(load_protocol(resolve("protocols", args.protocol)))
+            return Study(args, len(plans)).run()
         return run_one(args, args.seed, args.subject, args.out)
     except ProtocolError as e:
         print(f"exotrial-run: invalid input:\n{e}", file=sys.stderr)

@@ -23,6 +23,7 @@ import contextlib
 import gc
 import math
 import os
+import signal
 import sys
 import time
 from collections import deque
@@ -410,6 +411,10 @@ def worker_main(cfg: WorkerConfig, conn, ring_name: str) -> None:
     # periods overrun. 100 µs hands the GIL over within a tenth of a period.
     if cfg.clock == "realtime":
         sys.setswitchinterval(GIL_SWITCH_S)
+    # Ctrl-C in the terminal reaches the whole process group: the session side decides what
+    # happens (it aborts the trial and shuts the worker down); the worker never dies of it
+    # mid-tick with torque on
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
         worker = Worker(cfg, conn, ring_name)
     except Exception as e:  # the rig never came up: one line for the operator, then exit

@@ -7,6 +7,7 @@ Events go to subscribers (the CLI's progress line, the GUI, tests).
 
 from __future__ import annotations
 
+import contextlib
 import datetime as _dt
 import threading
 from collections.abc import Callable
@@ -106,6 +107,7 @@ class SessionRunner:
         #: coupled trial and subtracted in the worker from then on
         self.sensor_zero: tuple[float, float] | None = None
         self._stopped = False
+        self._cancelled = ""  # cancel(): run_all stops before the next trial
         self._marked = False  # the operator pressed "subject reports difficulty" this trial
         self._trial_notes: list[str] = []
         self._pause_requested = False
@@ -261,6 +263,15 @@ class SessionRunner:
             self._set_state(State.FAULT)
             self.emit("fault", reason="operator stop")
 
+    def cancel(self, reason: str = "interrupted") -> None:
+        """Headless (Ctrl-C, a study stopping): finish now and keep what is recorded. A running
+        trial is aborted (its samples so far are written, as after Abort); ``run_all`` then
+        stops before the next trial, the session resumable."""
+        self._cancelled = reason
+        if self.state is State.RUNNING and self.device is not None:
+            with contextlib.suppress(WorkerDied):
+                self.device.send("abort")
+
     def reset(self) -> None:
         """Clear a latched fault in the worker (filters and reference restart from rest)."""
         self._require("reset")
@@ -310,6 +321,8 @@ class SessionRunner:
         tries: dict[int, int] = {}
         try:
             while self.state is not State.DONE:
+                if self._cancelled:
+                    raise ActionRefused(f"{self._cancelled}; every finished trial is kept")
                 if self.state is State.FAULT:
                     self.reset()
                     if self.state is State.FAULT:
