@@ -107,6 +107,52 @@ def test_catch_ratios():
     assert c["ic_off"]["mean"] == pytest.approx(0.9)
 
 
+def test_catch_ratios_average_each_subject_first_over_two_windows():
+    rows = []
+    for subj, trials in {"a": [(4, 0.8, 0.9), (8, 1.0, 1.0)], "b": [(4, 0.5, 0.6)]}.items():
+        for trial, r, r_tc in trials:  # Ω_h(I_c=0) / steady state, for [7.5, 15] and [t_c, 15]
+            rows.append({"subject": subj, "condition": "ASSIST", "trial": trial,
+                         "catch": "ic_off_window", "Omega_h_ss": 2.0, "Omega_h_ss_tc": 2.0,
+                         "Omega_h_ic0": 2.0 * r, "Omega_h_max": 3.0, "Omega_h_max_all": 3.0})
+            rows[-1]["Omega_h_ss_tc"] = 2.0 * r / r_tc
+        rows += [{"subject": subj, "condition": "ASSIST", "trial": 10, "catch": "",
+                  "Omega_h_max": 3.0, "Omega_h_max_all": 4.0},
+                 {"subject": subj, "condition": "ASSIST", "trial": 11, "catch": "ic_off",
+                  "Omega_h_max": 2.7 if subj == "a" else 3.0, "Omega_h_max_all": 3.6}]
+    c = catch_ratios(pd.DataFrame(rows))
+    assert c["ic_off_window"]["mean"] == pytest.approx((0.9 + 0.5) / 2)  # not (0.8+1+0.5)/3
+    assert c["ic_off_window"]["n"] == 2 and c["ic_off_window"]["per_subject"]["a"] == 0.9
+    assert c["ic_off_window_tc"]["mean"] == pytest.approx((0.95 + 0.6) / 2)
+    assert c["ic_off"]["mean"] == pytest.approx((0.9 + 1.0) / 2)
+    assert c["ic_off_whole"]["mean"] == pytest.approx(0.9)
+    assert set(c["windows"]) == {"ic_off_window", "ic_off_window_tc", "ic_off", "ic_off_whole"}
+
+
+def test_grading_against_the_paper():
+    from exotrial.analysis.grading import grade, score
+
+    def pv(ub, ua, ba, n=6, sem=8.0):
+        return {"U,B": {"mean": ub, "sem": sem, "n": n}, "U,A": {"mean": ua, "sem": sem, "n": n},
+                "B,A": {"mean": ba, "sem": sem, "n": n}}
+
+    summary = {"measures": {"t_c": {"percentage_variation": pv(40.0, 10.0, -20.0)},
+                            "f_c_tr": {"percentage_variation": pv(-15.0, 1.0, 17.0)},
+                            "rms_e_x_ss": {"percentage_variation": pv(60.0, 150.0, 40.0)},
+                            "alpha_E": {"percentage_variation": pv(1.0, 2.0, -5.0)}},
+               "I_c_calibrated": {"mean": -0.14, "per_subject": {
+                   "s1": -0.12, "s2": -0.13, "s3": -0.14, "s4": -0.15, "s5": -0.15, "s6": -0.18}},
+               "catch": {"ic_off_whole": {"mean": 0.95, "sem": 0.01, "n": 6},
+                         "ic_off_window": {"mean": 0.97, "sem": 0.01, "n": 6},
+                         "ic_off_window_tc": {"mean": float("nan"), "n": 0}}}
+    g = {r.measure: r.inside for r in grade(summary)}
+    assert g["t_c, BASELINE vs UNCOUPLED (%)"] is True
+    assert g["t_c, BASELINE vs UNCOUPLED: between-subject s.d. (pp)"] is True  # 8 × √6 = 19.6
+    assert g["calibrated I_c: subjects within -0.16 to -0.11 (kg m²)"] is True  # 5 of 6
+    assert g["alpha_E, ASSIST vs BASELINE (%)"] is False  # -5 %: smaller in ASSIST
+    assert g["#4, #8: Ω_h(I_c = 0) / steady state [t_c, 15] s"] is None  # not computable
+    assert score(grade(summary)) == "11 of 13 targets inside (1 not computable)"
+
+
 def test_end_to_end_study(tmp_path):
     from exotrial.cli.analyze import main as analyze
     from exotrial.cli.run import main as run
@@ -125,6 +171,7 @@ def test_end_to_end_study(tmp_path):
                                         "ASSIST"}
     summary = json.loads((out / "summary.json").read_text())
     assert summary["n_subjects"] == 2
+    assert summary["grading"]["rows"] and "targets inside" in summary["grading"]["score"]
     assert summary["measures"]["t_c"]["percentage_variation"]["U,B"]["mean"] > 0
     html = (out / "report.html").read_text()
     assert "data:image/png;base64" in html and "paper" in html

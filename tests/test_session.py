@@ -165,7 +165,7 @@ def test_disk_full_refused(runner, monkeypatch):
         runner.start_next()
 
 
-@pytest.mark.parametrize("delay", [0.0, 0.1, 0.2, 0.35])
+@pytest.mark.parametrize("delay", [0.1, 0.35])  # the slow crash loop tries 20 delays
 def test_sigkill_mid_session_leaves_completed_trials_readable(tmp_path, delay):
     proc = subprocess.Popen([sys.executable, "-m", "exotrial.cli.run", "--protocol",
                              str(DEMO_PROTOCOL), "--rig", str(RIG), "--out", str(tmp_path)],

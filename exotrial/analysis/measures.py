@@ -21,8 +21,8 @@ from .hilbert import swing_mode
 NAN = math.nan
 COLUMNS = ("subject", "session", "seq", "condition", "trial", "catch", "dropped", "outcome",
            "I_c", "Omega_ref", "t_c", "Omega_h_tr", "f_c_tr", "A_c_tr", "rms_e_x_ss", "K_E",
-           "zeta_E", "omega_nE", "alpha_E", "sigma_E", "Omega_h_ss", "Omega_h_ic0", "Omega_h_max",
-           "missing")
+           "zeta_E", "omega_nE", "alpha_E", "sigma_E", "Omega_h_ss", "Omega_h_ss_tc", "Omega_h_ic0",
+           "Omega_h_max", "Omega_h_max_all", "missing")
 
 
 @dataclass
@@ -72,12 +72,17 @@ def measure(tr: Trial) -> dict:
     if row["outcome"] != "complete":
         missing.append(f"trial {row['outcome'] or 'without outcome'}")
     Om = omega_h(ch["omega"], dt, float(a.get("rms_window_s", 1.0)))
+    # the catch trials' peaks (#11 / #10): before 7.5 s, and over the whole trial (a sprint
+    # often peaks after 7.5 s)
     row["Omega_h_max"] = float(np.max(Om[t < 7.5])) if np.any(t < 7.5) else NAN
+    row["Omega_h_max_all"] = float(np.max(Om)) if len(Om) else NAN
     sprint = a.get("task") == "sprint" and row["Omega_ref"] > 0
     if sprint:
         _sprint_measures(row, t, Om, ch, missing)
     if row["catch"] == "ic_off_window":
         row["Omega_h_ss"] = window_mean(t, Om, 7.5, 15.0)  # Table 1
+        if math.isfinite(row["t_c"]) and row["t_c"] < 15.0:  # the steady state from t_c on
+            row["Omega_h_ss_tc"] = window_mean(t, Om, row["t_c"], 15.0)
         row["Omega_h_ic0"] = window_mean(t, Om, 15.0, 22.5)
     row["missing"] = "; ".join(missing)
     return row

@@ -34,6 +34,34 @@ def _variation_table(summary: dict) -> str:
             f"<th>p subject</th><th>p trial</th></tr>{''.join(rows)}</table>")
 
 
+def _grading_table(summary: dict) -> str:
+    g = summary.get("grading")
+    if not g:
+        return ""
+    mark = {True: "inside", False: "<b>outside</b>", None: "n/a"}
+    rows = "".join(f"<tr><th>{html.escape(r['measure'])}</th><td class=p>"
+                   f"{html.escape(r['paper'])}</td><td>{html.escape(r['ours'])}</td><td>"
+                   f"{html.escape(r['target'])}</td><td>{mark[r['inside']]}</td></tr>"
+                   for r in g["rows"])
+    return (f"<h2>Graded against the paper: {html.escape(g['score'])}</h2><table><tr>"
+            "<th>measure</th><th class=p>paper</th><th>ours</th><th>target</th><th></th></tr>"
+            f"{rows}</table>")
+
+
+def _catch_table(c: dict) -> str:
+    rows = []
+    for key in ("ic_off_window", "ic_off_window_tc", "ic_off", "ic_off_whole"):
+        d = c.get(key) or {}
+        p = c.get(f"p_{key}")
+        ptxt = f", paired p = {_f(p, '{:.3g}')}" if p is not None else ""
+        rows.append(f"<tr><th>{html.escape(c.get('windows', {}).get(key, key))}</th><td>"
+                    f"{_f(d.get('mean'), '{:.3f}')} ± {_f(d.get('sem'), '{:.3f}')} (n="
+                    f"{d.get('n', 0)} subjects){ptxt}</td></tr>")
+    return ("<p>Each subject's catch trials averaged first; mean ± s.e.m. over subjects. "
+            "Paper: #4, #8 below 1 (p = 0.034); #11 / #10 0.96 ± 0.02.</p><table>"
+            + "".join(rows) + "</table>")
+
+
 def write_report(summary: dict, figures: list[str], out: Path) -> Path:
     c = summary["catch"]
     ic = summary["I_c_calibrated"]
@@ -53,14 +81,9 @@ figure{{display:inline-block;max-width:48%;margin:4px}}</style></head><body>
 <p>{summary['n_subjects']} subjects, {summary['n_trials']} trials. Percentage variations are
 eq. (12)-(13) (mean ± s.e.m. over subjects), each block's first trial dropped (eq. 11).
 Grey columns: the paper's published values where it gives them.</p>
+{_grading_table(summary)}
 <h2>Percentage variations and ANOVA</h2>{_variation_table(summary)}
-<h2>Catch trials (Table 1)</h2><table>
-<tr><th>#4, #8: Ω_h(I_c=0) / Ω_h,ss</th><td>{_f(c['ic_off_window']['mean'], '{:.3f}')} ±
-{_f(c['ic_off_window']['sem'], '{:.3f}')} (n={c['ic_off_window']['n']}), paired p =
-{_f(c['p_ic_off_window'], '{:.3g}')}</td><td class=p>paper: &lt; 1, p = 0.034</td></tr>
-<tr><th>#11 / #10: max Ω_h, t &lt; 7.5 s</th><td>{_f(c['ic_off']['mean'], '{:.3f}')} ±
-{_f(c['ic_off']['sem'], '{:.3f}')} (n={c['ic_off']['n']})</td><td class=p>paper: 0.96 ±
-0.02</td></tr></table>
+<h2>Catch trials (Table 1)</h2>{_catch_table(c)}
 <h2>Calibrated I_c</h2><p>{_f(ic['mean'], '{:.4f}')} ± {_f(ic['sem'], '{:.4f}')} kg·m²
 (s.e.m., n={ic['n']}); paper: −0.1417 ± 0.0133 (s.d.), range −0.12 to −0.15.</p>
 <h2>Missing values</h2><ul>{missing}</ul>

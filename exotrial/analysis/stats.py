@@ -77,22 +77,47 @@ def anova(trials: pd.DataFrame, measure: str) -> dict:
             for k in names}
 
 
+#: the windows of the catch-trial ratios (Table 1), stated in the report
+CATCH_WINDOWS = {
+    "ic_off_window": "#4, #8: mean Ω_h with I_c = 0 on [15, 22.5] s over the steady state "
+                     "[7.5, 15] s",
+    "ic_off_window_tc": "#4, #8: the same over the steady state [t_c, 15] s",
+    "ic_off": "#11 / #10: peak Ω_h before 7.5 s",
+    "ic_off_whole": "#11 / #10: peak Ω_h over the whole trial",
+}
+
+
 def catch_ratios(trials: pd.DataFrame) -> dict:
-    """Table 1: #4/#8 mean Ω_h with I_c = 0 over the mean before; #11 max / #10 max (t < 7.5 s)."""
+    """Table 1's ratios, averaged per subject first (n = subjects, not trials), each for two
+    windows (:data:`CATCH_WINDOWS`), so that the result does not hinge on one."""
     t = trials[trials["condition"] == "ASSIST"]
     w = t[t["catch"] == "ic_off_window"]
-    r48 = (w["Omega_h_ic0"] / w["Omega_h_ss"]).dropna()
-    r11 = []
-    for _, g in t.groupby("subject"):
-        off = g[g["catch"] == "ic_off"]
-        for _, row in off.iterrows():
-            prev = g[g["trial"] == row["trial"] - 1]
-            if len(prev):
-                r11.append(row["Omega_h_max"] / prev["Omega_h_max"].iloc[0])
-    return {"ic_off_window": _mean_sem(r48.to_numpy()), "ic_off": _mean_sem(np.array(r11)),
-            "ic_off_window_by_trial": {int(k): _mean_sem((g["Omega_h_ic0"] / g["Omega_h_ss"])
-                                                         .dropna().to_numpy())
-                                       for k, g in w.groupby("trial")}}
+    out: dict = {"windows": dict(CATCH_WINDOWS)}
+    for key, ss in (("ic_off_window", "Omega_h_ss"), ("ic_off_window_tc", "Omega_h_ss_tc")):
+        col = w[ss] if ss in w else pd.Series(np.nan, index=w.index)
+        per = (w["Omega_h_ic0"] / col).groupby(w["subject"]).mean().dropna()
+        out[key] = _mean_sem(per.to_numpy()) | {"per_subject": _per(per)}
+    for key, peak in (("ic_off", "Omega_h_max"), ("ic_off_whole", "Omega_h_max_all")):
+        per = {}
+        for subject, g in t.groupby("subject"):
+            r = []
+            for _, row in g[g["catch"] == "ic_off"].iterrows():
+                prev = g[g["trial"] == row["trial"] - 1]
+                if len(prev) and peak in g:
+                    r.append(row[peak] / prev[peak].iloc[0])
+            r = [x for x in r if np.isfinite(x)]
+            if r:
+                per[subject] = float(np.mean(r))
+        s = pd.Series(per, dtype=float)
+        out[key] = _mean_sem(s.to_numpy()) | {"per_subject": _per(s)}
+    out["ic_off_window_by_trial"] = {
+        int(k): _mean_sem((g["Omega_h_ic0"] / g["Omega_h_ss"]).dropna().to_numpy())
+        for k, g in w.groupby("trial")}
+    return out
+
+
+def _per(s: pd.Series) -> dict:
+    return {str(k): float(v) for k, v in s.items()}
 
 
 def _mean_sem(x: np.ndarray) -> dict:

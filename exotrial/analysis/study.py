@@ -191,25 +191,34 @@ def summary(study: Study) -> dict:
         c: _ms(study.trials[study.trials["condition"] == c]["alpha_E"])
         for c in ("UNCOUPLED", "BASELINE", "ASSIST")}
     out["catch"] = catch_ratios(study.trials) | {"paper": PAPER["catch"]}
-    out["catch"]["p_ic_off_window"] = _catch_p(a)
+    out["catch"]["p_ic_off_window"] = _catch_p(a, "Omega_h_ss")
+    out["catch"]["p_ic_off_window_tc"] = _catch_p(a, "Omega_h_ss_tc")
     ics = {s["subject"]: s["values"].get("I_c_calibrated", {}).get("value")
            for s in study.sessions}
     out["I_c_calibrated"] = {"per_subject": ics, **_ms(pd.Series(
         [v for v in ics.values() if v is not None], dtype=float)), "paper": PAPER["I_c"]}
+    from .grading import grade, score
+
+    grades = grade(out)
+    out["grading"] = {"score": score(grades), "rows": [g.as_dict() for g in grades]}
     out["skipped"] = list(study.skipped)
     out["missing"] = {str(k): int(v) for k, v in
                       study.trials["missing"].replace("", np.nan).dropna().value_counts().items()}
     return out
 
 
-def _catch_p(assist: pd.DataFrame) -> float:
-    """Paired effect of removing I_c (#4, #8): Ω_h over [15, 22.5] vs [7.5, 15], paired t-test."""
+def _catch_p(assist: pd.DataFrame, steady: str) -> float:
+    """Paired effect of removing I_c (#4, #8): Ω_h over [15, 22.5] s against the steady state,
+    paired t-test over subjects (each subject's mean of its catch trials: n = subjects)."""
     from scipy import stats
 
-    w = assist[assist["catch"] == "ic_off_window"][["Omega_h_ss", "Omega_h_ic0"]].dropna()
-    if len(w) < 2:
+    w = assist[assist["catch"] == "ic_off_window"]
+    if steady not in w:
         return math.nan
-    return float(stats.ttest_rel(w["Omega_h_ic0"], w["Omega_h_ss"]).pvalue)
+    m = w.groupby("subject")[[steady, "Omega_h_ic0"]].mean().dropna()
+    if len(m) < 2:
+        return math.nan
+    return float(stats.ttest_rel(m["Omega_h_ic0"], m[steady]).pvalue)
 
 
 def _ms(s: pd.Series) -> dict:

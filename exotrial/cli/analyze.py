@@ -77,6 +77,7 @@ def main(argv: list[str] | None = None) -> int:
           f"{time.perf_counter() - t0:.1f} s -> {out}/trials.csv, summary.json, {report.name}")
     print("t_c variations: " + ", ".join(f"{k} {v['mean']:+.1f} ± {v['sem']:.1f} %"
                                          for k, v in tc.items()))
+    print(f"graded against the paper: {summary['grading']['score']} (report.html)")
     return EXIT_OK
 
 
