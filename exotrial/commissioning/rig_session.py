@@ -91,6 +91,9 @@ class RigSession:
                  "I_c_profile": np.array([[0.0, 0.0]]), "rms_window_s": 1.0,
                  **loop_timing(data[:, [n for n, _ in CHANNELS].index("period")], dt),
                  "missed_samples": int(info.get("missed_samples", 0)),
+                 "compute_median_s": float(info.get("compute_median_s", np.nan)),
+                 "compute_max_s": float(info.get("compute_max_s", np.nan)),
+                 "policy": self.device.policy,
                  "torque_cap_Nm": float(np.max(np.abs(torque))) if len(torque) else 0.0}
         path = store.write_trial({"seq": self._seq, "block": -1, "condition": condition,
                                   "index": 1, "catch": "", "dropped": False, "coupled": True,
