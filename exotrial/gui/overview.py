@@ -95,7 +95,12 @@ class SessionOverview(QWidget):
             if v is None:
                 parts.append(f"<b>{name}:</b> not yet")
                 continue
-            source = ", ".join(f"trial {v[k] + 1}" if k == "trial" else f"{k} {v[k]}"
+            source = ", ".join(f"trial {v[k] + 1}" if k == "trial" else f"{k} {_short(v[k])}"
                                for k in sorted(v) if k != "value")  # trials 1-based
             parts.append(f"<b>{name}:</b> {v['value']:.3f} {unit} <small>({source})</small>")
         self.values.setText(" &nbsp; ".join(parts))
+
+
+def _short(x) -> str:
+    """A provenance value as an operator reads it: 7.6, not 7.6000000000000005."""
+    return f"{x:.4g}" if isinstance(x, float) else str(x)
