@@ -74,6 +74,23 @@ def test_sensor_zero_taken_before_the_first_coupled_trial_recorded_and_applied(t
     again.close()
 
 
+def test_a_sensor_zero_that_faults_refuses_the_trial_and_records_no_zero(tmp_path):
+    r = new_session(DEMO_PROTOCOL, RIG, "z2", tmp_path, seed=3)
+    # the torque sensor stops 0.5 s into every trial: the uncoupled trials do not need it, the
+    # tare before the first coupled trial does
+    r.worker_config.inject = {"sensor_drop": "torque", "sensor_drop_at_s": 0.5}
+    try:
+        assert [r.start_next().outcome for _ in range(2)] == ["complete", "complete"]
+        res = r.start_next()
+        assert res.outcome == "refused" and res.plan.coupled
+        assert "sensor zero before" in res.fault and "stale" in res.fault
+        assert r.state is State.FAULT and r.sensor_zero is None
+        assert "tau_offset" not in r.s.store.manifest["values"]
+        assert len(r.s.store.manifest["trials"]) == 2  # nothing recorded for the refused trial
+    finally:
+        r.close()
+
+
 @pytest.mark.parametrize("applied", [0.0, 0.4])
 def test_the_loop_subtracts_the_sensor_zero(applied):
     from exotrial.control.controller import Controller
