@@ -96,7 +96,7 @@ def state_row(info: dict, idle_after: dict) -> Row:
     """The run enabled the drive (operation enabled) and disabled it again after."""
     ran = info.get("done", False) or info.get("n", 0) > 0
     after = str(idle_after.get("drive", "?"))
-    ok = ran and "enabled" not in after.replace("disabled", "")
+    ok = ran and after != "operation enabled"
     return Row("drive", "state machine", f"enabled for the run, then '{after}'",
                "operation enabled -> disabled", ok,
                "" if ok else (info.get("fault") or f"the drive stayed '{after}'"))
