@@ -73,15 +73,21 @@ def can_sim(spec: TrialSpec, lim: dict) -> None:
                                   lim, 1, "realtime", "can_sim",
                                   can={"interface": "virtual", "channel": "bench"}))
     load = c.ready_info["bus_load"]
+    # the simulated drive runs in the loop's thread (exotrial/sim/can_link.py): 'compute per
+    # tick' includes its work (the simulated world, the drive's CANopen side), which on a real
+    # rig runs on the drive; the second row leaves it out: the host's own CAN and loop work
     try:
         data, info = c.run_trial(spec)
     finally:
         c.close()
     describe("worker over can_sim", data[1:, CH["period"]])
-    print(f"{'':<28} compute per tick median {info['compute_median_s'] * 1e6:.0f} us  p99 "
-          f"{info['compute_p99_s'] * 1e6:.0f} us  max {info['compute_max_s'] * 1e6:.0f} us "
-          f"(target p99 <= 300 us); fault: {info['fault'] or 'none'}; bus load estimate "
-          f"{load['share']:.0%} ({load['frames_per_s']:.0f} frames/s)")
+    for key, what in (("compute", "compute per tick"),
+                      ("host_compute", "  less the simulated drive's")):
+        print(f"{'':<28} {what:<28} median {info[key + '_median_s'] * 1e6:4.0f} us  p99 "
+              f"{info[key + '_p99_s'] * 1e6:4.0f} us  max {info[key + '_max_s'] * 1e6:5.0f} us")
+    print(f"{'':<28} (target: compute p99 <= 300 us); policy: {c.policy}; fault: "
+          f"{info['fault'] or 'none'}; bus load estimate {load['share']:.0%} "
+          f"({load['frames_per_s']:.0f} frames/s)")
 
 
 def main(seconds: float) -> None:

@@ -17,6 +17,7 @@ from exotrial.device.can_rig import CanRig, CanSettings, CanSetupError
 from exotrial.device.safety import Safety, SafetyLimits
 from exotrial.device.trial import CH, TrialLoop, TrialSpec
 from exotrial.sim.can_drive import SimulatedDrive
+from exotrial.sim.can_link import link
 from exotrial.sim.rig import SimRig
 from exotrial.sim.subject import SubjectParams
 from exotrial.sim.truth import PlantTruth
@@ -26,10 +27,16 @@ SETTINGS = CanSettings(interface="virtual", channel="unused", reply_timeout_ms=2
 
 
 class Pair:
-    def __init__(self, drive_cls=SimulatedDrive, settings=SETTINGS):
+    """The CAN rig and a simulated drive: on python-can's virtual bus (the drive has its own
+    receive thread), or on can_sim's in-process link (the drive answers in the host's send)."""
+
+    def __init__(self, drive_cls=SimulatedDrive, settings=SETTINGS, on_link=False):
         ch = f"exotrial-test-{next(_channels)}"
-        self.bus_host = can.Bus(interface="virtual", channel=ch, receive_own_messages=False)
-        self.bus_drive = can.Bus(interface="virtual", channel=ch, receive_own_messages=False)
+        if on_link:
+            self.bus_host, self.bus_drive = link(ch)
+        else:
+            self.bus_host = can.Bus(interface="virtual", channel=ch, receive_own_messages=False)
+            self.bus_drive = can.Bus(interface="virtual", channel=ch, receive_own_messages=False)
         sim = SimRig(PlantTruth(), SubjectParams.draw(1), 1e-3, 1)
         self.drive = drive_cls(self.bus_drive, sim, settings.node_id,
                                {"torque": settings.torque_frame_id, "imu": settings.imu_frame_id},
@@ -114,23 +121,28 @@ def run_with_fault(pair, inject, at_tick=300):
     return loop, np.array(rows)
 
 
+def _interface_down(timeout):
+    raise OSError(100, "Network is down")
+
+
 @pytest.mark.parametrize("name,inject,words", [
     ("heartbeat", lambda p: p.drive.inject.add("no_heartbeat"), "heartbeat lost"),
     ("emcy", lambda p: p.drive.inject.add("emcy"), "EMCY 0x2310"),
     ("fault bit", lambda p: p.drive.inject.add("fault_bit"), "fault bit"),
     ("lost frames", lambda p: p.drive.inject.add("drop_tpdo"), "no TPDO"),
     ("error frame", lambda p: p.bus_drive.send(can.Message(is_error_frame=True)), "error frame"),
-    # stopping the thread takes longer than the drive's 50 ms consumer time; and with nothing
-    # received the sensors' values go stale first (3 periods): any of them is right
-    ("receive thread", lambda p: p.rig.network.notifier.stop(),
-     "no TPDO|EMCY 0x8130|torque sensor: no new value"),
+    # the loop reads the bus itself: a receive that fails (the interface went down)
+    ("receive", lambda p: setattr(p.bus_host, "_recv_internal", _interface_down),
+     "CAN receive failed: .*Network is down"),
 ])
 def test_faults_end_safe(pair, name, inject, words):
     loop, data = run_with_fault(pair, inject)
     trip = loop.safety.tripped
-    codes = (sf.RIG, sf.SENSOR_STALE) if name == "receive thread" else (sf.RIG,)
-    assert trip is not None and trip.code in codes and re.search(words, trip.detail), trip
+    assert trip is not None and trip.code == sf.RIG and re.search(words, trip.detail), trip
     assert data[-1, CH["tau_cmd"]] == 0.0 and pair.rig.tau == 0.0
+    deadline = time.monotonic() + 0.2  # the drive takes the quick stop on its own thread
+    while time.monotonic() < deadline and pair.drive.state not in ("quick_stop", "fault"):
+        time.sleep(0.005)
     assert pair.drive.target == 0.0 or pair.drive.state in ("quick_stop", "fault")
 
 
@@ -149,7 +161,26 @@ def test_host_loop_frozen_drive_stops_by_itself(pair):
         loop.tick()
     assert pair.drive.state == "enabled"
     time.sleep(0.12)  # the loop freezes: no RPDO, no SYNC, no host heartbeat
-    assert pair.drive.state == "fault" and pair.drive.target == 0.0
+    # 0x6007 = 3 (quick stop) and 0x605A = 2 (then switch on disabled): the motor unpowered
+    assert pair.drive.state == "switch_on_disabled" and pair.drive.target == 0.0
+    assert pair.drive.od[(0x1003, 1)] == struct.pack("<I", 0x8130)  # logged
+    for _ in range(5):  # the host back, still asking for torque: the drive stays off
+        pair.rig.advance()
+    assert pair.drive.state == "switch_on_disabled" and "EMCY 0x8130" in pair.rig.fault
+
+
+@pytest.mark.parametrize("option,state", [(1, "fault"), (2, "switch_on_disabled")])
+def test_heartbeat_loss_reaction_follows_0x6007(option, state):
+    p = Pair(settings=SETTINGS.model_copy(update={"abort_connection_option": option}))
+    try:
+        p.rig.connect()
+        loop = p.loop(1.0)
+        for _ in range(100):
+            loop.tick()
+        time.sleep(0.12)
+        assert p.drive.state == state and p.drive.target == 0.0
+    finally:
+        p.close()
 
 
 def test_bus_off(pair, monkeypatch):
@@ -180,7 +211,7 @@ def test_host_silent_drive_stops_by_itself_then_fault_reset(pair):
     for _ in range(50):
         pair.rig.idle()
     time.sleep(0.12)  # the host loop freezes: no heartbeat for 120 ms (consumer time 50 ms)
-    assert pair.drive.state == "fault" and pair.drive.target == 0.0
+    assert pair.drive.state == "switch_on_disabled" and pair.drive.target == 0.0
     for _ in range(5):
         pair.rig.idle()
     assert "EMCY 0x8130" in pair.rig.fault
@@ -259,10 +290,20 @@ def test_frozen_frames_with_a_stuck_counter_are_stale():
         p.close()
 
 
-def test_a_late_answer_never_passes_for_the_next_ticks(pair):
+@pytest.mark.parametrize("on_link", [False, True], ids=["virtual bus", "in-process link"])
+def test_a_late_answer_never_passes_for_the_next_ticks(on_link):
     """The drive answers one SYNC 5 ms late: that tick has no new position (the observer
     predicts), and the late answer, arriving during the next tick, is not taken for that
     tick's: whenever the rig says its position is fresh, it is what the world shows."""
+    pair = Pair(on_link=on_link)
+    pair.rig.connect()
+    try:
+        _late_answer(pair)
+    finally:
+        pair.close()
+
+
+def _late_answer(pair):
     pair.rig.reply_timeout_s = 0.002
     # the late answer holds the torque frame back too: not a freshness test, 10 periods
     loop = pair.loop(1.0, limits=SafetyLimits(torque_max_age_s=0.010))
@@ -365,6 +406,11 @@ def test_the_drive_refuses_what_cia301_forbids(pair):
     sdo = pair.rig.node.sdo
     from canopen.sdo.exceptions import SdoAbortedError
 
+    with pair.rig.receiving_sdo():  # once up, the rig's loop reads the bus: SDO needs this
+        _refusals(pair, sdo, SdoAbortedError)
+
+
+def _refusals(pair, sdo, SdoAbortedError):
     cases = [((0x1A00, 0, b"\0"), 0x08000022),  # operational: no PDO configuration
              ((0x2000, 0, b"\0"), 0x06020000), ((0x6061, 0, b"\x0a"), 0x06010002)]
     for (index, sub, data), code in cases:
@@ -380,6 +426,16 @@ def test_the_drive_refuses_what_cia301_forbids(pair):
     with pytest.raises(SdoAbortedError) as e:  # invalid, but the count is not 0 yet
         sdo.download(0x1A00, 1, struct.pack("<I", 0x60410010))
     assert e.value.code == 0x06010000
+    sdo.download(0x1A00, 0, b"\0")
+    for entry, code in ((0x10180120, 0x06040041),  # the identity: not mappable (its EDS)
+                        (0x20000020, 0x06040041)):  # no such object
+        with pytest.raises(SdoAbortedError) as e:
+            sdo.download(0x1A00, 1, struct.pack("<I", entry))
+        assert e.value.code == code
+    sdo.download(0x1A00, 3, struct.pack("<I", 0x60640020))  # 16 + 32 + 32 bits: over 8 bytes
+    with pytest.raises(SdoAbortedError) as e:
+        sdo.download(0x1A00, 0, b"\3")
+    assert e.value.code == 0x06040042
 
 
 def test_startup_configures_pdos_for_sync_and_reads_the_identity(pair):
@@ -470,4 +526,4 @@ def test_startup_refuses_an_eds_without_the_objects_it_needs(tmp_path):
         return text[:start] + text[text.index("[6502]"):]
 
     p, _ = _eds_pair(tmp_path, drop_60c2)
-    assert "lacks 0x60C2 (Interpolation time period): is it this drive's EDS" in connect_fails(p)
+    assert "lacks 0x60C2 (Interpolation time period), which this rig needs" in connect_fails(p)

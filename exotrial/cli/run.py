@@ -113,6 +113,10 @@ def run_one(args, seed: int, subject: str, out: str, study: Study | None = None)
     for notice in runner.notices:
         print(f"exotrial-run: {notice}", file=sys.stderr)
     bring_up(runner, new=not args.resume)  # a rig that never came up: RigUnreachable
+    if clock == "realtime":
+        info = runner.device.ready_info
+        print(f"exotrial-run: real-time loop: {info.get('policy')}, spinning the last "
+              f"{info.get('spin_us', 0):.0f} µs of each period", file=sys.stderr)
     load = runner.device.ready_info.get("bus_load")
     if load:
         print(f"exotrial-run: CAN bus load {load['share']:.0%} ({load['frames_per_s']:.0f} "

@@ -17,6 +17,10 @@ object's name, its index and the abort code's meaning.
 Every tick, from the control loop itself (never a background periodic sender that would keep
 the last torque going if the loop froze): RPDO1 (controlword, target torque), SYNC, the host's
 heartbeat; then the TPDO1 answer (statusword, position) and the sensor frames of that SYNC.
+Once the drive is up, the loop's own thread also reads the bus (canopen's receive thread, which
+serves the SDO start-up, is stopped): a frame wakes the loop directly instead of waking a
+receive thread that then wakes the loop, two thread hand-offs that cost more than half of a
+1 ms period on a 2-core machine (issue 12). Frames waiting at a tick are all read then.
 
 Faults, each ending in the safe state (quick stop, torque 0) with a message: the drive's
 heartbeat lost, an EMCY, the statusword fault bit, error frames or bus-off, TPDOs lost several
@@ -165,6 +169,9 @@ class CanRig(can.Listener):
             return download(index, subindex, data, force_segment)
 
         self.node.sdo.download = tracked  # canopen's PdoMap.save() writes through it
+        # its receive thread is stopped once the drive is up: a short cycle lets it finish
+        # within 10 ms, well inside the drive's heartbeat consumer time
+        self.network.NOTIFIER_CYCLE = 0.01
         self.network.connect()
         self.network.notifier.add_listener(self)
         self.fault: str | None = None
@@ -177,7 +184,12 @@ class CanRig(can.Listener):
         self._lost = 0
         self._drive_hb = time.monotonic()
         self._imu_theta = 0.0
-        self._reply = threading.Event()
+        self._reply = threading.Event()  # the SYNC answered (canopen's thread, at connect)
+        self._replied = False  # the same, once the loop reads the bus itself
+        # the frames that are the same every tick, built once
+        self._sync_msg = can.Message(arbitration_id=0x080, is_extended_id=False, data=b"")
+        self._beat_msg = can.Message(arbitration_id=0x700 + settings.host_id,
+                                     is_extended_id=False, data=b"\x05")
         # freshness: SYNCs sent, and the SYNC count at each sensor's newest good frame
         self._cycle = self._torque_at = self._imu_at = self._pos_at = 0
         #: SYNCs whose TPDO has not come yet: the drive answers them in order, so a TPDO is
@@ -189,6 +201,7 @@ class CanRig(can.Listener):
         self._counts = {"torque": 0, "imu": 0}  # good frames received, for the presence check
         self._last_counter: dict[str, int | None] = {"torque": None, "imu": None}
         self._resetting = False  # a fault reset is under way: the fault bit is expected
+        self._reading = False  # the loop reads the bus (after connect), not canopen's thread
         self.simulation = None  # can_sim only: the simulated drive's rig (the subject's world)
         self.identity: dict = {}  # 0x1018, read at connect
         self.error_history: list[int] | None = None  # 0x1003, read at connect
@@ -237,7 +250,9 @@ class CanRig(can.Listener):
         sensor delivered last tick, its frame too (which arrives first is the bus's choice)."""
         if self._pos_at == self._cycle and (not self._want_torque
                                             or self._torque_at == self._cycle):
-            self._reply.set()
+            self._replied = True
+            if not self._reading:
+                self._reply.set()
 
     def _good(self, sensor: str, d: bytes, at: int) -> bool:
         """A frame is new data unless its rolling counter repeats or skips (when the rig file
@@ -314,6 +329,11 @@ class CanRig(can.Listener):
             if time.monotonic() > deadline:
                 raise CanSetupError(f"drive {c.node_id}: no heartbeat after NMT start")
             time.sleep(0.005)
+        # from here the loop reads the bus itself (see the module docstring)
+        self.network.notifier.stop(timeout=0.1)
+        self._reading = True
+        self._send_cyclic(CW_SHUTDOWN, 0)
+        self._wait_reply()
 
     def _configure_pdo(self, comm: int, mapping: int, cob_id: int, entries: tuple) -> None:
         """CiA 301 order: invalidate, count 0, transmission type, entries, count, validate."""
@@ -366,7 +386,8 @@ class CanRig(can.Listener):
                     if i not in self.od or not self.od[i].pdo_mappable]
         if missing:
             raise CanSetupError(f"drive {self.cfg.node_id}: its EDS ({self.cfg.eds}) lacks "
-                                f"{', '.join(missing)}: is it this drive's EDS?")
+                                f"{', '.join(missing)}, which this rig needs: a drive "
+                                f"without them cannot run it (or the EDS is another drive's)")
 
     def _check_identity(self) -> None:
         """0x1018 vendor and product must be the EDS's (a wrong EDS, or a wrong drive)."""
@@ -389,11 +410,29 @@ class CanRig(can.Listener):
         which CiA 301 leaves optional)."""
         if len(self.od) and 0x1003 not in self.od:
             return None
+        with self.receiving_sdo():
+            try:
+                n = struct.unpack("<B", self.node.sdo.upload(0x1003, 0)[:1])[0]
+            except SdoError:
+                return None
+            return [self._read(0x1003, i, "<I") for i in range(1, n + 1)]
+
+    @contextlib.contextmanager
+    def receiving_sdo(self):
+        """SDO transfers once the drive is up, between ticks: canopen's SDO client waits on its
+        receive thread, which the loop replaced (see the module docstring), so one runs for the
+        transfer. Keep it short: no host heartbeat goes out meanwhile (the drive's consumer
+        time, 50 ms by default)."""
+        if not self._reading:  # during connect canopen's own thread is running
+            yield
+            return
+        receive = can.Notifier(self.bus, [*self.network.listeners, self], 0.01)
+        self._reading = False
         try:
-            n = struct.unpack("<B", self.node.sdo.upload(0x1003, 0)[:1])[0]
-        except SdoError:
-            return None
-        return [self._read(0x1003, i, "<I") for i in range(1, n + 1)]
+            yield
+        finally:
+            receive.stop(timeout=0.1)
+            self._reading = True
 
     def _write(self, index: int, sub: int, fmt: str, value: int) -> None:
         try:
@@ -563,6 +602,7 @@ class CanRig(can.Listener):
     def _send_cyclic(self, controlword: int, per_mille: int) -> None:
         c = self.cfg
         self._reply.clear()
+        self._replied = False
         self._want_torque = self._torque_at == self._cycle
         with self._owed_lock:
             # that many owed: they are lost, not late. The loop has gone as many ticks without
@@ -575,16 +615,41 @@ class CanRig(can.Listener):
         try:
             self.bus.send(can.Message(arbitration_id=0x200 + c.node_id, is_extended_id=False,
                                       data=struct.pack("<Hh", controlword, per_mille)))
-            self.bus.send(can.Message(arbitration_id=0x080, is_extended_id=False, data=b""))
-            self.bus.send(can.Message(arbitration_id=0x700 + c.host_id, is_extended_id=False,
-                                      data=b"\x05"))
+            self.bus.send(self._sync_msg)
+            self.bus.send(self._beat_msg)
         except can.CanError as e:  # e.g. transmit queue full
             self._set_fault(f"CAN transmit failed: {e}")
 
     def _wait_reply(self) -> bool:
         """Wait for this SYNC's answer; False when the drive's TPDO for it has not come."""
-        self._reply.wait(self.reply_timeout_s)
+        if not self._reading:  # during connect: canopen's receive thread reads
+            self._reply.wait(self.reply_timeout_s)
+            return self._pos_at == self._cycle
+        deadline = time.perf_counter() + self.reply_timeout_s
+        while not self._replied:
+            left = deadline - time.perf_counter()
+            if left <= 0 or not self._receive(left):
+                break
+        while self._receive(0.0):  # whatever else has arrived (the IMU's frame, heartbeats)
+            pass
         return self._pos_at == self._cycle
+
+    def _receive(self, timeout: float) -> bool:
+        """One frame from the bus, if one comes within ``timeout``: to this rig and to
+        canopen (its node's heartbeat and EMCY consumers); False when none came."""
+        try:
+            msg = self.bus.recv(timeout)
+        except (can.CanError, OSError) as e:  # e.g. the interface went down
+            self._set_fault(f"CAN receive failed: {e}")
+            return False
+        if msg is None:
+            return False
+        self.on_message_received(msg)
+        if (msg.arbitration_id in self.network.subscribers and not msg.is_error_frame
+                and not msg.is_remote_frame):  # canopen's node: heartbeat, EMCY (as its own
+            # receive listener passes them)
+            self.network.notify(msg.arbitration_id, msg.data, msg.timestamp)
+        return True
 
     def _check_drive_heartbeat(self) -> None:
         silent = time.monotonic() - self._drive_hb
@@ -625,26 +690,27 @@ def bus_load(c: CanSettings, dt: float) -> dict:
 
 def can_sim_rig(settings: CanSettings, truth, subject, dt: float, seed: int,
                 two_axis_imu: bool = False):
-    """The CAN rig code against a simulated CiA 402 drive on an in-process virtual bus.
+    """The CAN rig code against a simulated CiA 402 drive on an in-process link (can_link).
 
     A dry run of the whole CAN path (start-up, PDOs, SYNC, heartbeats) with nobody on the rig.
-    The host checks the drive against the rig file's EDS, by default the simulated drive's own.
+    The simulated drive is built from the rig file's EDS (by default the project's own drive),
+    so a lab can dry-run its own drive's object dictionary; the host checks it against it.
     Returns (rig, simulated drive).
     """
     from ..sim.can_drive import SimulatedDrive
+    from ..sim.can_link import link
     from ..sim.drive_eds import EDS_PATH
     from ..sim.rig import SimRig
 
     if not settings.eds:
         settings = settings.model_copy(update={"eds": str(EDS_PATH)})
-    channel = f"exotrial-can-sim-{id(settings)}"
-    host = can.Bus(interface="virtual", channel=channel)
-    peer = can.Bus(interface="virtual", channel=channel)
+    host, peer = link(f"exotrial-can-sim-{id(settings)}")
     sim = SimRig(truth, subject, dt, seed)
     drive_sim = SimulatedDrive(peer, sim, settings.node_id,
                                {"torque": settings.torque_frame_id, "imu": settings.imu_frame_id},
                                settings.rated_torque_Nm, settings.counts_per_rev,
-                               counter=settings.sensor_counter, two_axis_imu=two_axis_imu)
+                               counter=settings.sensor_counter, two_axis_imu=two_axis_imu,
+                               eds=Path(settings.eds))  # the rig file's drive, simulated
     rig = CanRig(settings, dt, bus=host)
     rig.imu_two_axis = two_axis_imu
     rig.simulation = sim

@@ -5,10 +5,12 @@ commands over a pipe and reads samples from a shared-memory :class:`SampleRing`;
 on the pipe. The loop never waits on the session side: commands are polled without blocking,
 samples go to the ring, and in real time a slow reader loses the oldest samples *and is told*.
 
-Clocks: ``realtime`` sleeps until ~300 µs before each deadline and spins the rest (SCHED_FIFO
-where permitted, gc paused during a trial); the controller and the safety are given the real
-elapsed period, never an assumed 1 ms. ``fast`` runs as fast as possible in simulated time,
-deterministic for a seed, with back-pressure on the ring so nothing is lost.
+Clocks: ``realtime`` sleeps to shortly before each deadline of a trial and spins the rest,
+or spins the whole period where the platform's sleeps overshoot (see ``choose_clock``;
+SCHED_FIFO where permitted and safe, gc paused during a trial), and sleeps between trials;
+the controller and the safety are given the real elapsed period, never an assumed 1 ms.
+``fast`` runs as fast as possible in simulated time, deterministic for a seed, with
+back-pressure on the ring so nothing is lost.
 
 Faults the worker owns: the in-loop safety trips (``safety.py``), the operator stop (torque 0 on
 the next tick, latched until reset), the watchdog (no command or heartbeat from the session side
@@ -28,6 +30,7 @@ import sys
 import time
 from collections import deque
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -46,10 +49,10 @@ from .unreachable import rig_error
 WATCHDOG_S = 0.5  # worker side: session silent this long -> safe stop
 CLIENT_TIMEOUT_S = 0.08  # session side: worker silent this long -> the operator is told (<100 ms)
 DEAD_AFTER_S = 3.0  # ... and this long -> the trial is given up as lost
-SPIN_S = 0.0003  # busy-wait at least the last 300 µs before a deadline (more: see measure_spin)
 LATE_FACTOR, MAX_PERIOD_S, MAX_LATE_PER_1000 = 1.5, 0.020, 50
 STATUS_EVERY_S = 0.02
 GIL_SWITCH_S = 1e-4
+SPIN_S = 0.0003  # busy-wait at least the last 300 µs before a deadline (more: see measure_spin)
 IDLE_STATUS_EVERY_S = 0.05  # between trials: the rig's state to the operator window, ~20 Hz
 
 
@@ -84,14 +87,21 @@ class TrialTiming:
     periods: deque = field(default_factory=lambda: deque(maxlen=1000))
     late: int = 0
     compute: list = field(default_factory=list)
+    #: can_sim: each tick's compute less the simulated drive's own work, which ran in this
+    #: thread (the in-process link) and on a real rig runs on the drive's processor
+    host: list = field(default_factory=list)
 
     def stats(self, all_periods: list[float], dt: float) -> dict:
         p = np.array(all_periods) if all_periods else np.array([dt])
-        c = np.array(self.compute) if self.compute else np.array([0.0])
-        return {"period_median_s": float(np.median(p)), "period_p99_s": float(np.percentile(p, 99)),
-                "period_max_s": float(p.max()), "compute_median_s": float(np.median(c)),
-                "compute_p99_s": float(np.percentile(c, 99)), "compute_max_s": float(c.max()),
-                "missed_deadlines": int(np.count_nonzero(p > LATE_FACTOR * dt))}
+        out = {"period_median_s": float(np.median(p)), "period_p99_s": float(np.percentile(p, 99)),
+               "period_max_s": float(p.max()),
+               "missed_deadlines": int(np.count_nonzero(p > LATE_FACTOR * dt))}
+        for name, values in (("compute", self.compute), ("host_compute", self.host)):
+            c = np.array(values) if values else np.array([0.0])
+            out.update({f"{name}_median_s": float(np.median(c)),
+                        f"{name}_p99_s": float(np.percentile(c, 99)),
+                        f"{name}_max_s": float(c.max())})
+        return out
 
 
 def _try_realtime_priority() -> str:
@@ -112,8 +122,8 @@ class Worker:
         self.params = ControllerParams(**cfg.controller)
         # the clock first: from the rig's connect on, the idle loop must follow at once (a
         # CAN drive's heartbeat consumer expires 50 ms after the host goes quiet)
-        self.policy = _try_realtime_priority() if cfg.clock == "realtime" else "fast"
-        self.spin_s = measure_spin(self.params.dt) if cfg.clock == "realtime" else 0.0
+        self.policy, self.spin_s = (choose_clock(self.params.dt) if cfg.clock == "realtime"
+                                    else ("fast", 0.0))
         self.limits = SafetyLimits(**cfg.limits)
         self.ctl = Controller(model, self.params, self.limits.torque_limit)
         truth = PlantTruth(**cfg.truth) if cfg.truth else PlantTruth.from_model(model)
@@ -245,6 +255,7 @@ class Worker:
         realtime = self.cfg.clock == "realtime"
         dt = self.params.dt
         timing, periods = TrialTiming(), []
+        drive = self._drive_sim  # can_sim's simulated drive (None on other backends)
         stop_reason, difficulty = "", False
         gc.disable()
         pending: list = []  # simulated time: rows go to the ring in blocks
@@ -261,8 +272,11 @@ class Worker:
                     deadline += dt
                     if now - deadline > 0.1:  # far behind: restart the schedule
                         deadline = now + dt
+                    drive_before = drive.busy_s if drive is not None else 0.0
                     row = loop.tick(period)
                     timing.compute.append(time.perf_counter() - now)
+                    if drive is not None:
+                        timing.host.append(timing.compute[-1] - drive.busy_s + drive_before)
                     self._maybe_stall(loop)
                     self.ring.put(row)
                     self._deadline_check(loop, timing, period, dt)
@@ -381,21 +395,47 @@ class FaultyRig:
 
 def measure_spin(dt: float, samples: int = 200) -> float:
     """How long before each deadline the loop must stop sleeping and spin: the platform's
-    sleep overshoot (p99 of short sleeps) plus 100 µs, at least SPIN_S, at most 0.9 periods.
+    sleep overshoot (p99 of short sleeps) plus 100 µs, at least SPIN_S; a whole period when
+    that is over half of one (the platform's sleeps cannot be trusted: spin throughout).
 
     On a quiet Linux box a sleep overshoots by 50-100 µs and 300 µs of spinning is plenty; on
     the virtual machines measured here it overshoots by ~1 ms, so a fixed 300 µs made one
-    period in twenty late (the DEADLINE trip counts them). Measured once, at worker start
-    (~0.1-0.3 s)."""
+    period in twenty late (the DEADLINE trip counts them), and a tick that follows a sleep
+    ran ~1.7x slower than one that follows a spin (the idle vCPU loses its caches: over
+    can_sim, compute per tick median 234 / p99 386 µs against 137 / 250 µs). Measured once,
+    at worker start (~0.1-0.3 s)."""
     over = []
     for _ in range(samples):
         t0 = time.perf_counter()
         time.sleep(0.0002)
         over.append(time.perf_counter() - t0 - 0.0002)
-    return float(min(max(np.percentile(over, 99) + 1e-4, SPIN_S), 0.9 * dt))
+    spin = max(float(np.percentile(over, 99)) + 1e-4, SPIN_S)
+    return spin if spin <= 0.5 * dt else dt
 
 
-def _wait_until(deadline: float, spin_s: float = SPIN_S) -> None:
+def rt_throttled() -> bool:
+    """The kernel limits real-time tasks to a share of each second (sched_rt_runtime_us; the
+    default 950 000 of 1 000 000): a SCHED_FIFO task that never sleeps is stopped for the
+    rest of each second, measured here as a 36-41 ms stall at t = 0.95 s of every trial."""
+    try:
+        return int(Path("/proc/sys/kernel/sched_rt_runtime_us").read_text()) >= 0
+    except (OSError, ValueError):
+        return False
+
+
+def choose_clock(dt: float) -> tuple[str, float]:
+    """The loop's scheduling policy and spin: sleep, then spin the measured overshoot, at
+    SCHED_FIFO where permitted; where sleeps overshoot by over half a period, spin the whole
+    period, at SCHED_FIFO only if the kernel does not throttle real-time tasks (measured on
+    the 2-core VMs here, spinning at SCHED_OTHER: 0-1 periods over 20 ms in 10 s, against
+    a 40 ms stall every second at SCHED_FIFO)."""
+    spin = measure_spin(dt)
+    if spin >= dt and rt_throttled():
+        return "SCHED_OTHER (spinning: real-time tasks are throttled)", spin
+    return _try_realtime_priority(), spin
+
+
+def _wait_until(deadline: float, spin_s: float) -> None:
     rest = deadline - time.perf_counter() - spin_s
     if rest > 0:
         time.sleep(rest)
@@ -405,10 +445,11 @@ def _wait_until(deadline: float, spin_s: float = SPIN_S) -> None:
 
 def worker_main(cfg: WorkerConfig, conn, ring_name: str) -> None:
     """Entry point of the worker process."""
-    # The loop shares the GIL with the CAN receive thread (python-can's notifier; in can_sim
-    # also the simulated drive's). At Python's default 5 ms switch interval a thread waiting
-    # for the GIL while the loop spins waits up to 5 ms: the SYNC's answer arrives late and
-    # periods overrun. 100 µs hands the GIL over within a tenth of a period.
+    # The loop shares the GIL with other threads (canopen's receive thread during the CAN
+    # start-up, the simulated drive's heartbeat clock in can_sim). At Python's default 5 ms
+    # switch interval a thread waiting for the GIL while the loop spins waits up to 5 ms (a
+    # SYNC's answer arrived late and periods overran); 100 µs hands it over within a tenth of
+    # a period.
     if cfg.clock == "realtime":
         sys.setswitchinterval(GIL_SWITCH_S)
     # Ctrl-C in the terminal reaches the whole process group: the session side decides what

@@ -28,6 +28,7 @@ from pathlib import Path
 import can
 import canopen
 from canopen.objectdictionary import import_od
+from canopen.objectdictionary.datatypes import NUMBER_TYPES, VISIBLE_STRING
 from canopen.sdo.exceptions import SdoAbortedError
 
 from .drive_eds import EDS_PATH
@@ -37,10 +38,34 @@ SW_FAULT = 0x0008
 #: 0x6502 bit of each mode of operation (CiA 402): PP, PV, TQ, HM, IP, CSP, CSV, CST
 MODE_BITS = {1: 0, 3: 2, 4: 3, 6: 5, 7: 6, 8: 7, 9: 8, 10: 9}
 PDO_OBJECTS = (0x1400, 0x1600, 0x1800, 0x1A00)
-ABORT = {"access": 0x06010000, "state": 0x08000022}  # the refusals canopen does not make
+ABORT = {"access": 0x06010000, "state": 0x08000022,  # the refusals canopen does not make
+         "not_mappable": 0x06040041, "too_long": 0x06040042}
 # statusword per CiA 402 state (low bits)
 SW = {"switch_on_disabled": 0x0040, "ready": 0x0021, "switched_on": 0x0023,
       "enabled": 0x0027, "quick_stop": 0x0007, "fault": 0x0008}
+
+
+def device_values(od) -> None:
+    """Give a value to every object whose EDS leaves it to the device (no DefaultValue):
+    a vendor's EDS describes a family of drives, so maxon's EPOS4 EDS, for one, has none for
+    0x1018 or 0x6502. The identity comes from the EDS's [DeviceInfo] (serial 1); 0x6502 lists
+    the one mode this drive runs, cyclic synchronous torque (bit 9); every other object reads
+    0 (a number) or empty (a string or domain) until written."""
+    info = od.device_information
+    identity = {1: info.vendor_number, 2: info.product_number, 3: info.revision_number, 4: 1}
+    for obj in od.values():
+        variables = obj.values() if hasattr(obj, "values") else [obj]
+        for var in variables:
+            if var.value is not None or var.default is not None:
+                continue
+            if (var.index, var.subindex) == (0x6502, 0):
+                var.default = 1 << MODE_BITS[10]
+            elif var.index == 0x1018 and var.subindex in identity:
+                var.default = identity[var.subindex] or 0
+            elif var.data_type in NUMBER_TYPES:
+                var.default = 0
+            else:
+                var.default = "" if var.data_type == VISIBLE_STRING else b""
 
 
 class DriveValues:
@@ -50,17 +75,39 @@ class DriveValues:
 
     def __init__(self, node: canopen.LocalNode):
         self.node = node
+        # every SYNC reads ten objects (PDO validity and mapping, 0x1800's type); canopen's
+        # lookup costs ~10 µs each, so values are kept until anything is written
+        self._cache: dict[tuple[int, int], bytes] = {}
+        self.version = 0  # counts the writes, for what the drive derives from the values
+        set_data = node.set_data
+
+        def stored(*args, **kwargs) -> None:  # an SDO download (after the drive's checks)
+            try:
+                set_data(*args, **kwargs)
+            finally:
+                self._written()
+
+        node.set_data = stored
 
     def __getitem__(self, key: tuple[int, int]) -> bytes:
-        return self.node.get_data(*key)
+        value = self._cache.get(key)
+        if value is None:
+            value = self._cache[key] = self.node.get_data(*key)
+        return value
 
     def __setitem__(self, key: tuple[int, int], value: bytes) -> None:
         self.node.data_store.setdefault(key[0], {})[key[1]] = bytes(value)
+        self._written()
+
+    def _written(self) -> None:
+        self._cache.clear()
+        self.version += 1
 
     def reset_communication(self) -> None:
         # the error history (0x1003) is kept, as drives keep it in non-volatile memory
         for index in [i for i in self.node.data_store if 0x1000 <= i < 0x2000 and i != 0x1003]:
             del self.node.data_store[index]
+        self._written()
 
 
 class _Replies:
@@ -95,9 +142,11 @@ class SimulatedDrive(can.Listener):
         #: 0x06020000, read-only 0x06010002, wrong length 0x06070010; this drive's rules are
         #: a write callback (``_refuse_write``)
         self.node = canopen.LocalNode(node_id, import_od(str(eds or EDS_PATH), node_id))
+        device_values(self.node.object_dictionary)
         self.node.sdo.network = self.node.nmt.network = _Replies(self)
         self.node.add_write_callback(self._on_write)
         self.od = DriveValues(self.node)
+        self._mapped_at: dict[int, tuple[int, bool]] = {}  # (od.version, valid and mapped)
         self.nmt = "PRE-OPERATIONAL"
         self.state = "switch_on_disabled"
         self.target = 0.0
@@ -116,9 +165,24 @@ class SimulatedDrive(can.Listener):
         self._syncs = 0
         self.lock = threading.Lock()
         self._alive = True
-        self.notifier = can.Notifier(bus, [self], timeout=0.01)
+        #: seconds spent handling frames: on an in-process link the host's thread runs the
+        #: drive, and a real drive's work is on its own processor (bench/worker.py)
+        self.busy_s = 0.0
+        self._held: list | None = None  # frames held back while the drive's transmit stalls
+        # on python-can's bus the drive has its own receive thread; on an in-process link
+        # (:mod:`exotrial.sim.can_link`) it takes each frame in the sender's thread
+        self.notifier = None
+        if hasattr(bus, "attach"):
+            bus.attach(self.on_message_received)
+        else:
+            self.notifier = can.Notifier(bus, [self], timeout=0.01)
         self._watch = threading.Thread(target=self._consumer, daemon=True)
         self._watch.start()
+
+    def _has(self, index: int) -> bool:
+        """The drive has this object (a vendor's EDS may leave out what CiA 301 makes
+        optional, the heartbeat objects included)."""
+        return index in self.node.object_dictionary
 
     def _u(self, index: int, sub: int, fmt: str = "<I") -> int:
         raw = self.od[(index, sub)]
@@ -126,45 +190,62 @@ class SimulatedDrive(can.Listener):
         return struct.unpack(fmt, raw[:size].ljust(size, b"\0"))[0]
 
     def _consumer(self) -> None:
-        """Heartbeat consumer on the drive's own clock: the host silent -> fault, torque off."""
-        last_hb = time.monotonic()
+        """Heartbeat consumer on the drive's own clock: the host silent -> fault, torque off.
+        Also the heartbeat producer (0x1017): it beats whatever the host's SYNC rate.
+
+        The thread sleeps until the next thing due (the next beat, or the moment the host's
+        heartbeat would expire), at most 20 ms: waking every 2 ms instead took the GIL from
+        the host's loop 500 times a second, a wake-up each (issue 12's compute budget)."""
+        next_beat = time.monotonic()
         while self._alive:
-            time.sleep(0.002)
             with self.lock:
-                # heartbeat producer (0x1017) on the drive's own clock, as a real drive's:
-                # it beats whatever the host's SYNC rate (before: every 100 SYNCs, so an idle
-                # host slower than 1 kHz saw the drive's heartbeat as lost)
-                hb_ms = struct.unpack("<H", self.od[(0x1017, 0)])[0]
                 now = time.monotonic()
-                if hb_ms and now - last_hb >= hb_ms / 1000.0:
-                    last_hb = now
+                hb_ms = self._u(0x1017, 0, "<H") if self._has(0x1017) else 0
+                if hb_ms and now >= next_beat:
+                    next_beat = now + hb_ms / 1000.0
                     if "no_heartbeat" not in self.inject:
                         self.send(0x700 + self.id,
                                   bytes([5 if self.nmt == "OPERATIONAL" else 127]))
-                consumer = struct.unpack("<I", self.od[(0x1016, 1)])[0] & 0xFFFF  # ms
-                if (consumer and self.host_seen is not None and self.state != "fault"
-                        and (time.monotonic() - self.host_seen) * 1000 > consumer):
-                    self._fault(0x8130)
+                consumer = self._u(0x1016, 1) & 0xFFFF if self._has(0x1016) else 0  # ms
+                wake = now + 0.02
+                if consumer and self.host_seen is not None and self.state != "fault":
+                    expires = self.host_seen + consumer / 1000.0
+                    if now > expires:
+                        self._connection_lost()
+                    wake = min(wake, expires + 0.0005)
+                if hb_ms:
+                    wake = min(wake, next_beat)
+            time.sleep(max(wake - time.monotonic(), 0.0005))
 
     # ---- bus ------------------------------------------------------------------------------
     def send(self, arb: int, data: bytes) -> None:
         if "silent" in self.inject:
             return
+        if self._held is not None:
+            self._held.append((arb, data))
+            return
         self.bus.send(can.Message(arbitration_id=arb, data=data, is_extended_id=False))
 
     def on_message_received(self, msg: can.Message) -> None:
-        with self.lock:
-            a, d = msg.arbitration_id, bytes(msg.data)
-            if a == 0x000 and len(d) >= 2 and d[1] in (0, self.id):
-                self._nmt(d[0])
-            elif a == 0x600 + self.id:
-                self.node.sdo.on_request(a, d, msg.timestamp)
-            elif a == 0x200 + self.id and self.nmt == "OPERATIONAL" and self._mapped(0x1400):
-                self._rpdo(d)
-            elif a == 0x080 and self.nmt == "OPERATIONAL":
-                self._sync()
-            elif 0x701 <= a <= 0x77F and a != 0x700 + self.id:
-                self.host_seen = time.monotonic()
+        t0 = time.perf_counter()
+        try:
+            with self.lock:
+                self._take(msg)
+        finally:  # on an in-process link this runs in the host's loop: its time is counted
+            self.busy_s += time.perf_counter() - t0  # apart (the drive's, not the host's)
+
+    def _take(self, msg: can.Message) -> None:
+        a, d = msg.arbitration_id, bytes(msg.data)
+        if a == 0x000 and len(d) >= 2 and d[1] in (0, self.id):
+            self._nmt(d[0])
+        elif a == 0x600 + self.id:
+            self.node.sdo.on_request(a, d, msg.timestamp)
+        elif a == 0x200 + self.id and self.nmt == "OPERATIONAL" and self._mapped(0x1400):
+            self._rpdo(d)
+        elif a == 0x080 and self.nmt == "OPERATIONAL":
+            self._sync()
+        elif 0x701 <= a <= 0x77F and a != 0x700 + self.id:
+            self.host_seen = time.monotonic()
 
     def _nmt(self, cmd: int) -> None:
         self.nmt = {0x01: "OPERATIONAL", 0x02: "STOPPED", 0x80: "PRE-OPERATIONAL",
@@ -178,7 +259,8 @@ class SimulatedDrive(can.Listener):
     def _on_write(self, index: int, subindex: int, od, data: bytes) -> None:
         """canopen's write callback: refuse as real drives do (SdoAbortedError), and let
         0x6061 follow a mode written to 0x6060."""
-        refused = self._refuse_write(index, subindex)
+        refused = self._refuse_write(index, subindex) or self._refuse_mapping(index, subindex,
+                                                                             data)
         if refused:
             raise SdoAbortedError(ABORT[refused])
         if index == 0x6060:
@@ -194,6 +276,23 @@ class SimulatedDrive(can.Listener):
                 if (sub == 0 and valid) or (sub > 0 and self._u(index, 0, "<B")):
                     return "access"
         return ""
+
+    def _refuse_mapping(self, index: int, sub: int, data: bytes) -> str:
+        """A mapping entry must name an object the EDS lets be mapped (0x06040041), the
+        count must keep the PDO within 64 bits (0x06040042), as CiA 301 drives check."""
+        if index not in (0x1600, 0x1A00) or len(data) < 1:
+            return ""
+        od = self.node.object_dictionary
+        if sub > 0:
+            entry = int.from_bytes(data[:4], "little")
+            target = entry >> 16, entry >> 8 & 0xFF
+            var = od.get_variable(*target)
+            if var is None or not var.pdo_mappable:
+                return "not_mappable"
+            return ""
+        n = min(data[0], len(od[index]) - 1)  # more than it has: canopen's range check
+        bits = sum(self._u(index, i) & 0xFF for i in range(1, n + 1))
+        return "too_long" if bits > 64 else ""
 
     def _mode_requested(self, mode: int) -> None:
         """0x6061 follows 0x6060 for a mode 0x6502 lists (unless injected: never)."""
@@ -211,17 +310,39 @@ class SimulatedDrive(can.Listener):
             return
         if control & 0x02 == 0:  # disable voltage
             self.state = "switch_on_disabled"
-        elif control & 0x06 == 0x02:  # quick stop (the ramp is instant here); 0x605A
-            # 5-8: stay in quick stop active; 0-4: on to switch on disabled (motor unpowered)
-            stay = self._u(0x605A, 0, "<h") in (5, 6, 7, 8)
-            self.state = ("quick_stop" if stay and self.state in ("enabled", "quick_stop")
-                          else "switch_on_disabled")
-        elif control & 0x0F == 0x06:  # shutdown
+        elif control & 0x06 == 0x02:  # quick stop
+            self._quick_stop()
+        elif control & 0x07 == 0x06:  # shutdown (transitions 2, 6, 8)
             self.state = "ready"
-        elif control & 0x0F == 0x07:  # switch on
+        elif control & 0x0F == 0x07 and self.state in ("ready", "enabled"):  # 3, 5
             self.state = "switched_on"
-        elif control & 0x0F == 0x0F:  # enable operation
-            self.state = "enabled"
+        elif control & 0x0F == 0x0F and self.state in ("ready", "switched_on", "quick_stop"):
+            self.state = "enabled"  # 4 (3 + 4 from ready to switch on), 16
+        # anything else is no transition (CiA 402): e.g. 'enable operation' while switch on
+        # disabled leaves the drive off, however long the host sends it
+
+    def _connection_lost(self) -> None:
+        """The host's heartbeat expired: EMCY 0x8130 (CiA 301), then what 0x6007 says (CiA
+        402): 1 fault, 2 disable voltage, 3 quick stop (as 0x605A says), 0 nothing at all."""
+        option = self._u(0x6007, 0, "<h") if self._has(0x6007) else 1
+        if option == 1:
+            self._fault(0x8130)
+            return
+        self.log_error(0x8130)
+        self.host_seen = None  # reported once; the consumer restarts with the next heartbeat
+        self.send(0x080 + self.id, struct.pack("<HB5x", 0x8130, 0x11))
+        if option == 2:
+            self.state, self.target = "switch_on_disabled", 0.0
+        elif option == 3:
+            self._quick_stop()
+
+    def _quick_stop(self) -> None:
+        """Quick stop (the ramp is instant here); 0x605A 5-8: stay in quick stop active;
+        0-4: on to switch on disabled (motor unpowered)."""
+        stay = self._u(0x605A, 0, "<h") in (5, 6, 7, 8)
+        self.state = ("quick_stop" if stay and self.state in ("enabled", "quick_stop")
+                      else "switch_on_disabled")
+        self.target = 0.0
 
     def _fault(self, code: int) -> None:
         self.state, self.target = "fault", 0.0
@@ -250,7 +371,7 @@ class SimulatedDrive(can.Listener):
         sw = SW[self.state] | (SW_FAULT if "fault_bit" in self.inject else 0)
         if "late_tpdo" in self.inject:  # once: this SYNC's answer comes 5 ms late
             self.inject.discard("late_tpdo")
-            time.sleep(0.005)
+            self._stall_transmit(0.005)
         if "drop_tpdo" not in self.inject and self._tpdo_due():
             pos = round(theta / (2 * math.pi) * self.cpr)
             self.send(0x180 + self.id, struct.pack("<Hih", sw, pos,
@@ -278,11 +399,16 @@ class SimulatedDrive(can.Listener):
     def _mapped(self, comm: int) -> bool:
         """The PDO is valid and mapped with the entries this drive packs (RPDO1: controlword,
         target torque; TPDO1: statusword, position, torque)."""
+        known = self._mapped_at.get(comm)
+        if known is not None and known[0] == self.od.version:
+            return known[1]
         entries = {0x1400: (0x60400010, 0x60710010),
                    0x1800: (0x60410010, 0x60640020, 0x60770010)}[comm]
         mapping = comm + 0x200
-        return (not self._u(comm, 1) & 0x80000000 and self._u(mapping, 0, "<B") == len(entries)
-                and all(self._u(mapping, i) == e for i, e in enumerate(entries, 1)))
+        ok = (not self._u(comm, 1) & 0x80000000 and self._u(mapping, 0, "<B") == len(entries)
+              and all(self._u(mapping, i) == e for i, e in enumerate(entries, 1)))
+        self._mapped_at[comm] = (self.od.version, ok)
+        return ok
 
     def _sensor(self, name: str, payload: bytes, tail: bytes | None = None) -> None:
         """One sensor frame (with its rolling counter if the rig has them), or the injected
@@ -311,10 +437,26 @@ class SimulatedDrive(can.Listener):
         self._sent[name] = payload
         self.send(self.sensor_ids[name], payload)
 
+    def _stall_transmit(self, seconds: float) -> None:
+        """The drive's transmit stalls: this and later frames go out, in order, ``seconds``
+        later (as a busy drive's would; CAN frames from one node never overtake each other)."""
+        self._held = []
+
+        def release() -> None:
+            with self.lock:
+                held, self._held = self._held, None
+                for arb, data in held:
+                    self.send(arb, data)
+
+        threading.Timer(seconds, release).start()
+
     def shutdown(self) -> None:
         """Stop the drive (its receive thread and heartbeat consumer)."""
         self._alive = False
-        self.notifier.stop()
+        if self.notifier is not None:
+            self.notifier.stop()
+        else:
+            self.bus.shutdown()
 
 
 AXIS_LSB = 0.002  # m/s² per count of the two-axis IMU's frame (±65 m/s²)

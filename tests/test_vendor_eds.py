@@ -1,0 +1,109 @@
+"""The CAN rig against strict drives built from vendors' EDS files, not the project's own.
+
+A vendor's EDS is the vendor's and is not kept in this repository: name the files in
+``EXOTRIAL_VENDOR_EDS`` (paths separated by ``os.pathsep``); without it these tests skip.
+Each file is loaded into the simulated drive (canopen's LocalNode with that object dictionary,
+the CiA 301/402 rules of :mod:`exotrial.sim.can_drive`, and the values the EDS leaves to the
+device from ``device_values``) on python-can's virtual bus, where the drive has its own
+receive thread; the rig's ``can.eds`` names the same file. A drive whose EDS has what the
+rig needs must configure, reach operation enabled, show cyclic synchronous torque on 0x6061,
+stream a TPDO and take the torque on every SYNC, and stop on its own when the host's
+heartbeat stops; one without it must be refused before anything is enabled, the message
+naming what it lacks.
+
+Run, e.g.: ``EXOTRIAL_VENDOR_EDS=epos4.eds:other.eds pytest tests/test_vendor_eds.py``
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import os
+import struct
+import time
+from pathlib import Path
+
+import can
+import pytest
+from canopen.objectdictionary import import_od
+
+from exotrial.device.can_rig import OBJECT_NAMES, CanRig, CanSettings, CanSetupError
+from exotrial.sim.can_drive import SimulatedDrive
+from exotrial.sim.rig import SimRig
+from exotrial.sim.subject import SubjectParams
+from exotrial.sim.truth import PlantTruth
+
+FILES = [Path(p) for p in os.environ.get("EXOTRIAL_VENDOR_EDS", "").split(os.pathsep) if p]
+_channels = itertools.count()
+pytestmark = pytest.mark.skipif(not FILES, reason="no vendor EDS named in EXOTRIAL_VENDOR_EDS")
+
+
+def lacks(eds: Path) -> list[int]:
+    """What the rig needs that this EDS does not describe (an independent reading of it)."""
+    od = import_od(str(eds), 1)
+    needed = [*OBJECT_NAMES, 0x6040, 0x6041, 0x6064, 0x6071, 0x6077]
+    return [i for i in needed if i not in od]
+
+
+class VendorDrive:
+    def __init__(self, eds: Path, **settings):
+        self.settings = CanSettings(interface="virtual", channel="unused", reply_timeout_ms=20.0,
+                                    eds=str(eds), **settings)
+        ch = f"exotrial-vendor-{next(_channels)}"
+        self.bus_host = can.Bus(interface="virtual", channel=ch)
+        self.bus_drive = can.Bus(interface="virtual", channel=ch)
+        s = self.settings
+        world = SimRig(PlantTruth(), SubjectParams.draw(1), 1e-3, 1)
+        self.drive = SimulatedDrive(self.bus_drive, world, s.node_id,
+                                    {"torque": s.torque_frame_id, "imu": s.imu_frame_id},
+                                    s.rated_torque_Nm, s.counts_per_rev, eds=eds)
+        self.rig = CanRig(s, 1e-3, bus=self.bus_host)
+
+    def close(self) -> None:
+        self.drive.shutdown()
+        self.rig.close()
+        self.bus_drive.shutdown()
+
+
+@pytest.fixture(params=FILES, ids=[f.name for f in FILES])
+def vendor(request):
+    v = VendorDrive(request.param)
+    yield request.param, v
+    v.close()
+
+
+def test_a_vendor_drive_configures_enables_streams_and_stops(vendor):
+    eds, v = vendor
+    missing = lacks(eds)
+    if missing:
+        with pytest.raises(CanSetupError) as e:
+            v.rig.connect()
+        assert f"0x{missing[0]:04X}" in str(e.value) and str(eds) in str(e.value)
+        assert v.drive.state == "switch_on_disabled" and v.drive.target == 0.0
+        return
+    info = import_od(str(eds), 1).device_information  # before: once up, the host must
+    v.rig.connect()  # not go quiet for the drive's heartbeat consumer time (50 ms)
+    od = v.drive.od
+    assert v.drive.nmt == "OPERATIONAL" and v.rig.fault is None
+    assert v.rig.identity["vendor_id"] == info.vendor_number
+    assert od[(0x6061, 0)] == b"\x0a"  # cyclic synchronous torque, confirmed
+    assert od[(0x1800, 2)] == b"\x01" and od[(0x1400, 2)] == b"\x01"  # on every SYNC
+    v.rig.start_trial(coupled=True, sprint=False)
+    assert v.rig.enabled and v.drive.state == "enabled", v.rig.fault
+    answered, torques = 0, []
+    for k in range(500):
+        v.rig.write(0.5 * math.sin(k / 50.0))
+        v.rig.advance()
+        v.rig.read()
+        answered += v.rig.sensor_ages()[2] == 0.0
+        torques.append((v.rig.tau, v.drive.target))
+    assert v.rig.fault is None and answered >= 490  # a TPDO for each SYNC (VM stalls aside)
+    sent, taken = zip(*torques[100:], strict=True)
+    step = v.settings.rated_torque_Nm / 1000.0  # RPDO1 carries per mille of rated torque
+    assert max(abs(a - b) for a, b in zip(sent, taken, strict=True)) <= step / 2 + 1e-9
+    assert max(abs(t) for t in taken) > 0.4
+    time.sleep(3 * v.settings.host_heartbeat_timeout_ms / 1000.0)  # the host goes silent
+    assert v.drive.state != "enabled" and v.drive.target == 0.0
+    if 0x1003 in v.drive.node.object_dictionary:  # the error history is optional (CiA 301)
+        assert struct.unpack("<I", od[(0x1003, 1)])[0] == 0x8130  # the drive logged why
+
