@@ -23,7 +23,9 @@ def study(tmp_path_factory):
     from exotrial.cli.run import main as run
 
     out = tmp_path_factory.mktemp("study")
-    assert run(["--subjects", "2", "--protocol", str(DEMO_PROTOCOL), "--rig",
+    # seeds 3 and 4: both report difficulty on the demo's fast calibration ramp (1 and 2 reach
+    # its limit first), so the report's export is tested too
+    assert run(["--subjects", "2", "--seed", "3", "--protocol", str(DEMO_PROTOCOL), "--rig",
                 str(ROOT / "rigs/sim.yaml"), "--out", str(out)]) == 0
     return out
 
@@ -136,7 +138,8 @@ def test_nwb_round_trip_every_trial_channel_and_attribute(study, tmp_path):
         ev = nwb.intervals["events"].to_dataframe()
         n_switch = sum(len(st.trial.events) for st in rs.trials)
         assert (ev["what"] == "I_c").sum() == n_switch > 0
-        assert (ev["what"] == "difficulty").sum() == 1  # the calibration's report
+        reported = sum(bool(st.trial.attrs.get("difficulty_reported")) for st in rs.trials)
+        assert (ev["what"] == "difficulty").sum() == reported == 1  # the calibration's report
     finally:
         io.close()
 

@@ -46,7 +46,6 @@ Model (ours; the paper has none):
 from __future__ import annotations
 
 import math
-import random
 from dataclasses import dataclass
 
 from ..control.params import LegParams
@@ -77,18 +76,15 @@ class SubjectParams:
     cc_full: float = 0.6  # braking share of full co-contraction
     cc_rise_s: float = 2.0  # stiffening time constant, s
     cc_relax_s: float = 20.0  # relaxing time constant, s
+    mass_kg: float = 76.5  # the person's body mass and height (the leg was built from them)
+    height_m: float = 1.78
 
     @staticmethod
     def draw(seed: int) -> SubjectParams:
-        """Per-subject parameters from a seed (ranges from the paper and the literature)."""
-        r = random.Random(seed)
-        leg = LegParams(I_h=r.uniform(0.33, 0.44), k_grav=r.uniform(8.5, 11.5),
-                        b_h=r.uniform(0.2, 0.32), k_h=r.uniform(0.3, 0.8))
-        return SubjectParams(leg=leg, a_max=r.uniform(2.5, 3.5), a_brake=r.uniform(2.5, 3.5),
-                             Omega_comfort=r.uniform(1.7, 2.3), K_e=r.uniform(0.8, 1.2),
-                             visual_delay_s=r.uniform(0.12, 0.2),
-                             brake_threshold=r.uniform(0.55, 0.75),
-                             A_comfort=r.uniform(0.7, 0.9))
+        """One person of the simulated population from a seed (:mod:`.population`)."""
+        from .population import draw
+
+        return draw(seed)
 
 
 class Subject:

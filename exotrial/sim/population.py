@@ -1,0 +1,114 @@
+"""The simulated population: each simulated subject is a person drawn from documented
+distributions, not one person with noise (issue 15).
+
+A person is drawn in three layers, each parameter with its source or reasoning:
+
+* **Body size** — the paper's subjects: six healthy males, body mass 76.5 ± 14.1 kg, height
+  178 ± 6 cm (mean ± s.d., §2.3). Mass and height are drawn jointly normal with correlation
+  0.45 (ours: stature and mass correlate at r ≈ 0.4-0.5 in adult-male anthropometric
+  surveys), truncated at ±2.5 s.d.
+* **Shank and foot** about the knee, from Winter's segment table (Winter, *Biomechanics and
+  Motor Control of Human Movement*, 4th ed., 2009, Table 4.1, "foot and leg"): mass 0.061 M,
+  segment length (femoral condyles to medial malleolus) 0.246 H, centre of mass 0.606 of it
+  below the knee, radius of gyration about the knee 0.735 of it. So
+  ``I_h = 0.061 M (0.735 · 0.246 H)²`` (0.48 kg·m² for the paper's mean subject; the paper's
+  literature values 0.414-0.437, its own estimate ~0.3, note 3) and the gravity stiffness
+  ``k_grav = 0.061 M g · 0.606 · 0.246 H``. People depart from a table's mean proportions:
+  each is scaled by its own factor, log-normal with a 10 % coefficient of variation (ours:
+  regression-based segment inertias differ from imaging measurements of the same people by
+  about that much).
+* **The person's control** (ours; the paper measures none of it, so each is a spread around
+  the value the single simulated subject had, wide enough to be people and no wider):
+
+  - strength for swinging ``a_max``: 3 N·m at the mean body size, scaled by ``(M/76.5)^(2/3)``
+    (muscle cross-section with body size under geometric similarity) and by a personal factor,
+    log-normal with a 25 % coefficient of variation (healthy young men's knee strength at the
+    same body size varies by 20-30 %); braking ``a_brake`` shares the personal factor;
+  - comfortable swing speed ``Omega_comfort``, 1.6-2.4 rad/s RMS (it sets the task's target,
+    ``Omega_ref`` = 1.2 × the preferred velocity, so it is measured, not assumed);
+  - visual delay 0.12-0.20 s (visuomotor reaction to a moving cursor);
+  - ``K_e``, how hard the person closes the gap to the target, 0.6-1.4 1/s (a strategy);
+  - willingness to use the exoskeleton's energy rather than co-contract: the braking share at
+    which co-contraction starts, ``cc_onset`` 0.05-0.20, and its strength, ``K_cc`` 6-15
+    N·m/rad with ``B_cc`` 0.8-2.0 N·m·s/rad (scaled together by 1.0-2.5; knee stiffness under
+    voluntary co-contraction reaches tens of N·m/rad, so even the strongest is moderate). With
+    the single subject's 0.5-1.5 the simulated ASSIST trials were as fast as UNCOUPLED ones
+    (the negative damping's energy used in full; the paper's subjects stayed 19 % slower);
+  - how the calibration report is made: the braking share felt as "hard to reverse",
+    ``brake_threshold`` 0.52-0.62. **Calibrated against the paper**: the paper gives only the
+    result, reports at -0.12 to -0.15 kg·m² (-0.1417 ± 0.0133); with 0.55-0.75 the reports
+    fell at -0.12 to -0.20, each 0.01 of threshold moving them by about -0.0035 kg·m². So the
+    calibrated-I_c targets test this choice only on held-out seeds, not independently;
+  - passive knee damping ``b_h`` 0.20-0.32 N·m·s/rad and stiffness ``k_h`` 0.3-0.8 N·m/rad
+    (ours, the single simulated subject's ranges: small beside gravity's ~12 N·m/rad);
+  - where the person stops pushing outward, ``A_comfort`` 0.7-0.9 rad.
+
+The subject still never reads the condition or ``I_c``.
+"""
+
+from __future__ import annotations
+
+import math
+import random
+
+from ..control.params import LegParams
+
+G = 9.81
+#: the paper's subjects (§2.3): body mass and height, mean and s.d.
+MASS_KG, MASS_SD = 76.5, 14.1
+HEIGHT_M, HEIGHT_SD = 1.78, 0.06
+MASS_HEIGHT_R = 0.45
+#: Winter 2009, Table 4.1, foot and leg
+LEG_MASS_SHARE, LEG_LENGTH_SHARE, LEG_COM, LEG_GYRATION_KNEE = 0.061, 0.246, 0.606, 0.735
+SEGMENT_CV = 0.10
+STRENGTH_CV = 0.25
+COCONTRACTION_SCALE = (1.0, 2.5)  # × (K_cc 6 N·m/rad, B_cc 0.8 N·m·s/rad)
+BRAKE_THRESHOLD = (0.52, 0.62)  # braking share felt as "hard to reverse" (calibration report)
+
+
+def _truncated_normal(r: random.Random, limit: float = 2.5) -> float:
+    while True:
+        z = r.gauss(0.0, 1.0)
+        if abs(z) <= limit:
+            return z
+
+
+def _lognormal(r: random.Random, cv: float) -> float:
+    """A factor of mean 1 and the given coefficient of variation."""
+    s = math.sqrt(math.log(1.0 + cv * cv))
+    return math.exp(s * _truncated_normal(r) - 0.5 * s * s)
+
+
+def body(r: random.Random) -> tuple[float, float]:
+    """Body mass (kg) and height (m), jointly normal as the paper's subjects."""
+    z1, z2 = _truncated_normal(r), _truncated_normal(r)
+    z_h = MASS_HEIGHT_R * z1 + math.sqrt(1.0 - MASS_HEIGHT_R**2) * z2
+    return MASS_KG + MASS_SD * z1, HEIGHT_M + HEIGHT_SD * z_h
+
+
+def leg(r: random.Random, mass: float, height: float) -> LegParams:
+    """Shank and foot about the knee from Winter's table, scaled by the person's own build."""
+    m, length = LEG_MASS_SHARE * mass, LEG_LENGTH_SHARE * height
+    own = _lognormal(r, SEGMENT_CV)
+    return LegParams(I_h=own * m * (LEG_GYRATION_KNEE * length) ** 2,
+                     k_grav=own * m * G * LEG_COM * length,
+                     b_h=r.uniform(0.2, 0.32), k_h=r.uniform(0.3, 0.8))
+
+
+def draw(seed: int):
+    """One simulated person (``SubjectParams``) from a seed; see the module docstring."""
+    from .subject import SubjectParams
+
+    r = random.Random(seed)
+    mass, height = body(r)
+    strength = (mass / MASS_KG) ** (2.0 / 3.0) * _lognormal(r, STRENGTH_CV)
+    cc = r.uniform(*COCONTRACTION_SCALE)
+    return SubjectParams(
+        leg=leg(r, mass, height),
+        a_max=3.0 * strength, a_brake=3.0 * strength * _lognormal(r, 0.10),
+        Omega_comfort=r.uniform(1.6, 2.4), K_e=r.uniform(0.6, 1.4),
+        visual_delay_s=r.uniform(0.12, 0.20),
+        brake_threshold=r.uniform(*BRAKE_THRESHOLD),
+        A_comfort=r.uniform(0.7, 0.9),
+        K_cc=6.0 * cc, B_cc=0.8 * cc, cc_onset=r.uniform(0.05, 0.20),
+        mass_kg=mass, height_m=height)
