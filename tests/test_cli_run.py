@@ -2,6 +2,8 @@
 
 import json
 
+import pytest
+
 from exotrial.cli.run import main
 from exotrial.protocol import protocol_schema
 from tests.conftest import DEMO_PROTOCOL, PAPER_PROTOCOL, PROTOCOLS
@@ -71,3 +73,17 @@ def test_a_rig_that_cannot_be_reached_is_one_line_and_leaves_no_session(tmp_path
     assert "CAN interface socketcan:can0 cannot be opened" in lines[0]
     assert "check" in lines[0] or "sudo ip link" in lines[0]
     assert sorted(p.name for p in tmp_path.iterdir()) == []
+
+
+@pytest.mark.slow  # ~75 s of trials at the real-time clock
+def test_demo_in_real_time_over_can_sim_completes_every_trial(tmp_path, capsys):
+    """Issue 12's check: the whole demo protocol over can_sim (the CAN code, the simulated
+    drive's strict rules, its heartbeat consumer) at the real-time clock, every trial complete."""
+    from exotrial.storage.reader import read_session
+
+    assert main(["--protocol", str(DEMO_PROTOCOL), "--rig", "can-sim", "--subject", "rt",
+                 "--realtime", "--out", str(tmp_path)]) == 0
+    session = read_session(next(tmp_path.rglob("session.json")).parent)
+    statuses = [t.status for t in session.trials]
+    assert len(statuses) == 7 and set(statuses) == {"complete"}, statuses
+    assert "FAULT" not in capsys.readouterr().err

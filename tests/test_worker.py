@@ -25,9 +25,10 @@ ASSIST = TrialSpec(15.0, True, True, ((0.0, -0.14),), 2.4, 1.0)
 
 
 def can_sim_limits(cfg):
-    """A test over can_sim that is not about freshness: limits wider than rigs/can-sim.yaml's
-    (its simulated drive is a thread here and on a loaded 2-core VM sometimes answers 5-20 ms
-    late; a real drive never does, and the real rig keeps 3 periods and 5 lost TPDOs)."""
+    """A test over can_sim that is not about freshness: limits wider than a real rig's (3
+    periods, 5 lost TPDOs). Set when the simulated drive was a thread of its own that a loaded
+    2-core VM sometimes ran 5-20 ms late; on the in-process link it answers within the host's
+    send (rigs/can-sim.yaml now keeps the strict defaults), and these only widen margins."""
     cfg.limits["torque_max_age_s"] = 0.025
     cfg.limits["imu_max_age_s"] = 0.040
     cfg.can = {**(cfg.can or {}), "lost_tpdo_limit": 20, "reply_timeout_ms": 20.0}
@@ -360,8 +361,8 @@ def test_sensor_stops_mid_assist_trips_stale_and_holds_the_arm(clock, backend, s
     assert np.ptp(after) < 0.05  # the arm moves less than 0.05 rad after the stop
 
 
-@pytest.mark.slow  # passes on a quiet VM (11 of 11 here); a 5-20 ms stall of the in-process
-def test_real_time_assist_trial_over_can_sim_completes():  # drive thread can upset the loop
+@pytest.mark.slow  # a stall of this VM (5-40 ms, every few minutes) can trip DEADLINE first
+def test_real_time_assist_trial_over_can_sim_completes():
     """The whole CAN path in real time (RPDO, SYNC, heartbeats, TPDO, sensor frames) with
     rigs/can-sim.yaml's limits: a late answer is never taken for the next tick's (the observer
     predicts through it), so the coupled loop is as calm as on the simulated rig."""
@@ -374,8 +375,8 @@ def test_real_time_assist_trial_over_can_sim_completes():  # drive thread can up
     assert np.std(np.diff(tau)) < 0.6  # the simulated rig's is 0.45 N·m per tick
 
 
-# real time over can_sim: slow-marked, since a stall of this VM's in-process drive thread
-# (5-20 ms, every few minutes) can upset the loop first; measured passing here (see the note)
+# real time over can_sim: slow-marked, since a stall of this VM (5-40 ms, every few minutes)
+# can trip the loop first; measured passing here (see the note)
 RT_CAN_SIM_SLOW = pytest.param("realtime", "can_sim", marks=pytest.mark.slow)
 
 
