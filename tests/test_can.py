@@ -527,3 +527,50 @@ def test_startup_refuses_an_eds_without_the_objects_it_needs(tmp_path):
 
     p, _ = _eds_pair(tmp_path, drop_60c2)
     assert "lacks 0x60C2 (Interpolation time period), which this rig needs" in connect_fails(p)
+
+
+def test_values_an_eds_leaves_to_the_device(tmp_path):
+    """A vendor's EDS may give no DefaultValue for what the device itself knows (maxon's EPOS4
+    EDS: 0x1018 and 0x6502): the simulated drive supplies them (identity from [DeviceInfo],
+    cyclic synchronous torque in 0x6502) and the rig comes up against it."""
+    import functools
+    import re
+
+    from canopen.objectdictionary import import_od
+
+    from exotrial.sim.drive_eds import EDS_PATH
+
+    text = EDS_PATH.read_text(encoding="utf-8")
+    for section in ("6502", "1018sub1", "1018sub2", "1018sub3", "1018sub4"):
+        text = re.sub(rf"(\[{section}\][^\[]*?)DefaultValue=[^\n]*\n", r"\1", text)
+    assert "DefaultValue=0x00000380" not in text
+    eds = tmp_path / "vendor-like.eds"
+    eds.write_text(text, encoding="utf-8")
+    p = Pair(drive_cls=functools.partial(SimulatedDrive, eds=eds),
+             settings=SETTINGS.model_copy(update={"eds": str(eds)}))
+    try:
+        p.rig.connect()
+        info = import_od(str(eds), 1).device_information
+        assert p.rig.identity["vendor_id"] == info.vendor_number
+        assert p.rig.identity["product_code"] == info.product_number
+        assert p.drive.od[(0x6502, 0)] == struct.pack("<I", 1 << 9)
+        assert p.drive.od[(0x6061, 0)] == b"\x0a"
+    finally:
+        p.close()
+
+
+def test_the_clock_spins_at_sched_other_where_real_time_tasks_are_throttled(monkeypatch):
+    """A loop that never sleeps at SCHED_FIFO is stopped by the kernel's real-time throttling
+    for the rest of each second (36-41 ms at t = 0.95 s, measured): it must not ask for it."""
+    from exotrial.device import worker
+
+    asked = []
+    monkeypatch.setattr(worker, "_try_realtime_priority", lambda: asked.append(1) or "FIFO")
+    monkeypatch.setattr(worker, "measure_spin", lambda dt: dt)  # sleeps cannot be trusted
+    monkeypatch.setattr(worker, "rt_throttled", lambda: True)
+    assert worker.choose_clock(1e-3)[0].startswith("SCHED_OTHER") and not asked
+    monkeypatch.setattr(worker, "rt_throttled", lambda: False)
+    assert worker.choose_clock(1e-3) == ("FIFO", 1e-3)
+    monkeypatch.setattr(worker, "measure_spin", lambda dt: 3e-4)  # sleep, then spin 300 µs
+    monkeypatch.setattr(worker, "rt_throttled", lambda: True)
+    assert worker.choose_clock(1e-3) == ("FIFO", 3e-4)
