@@ -16,25 +16,21 @@ Run, e.g.: ``EXOTRIAL_VENDOR_EDS=epos4.eds:other.eds pytest tests/test_vendor_ed
 
 from __future__ import annotations
 
-import itertools
+import functools
 import math
 import os
 import struct
 import time
 from pathlib import Path
 
-import can
 import pytest
 from canopen.objectdictionary import import_od
 
-from exotrial.device.can_rig import OBJECT_NAMES, CanRig, CanSettings, CanSetupError
+from exotrial.device.can_rig import OBJECT_NAMES, CanSetupError
 from exotrial.sim.can_drive import SimulatedDrive
-from exotrial.sim.rig import SimRig
-from exotrial.sim.subject import SubjectParams
-from exotrial.sim.truth import PlantTruth
+from tests.test_can import SETTINGS, Pair
 
 FILES = [Path(p) for p in os.environ.get("EXOTRIAL_VENDOR_EDS", "").split(os.pathsep) if p]
-_channels = itertools.count()
 pytestmark = pytest.mark.skipif(not FILES, reason="no vendor EDS named in EXOTRIAL_VENDOR_EDS")
 
 
@@ -45,30 +41,12 @@ def lacks(eds: Path) -> list[int]:
     return [i for i in needed if i not in od]
 
 
-class VendorDrive:
-    def __init__(self, eds: Path, **settings):
-        self.settings = CanSettings(interface="virtual", channel="unused", reply_timeout_ms=20.0,
-                                    eds=str(eds), **settings)
-        ch = f"exotrial-vendor-{next(_channels)}"
-        self.bus_host = can.Bus(interface="virtual", channel=ch)
-        self.bus_drive = can.Bus(interface="virtual", channel=ch)
-        s = self.settings
-        world = SimRig(PlantTruth(), SubjectParams.draw(1), 1e-3, 1)
-        self.drive = SimulatedDrive(self.bus_drive, world, s.node_id,
-                                    {"torque": s.torque_frame_id, "imu": s.imu_frame_id},
-                                    s.rated_torque_Nm, s.counts_per_rev, eds=eds)
-        self.rig = CanRig(s, 1e-3, bus=self.bus_host)
-
-    def close(self) -> None:
-        self.drive.shutdown()
-        self.rig.close()
-        self.bus_drive.shutdown()
-
-
 @pytest.fixture(params=FILES, ids=[f.name for f in FILES])
 def vendor(request):
-    v = VendorDrive(request.param)
-    yield request.param, v
+    eds = request.param
+    v = Pair(drive_cls=functools.partial(SimulatedDrive, eds=eds),
+             settings=SETTINGS.model_copy(update={"eds": str(eds)}))
+    yield eds, v
     v.close()
 
 
@@ -99,10 +77,10 @@ def test_a_vendor_drive_configures_enables_streams_and_stops(vendor):
         torques.append((v.rig.tau, v.drive.target))
     assert v.rig.fault is None and answered >= 490  # a TPDO for each SYNC (VM stalls aside)
     sent, taken = zip(*torques[100:], strict=True)
-    step = v.settings.rated_torque_Nm / 1000.0  # RPDO1 carries per mille of rated torque
+    step = v.rig.cfg.rated_torque_Nm / 1000.0  # RPDO1 carries per mille of rated torque
     assert max(abs(a - b) for a, b in zip(sent, taken, strict=True)) <= step / 2 + 1e-9
     assert max(abs(t) for t in taken) > 0.4
-    time.sleep(3 * v.settings.host_heartbeat_timeout_ms / 1000.0)  # the host goes silent
+    time.sleep(3 * v.rig.cfg.host_heartbeat_timeout_ms / 1000.0)  # the host goes silent
     assert v.drive.state != "enabled" and v.drive.target == 0.0
     if 0x1003 in v.drive.node.object_dictionary:  # the error history is optional (CiA 301)
         assert struct.unpack("<I", od[(0x1003, 1)])[0] == 0x8130  # the drive logged why
