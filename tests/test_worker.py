@@ -280,10 +280,19 @@ def test_simulated_time_is_deterministic_for_a_seed():
 
 
 def test_set_ic_mid_trial(client):
-    threading.Timer(0.2, lambda: client.send("set_ic", 0.0)).start()  # trial lasts ~0.8 s
-    data, info = client.run_trial(TrialSpec(60.0, True, True, ((0.0, -0.12),), 2.4, 1.0))
+    sent = []
+
+    def switch_once(rows):  # the operator switches I_c once the trial is under way
+        if not sent:
+            sent.append(rows[-1, CH["t"]])
+            client.send("set_ic", 0.0)
+
+    data, info = client.run_trial(TrialSpec(60.0, True, True, ((0.0, -0.12),), 2.4, 1.0),
+                                  on_samples=switch_once)
     assert data[0, CH["I_c"]] == -0.12 and data[-1, CH["I_c"]] == 0.0
-    assert any(what == "I_c" for _, what, _ in info["events"])
+    (k, what, value), = info["events"]
+    assert what == "I_c" and value == 0.0 and data[k, CH["t"]] > sent[0]
+    assert np.all(data[:k, CH["I_c"]] == -0.12) and np.all(data[k:, CH["I_c"]] == 0.0)
 
 
 def _can_sim_client(**inject):

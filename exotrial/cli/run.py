@@ -130,8 +130,12 @@ def run_one(args, seed: int, subject: str, out: str, study: Study | None = None)
     except (ActionRefused, WorkerDied, RuntimeError) as e:  # never a traceback to an operator
         if own_bar:
             bar.close()
-        print(f"exotrial-run: {subject}: session stopped: {e}\n  the session is kept and "
-              f"resumable: exotrial-run --resume {runner.s.store.folder}", file=sys.stderr)
+        if not args.resume and not runner.s.store.manifest["trials"] and runner.s.store.discard():
+            print(f"exotrial-run: {subject}: session stopped before its first trial: {e}; "
+                  "nothing was recorded, its folder is removed", file=sys.stderr)
+        else:
+            print(f"exotrial-run: {subject}: session stopped: {e}\n  the session is kept and "
+                  f"resumable: exotrial-run --resume {runner.s.store.folder}", file=sys.stderr)
         return EXIT_UNFINISHED
     if own_bar:
         bar.close()

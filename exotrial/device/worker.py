@@ -34,8 +34,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ..control.controller import Controller
 from ..control.params import ControllerParams, DriveModel
+from ..kernel import warm
+from ..kernel.controller import CompiledController
+from ..kernel.fast_trial import FastTrial
 from ..sim.subject import SubjectParams
 from ..sim.truth import PlantTruth
 from . import safety as sf
@@ -51,6 +53,7 @@ CLIENT_TIMEOUT_S = 0.08  # session side: worker silent this long -> the operator
 DEAD_AFTER_S = 3.0  # ... and this long -> the trial is given up as lost
 LATE_FACTOR, MAX_PERIOD_S, MAX_LATE_PER_1000 = 1.5, 0.020, 50
 STATUS_EVERY_S = 0.02
+COMPILED_CHUNK = 1000  # simulated time, compiled: ticks between looks at the pipe (~1 ms wall)
 GIL_SWITCH_S = 1e-4
 SPIN_S = 0.0003  # busy-wait at least the last 300 µs before a deadline (more: see measure_spin)
 IDLE_STATUS_EVERY_S = 0.05  # between trials: the rig's state to the operator window, ~20 Hz
@@ -80,6 +83,9 @@ class WorkerConfig:
     #: {"sensor_drift": "torque" | "imu", "sensor_drift_at_s", "sensor_drift_rate"} (its zero
     #: ramps away, per s)
     inject: dict = field(default_factory=dict)
+    #: simulated time on the simulated rig: the compiled loop (False: the plain reference
+    #: loop, tick by tick; tests compare the two)
+    compiled: bool = True
 
 
 @dataclass
@@ -125,7 +131,10 @@ class Worker:
         self.policy, self.spin_s = (choose_clock(self.params.dt) if cfg.clock == "realtime"
                                     else ("fast", 0.0))
         self.limits = SafetyLimits(**cfg.limits)
-        self.ctl = Controller(model, self.params, self.limits.torque_limit)
+        # the compiled tick loaded (compiled, the first time on a machine) before the rig
+        # comes up: no trial compiles, and a CAN drive's heartbeat never waits for it
+        self.warm_s = warm()
+        self.ctl = CompiledController(model, self.params, self.limits.torque_limit)
         truth = PlantTruth(**cfg.truth) if cfg.truth else PlantTruth.from_model(model)
         subject = None if cfg.nobody else SubjectParams.draw(cfg.seed)
         imu = cfg.imu or {}
@@ -169,6 +178,7 @@ class Worker:
     def serve(self) -> None:
         """Between trials: the idle loop at the bus cycle, commands, the watchdog."""
         self.send("ready", policy=self.policy, pid=os.getpid(), spin_us=self.spin_s * 1e6,
+                  kernel_warm_s=self.warm_s,
                   drive_identity=getattr(self.rig, "identity", {}),
                   bus_load=getattr(self.rig, "bus_load", {}),
                   eds=getattr(self.rig, "eds_info", {}),
@@ -257,6 +267,10 @@ class Worker:
         timing, periods = TrialTiming(), []
         drive = self._drive_sim  # can_sim's simulated drive (None on other backends)
         stop_reason, difficulty = "", False
+        fast = None if realtime or not self.cfg.compiled else FastTrial.attach(loop)
+        if fast is not None:  # simulated time on the simulated rig: the compiled loop
+            self._end_trial(loop, timing, [], *self._run_compiled(loop, fast))
+            return
         gc.disable()
         pending: list = []  # simulated time: rows go to the ring in blocks
         try:
@@ -307,6 +321,44 @@ class Worker:
             gc.enable()
             self.ring.put_many(pending)
         self._end_trial(loop, timing, periods, stop_reason, difficulty)
+
+    def _run_compiled(self, loop: TrialLoop, fast: FastTrial) -> tuple[str, bool]:
+        """A simulated-time trial in compiled chunks of COMPILED_CHUNK ticks. Between chunks,
+        as the plain loop does every 50 ticks: commands, the watchdog, the status; the
+        subject's difficulty report stops the chunk at the same tick the plain loop would.
+        The objects are brought up to date (pull) before anything reads or changes them, and
+        the arrays after (push)."""
+        stop_reason, difficulty = "", False
+        last_status = time.perf_counter()
+        try:
+            while fast.k < loop.n:
+                rows = fast.run(min(loop.n, fast.k + COMPILED_CHUNK),
+                                stop_every=50 if self._calibrating else 0)
+                if not self.ring.put_many(rows):
+                    stop_reason = "sample ring full for 5 s: session side not reading"
+                if fast.tripped:
+                    break
+                silent = time.monotonic() - self.last_heard > self.cfg.watchdog_s
+                if (self.conn.poll(0) or silent or stop_reason
+                        or (self._calibrating and fast.difficulty)):
+                    fast.pull()
+                    stop_reason, difficulty = self._poll(loop, stop_reason, difficulty)
+                    if silent:
+                        loop.safety.trip(sf.WATCHDOG, loop.t, silent_s=self.cfg.watchdog_s)
+                    fast.push()
+                    if stop_reason or difficulty or self.latched or fast.tripped:
+                        break
+                now = time.perf_counter()
+                if now - last_status > STATUS_EVERY_S:
+                    last_status = now
+                    self.send("status", **fast.status())
+            if fast.k < loop.n:  # stopped early: one more tick commands (and records) zero
+                fast.hold_zero()
+                self.ring.put_many(fast.run(fast.k + 1))
+        finally:
+            fast.pull()
+            self.rig.disable()  # zero torque, whatever happened
+        return stop_reason, difficulty
 
     def _maybe_stall(self, loop) -> None:
         inj = self.cfg.inject

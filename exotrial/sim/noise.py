@@ -1,7 +1,9 @@
 """Seeded Gaussian noise for the 1 kHz simulation, drawn in blocks (numpy) and served as floats.
 
 ``random.gauss`` costs ~1 µs a call; serving pre-drawn floats from a list costs ~0.05 µs, which
-matters at several draws per tick. Deterministic for a seed.
+matters at several draws per tick. Deterministic for a seed. The compiled loop
+(:mod:`exotrial.kernel`) draws from the same blocks (:meth:`Gauss.block`), so a trial gets the
+same noise whichever loop runs it.
 """
 
 from __future__ import annotations
@@ -12,10 +14,11 @@ BLOCK = 4096
 
 
 class Gauss:
-    __slots__ = ("_rng", "_buf", "_i")
+    __slots__ = ("_rng", "_buf", "_arr", "_i")
 
     def __init__(self, seed: int):
         self._rng = np.random.default_rng(seed)
+        self._arr = np.empty(0)
         self._buf: list[float] = []
         self._i = 0
 
@@ -23,7 +26,24 @@ class Gauss:
         """One draw of N(mu, sigma²) (same call shape as random.gauss)."""
         i = self._i
         if i >= len(self._buf):
-            self._buf = self._rng.standard_normal(BLOCK).tolist()
+            self._set(self._rng.standard_normal(BLOCK))
             i = 0
         self._i = i + 1
         return mu + sigma * self._buf[i]
+
+    def block(self, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """The undrawn values, at least ``n`` of them (more blocks drawn as needed), and the
+        index of the next one as a one-element array; give it back with :meth:`consumed`."""
+        rest = len(self._arr) - self._i
+        if rest < n:
+            more = [self._rng.standard_normal(BLOCK) for _ in range(-(-(n - rest) // BLOCK))]
+            self._set(np.concatenate([self._arr[self._i:], *more]))
+            self._i = 0
+        return self._arr, np.array([self._i], dtype=np.int64)
+
+    def consumed(self, index: np.ndarray) -> None:
+        """The compiled loop drew up to ``index`` (from :meth:`block`)."""
+        self._i = int(index[0])
+
+    def _set(self, arr: np.ndarray) -> None:
+        self._arr, self._buf = arr, arr.tolist()

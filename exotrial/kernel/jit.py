@@ -1,0 +1,50 @@
+"""numba's ``njit`` with the on-disk cache in a folder keyed by this package's source."""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import os
+import sys
+from pathlib import Path
+
+import numba
+
+_HERE = Path(__file__).resolve().parent
+
+
+@functools.cache
+def cache_dir() -> Path:
+    """Where the compiled kernels are kept: per source digest, so an edit or an upgrade
+    never loads a stale one. ``EXOTRIAL_CACHE_DIR`` (or ``NUMBA_CACHE_DIR``) overrides the
+    base, default ``~/.cache/exotrial``."""
+    h = hashlib.sha256()
+    for f in sorted(_HERE.glob("*.py")):
+        h.update(f.name.encode() + f.read_bytes())
+    h.update(f"{sys.version} numba {numba.__version__}".encode())
+    base = (os.environ.get("EXOTRIAL_CACHE_DIR") or os.environ.get("NUMBA_CACHE_DIR")
+            or os.path.join(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache",
+                            "exotrial"))
+    path = Path(base) / f"kernels-{h.hexdigest()[:16]}"
+    path.mkdir(parents=True, exist_ok=True)
+    return path
+
+
+def njit(fn=None, *, inline: bool = False):
+    """``numba.njit(cache=True)`` caching in :func:`cache_dir` (numba picks the folder when a
+    function is decorated; other packages' caches are left where they are).
+
+    No ``fastmath``: IEEE arithmetic, the same results as the plain classes. ``error_model``
+    numpy: a division by zero gives inf or NaN (which the safety trips on) instead of a
+    check before every division. ``inline``: the function's body is inlined where it is
+    called (the per-tick functions: a call passing a dozen arrays costs more in reference
+    counting than the tick's arithmetic)."""
+    if fn is None:
+        return lambda f: njit(f, inline=inline)
+    prev = numba.config.CACHE_DIR
+    numba.config.CACHE_DIR = str(cache_dir())
+    try:
+        return numba.njit(cache=True, error_model="numpy",
+                          inline="always" if inline else "never")(fn)
+    finally:
+        numba.config.CACHE_DIR = prev

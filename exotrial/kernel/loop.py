@@ -1,0 +1,290 @@
+"""The trial loop's tick compiled: task, safety, plausibility, and a run of ticks.
+
+Plain references: :class:`~exotrial.taskmath.SprintTask`,
+:meth:`~exotrial.device.safety.Safety.check`,
+:class:`~exotrial.device.plausibility.Plausibility` and
+:meth:`~exotrial.device.trial.TrialLoop.tick` on a :class:`~exotrial.sim.rig.SimRig`.
+:func:`run` is what the worker calls in simulated time: ticks until a given count, a trip or
+the end, each writing its sample row.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..device.safety import (
+    ANGLE_HARD,
+    ANGLE_LIMIT,
+    ENERGY,
+    NONFINITE,
+    OSCILLATION,
+    SATURATED,
+    SENSOR,
+    SENSOR_IMPLAUSIBLE,
+    SENSOR_STALE,
+    STALE,
+    VELOCITY,
+)
+from . import controller as kc
+from . import world as kw
+from .jit import njit
+
+# safety: limits, then state (a trip: its code, time and up to five values)
+(TORQUE_LIMIT, ANGLE_MIN, ANGLE_MAX, VEL_LIMIT, E_BUDGET, OSC_RMS, STALE_S, STALE_TORQUE,
+ HARD_MARGIN, A_OSC, K_OSC, TORQUE_MAX_AGE, IMU_MAX_AGE, IMU_DISAGREE, TORQUE_DISAGREE,
+ PLAUS_FOR, TRIP_CODE, TRIP_T, TV0, TV1, TV2, TV3, TV4, FLAGS, HOLD_ZERO, E_I, E_SUM, LP_S,
+ OSC_MS, PEAK_E, PEAK_OSC, LAST_THETA, SAME_S) = range(33)
+SAFETY_SIZE = 33
+# plausibility
+(P_DT, P_JD, P_BM, P_TH2, P_TH1, P_PREV_S, P_PREV_C, P_OVER_IMU, P_OVER_TQ, P_PEAK_IMU,
+ P_PEAK_TQ, P_IMU_ERR, P_TQ_ERR) = range(13)
+PLAUS_SIZE = 13
+# sprint task (t_c NaN: not caught up yet)
+(T_DT, T_REF, T_N, T_I, T_SUMSQ, T_K, T_T, T_OMEGA, T_XREF, T_XH, T_EX, T_TC,
+ T_WASPOS) = range(13)
+TASK_SIZE = 13
+# the trial
+(L_DT, L_N, L_K, L_T, L_IC, L_THIMU, L_COUPLED, L_TAU_OFF, L_IMU_BIAS, L_TQ_NEW, L_IMU_NEW,
+ L_TQ_AGE, L_IMU_AGE, L_SW) = range(14)
+LOOP_SIZE = 14
+N_CHANNELS = 15
+
+
+@njit
+def fsum(x, n):
+    """``math.fsum`` of x[:n] (CPython's algorithm: Shewchuk's exact partials, then half-even
+    rounding across them), which numba does not provide."""
+    p = np.empty(128)  # partials: at most ~40 for doubles
+    m = 0
+    for k in range(n):
+        v = x[k]
+        i = 0
+        for j in range(m):
+            y = p[j]
+            if abs(v) < abs(y):
+                v, y = y, v
+            hi = v + y
+            lo = y - (hi - v)
+            if lo != 0.0:
+                p[i] = lo
+                i += 1
+            v = hi
+        m = i
+        if v != 0.0:
+            p[m] = v
+            m += 1
+    hi, lo = 0.0, 0.0
+    if m > 0:
+        m -= 1
+        hi = p[m]
+        while m > 0:
+            v = hi
+            m -= 1
+            y = p[m]
+            hi = v + y
+            lo = y - (hi - v)
+            if lo != 0.0:
+                break
+        if m > 0 and ((lo < 0.0 and p[m - 1] < 0.0) or (lo > 0.0 and p[m - 1] > 0.0)):
+            y = lo * 2.0
+            v = hi + y
+            if y == v - hi:
+                hi = v
+    return hi
+
+
+@njit(inline=True)
+def task_step(ts, buf, omega):
+    """:meth:`SprintTask.step`: Omega_h, the cursors, e_x (eq. 8) and t_c (eq. 9)."""
+    w2 = omega * omega
+    n = buf.shape[0]
+    i = int(ts[T_I])
+    old = buf[i]
+    buf[i] = w2
+    i = (i + 1) % n
+    ts[T_I] = i
+    ts[T_SUMSQ] += w2 - old
+    if i == 0:
+        ts[T_SUMSQ] = fsum(buf, n)
+    prev_Omega, prev_e = ts[T_OMEGA], ts[T_EX]
+    Omega = math.sqrt(max(ts[T_SUMSQ], 0.0) / n)
+    ts[T_OMEGA] = Omega
+    k = int(ts[T_K])
+    if k > 0:
+        ts[T_XH] += 0.5 * ts[T_DT] * (prev_Omega + Omega)
+    t = k * ts[T_DT]
+    ts[T_T] = t
+    ts[T_K] = k + 1
+    ts[T_XREF] = ts[T_REF] * t
+    e = ts[T_XREF] - ts[T_XH]
+    ts[T_EX] = e
+    if math.isnan(ts[T_TC]):
+        if e > 0.0:
+            ts[T_WASPOS] = 1.0
+        elif ts[T_WASPOS] != 0.0:
+            ts[T_TC] = t - ts[T_DT] * e / (e - prev_e)
+    return Omega
+
+
+@njit(inline=True)
+def trip(f, code, t, v0, v1, v2, v3, v4):
+    """:meth:`Safety.trip`: the first trip is kept with its values; every one sets its flag."""
+    if f[TRIP_CODE] == 0.0:
+        f[TRIP_CODE], f[TRIP_T] = code, t
+        f[TV0], f[TV1], f[TV2], f[TV3], f[TV4] = v0, v1, v2, v3, v4
+    f[FLAGS] = int(f[FLAGS]) | code
+
+
+@njit(inline=True)
+def safety_check(f, ebuf, t, tau, theta, omega, tau_s, tau_ic, dt):
+    """:meth:`Safety.check`: the torque that may be sent (0 once tripped)."""
+    f[FLAGS] = int(f[FLAGS]) & ~(ANGLE_LIMIT | SATURATED)
+    if not math.isfinite(tau + theta + omega + tau_s):
+        trip(f, NONFINITE, t, tau, theta, omega, tau_s, 0.0)
+        return 0.0
+    if abs(omega) > f[VEL_LIMIT]:
+        trip(f, VELOCITY, t, omega, 0.0, 0.0, 0.0, 0.0)
+    if abs(tau_s) > 2 * f[TORQUE_LIMIT] or abs(theta) > math.pi:
+        trip(f, SENSOR, t, tau_s, theta, 0.0, 0.0, 0.0)
+    if theta > f[ANGLE_MAX] + f[HARD_MARGIN] or theta < f[ANGLE_MIN] - f[HARD_MARGIN]:
+        trip(f, ANGLE_HARD, t, theta, 0.0, 0.0, 0.0, 0.0)
+    f[SAME_S] = f[SAME_S] + dt if theta == f[LAST_THETA] else 0.0
+    f[LAST_THETA] = theta
+    if f[SAME_S] >= f[STALE_S] and abs(tau) > f[STALE_TORQUE]:
+        trip(f, STALE, t, tau, f[SAME_S], 0.0, 0.0, 0.0)
+    e = tau_ic * omega * dt  # passivity observer over a sliding window
+    i = int(f[E_I])
+    f[E_SUM] += e - ebuf[i]
+    ebuf[i] = e
+    f[E_I] = (i + 1) % ebuf.shape[0]
+    if f[E_SUM] > f[PEAK_E]:
+        f[PEAK_E] = f[E_SUM]
+    if f[E_SUM] > f[E_BUDGET]:
+        trip(f, ENERGY, t, f[E_SUM], 0.0, 0.0, 0.0, 0.0)
+    f[LP_S] += f[A_OSC] * (tau - f[LP_S])  # oscillation above the voluntary band
+    hp = tau - f[LP_S]
+    f[OSC_MS] += f[K_OSC] * (hp * hp - f[OSC_MS])
+    if f[OSC_MS] > f[PEAK_OSC] ** 2:
+        f[PEAK_OSC] = math.sqrt(f[OSC_MS])
+    if f[OSC_MS] > f[OSC_RMS] ** 2:
+        trip(f, OSCILLATION, t, math.sqrt(f[OSC_MS]), 0.0, 0.0, 0.0, 0.0)
+    if f[TRIP_CODE] != 0.0 or f[HOLD_ZERO] != 0.0:
+        return 0.0
+    lim = f[TORQUE_LIMIT]
+    if tau > lim:
+        tau = lim
+        f[FLAGS] = int(f[FLAGS]) | SATURATED
+    elif tau < -lim:
+        tau = -lim
+        f[FLAGS] = int(f[FLAGS]) | SATURATED
+    if (theta > f[ANGLE_MAX] and tau > 0) or (theta < f[ANGLE_MIN] and tau < 0):
+        tau = 0.0
+        f[FLAGS] = int(f[FLAGS]) | ANGLE_LIMIT
+    return tau
+
+
+@njit(inline=True)
+def cross_check(f, p, plp, t, theta, acc, tau_s, tau_cmd):
+    """:meth:`Plausibility.step` and :meth:`TrialLoop._cross_check`: trips
+    SENSOR_IMPLAUSIBLE (values: the two errors, which one, the encoder's acceleration, ticks)."""
+    dt = p[P_DT]
+    th2, th1 = p[P_TH2], p[P_TH1]
+    p[P_TH2], p[P_TH1] = th1, theta
+    d2 = (theta - 2.0 * th1 + th2) / (dt * dt)
+    d1 = (theta - th2) / (2.0 * dt)
+    tau_s_prev, tau_cmd_prev = p[P_PREV_S], p[P_PREV_C]
+    p[P_PREV_S], p[P_PREV_C] = tau_s, tau_cmd
+    a_enc = kc.lowpass_step(plp[1], d2)
+    imu_err = kc.lowpass_step(plp[0], acc) - a_enc
+    torque_err = kc.lowpass_step(plp[2], tau_s_prev) - kc.lowpass_step(
+        plp[3], p[P_JD] * d2 + p[P_BM] * d1 - tau_cmd_prev)
+    p[P_IMU_ERR], p[P_TQ_ERR] = imu_err, torque_err
+    p[P_PEAK_IMU] = max(p[P_PEAK_IMU], abs(imu_err))
+    p[P_PEAK_TQ] = max(p[P_PEAK_TQ], abs(torque_err))
+    n = f[PLAUS_FOR] / dt
+    p[P_OVER_IMU] = p[P_OVER_IMU] + 1 if abs(imu_err) > f[IMU_DISAGREE] else 0.0
+    p[P_OVER_TQ] = p[P_OVER_TQ] + 1 if abs(torque_err) > f[TORQUE_DISAGREE] else 0.0
+    if f[TRIP_CODE] != 0.0:
+        return
+    if p[P_OVER_IMU] >= n:
+        trip(f, SENSOR_IMPLAUSIBLE, t, imu_err, torque_err, 1.0, a_enc, p[P_OVER_IMU])
+    elif p[P_OVER_TQ] >= n:
+        trip(f, SENSOR_IMPLAUSIBLE, t, imu_err, torque_err, 2.0, a_enc, p[P_OVER_TQ])
+
+
+@njit(inline=True)
+def fresh_and_stale(lp_, f, t, r):
+    """Sensor freshness over the trial and the SENSOR_STALE trip (:meth:`TrialLoop.tick`)."""
+    age_tau, age_imu = t - r[kw.TORQUE_T], t - r[kw.IMU_T]
+    if age_tau == 0.0:
+        lp_[L_TQ_NEW] += 1.0
+    elif age_tau > lp_[L_TQ_AGE]:
+        lp_[L_TQ_AGE] = age_tau
+    if age_imu == 0.0:
+        lp_[L_IMU_NEW] += 1.0
+    elif age_imu > lp_[L_IMU_AGE]:
+        lp_[L_IMU_AGE] = age_imu
+    tq_old = lp_[L_COUPLED] != 0.0 and age_tau > f[TORQUE_MAX_AGE]
+    if (tq_old or age_imu > f[IMU_MAX_AGE]) and f[TRIP_CODE] == 0.0:
+        which, age = (1.0, age_tau) if tq_old else (2.0, age_imu)
+        trip(f, SENSOR_STALE, t, age_tau * 1e3, age_imu * 1e3, which, age, 0.0)
+
+
+@njit(inline=True)
+def tick(L, sw, swk, c, lp, m, r, s, vis, g_buf, g_i, gs_buf, gs_i, f, ebuf, p, plp, ts,
+         tbuf, sensed, row):
+    """:meth:`TrialLoop.tick` on the simulated rig, in simulated time."""
+    dt = L[L_DT]
+    k = int(L[L_K])
+    t = k * dt
+    j = int(L[L_SW])
+    if j < sw.shape[0] and t >= sw[j, 0] - 1e-9:  # a scheduled I_c switch
+        L[L_IC] = sw[j, 1]
+        swk[j] = k
+        L[L_SW] = j + 1
+    kw.rig_read(r, m, g_buf, g_i, sensed)
+    theta, tau_s, acc, gyro = sensed[0], sensed[1], sensed[2], sensed[3]
+    tau_s, acc = tau_s - L[L_TAU_OFF], acc - L[L_IMU_BIAS]
+    fresh_and_stale(L, f, t, r)
+    coupled = L[L_COUPLED] != 0.0
+    if coupled:
+        c[kc.I_C] = L[L_IC]
+        tau = kc.step(c, lp, theta, True, tau_s, acc)
+        omega, tau_ic = c[kc.OMEGA_HAT], c[kc.TAU_IC]
+    else:  # UNCOUPLED: the IMU on the ankle measures the leg
+        tau, omega, tau_ic = 0.0, gyro, 0.0
+        L[L_THIMU] += dt * (gyro - L[L_THIMU] / 20.0)
+        theta = L[L_THIMU]
+    sent = safety_check(f, ebuf, t, tau, theta, omega, tau_s, tau_ic, dt)
+    if sent != tau and coupled:
+        kc.resync(c)
+    tau = sent
+    if coupled:
+        cross_check(f, p, plp, t, theta, acc, tau_s, tau)
+    r[kw.TAU_CMD] = tau if r[kw.ENABLED] != 0.0 else 0.0
+    Om = task_step(ts, tbuf, omega)
+    r[kw.SCR_E], r[kw.SCR_OM], r[kw.SCR_REF] = ts[T_EX], Om, ts[T_REF]
+    kw.rig_advance(r, m, s, vis, gs_buf, gs_i)
+    L[L_K] = k + 1
+    L[L_T] = t
+    row[0], row[1], row[2], row[3], row[4], row[5], row[6] = (t, theta, omega, acc, tau_s, tau,
+                                                              tau_ic)
+    row[7], row[8], row[9], row[10], row[11] = L[L_IC], Om, ts[T_XREF], ts[T_XH], ts[T_EX]
+    row[12], row[13], row[14] = c[kc.ADM_TH], f[FLAGS], dt
+
+
+@njit
+def run(until, stop_every, L, sw, swk, c, lp, m, r, s, vis, g_buf, g_i, gs_buf, gs_i, f, ebuf, p,
+        plp, ts, tbuf, sensed, out):
+    """Ticks until tick ``until`` (exclusive) or a trip; sample k goes to ``out[k]``. With
+    ``stop_every`` > 0 it also stops at the first multiple of it after the subject reported
+    difficulty (where the plain worker, looking every ``stop_every`` ticks, would see it)."""
+    while L[L_K] < until:
+        tick(L, sw, swk, c, lp, m, r, s, vis, g_buf, g_i, gs_buf, gs_i, f, ebuf, p, plp, ts,
+             tbuf, sensed, out[int(L[L_K])])
+        if f[TRIP_CODE] != 0.0:
+            break
+        if stop_every > 0 and s[kw.DIFFICULTY] != 0.0 and int(L[L_K]) % stop_every == 0:
+            break

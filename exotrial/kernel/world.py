@@ -1,0 +1,199 @@
+"""The simulated world's tick compiled: mechanics, sensors and the simulated subject.
+
+Plain references: :class:`~exotrial.sim.plant.Mechanics`, :class:`~exotrial.sim.rig.SimRig`
+(read, write, show, advance) and :class:`~exotrial.sim.subject.Subject`. Each array is indexed
+by the names below; every function mirrors its reference operation for operation. Noise comes
+from the same pre-drawn blocks as :class:`~exotrial.sim.noise.Gauss` (``g`` = (buffer, index)).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..sim.plant import K_LIMIT, KNEE_EXTENSION_LIMIT, KNEE_FLEXION_LIMIT
+from ..sim.subject import PERCEIVE_EVERY
+from .jit import njit
+
+# mechanics: parameters, then state
+(K_T, B_T, K_B, B_B, K_ARM, B_ARM, BM_MOT, J_M, J_OUT, I_ARM, I_H, B_H, K_H, K_GRAV, COUPLED,
+ SUBSTEPS, TH_M, OM_M, TH, OM, TH_H, OM_H, ACC, ACC_H, TAU_S, TAU_B) = range(26)
+MECH_SIZE = 26
+# rig: parameters, then state
+(DT, Q, ENC_GAIN, IMU_EVERY, IMU_BIAS, IMU_NOISE, GYRO_NOISE, IMU_GAIN, TORQUE_GAIN,
+ TORQUE_NOISE, SUBJECT_EVERY, K, ACC_HELD, GYRO_HELD, TAU_CMD, ENABLED, TAU_MUS, SCR_E,
+ SCR_OM, SCR_REF, TORQUE_T, IMU_T, TAU_S_HELD, AX_TH, AX_OM, ACTIVE) = range(26)
+RIG_SIZE = 26
+# subject: parameters, then state
+(A_MAX, A_BRAKE, V_MAX, W, OM_COMFORT, K_E, K_P, K_I, NOISE, BRAKE_TH, A_COMFORT, PROP_TAU,
+ K_CC, B_CC, CC_ONSET, CC_FULL, CC_RISE, CC_RELAX, S_DT, EFFORT, INTEG, TAU, NOISE_STATE,
+ PROP_MS, P_BRAKE, P_TOTAL, P_BRAKE_ALL, P_TOTAL_ALL, HARD_TIME, DIFFICULTY, VI,
+ OM_REF_SEEN, S_T, TICK, COCON, SPRINT) = range(36)
+SUBJECT_SIZE = 36
+
+
+@njit(inline=True)
+def gauss(buf, gi, mu, sigma):
+    """:meth:`Gauss.__call__` from the pre-drawn block (the caller makes sure it is long
+    enough); ``gi`` is a one-element index array."""
+    i = gi[0]
+    gi[0] = i + 1
+    return mu + sigma * buf[i]
+
+
+@njit(inline=True)
+def leg_passive_torque(m, th_h, om_h):
+    """:func:`~exotrial.sim.plant.leg_passive_torque`."""
+    tau = -m[B_H] * om_h - m[K_H] * th_h - m[K_GRAV] * math.sin(th_h)
+    if th_h > KNEE_EXTENSION_LIMIT:
+        tau -= K_LIMIT * (th_h - KNEE_EXTENSION_LIMIT)
+    elif th_h < KNEE_FLEXION_LIMIT:
+        tau -= K_LIMIT * (th_h - KNEE_FLEXION_LIMIT)
+    return tau
+
+
+@njit(inline=True)
+def mech_step(m, tau_m, tau_mus, dt):
+    """:meth:`Mechanics.step`: multi-rate semi-implicit Euler (drive in substeps, leg once)."""
+    n = int(m[SUBSTEPS])
+    h = dt / n
+    if m[COUPLED] == 0.0:
+        th_h, om_h, acc_h = m[TH_H], m[OM_H], 0.0
+        for _ in range(n):
+            acc_h = (tau_mus + leg_passive_torque(m, th_h, om_h)) / m[I_H]
+            om_h += h * acc_h
+            th_h += h * om_h
+        m[TH_H], m[OM_H], m[ACC_H] = th_h, om_h, acc_h
+        m[TAU_B] = m[TAU_S] = 0.0
+        return
+    k_t, b_t, k_b, b_b = m[K_T], m[B_T], m[K_B], m[B_B]
+    k_arm, b_arm, b_m = m[K_ARM], m[B_ARM], m[BM_MOT]
+    inv_J_m, inv_J_out, inv_I_h = 1.0 / m[J_M], 1.0 / m[J_OUT], 1.0 / m[I_H]
+    th_m, om_m, th, om = m[TH_M], m[OM_M], m[TH], m[OM]
+    th_h0, om_h0 = m[TH_H], m[OM_H]
+    th0, s0, c0 = th, math.sin(th), math.cos(th)
+    th_h, sum_tau_b = th_h0, 0.0
+    tau_b = grav = acc = 0.0
+    for _ in range(n):
+        tau_t = k_t * (th_m - th) + b_t * (om_m - om)
+        tau_b = k_b * (th_h - th) + b_b * (om_h0 - om)
+        sum_tau_b += tau_b
+        grav = k_arm * (s0 + c0 * (th - th0))
+        acc_m = (tau_m - tau_t - b_m * om_m) * inv_J_m
+        acc = (tau_t + tau_b - b_arm * om - grav) * inv_J_out
+        om_m += h * acc_m
+        om += h * acc
+        th_m += h * om_m
+        th += h * om
+        th_h += h * om_h0
+    leg = leg_passive_torque(m, th_h0, om_h0)
+    acc_h = (tau_mus - sum_tau_b / n + leg) * inv_I_h
+    om_h = om_h0 + dt * acc_h
+    th_h = th_h0 + dt * om_h
+    m[TH_M], m[OM_M], m[TH], m[OM] = th_m, om_m, th, om
+    m[TH_H], m[OM_H] = th_h, om_h
+    m[ACC], m[ACC_H], m[TAU_B] = acc, acc_h, tau_b
+    m[TAU_S] = tau_b - b_arm * om - grav - m[I_ARM] * acc
+
+
+@njit(inline=True)
+def rig_read(r, m, g_buf, g_i, out):
+    """:meth:`SimRig.read` without injected drops or drifts: ``out`` = (θ, τ_s, acc, gyro)."""
+    k = int(r[K])
+    t = k * r[DT]
+    if k % int(r[IMU_EVERY]) == 0:
+        r[IMU_T] = t
+        if m[COUPLED] != 0.0:
+            acc = m[ACC] + r[IMU_BIAS] + gauss(g_buf, g_i, 0.0, r[IMU_NOISE])
+            r[GYRO_HELD] = m[OM] + gauss(g_buf, g_i, 0.0, r[GYRO_NOISE])
+            r[AX_TH], r[AX_OM] = m[TH], m[OM]
+        else:
+            acc = m[ACC_H] + r[IMU_BIAS] + gauss(g_buf, g_i, 0.0, r[IMU_NOISE])
+            r[GYRO_HELD] = m[OM_H] + gauss(g_buf, g_i, 0.0, r[GYRO_NOISE])
+            r[AX_TH], r[AX_OM] = m[TH_H], m[OM_H]
+        r[ACC_HELD] = r[IMU_GAIN] * (acc + 0.0)
+    q = r[Q]
+    out[0] = np.rint(r[ENC_GAIN] * m[TH] / q) * q
+    r[TORQUE_T] = t
+    if m[COUPLED] != 0.0:
+        r[TAU_S_HELD] = r[TORQUE_GAIN] * (m[TAU_S] + gauss(g_buf, g_i, 0.0, r[TORQUE_NOISE])
+                                          + 0.0)
+    else:
+        r[TAU_S_HELD] = 0.0
+    out[1], out[2], out[3] = r[TAU_S_HELD], r[ACC_HELD], r[GYRO_HELD]
+
+
+@njit(inline=True)
+def subject_see(s, vis, e_x, cursor_speed, target_speed):
+    """:meth:`Subject.see`: the screen now, acted on after the visual delay."""
+    vi = int(s[VI])
+    vis[vi, 0], vis[vi, 1] = e_x, cursor_speed
+    s[VI] = (vi + 1) % vis.shape[0]
+    s[OM_REF_SEEN] = target_speed
+
+
+@njit(inline=True)
+def subject_step(s, vis, g_buf, g_i, theta, omega):
+    """:meth:`Subject.step`: muscle torque for the next tick (the strap force is not used)."""
+    dt = s[S_DT]
+    s[PROP_MS] += (dt / s[PROP_TAU]) * (omega * omega - s[PROP_MS])
+    speed = math.sqrt(s[PROP_MS])
+    if s[SPRINT] != 0.0:
+        err = s[OM_REF_SEEN] + s[K_E] * vis[int(s[VI]), 0] - speed
+    else:
+        err = s[OM_COMFORT] - speed
+    s[INTEG] += dt * err
+    a = s[K_P] * err + s[K_I] * s[INTEG]
+    if a > s[A_MAX]:
+        a, s[INTEG] = s[A_MAX], min(s[INTEG], s[A_MAX] / s[K_I])
+    elif a < -s[A_BRAKE]:
+        a, s[INTEG] = -s[A_BRAKE], max(s[INTEG], -s[A_BRAKE] / s[K_I])
+    s[EFFORT] = a
+    th_ = math.tanh(omega / s[W])
+    sgn = -1.0 if theta > 0.02 else 1.0
+    cmd = a * (th_ + (1.0 - abs(th_)) * sgn)
+    if cmd * omega > 0:
+        cmd *= max(0.0, 1.0 - abs(omega) / s[V_MAX])
+        if theta * omega > 0:
+            cmd *= max(0.0, 1.0 - max(0.0, abs(theta) - s[A_COMFORT]) / 0.3)
+    s[NOISE_STATE] += 0.1 * (gauss(g_buf, g_i, 0.0, 1.0) - s[NOISE_STATE])
+    cmd *= 1.0 + s[NOISE] * 3.0 * s[NOISE_STATE]
+    s[TAU] += (dt / 0.04) * (cmd - s[TAU])
+    total = s[TAU] - s[COCON] * (s[B_CC] * omega + s[K_CC] * theta)
+    s[TICK] += 1.0
+    if s[TICK] >= PERCEIVE_EVERY:
+        s[TICK] = 0.0
+        perceive_difficulty(s, omega, total, PERCEIVE_EVERY * dt)
+    return total
+
+
+@njit(inline=True)
+def perceive_difficulty(s, omega, total, dt):
+    """:meth:`Subject._perceive_difficulty`: braking shares, co-contraction, the report."""
+    k = dt / 2.0
+    s[S_T] += dt
+    power, power_all = s[TAU] * omega, total * omega
+    s[P_BRAKE] += k * (max(0.0, -power) - s[P_BRAKE])
+    s[P_TOTAL] += k * (abs(power) - s[P_TOTAL])
+    s[P_BRAKE_ALL] += k * (max(0.0, -power_all) - s[P_BRAKE_ALL])
+    s[P_TOTAL_ALL] += k * (abs(power_all) - s[P_TOTAL_ALL])
+    share = s[P_BRAKE] / s[P_TOTAL] if s[P_TOTAL] > 1e-3 else 0.0
+    felt = s[P_BRAKE_ALL] / s[P_TOTAL_ALL] if s[P_TOTAL_ALL] > 1e-3 else 0.0
+    target = min(1.0, max(0.0, (share - s[CC_ONSET]) / (s[CC_FULL] - s[CC_ONSET])))
+    tau_c = s[CC_RISE] if target > s[COCON] else s[CC_RELAX]
+    s[COCON] += (dt / tau_c) * (target - s[COCON])
+    hard = s[S_T] > 5.0 and felt > s[BRAKE_TH]
+    s[HARD_TIME] = s[HARD_TIME] + dt if hard else 0.0
+    if s[HARD_TIME] >= 1.0:
+        s[DIFFICULTY] = 1.0
+
+
+@njit(inline=True)
+def rig_advance(r, m, s, vis, gs_buf, gs_i):
+    """:meth:`SimRig.advance`: the subject looks and acts every few ticks, the mechanics move."""
+    if int(r[K]) % int(r[SUBJECT_EVERY]) == 0 and r[ACTIVE] != 0.0:
+        subject_see(s, vis, r[SCR_E], r[SCR_OM], r[SCR_REF])
+        r[TAU_MUS] = subject_step(s, vis, gs_buf, gs_i, m[TH_H], m[OM_H])
+    mech_step(m, r[TAU_CMD], r[TAU_MUS], r[DT])
+    r[K] += 1.0

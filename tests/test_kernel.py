@@ -1,0 +1,259 @@
+"""The compiled tick (exotrial.kernel) equals the plain reference classes, sample for sample.
+
+Equality here is exact (``==`` on every float), not a tolerance: the compiled code is the same
+arithmetic in the same order, so any difference is a bug in one of the two.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict
+
+import numpy as np
+import pytest
+
+from exotrial.control.controller import Controller
+from exotrial.control.params import ControllerParams, DriveModel
+from exotrial.device import safety as sf
+from exotrial.device.client import DeviceClient
+from exotrial.device.safety import Safety, SafetyLimits
+from exotrial.device.trial import CH, TrialLoop, TrialSpec
+from exotrial.device.worker import WorkerConfig
+from exotrial.kernel import loop as kl
+from exotrial.kernel import warm
+from exotrial.kernel.controller import CompiledController
+from exotrial.kernel.fast_trial import FastTrial, eligible
+from exotrial.sim.rig import SimRig
+from exotrial.sim.subject import SubjectParams
+from exotrial.sim.truth import PlantTruth
+
+ASSIST_CATCH = TrialSpec(15.0, True, True, ((0.0, -0.14), (6.0, 0.0), (9.0, -0.14)), 2.4, 1.0)
+BASELINE = TrialSpec(8.0, True, True, ((0.0, 0.0),), 2.2, 1.0)
+UNCOUPLED = TrialSpec(8.0, False, True, ((0.0, 0.0),), 2.0, 1.0)
+FREE_SWING = TrialSpec(6.0, True, False, ((0.0, 0.0),), 0.0, 1.0)
+CALIBRATION = TrialSpec(30.0, True, True, tuple((2.0 * i, -0.02 * i) for i in range(15)), 2.4,
+                        1.0)
+
+
+def _pair(seed: int = 4, limits: SafetyLimits | None = None, spec: TrialSpec = ASSIST_CATCH):
+    """Two identical simulated worlds: one for the plain loop, one for the compiled one."""
+    worlds = []
+    for ctl_type in (Controller, CompiledController):
+        rig = SimRig(PlantTruth(), SubjectParams.draw(seed), 1e-3, seed)
+        ctl = ctl_type(DriveModel(), ControllerParams())
+        worlds.append((rig, ctl, Safety(limits or SafetyLimits(), 1e-3)))
+    return worlds
+
+
+def _loops(worlds, spec):
+    return [TrialLoop(spec, rig, ctl, safety, 1e-3) for rig, ctl, safety in worlds]
+
+
+def _plain(loop: TrialLoop, until: int | None = None) -> np.ndarray:
+    rows = []
+    while not loop.done and (until is None or loop.k < until):
+        rows.append(loop.tick())
+        if loop.safety.tripped is not None:
+            break
+    return np.array(rows).reshape(-1, len(CH))
+
+
+def _same_state(a: TrialLoop, b: TrialLoop) -> None:
+    """Everything the trial leaves behind is the same in the two worlds."""
+    assert (a.k, a.t, a.I_c, a.theta_imu, a.events, a.fresh) == (b.k, b.t, b.I_c, b.theta_imu,
+                                                                  b.events, b.fresh)
+    ta, tb = a.task, b.task
+    assert (ta.t_c, ta.x_h, ta.e_x, ta._buf, ta._sumsq) == (tb.t_c, tb.x_h, tb.e_x, tb._buf,
+                                                            tb._sumsq)
+    sa, sb = a.safety, b.safety
+    assert (sa.flags, sa.peak_energy_J, sa.peak_osc_Nm, sa._e_buf) == (
+        sb.flags, sb.peak_energy_J, sb.peak_osc_Nm, sb._e_buf)
+    assert (sa.tripped is None) == (sb.tripped is None)
+    if sa.tripped is not None:
+        assert (sa.tripped.code, sa.tripped.t, sa.tripped.values, sa.tripped.detail) == (
+            sb.tripped.code, sb.tripped.t, sb.tripped.values, sb.tripped.detail)
+        assert str(sa.tripped) == str(sb.tripped)
+    pa, pb = a.plausibility, b.plausibility
+    assert (pa.peak_imu, pa.peak_torque, pa._over) == (pb.peak_imu, pb.peak_torque, pb._over)
+    ra, rb = a.rig, b.rig
+    assert [getattr(ra.mech, n) for n in ("th", "om", "th_h", "om_h", "tau_s")] == [
+        getattr(rb.mech, n) for n in ("th", "om", "th_h", "om_h", "tau_s")]
+    sa_, sb_ = ra.subject, rb.subject
+    assert (sa_.cocontraction, sa_.difficulty, sa_.integ, sa_._vis) == (
+        sb_.cocontraction, sb_.difficulty, sb_.integ, sb_._vis)
+    assert ra.rng() == rb.rng() and sa_.rng() == sb_.rng()  # the noise carries on alike
+    assert a.ctl.theta_hat == b.ctl.theta_hat and a.ctl.adm.theta == b.ctl.adm.theta
+
+
+def test_controller_step_equals_the_reference():
+    rng = np.random.default_rng(7)
+    plain = Controller(DriveModel(), ControllerParams(), tau_max=3.0)  # low: it saturates
+    comp = CompiledController(DriveModel(), ControllerParams(), tau_max=3.0)
+    saturated = 0
+    for k in range(20000):
+        if k % 2500 == 0:
+            plain.I_c = comp.I_c = -0.2 * rng.random()
+        th = None if k % 97 == 0 else float(0.6 * math.sin(k * 3e-3) + 1e-4 * rng.normal())
+        tau_s, acc = float(2.0 * rng.normal()), float(8.0 * rng.normal())
+        a, b = plain.step(th, tau_s, acc), comp.step(th, tau_s, acc)
+        assert a == b, k
+        saturated += abs(a) == 3.0
+        assert (plain.theta_hat, plain.omega_hat, plain.xi_hat, plain.tau_ic, plain.adm.theta,
+                plain.adm.omega, plain.adm.xi) == (comp.theta_hat, comp.omega_hat, comp.xi_hat,
+                                                   comp.tau_ic, comp.adm.theta, comp.adm.omega,
+                                                   comp.adm.xi), k
+    assert saturated > 100  # the anti-windup path was exercised
+    plain.reset(0.3, 0.1, 0.2)
+    comp.reset(0.3, 0.1, 0.2)
+    assert plain.step(0.3, 0.0, 0.0) == comp.step(0.3, 0.0, 0.0)
+
+
+@pytest.mark.parametrize("spec", [ASSIST_CATCH, BASELINE, UNCOUPLED, FREE_SWING],
+                         ids=["assist-catch", "baseline", "uncoupled", "free-swing"])
+def test_compiled_trial_equals_the_plain_loop_sample_for_sample(spec):
+    worlds = _pair()
+    for trial in range(2):  # the second trial starts from what the first left (co-contraction)
+        a, b = _loops(worlds, spec)
+        rows_a = _plain(a)
+        fast = FastTrial.attach(b)
+        assert fast is not None
+        rows_b = fast.run(b.n).copy()
+        fast.pull()
+        assert rows_a.shape == rows_b.shape == (a.n, len(CH))
+        assert np.array_equal(rows_a, rows_b), np.argwhere(rows_a != rows_b)[:5]
+        _same_state(a, b)
+        if spec is ASSIST_CATCH:  # the t_c branch was exercised: the subject caught up
+            assert a.task.t_c is not None, trial
+
+
+def test_chunks_commands_and_a_mid_trial_change_equal_the_plain_loop():
+    """The worker runs in chunks and pulls/pushes around commands: an operator's I_c switch at
+    a chunk boundary and the strap coming off mid-trial (the plant changed from outside)."""
+    worlds = _pair(seed=3)
+    spec = TrialSpec(20.0, True, True, ((0.0, -0.14),), 2.4, 1.0)
+    a, b = _loops(worlds, spec)
+    fast = FastTrial(b)
+    rows_a, rows_b = [], []
+    for k_stop, change in ((3000, "set_ic"), (5000, "strap_off")):
+        rows_a.append(_plain(a, k_stop))
+        while fast.k < k_stop:
+            rows_b.append(fast.run(min(k_stop, fast.k + 700)).copy())
+        fast.pull()
+        for loop in (a, b):
+            if change == "set_ic":
+                loop.I_c = -0.16
+                loop.events.append((loop.k, "I_c", loop.I_c))
+            else:
+                loop.rig.strap_off()
+        fast.push()
+    rows_a.append(_plain(a))  # the arm alone under ASSIST runs away and trips
+    while fast.k < b.n and not fast.tripped:
+        rows_b.append(fast.run(fast.k + 700).copy())  # past the end: stops at the end
+    fast.pull()
+    assert b.safety.tripped is not None and b.safety.tripped.code in (
+        sf.ANGLE_HARD, sf.ENERGY, sf.OSCILLATION, sf.VELOCITY, sf.SENSOR)
+    assert np.array_equal(np.vstack(rows_a), np.vstack(rows_b))
+    _same_state(a, b)
+    # a controlled end after the trip: one more tick commanding zero
+    a.safety.hold_zero = True
+    fast.hold_zero()
+    last_a = a.tick()
+    last_b = fast.run(fast.k + 1)[0]
+    assert last_a[CH["tau_cmd"]] == 0.0 and np.array_equal(np.array(last_a), last_b)
+
+
+@pytest.mark.parametrize("limits, code", [
+    (SafetyLimits(energy_budget_J=2.0), sf.ENERGY),
+    (SafetyLimits(velocity_limit=1.5), sf.VELOCITY),
+    (SafetyLimits(imu_disagree_max=0.05, plausible_for_s=0.05), sf.SENSOR_IMPLAUSIBLE),
+    (SafetyLimits(torque_max_age_s=-1.0), sf.SENSOR_STALE),
+], ids=["energy", "velocity", "implausible", "stale"])
+def test_compiled_trips_equal_the_plain_loop(limits, code):
+    a, b = _loops(_pair(limits=limits), ASSIST_CATCH)
+    rows_a = _plain(a)
+    fast = FastTrial(b)
+    rows_b = fast.run(b.n).copy()
+    fast.pull()
+    assert a.safety.tripped is not None and a.safety.tripped.code == code
+    assert np.array_equal(rows_a, rows_b)
+    _same_state(a, b)
+
+
+def test_difficulty_stops_where_the_plain_worker_looks():
+    """Calibration: the compiled run stops at the first multiple of 50 ticks after the
+    subject's report, the tick at which the plain worker (looking every 50) would stop."""
+    a, b = _loops(_pair(seed=2), CALIBRATION)
+    rows_a = []
+    while not a.done:
+        rows_a.append(a.tick())
+        if a.k % 50 == 0 and a.rig.difficulty:
+            break
+    fast = FastTrial(b)
+    rows_b = fast.run(b.n, stop_every=50).copy()
+    fast.pull()
+    assert a.rig.difficulty and b.rig.difficulty and fast.difficulty
+    assert a.k < a.n and a.k % 50 == 0
+    assert np.array_equal(np.array(rows_a), rows_b)
+    _same_state(a, b)
+
+
+def test_only_the_plain_simulated_rig_runs_compiled():
+    rig = SimRig(PlantTruth(), SubjectParams.draw(1), 1e-3, 1)
+    ctl = CompiledController(DriveModel(), ControllerParams())
+    assert eligible(TrialLoop(BASELINE, rig, ctl, Safety(SafetyLimits(), 1e-3), 1e-3))
+    rig.drop_imu_at = 2.0  # an injected fault: the plain loop models it
+    assert not eligible(TrialLoop(BASELINE, rig, ctl, Safety(SafetyLimits(), 1e-3), 1e-3))
+    rig.drop_imu_at = math.inf
+    spec = TrialSpec(1.0, True, False, ((0.0, 0.0),), 0.0, 1.0, excitation=(0.5,) * 1000)
+    assert not eligible(TrialLoop(spec, rig, ctl, Safety(SafetyLimits(), 1e-3), 1e-3))
+
+
+def test_fsum_equals_math_fsum():
+    rng = np.random.default_rng(3)
+    cases = [rng.random(1000) ** 2, (rng.standard_normal(1000) * 1e3) ** 2,
+             np.array([1e-16, 1.0, 1e16] * 5), np.array([1e300, 1e300, -1e300, 3.0]),
+             np.zeros(10), np.array([0.1] * 10), np.concatenate([[1e20], rng.random(999), [-1e20]])]
+    for x in cases:
+        assert kl.fsum(x, len(x)) == math.fsum(x.tolist())
+
+
+def test_warm_leaves_nothing_to_compile():
+    """After warm() (a worker's start), a trial and the real-time controller calls add no
+    compiled signature: nothing compiles inside a trial."""
+    from exotrial.kernel import controller as kc
+
+    warm()
+    dispatchers = (kl.run, kl.fsum, kc.step, kc.correct, kc.predict, kc.resync)
+    before = [len(d.signatures) for d in dispatchers]
+    assert all(before)
+    a, b = _loops(_pair(), BASELINE)
+    FastTrial(b).run(b.n)
+    b.ctl.step(np.float64(0.1), 1, np.float32(0.5))  # the types a backend might hand over
+    b.ctl.step(None, 0.0, 0.0)
+    b.ctl.correct(0)
+    b.ctl.predict(np.float64(0.0), 0)
+    assert [len(d.signatures) for d in dispatchers] == before
+
+
+def _worker_run(compiled: bool) -> list[tuple[np.ndarray, dict]]:
+    cfg = WorkerConfig(DriveModel().model_dump(), ControllerParams().model_dump(),
+                       asdict(SafetyLimits()), seed=6, compiled=compiled)
+    client = DeviceClient(cfg)
+    try:
+        out = [client.run_trial(spec) for spec in (UNCOUPLED, BASELINE, ASSIST_CATCH)]
+        out.append(client.run_trial(CALIBRATION, calibrating=True))
+        out.append(client.run_trial(ASSIST_CATCH))
+    finally:
+        client.close()
+    return out
+
+
+def test_worker_compiled_equals_worker_plain():
+    """The same session of trials through the worker process, compiled and plain: the same
+    samples, the same end of each trial (calibration stops at the same tick)."""
+    plain, compiled = _worker_run(False), _worker_run(True)
+    keys = ("n", "done", "difficulty", "t_end", "fault", "events", "fresh", "missed_samples")
+    for (da, ia), (db, ib) in zip(plain, compiled, strict=True):
+        assert np.array_equal(da, db)
+        assert {k: ia[k] for k in keys} == {k: ib[k] for k in keys}
+    assert plain[3][1]["difficulty"] and not plain[3][1]["done"]  # calibration: a report
