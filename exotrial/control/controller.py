@@ -61,8 +61,9 @@ class Controller:
                  "J_d", "b_m", "tau_max", "th_pred", "om_pred", "theta_hat", "omega_hat",
                  "xi_hat", "a_f", "tau_ic", "tau_cmd", "I_c")
 
-    def __init__(self, drive: DriveModel, params: ControllerParams, tau_max: float | None = None):
-        self.d: Design = design(drive, params)
+    def __init__(self, drive: DriveModel, params: ControllerParams, tau_max: float | None = None,
+                 d: Design | None = None):
+        self.d: Design = design(drive, params) if d is None else d  # d: designed elsewhere
         self.T = params.dt
         # virtual damping and stiffness cancel the arm's (§2.2.2): b̄ = -b_arm, k̄ = -k_arm
         self.adm = AdmittanceModel(params.dt, params.I_e_d, -drive.b_arm, -drive.k_arm)

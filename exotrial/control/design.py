@@ -2,7 +2,8 @@
 
 Done once per configuration with field libraries (python-control for the discrete LQR, scipy for
 the Riccati equation of the Kalman filter and the Butterworth design); the 1 kHz step only uses
-the resulting scalars.
+the resulting scalars. The session side designs and hands the :class:`Design` to the worker
+process, which so never imports python-control or scipy.signal (~1.4 s of its start-up).
 
 Design model of the drive (Figure 3, drive side of the torque sensor S, rigid below 10 Hz as the
 paper's second-order LTI fit, §2.2.1): ``J_d θ̈ + b_m θ̇ = u`` with ``u = τ_m + τ_s`` and
@@ -13,9 +14,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import control
 import numpy as np
-from scipy import linalg, signal
 
 from .params import ControllerParams, DriveModel
 
@@ -30,10 +29,17 @@ class Design:
     J_d: float
     b_m: float
     closed_loop_poles_hz: tuple[float, ...]
+    #: the sensors' cross-check low-pass (device/plausibility.py), 2nd-order Butterworth at
+    #: CHECK_CUTOFF_HZ
+    check_sos: tuple[tuple[float, ...], ...] = ()
+
+
+CHECK_CUTOFF_HZ = 5.0  # the sensors' cross-check: the voluntary band (swings are 1-2 Hz)
 
 
 def drive_model(J_d: float, b_m: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
     """ZOH discretisation of the 2-state drive model (θ, θ̇) with input u."""
+    from scipy import signal
     A = np.array([[0.0, 1.0], [0.0, -b_m / J_d]])
     B = np.array([[0.0], [1.0 / J_d]])
     Ad, Bd, *_ = signal.cont2discrete((A, B, np.eye(2), np.zeros((2, 1))), dt, method="zoh")
@@ -42,6 +48,9 @@ def drive_model(J_d: float, b_m: float, dt: float) -> tuple[np.ndarray, np.ndarr
 
 def design(drive: DriveModel, ctl: ControllerParams) -> Design:
     """Design LQ, Kalman and filter for a drive and the controller settings."""
+    import control
+    from scipy import linalg, signal
+
     J_d, b_m, dt = drive.J_m + drive.J_p, drive.b_m, ctl.dt
     Ad, Bd = drive_model(J_d, b_m, dt)
     # LQ with error integral: ξ[k+1] = ξ[k] + dt·θ[k]
@@ -61,6 +70,7 @@ def design(drive: DriveModel, ctl: ControllerParams) -> Design:
     P = linalg.solve_discrete_are(Ad.T, C.T, Qn, Rn)  # a-priori covariance
     M = P @ C.T / (C @ P @ C.T + Rn)
     sos = signal.butter(ctl.filter_order, ctl.cutoff_hz, btype="low", fs=1.0 / dt, output="sos")
+    check = signal.butter(2, CHECK_CUTOFF_HZ, fs=1.0 / dt, output="sos")
     return Design(
         K=tuple(float(k) for k in K[0]),
         A=(1.0, float(Ad[0, 1]), float(Ad[1, 1])),
@@ -70,4 +80,5 @@ def design(drive: DriveModel, ctl: ControllerParams) -> Design:
         J_d=J_d,
         b_m=b_m,
         closed_loop_poles_hz=poles_hz,
+        check_sos=tuple(tuple(float(x) for x in s) for s in check),
     )

@@ -34,11 +34,23 @@ class TrialRefused(RuntimeError):  # noqa: N818 (reads as the event it is)
     """The worker would not start the trial (a latched fault); nothing ran, nothing moved."""
 
 
+def worker_context():
+    """How worker processes start: forked from a forkserver that has loaded the worker and its
+    compiled loop once (:mod:`.preload`; the first worker waits for it, every later one starts
+    in ~0.1 s); where there is no forkserver (Windows), spawned. Never forked from the session
+    process itself: its threads (the GUI's, the event reader) must not be copied into the loop."""
+    if "forkserver" in mp.get_all_start_methods():
+        ctx = mp.get_context("forkserver")
+        ctx.set_forkserver_preload(["exotrial.device.preload"])
+        return ctx
+    return mp.get_context("spawn")
+
+
 class DeviceClient:
     """Session side of the worker: start it, command it, read its samples and events."""
 
     def __init__(self, cfg: WorkerConfig):
-        ctx = mp.get_context("spawn")
+        ctx = worker_context()
         self.cfg = cfg
         self.ring = SampleRing(len(CHANNELS))
         self.conn, child = ctx.Pipe()

@@ -19,12 +19,8 @@ A disagreement beyond its bound that persists for ``plausible_for_s`` trips
 
 from __future__ import annotations
 
-from scipy.signal import butter
-
 from ..control.controller import LowPass
 from .safety import SafetyLimits
-
-CUTOFF_HZ = 5.0  # both sides of each comparison: the voluntary band (swings are 1-2 Hz)
 
 
 class Plausibility:
@@ -33,10 +29,12 @@ class Plausibility:
     __slots__ = ("lim", "dt", "J_d", "b_m", "_lp", "_th", "_prev", "_over", "peak_imu",
                  "peak_torque", "imu_err", "torque_err")
 
-    def __init__(self, limits: SafetyLimits, J_d: float, b_m: float, dt: float, theta0: float):
+    def __init__(self, limits: SafetyLimits, J_d: float, b_m: float, dt: float, theta0: float,
+                 sos: tuple[tuple[float, ...], ...]):
+        """``sos``: the low-pass of both sides, ``Design.check_sos`` (a 2nd-order Butterworth at
+        ``CHECK_CUTOFF_HZ``, designed with the controller)."""
         self.lim, self.dt = limits, dt
         self.J_d, self.b_m = J_d, b_m
-        sos = tuple(map(tuple, butter(2, CUTOFF_HZ, fs=1.0 / dt, output="sos")))
         self._lp = [LowPass(sos) for _ in range(4)]  # IMU, encoder, sensor, model
         self._th = [theta0, theta0]  # θ_{k-2}, θ_{k-1}
         self._prev = (0.0, 0.0)  # last tick's sensor torque and command

@@ -69,7 +69,8 @@ class TrialLoop:
         tau_s -= spec.tau_offset
         controller.reset(th, 0.0, tau_s)
         controller.I_c = self.I_c if spec.coupled else 0.0
-        self.plausibility = Plausibility(safety.lim, controller.d.J_d, controller.d.b_m, dt, th)
+        d = controller.d
+        self.plausibility = Plausibility(safety.lim, d.J_d, d.b_m, dt, th, d.check_sos)
 
     @property
     def done(self) -> bool:

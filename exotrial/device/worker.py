@@ -34,6 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..control.design import Design
 from ..control.params import ControllerParams, DriveModel
 from ..kernel import warm
 from ..kernel.controller import CompiledController
@@ -86,6 +87,9 @@ class WorkerConfig:
     #: simulated time on the simulated rig: the compiled loop (False: the plain reference
     #: loop, tick by tick; tests compare the two)
     compiled: bool = True
+    #: the controller's Design (control/design.py) as made by the session side; None: the
+    #: worker designs it (importing python-control and scipy.signal, ~1.4 s)
+    design: dict | None = None
 
 
 @dataclass
@@ -133,8 +137,9 @@ class Worker:
         self.limits = SafetyLimits(**cfg.limits)
         # the compiled tick loaded (compiled, the first time on a machine) before the rig
         # comes up: no trial compiles, and a CAN drive's heartbeat never waits for it
-        self.warm_s = warm()
-        self.ctl = CompiledController(model, self.params, self.limits.torque_limit)
+        d = Design(**cfg.design) if cfg.design else None
+        self.warm_s = warm(d)
+        self.ctl = CompiledController(model, self.params, self.limits.torque_limit, d)
         truth = PlantTruth(**cfg.truth) if cfg.truth else PlantTruth.from_model(model)
         subject = None if cfg.nobody else SubjectParams.draw(cfg.seed)
         imu = cfg.imu or {}
@@ -515,3 +520,9 @@ def worker_main(cfg: WorkerConfig, conn, ring_name: str) -> None:
             conn.send(("failed", {"reason": rig_error(cfg.rig_file, cfg.can, e)}))
         return
     worker.serve()
+    # served to the end: drive disabled, bus and ring closed. Skip the interpreter's teardown
+    # (~0.2 s of module finalisation, numba's and LLVM's included) the session waits for
+    for stream in (sys.stdout, sys.stderr):
+        with contextlib.suppress(Exception):
+            stream.flush()
+    os._exit(0)

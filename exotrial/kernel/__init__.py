@@ -22,14 +22,20 @@ it calls), and :func:`warm` loads it (~0.3 s; compiling it the first time on a m
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
 
-def warm() -> float:
+if TYPE_CHECKING:
+    from ..control.design import Design
+
+
+def warm(d: Design | None = None) -> float:
     """Load (or, the first time, compile) every kernel by running each once on a throwaway
-    trial; returns the seconds it took. Called when a worker starts, before it says ready."""
+    trial; returns the seconds it took. Called when a worker starts, before it says ready.
+    ``d``: a controller design to use (without one, a placeholder)."""
     import time
 
     t0 = time.perf_counter()
     from .fast_trial import warm_up
 
-    warm_up()
+    warm_up(d)
     return time.perf_counter() - t0

@@ -29,6 +29,7 @@ from ..control.admittance import (
     BV4,
 )
 from ..control.controller import Controller
+from ..control.design import Design
 from ..control.params import ControllerParams, DriveModel
 from .jit import njit
 
@@ -172,8 +173,9 @@ class CompiledController:
     tick. Built from a plain one (the design, the reset); its state lives in ``c`` and ``lp``,
     which the compiled trial loop uses directly."""
 
-    def __init__(self, drive: DriveModel, params: ControllerParams, tau_max: float | None = None):
-        self.ref = Controller(drive, params, tau_max)
+    def __init__(self, drive: DriveModel, params: ControllerParams, tau_max: float | None = None,
+                 d: Design | None = None):
+        self.ref = Controller(drive, params, tau_max, d)
         self.d, self.T, self.tau_max = self.ref.d, self.ref.T, self.ref.tau_max
         self.c, self.lp = pack(self.ref)
         self.adm = _AdmittanceView(self.c)

@@ -16,6 +16,7 @@ import math
 import numpy as np
 
 from ..control.controller import Controller
+from ..control.design import Design
 from ..device import safety as sf
 from ..device.trial import CHANNELS, TrialLoop
 from ..sim import rig as sim_rig
@@ -274,16 +275,21 @@ def _pull_task(ts: np.ndarray, buf: np.ndarray, task) -> None:
     task._was_positive = bool(ts[kl.T_WASPOS])
 
 
-def warm_up() -> None:
+def warm_up(d: Design | None = None) -> None:
     """Run every compiled entry point once on a throwaway simulated trial (loads them from
-    the disk cache, or compiles them the first time)."""
+    the disk cache, or compiles them the first time); ``d``: the controller design to use
+    (without one, a placeholder: no design libraries are imported)."""
     from ..control.params import ControllerParams, DriveModel
     from ..device.safety import Safety, SafetyLimits
     from ..device.trial import TrialSpec
     from ..sim.subject import SubjectParams
     from ..sim.truth import PlantTruth
 
-    ctl = CompiledController(DriveModel(), ControllerParams())
+    if d is None:  # any numbers will do: only the types reach the compiled code
+        one = ((1.0, 0.0, 0.0, 1.0, 0.0, 0.0),)
+        d = Design(K=(0.0, 0.0, 0.0), A=(1.0, 1e-3, 1.0), Bu=(0.0, 0.0), M=(0.0, 0.0), sos=one,
+                   J_d=1.0, b_m=0.0, closed_loop_poles_hz=(), check_sos=one)
+    ctl = CompiledController(DriveModel(), ControllerParams(), d=d)
     rig = sim_rig.SimRig(PlantTruth(), SubjectParams.draw(0), 1e-3, 0)
     for coupled in (True, False):
         spec = TrialSpec(0.02, coupled, True, ((0.0, -0.1), (0.01, 0.0)), 2.0, 1.0)

@@ -117,7 +117,8 @@ class SessionStore:
             raise StorageError(f"{path}: already exists; exotrial never overwrites a trial")
         tmp = path.with_name(name + ".tmp")
         try:
-            self._write_h5(tmp, plan_attrs, channels, data, attrs, events)
+            self._write_h5(tmp, plan_attrs, channels, data, attrs, events,
+                           self.manifest.get("compression", "gzip"))
         except OSError as e:  # disk full, I/O error: this trial failed, earlier ones are intact
             tmp.unlink(missing_ok=True)
             raise StorageError(f"{path}: could not be written ({e}); earlier trials are "
@@ -131,15 +132,18 @@ class SessionStore:
 
     @staticmethod
     def _write_h5(tmp: Path, plan_attrs: dict, channels: tuple, data: np.ndarray, attrs: dict,
-                  events: list) -> None:
+                  events: list, compression: str) -> None:
+        """``compression`` "gzip" (level 1, shuffled: ~40 % smaller, ~35 ms per 15 s trial)
+        or "none" (~5 ms); HDF5 records the filter, so every reader reads both."""
+        opts = ({"compression": "gzip", "compression_opts": 1, "shuffle": True}
+                if compression == "gzip" else {})
         with h5py.File(tmp, "w") as f:
             f.attrs["format"] = FORMAT
             for k, v in {**plan_attrs, **attrs}.items():
                 f.attrs[k] = "" if v is None else v
             g = f.create_group("channels")
             for i, (ch, unit) in enumerate(channels):
-                ds = g.create_dataset(ch, data=data[:, i], compression="gzip",
-                                      compression_opts=1, shuffle=True)
+                ds = g.create_dataset(ch, data=np.ascontiguousarray(data[:, i]), **opts)
                 ds.attrs["unit"] = unit
             ev = np.array([(k, str(w).encode(), v) for k, w, v in events],
                           dtype=[("sample", "i8"), ("what", "S16"), ("value", "f8")])
