@@ -1,6 +1,9 @@
-"""Controller speed: one step (median), and a 15 s trial of controller + rig + subject.
+"""Controller speed: one step (median), and a 15 s ASSIST trial of controller + rig + subject +
+task + safety, the plain reference beside the compiled loop (exotrial.kernel), same run.
 
-Targets (issue 3): step median <= 5 us; 15 s trial <= 0.15 s (100x real time).
+Targets (issue 16): step median <= 0.5 us; a 15 s ASSIST trial <= 0.02 s (750x real time).
+The compiled step is timed where the fast simulation runs it (inside compiled code) and where
+the real-time worker does (one call from Python per tick).
 Run: python bench/controller.py
 """
 
@@ -9,44 +12,91 @@ from __future__ import annotations
 import statistics
 import time
 
+import numba
+import numpy as np
+
 from exotrial.control.controller import Controller
 from exotrial.control.params import ControllerParams, DriveModel
 from exotrial.device.safety import Safety, SafetyLimits
 from exotrial.device.trial import TrialLoop, TrialSpec
+from exotrial.kernel import controller as kc
+from exotrial.kernel import warm
+from exotrial.kernel.controller import CompiledController
+from exotrial.kernel.fast_trial import FastTrial
 from exotrial.sim.rig import SimRig
 from exotrial.sim.subject import SubjectParams
 from exotrial.sim.truth import PlantTruth
 
+ASSIST = TrialSpec(15.0, True, True, ((0.0, -0.14),), 2.4, 1.0)
 
-def step_time_us(n: int = 20000, repeats: int = 7) -> float:
-    ctl = Controller(DriveModel(), ControllerParams())
-    ctl.I_c = -0.14
+
+@numba.njit
+def _compiled_steps(c, lp, n):
+    s = 0.0
+    for k in range(n):
+        s += kc.step(c, lp, 0.001 * (k % 100), True, 0.1, 1.0)
+    return s
+
+
+def _median_us(run, n: int, repeats: int = 7) -> float:
     meds = []
     for _ in range(repeats):
         t0 = time.perf_counter()
-        for k in range(n):
-            ctl.step(0.001 * (k % 100), 0.1, 1.0)
+        run(n)
         meds.append((time.perf_counter() - t0) / n * 1e6)
     return statistics.median(meds)
 
 
-def trial_time_s(repeats: int = 3) -> float:
-    d = PlantTruth()
-    ctl = Controller(DriveModel(), ControllerParams())
-    rig = SimRig(d, SubjectParams.draw(1), 1e-3, 1)
-    times = []
-    for _ in range(repeats):
-        loop = TrialLoop(TrialSpec(15.0, True, True, ((0.0, -0.14),), 2.4, 1.0), rig, ctl,
-                         Safety(SafetyLimits(), 1e-3), 1e-3)
-        t0 = time.perf_counter()
-        loop.run_fast()
-        times.append(time.perf_counter() - t0)
-    return min(times)
+def step_times_us(n: int = 20000) -> dict[str, float]:
+    plain = Controller(DriveModel(), ControllerParams())
+    comp = CompiledController(DriveModel(), ControllerParams())
+    plain.I_c = comp.I_c = -0.14
+
+    def run_plain(n):
+        for k in range(n):
+            plain.step(0.001 * (k % 100), 0.1, 1.0)
+
+    def run_call(n):
+        for k in range(n):
+            comp.step(0.001 * (k % 100), 0.1, 1.0)
+
+    _compiled_steps(comp.c, comp.lp, 10)
+    return {"plain": _median_us(run_plain, n),
+            "compiled, called from Python (real-time worker)": _median_us(run_call, n),
+            "compiled, inside the compiled loop": _median_us(
+                lambda m: _compiled_steps(comp.c, comp.lp, m), 50 * n)}
+
+
+def trial_times_s(repeats: int = 5) -> dict[str, float]:
+    out = {}
+    for name, compiled in (("plain", False), ("compiled", True)):
+        times = []
+        for _ in range(repeats):
+            ctl = (CompiledController if compiled else Controller)(DriveModel(),
+                                                                   ControllerParams())
+            rig = SimRig(PlantTruth(), SubjectParams.draw(1), 1e-3, 1)
+            loop = TrialLoop(ASSIST, rig, ctl, Safety(SafetyLimits(), 1e-3), 1e-3)
+            t0 = time.perf_counter()
+            if compiled:  # as the worker runs it: state in, chunks of 1000 ticks, state out
+                fast = FastTrial(loop)
+                while fast.k < loop.n:
+                    fast.run(fast.k + 1000)
+                fast.pull()
+                rows = fast.out
+            else:
+                rows = loop.run_fast()
+            times.append(time.perf_counter() - t0)
+            assert np.isfinite(rows).all() and loop.safety.tripped is None
+        out[name] = min(times)
+        if not compiled and repeats > 2:
+            repeats = 2  # the plain loop is slow; two runs give its figure
+    return out
 
 
 if __name__ == "__main__":
-    us = step_time_us()
-    s = trial_time_s()
-    print(f"controller step median: {us:.2f} us (target <= 5 us)")
-    print(f"15 s ASSIST trial, controller + sim rig + subject + task + safety: {s:.3f} s "
-          f"= {15 / s:.0f}x real time (target <= 0.15 s)")
+    print(f"warm-up (load the compiled loop from its cache): {warm():.2f} s")
+    for name, us in step_times_us().items():
+        print(f"controller step median, {name}: {us:.3f} us (target <= 0.5 us)")
+    for name, s in trial_times_s().items():
+        print(f"15 s ASSIST trial, controller + sim rig + subject + task + safety, {name}: "
+              f"{s:.4f} s = {15 / s:.0f}x real time (target <= 0.02 s)")

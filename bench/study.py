@@ -2,9 +2,10 @@
 
 Prints, for N subjects (default 6): the simulation's wall time with --jobs 1 and --jobs J
 (default: the number of cores), the analysis's with each, and whether the parallel results equal
-the serial ones. Target (issue 16): 6 subjects simulated and analysed <= 10 s on 2 cores (not
-met without the compiled step).
-Run: python bench/study.py [N] [J]
+the serial ones; with a third argument M, M more subjects simulated with --jobs J only.
+Targets (issue 16): 6 subjects simulated and analysed <= 10 s on 2 cores; 100 subjects
+simulated <= 2 minutes.
+Run: python bench/study.py [N] [J] [M]   (the issue's figures: python bench/study.py 6 2 100)
 """
 
 from __future__ import annotations
@@ -51,3 +52,11 @@ if __name__ == "__main__":
         cols = [c for c in out[1].columns if c != "session"]
         same = out[1][cols].equals(out[jobs][cols])
         print(f"parallel trials table equals the serial one: {same}")
+        if len(sys.argv) > 3:
+            m = int(sys.argv[3])
+            sim = timed(run, ["--subjects", str(m), "--jobs", str(jobs), "--protocol", proto,
+                              "--out", str(tmp / "many"), "--seed", "1001"])
+            size = sum(f.stat().st_size for f in (tmp / "many").rglob("*") if f.is_file())
+            print(f"{m} subjects, --jobs {jobs}: simulated in {sim:.1f} s wall "
+                  f"({sim / m:.2f} s per subject; target <= 120 s for 100), "
+                  f"{size / 2**30:.2f} GB written")

@@ -7,7 +7,9 @@ stream latency (sample produced -> readable on the session side) and operator-st
 the simulated drive on a virtual bus): period error and compute per tick, which includes the
 wait for the SYNC's answer. Targets (issue 4): period error p99 <= 100 us; worker p99.9 <= 2x
 the platform's; stream latency p99 <= 2 ms; stop latency p99 <= 2 ms; (issue 12) can_sim
-compute p99 <= 300 us.
+compute p99 <= 300 us; (issue 16) the first real-time trial starts <= 2 s after the worker
+does, and the compiled controller's period error p99 is no worse than the plain one's (today's
+before issue 16), both measured here, same run.
 Run: python bench/worker.py [seconds, default 30]
 """
 
@@ -90,8 +92,41 @@ def can_sim(spec: TrialSpec, lim: dict) -> None:
           f"({load['frames_per_s']:.0f} frames/s)")
 
 
+def first_trial(lim: dict) -> float:
+    """Seconds from starting a worker to its first real-time trial's first sample."""
+    t0 = time.perf_counter()
+    first = []
+    c = DeviceClient(WorkerConfig(DriveModel().model_dump(), ControllerParams().model_dump(),
+                                  lim, 1, "realtime"))
+    try:
+        c.run_trial(TrialSpec(0.2, True, True, ((0.0, -0.12),), 2.2, 1.0),
+                    on_samples=lambda rows: first or first.append(time.perf_counter()))
+    finally:
+        c.close()
+    return first[0] - t0
+
+
+def startup_and_plain(seconds: float, lim: dict) -> None:
+    """Issue 16: the worker's start to its first trial, and compiled against plain."""
+    for n in (1, 2):
+        s = first_trial(lim)
+        print(f"worker start -> first real-time sample, worker {n}: {s:.2f} s (target <= 2 s; "
+              f"the first also starts the forkserver)")
+    spec = TrialSpec(seconds, True, True, ((0.0, -0.12),), 2.2, 1.0)
+    for compiled in (False, True):
+        c = DeviceClient(WorkerConfig(DriveModel().model_dump(), ControllerParams().model_dump(),
+                                      lim, 1, "realtime", compiled=compiled))
+        try:
+            data, _ = c.run_trial(spec)
+        finally:
+            c.close()
+        describe(f"worker, {'compiled' if compiled else 'plain'} controller",
+                 data[1:, CH["period"]])
+
+
 def main(seconds: float) -> None:
     lim = asdict(SafetyLimits(energy_budget_J=1e9))  # measure timing, not the subject
+    startup_and_plain(seconds, lim)
     c = DeviceClient(WorkerConfig(DriveModel().model_dump(), ControllerParams().model_dump(),
                                   lim, 1, "realtime"))
     print(f"worker scheduling policy: {c.policy}")

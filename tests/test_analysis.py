@@ -7,7 +7,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from exotrial.analysis.errorfit import fit_error_response, model_error
+from exotrial.analysis.errorfit import fit_error_response, model_error, model_error_jacobian
 from exotrial.analysis.hilbert import swing_mode
 from exotrial.analysis.measures import transient_mean, window_mean
 from exotrial.analysis.stats import anova, catch_ratios, percentage_variations, subject_means
@@ -52,6 +52,21 @@ def test_error_fit_recovers_known_parameters(params):
     for got, want in zip((fit.K_E, fit.zeta_E, fit.omega_nE, fit.alpha_E), params, strict=True):
         assert got == pytest.approx(want, abs=0.05 + 0.05 * abs(want))
     assert fit.sigma_E == pytest.approx(params[1] * params[2], rel=0.08)
+
+
+@pytest.mark.parametrize("params", [(1.2, 0.5, 1.3, 0.4), (0.8, 1.6, 0.9, -0.3),
+                                    (1.0, 1.00005, 2.0, 0.2), (2.0, 0.2, 3.0, 1.5)],
+                         ids=["under", "over", "near-repeated-pole", "fast"])
+def test_error_model_jacobian_equals_finite_differences(params):
+    t = np.arange(0, 15, 0.02)
+    J = model_error_jacobian(t, 2.4, *params)
+    for i in range(4):
+        h = 1e-6 * max(1.0, abs(params[i]))
+        up, down = list(params), list(params)
+        up[i] += h
+        down[i] -= h
+        fd = (model_error(t, 2.4, *up) - model_error(t, 2.4, *down)) / (2 * h)
+        np.testing.assert_allclose(J[:, i], fd, rtol=0, atol=1e-6 * np.abs(fd).max())
 
 
 def _table():

@@ -196,6 +196,13 @@ def test_session_overview_after_trials_and_frame_timing_in_the_files(fast, qtbot
     from exotrial.storage import read_trial
 
     runner, bridge, win, subject = fast
+    # a simulated-time trial is over in a frame or two (the compiled loop): the frames the
+    # window counts are stood in for, so that what reaches the file is known
+    win.frame_intervals = [0.016, 0.017, 0.030]
+    counted = win.frame_stats()
+    assert counted["frames"] == 4 and counted["frames_dropped"] == 1
+    assert counted["frame_interval_median_s"] == 0.017 and counted["frame_interval_max_s"] == 0.030
+    runner.trial_extras[runner.trial_extras.index(win.frame_stats)] = lambda: dict(counted)
     for n in (1, 2, 3):
         qtbot.waitUntil(lambda: win.buttons["start_next"].isEnabled(), timeout=10000)
         win.buttons["start_next"].click()
@@ -209,9 +216,7 @@ def test_session_overview_after_trials_and_frame_timing_in_the_files(fast, qtbot
     line = win.schedule.item(1).text()
     assert "t_c=" in line and "max Ω_h=" in line
     attrs = read_trial(runner.results[1].path).attrs
-    assert attrs["frames"] >= 2 and attrs["frame_interval_median_s"] > 0.0  # fast: ~0.3 s
-    assert attrs["frames_dropped"] >= 0 and attrs["frame_interval_max_s"] >= \
-        attrs["frame_interval_median_s"]
+    assert {k: attrs[k] for k in counted} == counted  # the window's frame timing, in the file
     win.grab().save(str(tmp_path / "overview.png"))
     qtbot.waitUntil(lambda: win.buttons["start_next"].isEnabled(), timeout=10000)
     runner.stop()

@@ -130,9 +130,11 @@ def run_one(args, seed: int, subject: str, out: str, study: Study | None = None)
     except (ActionRefused, WorkerDied, RuntimeError) as e:  # never a traceback to an operator
         if own_bar:
             bar.close()
-        if not args.resume and not runner.s.store.manifest["trials"] and runner.s.store.discard():
-            print(f"exotrial-run: {subject}: session stopped before its first trial: {e}; "
-                  "nothing was recorded, its folder is removed", file=sys.stderr)
+        cancelled = study is not None and study.cancelled
+        if (cancelled and not args.resume and not runner.s.store.manifest["trials"]
+                and runner.s.store.discard()):  # Ctrl-C before this subject's first trial
+            print(f"exotrial-run: {subject}: stopped before its first trial: nothing was "
+                  "recorded, its folder is removed", file=sys.stderr)
         else:
             print(f"exotrial-run: {subject}: session stopped: {e}\n  the session is kept and "
                   f"resumable: exotrial-run --resume {runner.s.store.folder}", file=sys.stderr)

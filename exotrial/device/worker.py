@@ -34,6 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..control.controller import Controller
 from ..control.design import Design
 from ..control.params import ControllerParams, DriveModel
 from ..kernel import warm
@@ -84,8 +85,8 @@ class WorkerConfig:
     #: {"sensor_drift": "torque" | "imu", "sensor_drift_at_s", "sensor_drift_rate"} (its zero
     #: ramps away, per s)
     inject: dict = field(default_factory=dict)
-    #: simulated time on the simulated rig: the compiled loop (False: the plain reference
-    #: loop, tick by tick; tests compare the two)
+    #: the compiled controller and, in simulated time on the simulated rig, the compiled
+    #: loop (False: the plain reference classes, tick by tick; tests and benches compare)
     compiled: bool = True
     #: the controller's Design (control/design.py) as made by the session side; None: the
     #: worker designs it (importing python-control and scipy.signal, ~1.4 s)
@@ -139,7 +140,8 @@ class Worker:
         # comes up: no trial compiles, and a CAN drive's heartbeat never waits for it
         d = Design(**cfg.design) if cfg.design else None
         self.warm_s = warm(d)
-        self.ctl = CompiledController(model, self.params, self.limits.torque_limit, d)
+        ctl_type = CompiledController if cfg.compiled else Controller
+        self.ctl = ctl_type(model, self.params, self.limits.torque_limit, d)
         truth = PlantTruth(**cfg.truth) if cfg.truth else PlantTruth.from_model(model)
         subject = None if cfg.nobody else SubjectParams.draw(cfg.seed)
         imu = cfg.imu or {}
