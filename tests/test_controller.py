@@ -161,3 +161,28 @@ def test_most_negative_stable_ic_for_a_passive_leg():
     assert -0.14 < model < -0.10
     assert abs(simulated - model) <= 0.02
     assert rates == sorted(rates)  # more compensation, less stable
+
+
+@pytest.mark.parametrize("drive, params", [
+    (DriveModel(), ControllerParams()),
+    (DriveModel(J_m=0.03, b_m=0.4), ControllerParams(lq_theta_max=0.01, lq_u_max=8.0)),
+], ids=["default", "other-drive"])
+def test_lq_design_equals_python_control(drive, params):
+    """Our dlqr (scipy's Riccati solver) against python-control's, the field reference."""
+    import control
+
+    from exotrial.control.design import dlqr, drive_model
+
+    dt = params.dt
+    Ad, Bd = drive_model(drive.J_m + drive.J_p, drive.b_m, dt)
+    A3 = np.zeros((3, 3))
+    A3[:2, :2], A3[2, 0], A3[2, 2] = Ad, dt, 1.0
+    B3 = np.vstack([Bd, [[0.0]]])
+    Q = np.diag([params.lq_theta_max**-2, params.lq_omega_max**-2, params.lq_xi_max**-2])
+    R = np.array([[params.lq_u_max**-2]])
+    K, S, E = dlqr(A3, B3, Q, R)
+    K_ref, S_ref, E_ref = control.dlqr(A3, B3, Q, R)
+    np.testing.assert_allclose(K, K_ref, rtol=1e-9)
+    np.testing.assert_allclose(S, S_ref, rtol=1e-9)
+    np.testing.assert_allclose(np.sort_complex(E), np.sort_complex(E_ref), rtol=1e-9)
+    np.testing.assert_allclose(design(drive, params).K, K_ref[0], rtol=1e-9)

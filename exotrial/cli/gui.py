@@ -6,6 +6,9 @@ import sys
 
 
 def main(argv: list[str] | None = None) -> int:
+    from ..device.start import start_early
+
+    start_early()  # the workers' forkserver loads while Qt and the session are imported
     from ..gui.app import main as gui_main
 
     return gui_main(argv)

@@ -219,6 +219,9 @@ def main(argv: list[str] | None = None) -> int:
         print("exotrial-run: give --protocol P, --resume SESSION, --check FILE... or --schema",
               file=sys.stderr)
         return EXIT_USAGE
+    from ..device.start import start_early
+
+    start_early()  # the workers' forkserver loads while this process imports the session
     from ..device.unreachable import RigUnreachable
     from ..session.setup import RigChanged  # imported here: --check and --schema stay light
 

@@ -1,9 +1,12 @@
 """Start-up design of the LQ tracking gains, the Kalman observer gain and the compensator filter.
 
-Done once per configuration with field libraries (python-control for the discrete LQR, scipy for
-the Riccati equation of the Kalman filter and the Butterworth design); the 1 kHz step only uses
-the resulting scalars. The session side designs and hands the :class:`Design` to the worker
-process, which so never imports python-control or scipy.signal (~1.4 s of its start-up).
+Done once per configuration with field libraries (scipy's discrete algebraic Riccati solver for
+the LQR and the Kalman filter, scipy's Butterworth design); the 1 kHz step only uses the
+resulting scalars. The LQR is what python-control's ``dlqr`` computes (it calls the same scipy
+solver when slycot is absent); tests/test_controller.py holds the two equal. python-control is
+not imported here: its import costs ~1.4 s (matplotlib among it) in every session. The session
+side designs and hands the :class:`Design` to the worker process, which so never imports
+scipy.signal (~0.8 s of its start-up).
 
 Design model of the drive (Figure 3, drive side of the torque sensor S, rigid below 10 Hz as the
 paper's second-order LTI fit, §2.2.1): ``J_d θ̈ + b_m θ̇ = u`` with ``u = τ_m + τ_s`` and
@@ -46,9 +49,19 @@ def drive_model(J_d: float, b_m: float, dt: float) -> tuple[np.ndarray, np.ndarr
     return Ad, Bd
 
 
+def dlqr(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray
+         ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Discrete LQR: gain K, Riccati solution S and closed-loop poles, as python-control's
+    ``dlqr``: ``K = (R + BᵀSB)⁻¹ BᵀSA``, S from the discrete algebraic Riccati equation."""
+    from scipy import linalg
+
+    S = linalg.solve_discrete_are(A, B, Q, R)
+    K = np.linalg.solve(R + B.T @ S @ B, B.T @ S @ A)
+    return K, S, np.linalg.eigvals(A - B @ K)
+
+
 def design(drive: DriveModel, ctl: ControllerParams) -> Design:
     """Design LQ, Kalman and filter for a drive and the controller settings."""
-    import control
     from scipy import linalg, signal
 
     J_d, b_m, dt = drive.J_m + drive.J_p, drive.b_m, ctl.dt
@@ -59,7 +72,7 @@ def design(drive: DriveModel, ctl: ControllerParams) -> Design:
     B3 = np.vstack([Bd, [[0.0]]])
     Q = np.diag([ctl.lq_theta_max**-2, ctl.lq_omega_max**-2, ctl.lq_xi_max**-2])
     R = np.array([[ctl.lq_u_max**-2]])
-    K, _, poles = control.dlqr(A3, B3, Q, R)
+    K, _, poles = dlqr(A3, B3, Q, R)
     poles_hz = tuple(sorted(float(abs(np.log(p)) / dt / (2 * np.pi)) for p in poles))
     # Kalman: unmodelled torque as white acceleration noise; encoder quantisation noise
     G = np.array([[0.5 * dt * dt], [dt]])

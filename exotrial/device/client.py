@@ -10,7 +10,6 @@ after 3 s.
 from __future__ import annotations
 
 import contextlib
-import multiprocessing as mp
 import queue
 import threading
 import time
@@ -21,6 +20,7 @@ from dataclasses import asdict
 import numpy as np
 
 from .ring import SampleRing
+from .start import worker_context
 from .trial import CHANNELS, TrialSpec
 from .unreachable import RigUnreachable
 from .worker import CLIENT_TIMEOUT_S, DEAD_AFTER_S, WorkerConfig, worker_main
@@ -32,18 +32,6 @@ class WorkerDied(RuntimeError):  # noqa: N818 (reads as the event it is)
 
 class TrialRefused(RuntimeError):  # noqa: N818 (reads as the event it is)
     """The worker would not start the trial (a latched fault); nothing ran, nothing moved."""
-
-
-def worker_context():
-    """How worker processes start: forked from a forkserver that has loaded the worker and its
-    compiled loop once (:mod:`.preload`; the first worker waits for it, every later one starts
-    in ~0.1 s); where there is no forkserver (Windows), spawned. Never forked from the session
-    process itself: its threads (the GUI's, the event reader) must not be copied into the loop."""
-    if "forkserver" in mp.get_all_start_methods():
-        ctx = mp.get_context("forkserver")
-        ctx.set_forkserver_preload(["exotrial.device.preload"])
-        return ctx
-    return mp.get_context("spawn")
 
 
 class DeviceClient:
