@@ -8,12 +8,13 @@ from multiprocessing import context
 
 def worker_context() -> context.BaseContext:
     """Workers fork from a forkserver that has loaded the worker and its compiled loop once
-    (:mod:`.preload`; the first worker waits for it, every later one starts in ~0.02 s); where
-    there is no forkserver (Windows), they are spawned. Never forked from the session process
-    itself: its threads (the GUI's, the event reader's) must not be copied into the loop."""
+    (:mod:`exotrial.cli.preload`; the first worker waits for it, every later one starts in
+    ~0.02 s); where there is no forkserver (Windows), they are spawned. Never forked from the
+    session process itself: its threads (the GUI's, the event reader's) must not be copied into
+    the loop."""
     if "forkserver" in mp.get_all_start_methods():
         ctx = mp.get_context("forkserver")
-        ctx.set_forkserver_preload(["exotrial.device.preload"])
+        ctx.set_forkserver_preload(["exotrial.cli.preload"])
         return ctx
     return mp.get_context("spawn")
 
