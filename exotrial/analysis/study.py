@@ -127,12 +127,23 @@ def _count_trials(folders: list[Path]) -> int:
     return n
 
 
-def _measure_parallel(folders: list[Path], jobs: int, on_row) -> list[SessionPart]:
+def _pool_context():
+    """Forked measuring processes start at once with the analysis already imported (spawned
+    ones import emd, numba and scipy afresh: ~1.5 s each); forking is only safe from a
+    process with one thread, so with more (a GUI, a progress thread) they are spawned."""
     import multiprocessing as mp
+    import threading
+
+    if "fork" in mp.get_all_start_methods() and threading.active_count() == 1:
+        return mp.get_context("fork")
+    return mp.get_context("spawn")
+
+
+def _measure_parallel(folders: list[Path], jobs: int, on_row) -> list[SessionPart]:
     from concurrent.futures import ProcessPoolExecutor
 
     parts: list[SessionPart | None] = [None] * len(folders)
-    with ProcessPoolExecutor(min(jobs, len(folders)), mp_context=mp.get_context("spawn")) as ex:
+    with ProcessPoolExecutor(min(jobs, len(folders)), mp_context=_pool_context()) as ex:
         futures = {ex.submit(measure_session, f): i for i, f in enumerate(folders)}
         try:
             from concurrent.futures import as_completed
