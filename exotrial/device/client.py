@@ -15,12 +15,12 @@ import threading
 import time
 from collections import deque
 from collections.abc import Callable
-from dataclasses import asdict
+from dataclasses import asdict, replace
 
 import numpy as np
 
 from .ring import SampleRing
-from .start import worker_context
+from .start import start_early, worker_context
 from .trial import CHANNELS, TrialSpec
 from .unreachable import RigUnreachable
 from .worker import CLIENT_TIMEOUT_S, DEAD_AFTER_S, WorkerConfig, worker_main
@@ -38,7 +38,14 @@ class DeviceClient:
     """Session side of the worker: start it, command it, read its samples and events."""
 
     def __init__(self, cfg: WorkerConfig):
+        start_early()  # the forkserver loads while the controller is designed
         ctx = worker_context()
+        if cfg.design is None:  # designed here, once per process: the worker never imports
+            from ..control.design import design  # the design libraries (~1 s of its start)
+            from ..control.params import ControllerParams, DriveModel
+
+            cfg = replace(cfg, design=asdict(design(DriveModel(**cfg.drive),
+                                                    ControllerParams(**cfg.controller))))
         self.cfg = cfg
         self.ring = SampleRing(len(CHANNELS))
         self.conn, child = ctx.Pipe()

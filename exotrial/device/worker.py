@@ -88,8 +88,9 @@ class WorkerConfig:
     #: the compiled controller and, in simulated time on the simulated rig, the compiled
     #: loop (False: the plain reference classes, tick by tick; tests and benches compare)
     compiled: bool = True
-    #: the controller's Design (control/design.py) as made by the session side; None: the
-    #: worker designs it (importing python-control and scipy.signal, ~1.4 s)
+    #: the controller's Design (control/design.py) as made by the session side (DeviceClient
+    #: makes it when the config has none); None: the worker designs it (importing
+    #: scipy.signal, ~0.8 s)
     design: dict | None = None
 
 

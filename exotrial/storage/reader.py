@@ -15,12 +15,15 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import h5py
 import numpy as np
-import pandas as pd
 
 from .errors import StorageError
+
+if TYPE_CHECKING:  # pandas is imported where a table is made: the session side and the
+    import pandas as pd  # workers' forkserver import this module, and pandas costs ~0.3 s
 
 FORMAT = "exotrial-trial/1"
 SESSION_FORMAT = "exotrial-session/1"
@@ -44,6 +47,8 @@ class RecordedTrial:
     @cached_property
     def channels(self) -> pd.DataFrame:
         """The channels indexed by time ``t`` (s); units in ``.attrs["units"]``."""
+        import pandas as pd
+
         cols = {k: v for k, v in self.arrays.items() if k != "t"}
         df = pd.DataFrame(cols, index=pd.Index(self.arrays["t"], name="t"))
         df.attrs["units"] = dict(self.units)
@@ -84,6 +89,8 @@ def read_trial(path: str | Path) -> RecordedTrial:
 
 
 def _events(ev: np.ndarray, attrs: dict) -> pd.DataFrame:
+    import pandas as pd
+
     dt = float(attrs.get("dt", 1e-3))
     samples = np.asarray(ev["sample"] if len(ev) else [], dtype=np.int64)
     return pd.DataFrame({
