@@ -4,14 +4,14 @@ before any worker forks from it: the worker's modules and the compiled loop
 interpreter needs (numpy, numba, loading the kernels): what a study of a hundred simulated
 subjects, or a test suite, starts a hundred times.
 
-The session side's modules too: multiprocessing imports the main script again in each child,
-and the command-line tools' and a user's scripts import these (pandas and h5py among them, ~0.5 s
-a worker if every child imported them afresh). Here, in the top layer, because it imports them
-all."""
+The session side's modules too: multiprocessing imports the main script again in each child
+(``exotrial-run``'s ``exotrial.cli.run``, a user's session script), and those import these (h5py
+and pydantic's models among them, ~0.5 s a worker if every child imported them afresh). Not
+``exotrial.cli.run`` itself: the child runs it as its main module, which must not be imported
+already. Here, in the top layer, because it imports the session side."""
 
 from ..device import worker  # noqa: F401 (loaded here so that no worker imports it again)
 from ..kernel import warm
 from ..session import setup  # noqa: F401 (and what a user's session script imports)
-from . import run  # noqa: F401 (what the command-line tools' main scripts import)
 
 warm()
