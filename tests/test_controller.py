@@ -171,15 +171,10 @@ def test_lq_design_equals_python_control(drive, params):
     """Our dlqr (scipy's Riccati solver) against python-control's, the field reference."""
     import control
 
-    from exotrial.control.design import dlqr, drive_model
+    from exotrial.control.design import dlqr, drive_model, lq_problem
 
-    dt = params.dt
-    Ad, Bd = drive_model(drive.J_m + drive.J_p, drive.b_m, dt)
-    A3 = np.zeros((3, 3))
-    A3[:2, :2], A3[2, 0], A3[2, 2] = Ad, dt, 1.0
-    B3 = np.vstack([Bd, [[0.0]]])
-    Q = np.diag([params.lq_theta_max**-2, params.lq_omega_max**-2, params.lq_xi_max**-2])
-    R = np.array([[params.lq_u_max**-2]])
+    Ad, Bd = drive_model(drive.J_m + drive.J_p, drive.b_m, params.dt)
+    A3, B3, Q, R = lq_problem(Ad, Bd, params)
     K, S, E = dlqr(A3, B3, Q, R)
     K_ref, S_ref, E_ref = control.dlqr(A3, B3, Q, R)
     np.testing.assert_allclose(K, K_ref, rtol=1e-9)

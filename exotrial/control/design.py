@@ -49,6 +49,19 @@ def drive_model(J_d: float, b_m: float, dt: float) -> tuple[np.ndarray, np.ndarr
     return Ad, Bd
 
 
+def lq_problem(Ad: np.ndarray, Bd: np.ndarray, ctl: ControllerParams
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(A, B, Q, R) of the LQ tracking problem: the drive model with the error integral
+    ξ[k+1] = ξ[k] + dt·θ[k], Bryson's rule on the acceptable errors and torque."""
+    dt = ctl.dt
+    A3 = np.zeros((3, 3))
+    A3[:2, :2], A3[2, 0], A3[2, 2] = Ad, dt, 1.0
+    B3 = np.vstack([Bd, [[0.0]]])
+    Q = np.diag([ctl.lq_theta_max**-2, ctl.lq_omega_max**-2, ctl.lq_xi_max**-2])
+    R = np.array([[ctl.lq_u_max**-2]])
+    return A3, B3, Q, R
+
+
 def dlqr(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray
          ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Discrete LQR: gain K, Riccati solution S and closed-loop poles, as python-control's
@@ -66,13 +79,7 @@ def design(drive: DriveModel, ctl: ControllerParams) -> Design:
 
     J_d, b_m, dt = drive.J_m + drive.J_p, drive.b_m, ctl.dt
     Ad, Bd = drive_model(J_d, b_m, dt)
-    # LQ with error integral: ξ[k+1] = ξ[k] + dt·θ[k]
-    A3 = np.zeros((3, 3))
-    A3[:2, :2], A3[2, 0], A3[2, 2] = Ad, dt, 1.0
-    B3 = np.vstack([Bd, [[0.0]]])
-    Q = np.diag([ctl.lq_theta_max**-2, ctl.lq_omega_max**-2, ctl.lq_xi_max**-2])
-    R = np.array([[ctl.lq_u_max**-2]])
-    K, _, poles = dlqr(A3, B3, Q, R)
+    K, _, poles = dlqr(*lq_problem(Ad, Bd, ctl))
     poles_hz = tuple(sorted(float(abs(np.log(p)) / dt / (2 * np.pi)) for p in poles))
     # Kalman: unmodelled torque as white acceleration noise; encoder quantisation noise
     G = np.array([[0.5 * dt * dt], [dt]])
