@@ -113,7 +113,8 @@ def startup_and_plain(seconds: float, lim: dict) -> None:
         print(f"worker start -> first real-time sample, worker {n}: {s:.2f} s (target <= 2 s; "
               f"the first also starts the forkserver)")
     spec = TrialSpec(seconds, True, True, ((0.0, -0.12),), 2.2, 1.0)
-    for compiled in (False, True):
+    # twice each, alternating: this VM's noise (a stolen vCPU) moves p99 by 100 us run to run
+    for compiled in (False, True, True, False):
         c = DeviceClient(WorkerConfig(DriveModel().model_dump(), ControllerParams().model_dump(),
                                       lim, 1, "realtime", compiled=compiled))
         try:
