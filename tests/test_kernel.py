@@ -257,3 +257,17 @@ def test_worker_compiled_equals_worker_plain():
         assert np.array_equal(da, db)
         assert {k: ia[k] for k in keys} == {k: ib[k] for k in keys}
     assert plain[3][1]["difficulty"] and not plain[3][1]["done"]  # calibration: a report
+
+
+def test_the_compiled_loop_is_cached_in_its_folder_and_a_cold_one_is_announced(
+        monkeypatch, tmp_path):
+    from exotrial.kernel import cache
+
+    warm()
+    assert cache.compiled_already() and cache.first_run_notice() == ""
+    index = list(cache.cache_dir().rglob("*.nbi"))
+    assert any("loop" in p.name for p in index) and any("controller" in p.name for p in index)
+    monkeypatch.setattr(cache, "cache_dir", lambda: tmp_path)  # a machine that never ran it
+    assert not cache.compiled_already()
+    assert "compiling the 1 kHz loop" in cache.first_run_notice() and str(tmp_path) in \
+        cache.first_run_notice()

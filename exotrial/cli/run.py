@@ -97,6 +97,19 @@ def progress(runner, label: str = "", bar: Progress | None = None) -> Progress:
     return bar
 
 
+_said_first_run = threading.Event()
+
+
+def _say_first_run() -> None:
+    """Once: the first worker will compile its loop (a wait of ~20 s, said before it)."""
+    from ..kernel.cache import first_run_notice
+
+    notice = first_run_notice()
+    if notice and not _said_first_run.is_set():
+        _said_first_run.set()
+        print(f"exotrial-run: {notice}", file=sys.stderr)
+
+
 def run_one(args, seed: int, subject: str, out: str, study: Study | None = None) -> int:
     from ..device.client import WorkerDied
     from ..session.runner import ActionRefused
@@ -112,6 +125,7 @@ def run_one(args, seed: int, subject: str, out: str, study: Study | None = None)
         study.started(runner)
     for notice in runner.notices:
         print(f"exotrial-run: {notice}", file=sys.stderr)
+    _say_first_run()
     bring_up(runner, new=not args.resume)  # a rig that never came up: RigUnreachable
     if clock == "realtime":
         info = runner.device.ready_info

@@ -256,6 +256,8 @@ class OperatorWindow(QMainWindow):
         elif what == "tared":
             self.log_line(f"sensor zero: torque {info['tau_offset']:+.3f} N·m, IMU "
                           f"{info['imu_bias']:+.3f} rad/s²")
+        elif what == "notice":
+            self.log_line(info["message"])
         elif what == "worker_silent":
             self.log_line(f"worker silent for {info['silent_s'] * 1e3:.0f} ms")
         self._render_schedule()

@@ -2,32 +2,9 @@
 
 from __future__ import annotations
 
-import functools
-import hashlib
-import os
-import sys
-from pathlib import Path
-
 import numba
 
-_HERE = Path(__file__).resolve().parent
-
-
-@functools.cache
-def cache_dir() -> Path:
-    """Where the compiled kernels are kept: per source digest, so an edit or an upgrade
-    never loads a stale one. ``EXOTRIAL_CACHE_DIR`` (or ``NUMBA_CACHE_DIR``) overrides the
-    base, default ``~/.cache/exotrial``."""
-    h = hashlib.sha256()
-    for f in sorted(_HERE.glob("*.py")):
-        h.update(f.name.encode() + f.read_bytes())
-    h.update(f"{sys.version} numba {numba.__version__}".encode())
-    base = (os.environ.get("EXOTRIAL_CACHE_DIR") or os.environ.get("NUMBA_CACHE_DIR")
-            or os.path.join(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache",
-                            "exotrial"))
-    path = Path(base) / f"kernels-{h.hexdigest()[:16]}"
-    path.mkdir(parents=True, exist_ok=True)
-    return path
+from .cache import cache_dir
 
 
 def njit(fn=None, *, inline: bool = False):

@@ -22,6 +22,7 @@ from ..device.client import DeviceClient, TrialRefused, WorkerDied
 from ..device.config import safety_limits, worker_config
 from ..device.rigfile import RigFile
 from ..device.trial import CH, CHANNELS, TrialSpec
+from ..kernel.cache import first_run_notice
 from ..protocol import Condition, Protocol, TrialPlan, expand, ic_at
 from ..storage import SessionStore, StorageError
 from ..taskmath import time_to_zero_error
@@ -143,6 +144,9 @@ class SessionRunner:
 
     def _open_device(self) -> DeviceClient:
         if self.device is None:
+            notice = first_run_notice()
+            if notice:  # the worker will compile its loop: say so before the wait
+                self.emit("notice", message=notice)
             self.device = DeviceClient(self.worker_config)
             self._record_rig(self.device.ready_info)
             self.device.poll_s = self.poll_s

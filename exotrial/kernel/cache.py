@@ -1,0 +1,43 @@
+"""Where the compiled kernels are kept, and whether they are there yet (light: no numba)."""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import os
+import sys
+from importlib.metadata import version
+from pathlib import Path
+
+_HERE = Path(__file__).resolve().parent
+FIRST_COMPILE_S = 20  # what compiling them takes, the first time on a machine (2-core VM: ~17 s)
+
+
+@functools.cache
+def cache_dir() -> Path:
+    """Per source digest, so an edit or an upgrade never loads a stale kernel.
+    ``EXOTRIAL_CACHE_DIR`` (or ``NUMBA_CACHE_DIR``) overrides the base, default
+    ``~/.cache/exotrial``."""
+    h = hashlib.sha256()
+    for f in sorted(_HERE.glob("*.py")):
+        h.update(f.name.encode() + f.read_bytes())
+    h.update(f"{sys.version} numba {version('numba')}".encode())
+    base = (os.environ.get("EXOTRIAL_CACHE_DIR") or os.environ.get("NUMBA_CACHE_DIR")
+            or os.path.join(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache",
+                            "exotrial"))
+    path = Path(base) / f"kernels-{h.hexdigest()[:16]}"
+    path.mkdir(parents=True, exist_ok=True)
+    return path
+
+
+def compiled_already() -> bool:
+    """The kernels of this source are in the cache (False: the next worker compiles them)."""
+    return any(cache_dir().rglob("*.nbi"))
+
+
+def first_run_notice() -> str:
+    """What to tell the operator when the next worker will compile (empty if it will not)."""
+    if compiled_already():
+        return ""
+    return (f"first run of this exotrial on this machine: compiling the 1 kHz loop (about "
+            f"{FIRST_COMPILE_S} s, once; kept in {cache_dir()})")
