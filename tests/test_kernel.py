@@ -271,3 +271,18 @@ def test_the_compiled_loop_is_cached_in_its_folder_and_a_cold_one_is_announced(
     assert not cache.compiled_already()
     assert "compiling the 1 kHz loop" in cache.first_run_notice() and str(tmp_path) in \
         cache.first_run_notice()
+
+
+def test_kernels_of_other_versions_unused_for_30_days_are_removed(tmp_path):
+    import os
+    import time
+
+    from exotrial.kernel import cache
+
+    keep, recent, stale = (tmp_path / f"kernels-{n}" for n in ("now", "recent", "stale"))
+    for d in (keep, recent, stale):
+        d.mkdir()
+    month_ago = time.time() - 31 * 86400
+    os.utime(stale, (month_ago, month_ago))
+    cache._prune(keep)
+    assert keep.exists() and recent.exists() and not stale.exists()

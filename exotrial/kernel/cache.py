@@ -27,7 +27,19 @@ def cache_dir() -> Path:
                             "exotrial"))
     path = Path(base) / f"kernels-{h.hexdigest()[:16]}"
     path.mkdir(parents=True, exist_ok=True)
+    os.utime(path)  # last used now: what _prune goes by
+    _prune(path)
     return path
+
+
+def _prune(keep: Path, days: float = 30.0) -> None:
+    """Other versions' kernels (~0.3 MB each) unused for ``days`` are removed."""
+    import shutil
+    import time
+
+    for old in keep.parent.glob("kernels-*"):
+        if old != keep and time.time() - old.stat().st_mtime > days * 86400:
+            shutil.rmtree(old, ignore_errors=True)
 
 
 def compiled_already() -> bool:
