@@ -28,19 +28,19 @@ class ErrorFit:
         return self.zeta_E * self.omega_nE  # eq. (19)
 
 
-def _poles(zeta: float, wn: float) -> tuple[complex, complex, complex]:
-    """λ1,2 of eq. (18) and sqrt(ζ² - 1)."""
+def _poles(zeta: float, wn: float) -> tuple[complex, complex, complex, float]:
+    """λ1,2 of eq. (18), sqrt(ζ² - 1) and the ζ they were computed with."""
     if abs(zeta - 1.0) < 1e-6:
         zeta = 1.0 + 1e-6  # repeated pole: nudge (the fit cannot tell the difference)
     disc = np.sqrt(complex(zeta * zeta - 1.0))
-    return wn * (-zeta + disc), wn * (-zeta - disc), disc
+    return wn * (-zeta + disc), wn * (-zeta - disc), disc, zeta
 
 
 def model_error(t: np.ndarray, Omega_ref: float, K_E: float, zeta: float, wn: float,
                 alpha: float) -> np.ndarray:
     """e_x(t) of eqs. (16)-(18) for a ramp target, in closed form by partial fractions:
     ``Ω K (s+α) / (s (s-λ1)(s-λ2))`` with λ1,2 the poles of eq. (18)."""
-    l1, l2, _ = _poles(zeta, wn)
+    l1, l2, _, _ = _poles(zeta, wn)
     tt = t - t[0]
     y = (alpha / (l1 * l2) + (l1 + alpha) / (l1 * (l1 - l2)) * np.exp(l1 * tt)
          + (l2 + alpha) / (l2 * (l2 - l1)) * np.exp(l2 * tt))
@@ -52,9 +52,7 @@ def model_error_jacobian(t: np.ndarray, Omega_ref: float, K_E: float, zeta: floa
     """∂e_x/∂(K_E, ζ_E, ω_n,E, α_E) of :func:`model_error`, (len(t), 4), differentiated in
     closed form through the poles (a quarter of the model evaluations a finite-difference
     Jacobian needs; tests/test_analysis.py checks it against one)."""
-    if abs(zeta - 1.0) < 1e-6:
-        zeta = 1.0 + 1e-6
-    l1, l2, disc = _poles(zeta, wn)
+    l1, l2, disc, zeta = _poles(zeta, wn)
     tt = t - t[0]
     e1, e2 = np.exp(l1 * tt), np.exp(l2 * tt)
     d12 = l1 - l2

@@ -1,6 +1,6 @@
 """The session side of the device worker: start it, command it, read its samples and events.
 
-:class:`DeviceClient` spawns the worker process (:func:`exotrial.device.worker.worker_main`),
+:class:`DeviceClient` starts the worker process (:func:`exotrial.device.worker.worker_main`),
 sends commands over a pipe, reads samples from the shared-memory ring, and drains the worker's
 events all the time on a thread of its own (between trials the worker streams idle status, and
 a full pipe must never block the loop). A silent worker is reported after 80 ms and given up
