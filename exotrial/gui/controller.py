@@ -9,6 +9,7 @@ from PySide6.QtGui import QGuiApplication
 from PySide6.QtWidgets import QApplication, QMessageBox
 
 from ..device.unreachable import RigUnreachable
+from ..kernel.cache import first_run_notice
 from ..protocol import ProtocolError
 from ..protocol.bundled import bundled_dir
 from ..session.runner import MAX_TRIES, State
@@ -42,6 +43,7 @@ class GuiController:
         self.exit_code = 0
         self.shots_taken = False
         self.looping = False  # app.exec() is running (main sets it)
+        self.first_run = ""  # the kernels' first compile, announced before the wait
 
     def start(self) -> bool:
         a = self.args
@@ -74,7 +76,8 @@ class GuiController:
         self.bridge.event.connect(self.on_event)
         print(f"exotrial-gui: session {self.runner.s.store.folder}", flush=True)
         for notice in self.runner.notices:
-            print(f"exotrial-gui: {notice}", flush=True)
+            if notice != self.first_run:  # said already, before the wait
+                print(f"exotrial-gui: {notice}", flush=True)
             self.window.log_line(notice)
         if a.auto:
             self.auto = QTimer()
@@ -92,6 +95,9 @@ class GuiController:
                                        values["out"], a.seed, values["operator"], clock))
         except (ProtocolError, StorageError, InvalidId, RigChanged) as e:
             return str(e)
+        self.first_run = first_run_notice()
+        if self.first_run:  # the window is not up yet: the terminal hears it now, the log later
+            print(f"exotrial-gui: {self.first_run}", flush=True)
         try:
             bring_up(self.runner, new=not values["resume"])
         except RigUnreachable as e:

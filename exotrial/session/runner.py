@@ -146,6 +146,7 @@ class SessionRunner:
         if self.device is None:
             notice = first_run_notice()
             if notice:  # the worker will compile its loop: say so before the wait
+                self.notices.append(notice)
                 self.emit("notice", message=notice)
             self.device = DeviceClient(self.worker_config)
             self._record_rig(self.device.ready_info)
