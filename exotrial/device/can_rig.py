@@ -532,8 +532,11 @@ class CanRig(can.Listener):
             self.simulation.show(e_x, cursor_speed, target_speed)
 
     def advance(self) -> None:
-        """This tick's transmit (RPDO, SYNC, host heartbeat) and the answer to the SYNC."""
-        self._check_drive_heartbeat()
+        """This tick's transmit (RPDO, SYNC, host heartbeat) and the answer to the SYNC; then
+        the drive's heartbeat judged, once every frame waiting has been read (after a stall of
+        the host the drive's heartbeats and its EMCY are in the queue: judged before reading
+        them, a host stall would read as the drive's silence; the fault's quick stop goes out
+        the next tick, 1 ms later)."""
         # a fault: quick stop; UNCOUPLED or between trials: 'ready to switch on' (power off)
         cw = CW_QUICK_STOP if self.fault else (CW_ENABLE if self.enabled else CW_SHUTDOWN)
         per_mille = round(self.tau / self.cfg.rated_torque_Nm * 1000)
@@ -546,6 +549,7 @@ class CanRig(can.Listener):
                 self._set_fault(f"no TPDO from the drive for {self._lost} ticks")
         if self.bus.state == can.BusState.ERROR:
             self._set_fault("CAN bus-off")
+        self._check_drive_heartbeat()
 
     def disable(self) -> None:
         """Quick stop and zero torque, now."""

@@ -123,6 +123,8 @@ class GuiController:
         """--auto: press what an operator would press, through the same buttons."""
         r, w = self.runner, self.window
         if r.state is State.DONE and not self.bridge.busy:
+            if self.args.screenshot and not self.shots_taken:  # every trial was over between
+                self.screenshots(Path(self.args.screenshot))  # two looks: the last one's plots
             self.finish(0)
         elif r.state is State.FAULT and not self.bridge.busy:
             last = r.results[-1] if r.results else None
