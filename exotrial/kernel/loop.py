@@ -215,18 +215,18 @@ def cross_check(f, p, plp, t, theta, acc, tau_s, tau_cmd):
 
 
 @njit(inline=True)
-def fresh_and_stale(lp_, f, t, r):
+def fresh_and_stale(L, f, t, r):
     """Sensor freshness over the trial and the SENSOR_STALE trip (:meth:`TrialLoop.tick`)."""
     age_tau, age_imu = t - r[kw.TORQUE_T], t - r[kw.IMU_T]
     if age_tau == 0.0:
-        lp_[L_TQ_NEW] += 1.0
-    elif age_tau > lp_[L_TQ_AGE]:
-        lp_[L_TQ_AGE] = age_tau
+        L[L_TQ_NEW] += 1.0
+    elif age_tau > L[L_TQ_AGE]:
+        L[L_TQ_AGE] = age_tau
     if age_imu == 0.0:
-        lp_[L_IMU_NEW] += 1.0
-    elif age_imu > lp_[L_IMU_AGE]:
-        lp_[L_IMU_AGE] = age_imu
-    tq_old = lp_[L_COUPLED] != 0.0 and age_tau > f[TORQUE_MAX_AGE]
+        L[L_IMU_NEW] += 1.0
+    elif age_imu > L[L_IMU_AGE]:
+        L[L_IMU_AGE] = age_imu
+    tq_old = L[L_COUPLED] != 0.0 and age_tau > f[TORQUE_MAX_AGE]
     if (tq_old or age_imu > f[IMU_MAX_AGE]) and f[TRIP_CODE] == 0.0:
         which, age = (1.0, age_tau) if tq_old else (2.0, age_imu)
         trip(f, SENSOR_STALE, t, age_tau * 1e3, age_imu * 1e3, which, age, 0.0)
