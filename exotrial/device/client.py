@@ -40,7 +40,7 @@ class DeviceClient:
     def __init__(self, cfg: WorkerConfig):
         start_early()  # the forkserver loads while the controller is designed
         ctx = worker_context()
-        if cfg.design is None:  # designed here, once per process: the worker never imports
+        if cfg.design is None:  # designed here, on the session side: the worker never imports
             from ..control.design import design  # the design libraries (~1 s of its start)
             from ..control.params import ControllerParams, DriveModel
 

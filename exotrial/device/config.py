@@ -5,8 +5,7 @@ from __future__ import annotations
 
 from dataclasses import asdict
 
-from ..control.design import design
-from ..control.params import ControllerParams, DriveModel
+from ..control.params import ControllerParams
 from .rigfile import RigFile
 from .safety import SafetyLimits
 from .worker import WorkerConfig
@@ -30,11 +29,7 @@ def safety_limits(rig: RigFile, ctl: ControllerParams, torque_limit: float, angl
 
 def worker_config(rig: RigFile, ctl: ControllerParams, limits: SafetyLimits, seed: int,
                   clock: str, rig_file: str = "", nobody: bool = False) -> WorkerConfig:
-    """The worker's configuration, with the controller designed here (the worker then never
-    imports the design libraries)."""
-    drive = rig.drive.model_dump()
-    return WorkerConfig(drive, ctl.model_dump(), asdict(limits), seed, clock,
+    return WorkerConfig(rig.drive.model_dump(), ctl.model_dump(), asdict(limits), seed, clock,
                         rig.backend, can=rig.can.model_dump() if rig.can else None,
                         truth=rig.plant_truth().model_dump(), rig_file=rig_file,
-                        nobody=nobody, imu=rig.imu.model_dump(),
-                        design=asdict(design(DriveModel(**drive), ctl)))
+                        nobody=nobody, imu=rig.imu.model_dump())

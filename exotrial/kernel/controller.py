@@ -28,7 +28,7 @@ from ..control.admittance import (
     BV3,
     BV4,
 )
-from ..control.controller import Controller
+from ..control.controller import Controller, LowPass
 from ..control.design import Design
 from ..control.params import ControllerParams, DriveModel
 from .jit import njit
@@ -130,9 +130,19 @@ def pack(ctl: Controller) -> tuple[np.ndarray, np.ndarray]:
     adm = ctl.adm
     c = np.array([getattr(ctl, n) for n in _PARAMS] + [adm.c_theta, adm.c_omega, adm.c_u]
                  + [getattr(ctl, n) for n in _STATE] + [getattr(adm, n) for n in _ADM])
-    lp = np.array([list(s) + [z1, z2] for s, z1, z2 in zip(ctl.lp._sos, ctl.lp._z1,
-                                                              ctl.lp._z2, strict=True)])
-    return c, lp
+    return c, lowpass_array(ctl.lp)
+
+
+def lowpass_array(lp: LowPass) -> np.ndarray:
+    """A :class:`LowPass` as rows ``(b0, b1, b2, a1, a2, z1, z2)``, one per section."""
+    return np.array([list(s) + [z1, z2] for s, z1, z2 in zip(lp._sos, lp._z1, lp._z2,
+                                                              strict=True)])
+
+
+def unpack_lowpass(a: np.ndarray, lp: LowPass) -> None:
+    """Write :func:`lowpass_array`'s state back into the :class:`LowPass`."""
+    lp._z1[:] = a[:, 5].tolist()
+    lp._z2[:] = a[:, 6].tolist()
 
 
 def unpack(c: np.ndarray, lp: np.ndarray, ctl: Controller) -> None:
@@ -141,8 +151,7 @@ def unpack(c: np.ndarray, lp: np.ndarray, ctl: Controller) -> None:
         setattr(ctl, n, float(c[TH_PRED + i]))
     for i, n in enumerate(_ADM):
         setattr(ctl.adm, n, float(c[ADM_TH + i]))
-    ctl.lp._z1[:] = lp[:, 5].tolist()
-    ctl.lp._z2[:] = lp[:, 6].tolist()
+    unpack_lowpass(lp, ctl.lp)
 
 
 class _AdmittanceView:

@@ -111,7 +111,7 @@ class FastTrial:
         self.m = _mech_array(rig.mech)
         self.r = _rig_array(rig)
         self.s, self.vis = _subject_arrays(rig.subject)
-        self.f, self.ebuf = self._safety_arrays(loop.safety)
+        self.f, self.ebuf = _safety_arrays(loop.safety)
         self.p, self.plp = _plausibility_arrays(loop.plausibility)
         self.ts, self.tbuf = _task_arrays(loop.task)
         self.L = np.array([loop.dt, loop.n, loop.k, loop.t, loop.I_c, loop.theta_imu,
@@ -119,18 +119,6 @@ class FastTrial:
                            *loop._fresh, 0.0])
         self.sw = np.array(loop._switch, dtype=float).reshape(-1, 2)
         self.swk = np.full(len(self.sw), -1, dtype=np.int64)
-
-    def _safety_arrays(self, sa: sf.Safety) -> tuple[np.ndarray, np.ndarray]:
-        lim, tr = sa.lim, sa.tripped
-        f = np.array([lim.torque_limit, lim.angle_min, lim.angle_max, lim.velocity_limit,
-                      lim.energy_budget_J, lim.osc_rms_Nm, lim.stale_s, lim.stale_torque_Nm,
-                      lim.hard_margin_rad, sa._a, sa._k_osc, lim.torque_max_age_s,
-                      lim.imu_max_age_s, lim.imu_disagree_max, lim.torque_disagree_max,
-                      lim.plausible_for_s, tr.code if tr else 0.0, tr.t if tr else 0.0,
-                      0.0, 0.0, 0.0, 0.0, 0.0, sa.flags, sa.hold_zero, sa._e_i, sa._e_sum,
-                      sa._lp, sa._osc_ms, sa.peak_energy_J, sa.peak_osc_Nm, sa._last_theta,
-                      sa._same_s])
-        return f, np.array(sa._e_buf)
 
     # ---- arrays -> objects ---------------------------------------------------------------
     def pull(self) -> None:
@@ -174,6 +162,19 @@ class FastTrial:
     def hold_zero(self) -> None:
         """A controlled end: torque 0 from the next tick on (:attr:`Safety.hold_zero`)."""
         self.f[kl.HOLD_ZERO] = 1.0
+
+
+def _safety_arrays(sa: sf.Safety) -> tuple[np.ndarray, np.ndarray]:
+    lim, tr = sa.lim, sa.tripped
+    f = np.array([lim.torque_limit, lim.angle_min, lim.angle_max, lim.velocity_limit,
+                  lim.energy_budget_J, lim.osc_rms_Nm, lim.stale_s, lim.stale_torque_Nm,
+                  lim.hard_margin_rad, sa._a, sa._k_osc, lim.torque_max_age_s,
+                  lim.imu_max_age_s, lim.imu_disagree_max, lim.torque_disagree_max,
+                  lim.plausible_for_s, tr.code if tr else 0.0, tr.t if tr else 0.0,
+                  0.0, 0.0, 0.0, 0.0, 0.0, sa.flags, sa.hold_zero, sa._e_i, sa._e_sum,
+                  sa._lp, sa._osc_ms, sa.peak_energy_J, sa.peak_osc_Nm, sa._last_theta,
+                  sa._same_s])
+    return f, np.array(sa._e_buf)
 
 
 def _trip_detail(code: int, f: np.ndarray, dt: float) -> str:
@@ -241,9 +242,7 @@ def _pull_subject(s: np.ndarray, vis: np.ndarray, subject) -> None:
 def _plausibility_arrays(pl) -> tuple[np.ndarray, np.ndarray]:
     p = np.array([pl.dt, pl.J_d, pl.b_m, *pl._th, *pl._prev, *pl._over, pl.peak_imu,
                   pl.peak_torque, pl.imu_err, pl.torque_err])
-    plp = np.array([[list(s) + [z1, z2] for s, z1, z2 in zip(lp._sos, lp._z1, lp._z2,
-                                                              strict=True)] for lp in pl._lp])
-    return p, plp
+    return p, np.array([kc.lowpass_array(lp) for lp in pl._lp])
 
 
 def _pull_plausibility(p: np.ndarray, plp: np.ndarray, pl) -> None:
@@ -253,7 +252,7 @@ def _pull_plausibility(p: np.ndarray, plp: np.ndarray, pl) -> None:
     pl.peak_imu, pl.peak_torque = float(p[kl.P_PEAK_IMU]), float(p[kl.P_PEAK_TQ])
     pl.imu_err, pl.torque_err = float(p[kl.P_IMU_ERR]), float(p[kl.P_TQ_ERR])
     for lp, a in zip(pl._lp, plp, strict=True):
-        lp._z1[:], lp._z2[:] = a[:, 5].tolist(), a[:, 6].tolist()
+        kc.unpack_lowpass(a, lp)
 
 
 def _task_arrays(task) -> tuple[np.ndarray, np.ndarray]:
