@@ -143,6 +143,23 @@ def test_catch_ratios_average_each_subject_first_over_two_windows():
     assert set(c["windows"]) == {"ic_off_window", "ic_off_window_tc", "ic_off", "ic_off_whole"}
 
 
+def test_alpha_E_compared_by_per_subject_differences():
+    from exotrial.analysis.stats import paired_differences
+
+    rows = []
+    for subj, (b, a) in {"s1": (0.01, -0.30), "s2": (-0.02, -0.10), "s3": (0.001, -0.2)}.items():
+        for cond, v in (("UNCOUPLED", 0.0), ("BASELINE", b), ("ASSIST", a)):
+            for trial, dv in ((1, 9.0), (2, -0.01), (3, 0.01)):  # trial 1: adaptation, dropped
+                rows.append({"subject": subj, "condition": cond, "trial": trial,
+                             "dropped": trial == 1, "outcome": "complete", "catch": "",
+                             "alpha_E": v + dv})
+    d = paired_differences(pd.DataFrame(rows), "alpha_E")
+    assert d["B,A"]["per_subject"]["s1"] == pytest.approx(-0.31)
+    assert d["B,A"]["mean"] == pytest.approx((-0.31 - 0.08 - 0.201) / 3)
+    assert d["B,A"]["n"] == 3 and d["by_condition"]["ASSIST"]["mean"] == pytest.approx(-0.2)
+    # eq. (12)'s ratio would divide by BASELINE's near-zero means: -3100 %, +400 %, -20100 %
+
+
 def test_grading_against_the_paper():
     from exotrial.analysis.grading import grade, score
 
@@ -154,6 +171,11 @@ def test_grading_against_the_paper():
                             "f_c_tr": {"percentage_variation": pv(-15.0, 1.0, 17.0)},
                             "rms_e_x_ss": {"percentage_variation": pv(60.0, 150.0, 40.0)},
                             "alpha_E": {"percentage_variation": pv(1.0, 2.0, -5.0)}},
+               # alpha_E is graded on per-subject differences, not the ratio of eq. (12): a
+               # positive zero in ASSIST (subjects behind in steady state) misses the target
+               "alpha_E_paired": {"B,A": {"mean": 0.05, "sem": 0.02, "n": 6},
+                                  "by_condition": {"ASSIST": {"mean": 0.08},
+                                                   "BASELINE": {"mean": 0.03}}},
                "I_c_calibrated": {"mean": -0.14, "per_subject": {
                    "s1": -0.12, "s2": -0.13, "s3": -0.14, "s4": -0.15, "s5": -0.15, "s6": -0.18}},
                "catch": {"ic_off_whole": {"mean": 0.95, "sem": 0.01, "n": 6},
@@ -163,7 +185,11 @@ def test_grading_against_the_paper():
     assert g["t_c, BASELINE vs UNCOUPLED (%)"] is True
     assert g["t_c, BASELINE vs UNCOUPLED: between-subject s.d. (pp)"] is True  # 8 × √6 = 19.6
     assert g["calibrated I_c: subjects within -0.16 to -0.11 (kg m²)"] is True  # 5 of 6
-    assert g["alpha_E, ASSIST vs BASELINE (%)"] is False  # -5 %: smaller in ASSIST
+    assert g["alpha_E, ASSIST − BASELINE (1/s, per-subject means)"] is False
+    summary["alpha_E_paired"]["B,A"]["mean"] = -0.2  # the paper's right-plane zero
+    assert {r.measure: r.inside for r in grade(summary)}[
+        "alpha_E, ASSIST − BASELINE (1/s, per-subject means)"] is True
+    summary["alpha_E_paired"]["B,A"]["mean"] = 0.05
     assert g["#4, #8: Ω_h(I_c = 0) / steady state [t_c, 15] s"] is None  # not computable
     assert score(grade(summary)) == "11 of 13 targets inside (1 not computable)"
 

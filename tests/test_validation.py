@@ -79,6 +79,7 @@ def test_removing_ic_slows_and_assist_tracks_worst(summary):
 #: outlier trial); the others are printed, listed in the README's simulation notes and the
 #: issue, not asserted: the between-subject spread of t_c (10-26 pp), ASSIST vs UNCOUPLED (-5
 #: to +17 %), #11 / #10 (0.82-0.93), the #4, #8 ratios (0.91-1.01, about 1) and alpha_E
+#: (positive in ASSIST: the simulated subjects end behind the target, the paper's ahead)
 HELD = ("t_c, BASELINE vs UNCOUPLED (%)", "t_c, ASSIST vs BASELINE (%)",
         "calibrated I_c: subjects within -0.16 to -0.11 (kg m²)", "calibrated I_c: mean (kg m²)",
         "f_c, BASELINE vs UNCOUPLED (%)",

@@ -2,7 +2,10 @@
 target it sets for a simulated study of 6 subjects, and whether ours falls inside.
 
 Targets (issue 15): the paper's mean ± 1 s.e.m. where it gives both; its direction (below 1,
-below 0) where it gives only a direction; its range for the calibrated I_c. A target whose
+below 0) where it gives only a direction; its range for the calibrated I_c. alpha_E is graded
+as the paper shows it (Figure 12(b), per-condition means; eq. 18's zero at ``s = -alpha_E`` is in
+the right half-plane when alpha_E < 0, the subjects ahead of the target in steady state), by the
+per-subject difference ASSIST − BASELINE. A target whose
 measure could not be computed (too few subjects, no catch trials) is graded "n/a", never passed.
 """
 
@@ -74,7 +77,9 @@ def grade(summary: dict) -> list[Grade]:
           Grade("#4, #8: Ω_h(I_c = 0) / steady state [t_c, 15] s", "< 1 (p = 0.034)",
                 _ms(c.get("ic_off_window_tc")), "< 1",
                 _below(c.get("ic_off_window_tc", {}).get("mean", math.nan), 1.0))]
-    f_c, e_x, alpha = pv["f_c_tr"], pv["rms_e_x_ss"], pv["alpha_E"]
+    f_c, e_x = pv["f_c_tr"], pv["rms_e_x_ss"]
+    alpha = summary.get("alpha_E_paired") or {}
+    a_by, a_ba = alpha.get("by_condition", {}), alpha.get("B,A", {})
     g += [Grade("f_c, BASELINE vs UNCOUPLED (%)", "lower in BASELINE", _fmt(f_c["U,B"]["mean"]),
                 "< 0", _below(f_c["U,B"]["mean"], 0.0)),
           Grade("f_c, ASSIST vs BASELINE (%)", "recovers in ASSIST", _fmt(f_c["B,A"]["mean"]),
@@ -82,8 +87,10 @@ def grade(summary: dict) -> list[Grade]:
           Grade("steady-state RMS e_x: ASSIST vs UNCOUPLED and BASELINE (%)", "highest in ASSIST",
                 f"{_fmt(e_x['U,A']['mean'])}, {_fmt(e_x['B,A']['mean'])}", "both > 0",
                 _both_positive(e_x["U,A"]["mean"], e_x["B,A"]["mean"])),
-          Grade("alpha_E, ASSIST vs BASELINE (%)", "larger in ASSIST (§3.2.4)",
-                _fmt(alpha["B,A"]["mean"]), "> 0", _below(-alpha["B,A"]["mean"], 0.0))]
+          Grade("alpha_E, ASSIST − BASELINE (1/s, per-subject means)", "right-plane zero in "
+                "ASSIST: alpha_E clearly negative, near 0 in BASELINE (§3.2.4, Fig. 12(b), "
+                "p = 0.044)", _alpha(a_ba, a_by), "< 0",
+                _below(a_ba.get("mean", math.nan), 0.0))]
     return g
 
 
@@ -91,6 +98,14 @@ def _ms(d: dict | None) -> str:
     if not d or not math.isfinite(d.get("mean", math.nan)):
         return "—"
     return f"{d['mean']:.3f} ± {_fmt(d.get('sem', math.nan), '{:.3f}')} (n={d.get('n', 0)})"
+
+
+def _alpha(diff: dict, by: dict) -> str:
+    if not math.isfinite(diff.get("mean", math.nan)):
+        return "—"
+    a, b = (by.get(c, {}).get("mean", math.nan) for c in ("ASSIST", "BASELINE"))
+    return (f"{diff['mean']:+.3f} ± {_fmt(diff.get('sem', math.nan), '{:.3f}')} "
+            f"(ASSIST {_fmt(a, '{:+.3f}')}, BASELINE {_fmt(b, '{:+.3f}')})")
 
 
 def _both_positive(a: float, b: float) -> bool | None:

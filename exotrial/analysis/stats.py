@@ -6,6 +6,8 @@
   their first 15 s being ordinary ASSIST (our reading, written down here).
 * eq. (12): ``R^{X,Y}_s = (mean_Y - mean_X)/mean_X × 100`` for (U,B), (B,A), (U,A).
 * eq. (13): the mean of R over subjects and its s.e.m. ``S/√N_s``.
+* alpha_E, which the paper shows as per-condition means (Figure 12(b)), is compared between
+  conditions by per-subject differences (:func:`paired_differences`), not by eq. (12).
 * ANOVA: ``measure ~ C(condition) + C(subject) + C(trial)`` on the trials that enter eq. (11),
   type-II sums of squares (statsmodels).
 """
@@ -52,6 +54,31 @@ def percentage_variations(trials: pd.DataFrame, measure: str) -> dict:
         sem = float(R.std(ddof=1) / math.sqrt(n)) if n > 1 else math.nan
         out[name] = {"mean": float(R.mean()) if n else math.nan, "sem": sem, "n": n,
                      "per_subject": {str(k): float(v) for k, v in R.items()}}
+    return out
+
+
+def paired_differences(trials: pd.DataFrame, measure: str) -> dict:
+    """For each pair, the per-subject difference of condition means ``mean_Y - mean_X``, its
+    mean over subjects, s.e.m. and N_s, and each condition's mean of subject means.
+
+    For a measure whose reference condition sits near zero, as alpha_E in UNCOUPLED and
+    BASELINE (§3.2.4: "nearly zero"), eq. (12)'s ratio divides by noise; the paper shows alpha_E
+    as per-condition means (Figure 12(b)), and so do we."""
+    means = subject_means(trials, measure)
+    out: dict = {"by_condition": {}}
+    for c in CONDITIONS:
+        col = means[c].dropna() if c in means else pd.Series(dtype=float)
+        n = len(col)
+        out["by_condition"][c] = {
+            "mean": float(col.mean()) if n else math.nan, "n": n,
+            "sem": float(col.std(ddof=1) / math.sqrt(n)) if n > 1 else math.nan}
+    for name, (x, y) in PAIRS.items():
+        d = (means[y] - means[x]).dropna() if x in means and y in means else pd.Series(
+            dtype=float)
+        n = len(d)
+        out[name] = {"mean": float(d.mean()) if n else math.nan, "n": n,
+                     "sem": float(d.std(ddof=1) / math.sqrt(n)) if n > 1 else math.nan,
+                     "per_subject": {str(k): float(v) for k, v in d.items()}}
     return out
 
 

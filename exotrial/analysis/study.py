@@ -15,7 +15,7 @@ from ..storage import StorageError, find_sessions, read_session
 from ..taskmath import cursors, omega_h
 from .hilbert import swing_mode
 from .measures import COLUMNS, Trial, measure
-from .stats import anova, catch_ratios, percentage_variations
+from .stats import anova, catch_ratios, paired_differences, percentage_variations
 
 SERIES_RATE_HZ = 20.0  # time histories for Figures 9 and 11, averaged on a common grid
 MEASURES = ("t_c", "Omega_h_tr", "f_c_tr", "A_c_tr", "rms_e_x_ss", "sigma_E", "alpha_E")
@@ -201,6 +201,7 @@ def summary(study: Study) -> dict:
     out["alpha_E_by_condition"] = {
         c: _ms(study.trials[study.trials["condition"] == c]["alpha_E"])
         for c in ("UNCOUPLED", "BASELINE", "ASSIST")}
+    out["alpha_E_paired"] = paired_differences(study.trials, "alpha_E")
     out["catch"] = catch_ratios(study.trials) | {"paper": PAPER["catch"]}
     out["catch"]["p_ic_off_window"] = _catch_p(a, "Omega_h_ss")
     out["catch"]["p_ic_off_window_tc"] = _catch_p(a, "Omega_h_ss_tc")
