@@ -1,8 +1,9 @@
 """A simulated study on the paper's protocol, serial and across cores (issue 16).
 
 Prints, for N subjects (default 6): the simulation's wall time with --jobs 1 and --jobs J
-(default: the number of cores), the analysis's with each, and whether the parallel results equal
-the serial ones; with a third argument M, M more subjects simulated with --jobs J only.
+(default: the number of cores), the analysis's with each, the study graded against the paper
+(issue 15's table), and whether the parallel results equal the serial ones; with a third
+argument M, M more subjects simulated with --jobs J only.
 Targets (issue 16): 6 subjects simulated and analysed <= 10 s on 2 cores; 100 subjects
 simulated <= 2 minutes.
 Run: python bench/study.py [N] [J] [M]   (the issue's figures: python bench/study.py 6 2 100)
@@ -11,6 +12,7 @@ Run: python bench/study.py [N] [J] [M]   (the issue's figures: python bench/stud
 from __future__ import annotations
 
 import io
+import json
 import os
 import sys
 import tempfile
@@ -20,6 +22,7 @@ from pathlib import Path
 
 import pandas as pd
 
+from exotrial.analysis import grading
 from exotrial.cli.analyze import main as analyze
 from exotrial.cli.run import main as run
 
@@ -49,6 +52,9 @@ if __name__ == "__main__":
             out[j] = pd.read_csv(tmp / f"a{j}" / "trials.csv")
             print(f"{n} subjects, --jobs {j}: simulated in {sim:.1f} s, analysed in {ana:.1f} s, "
                   f"total {sim + ana:.1f} s wall (target <= 10 s for 6 on 2 cores)")
+        summary = json.loads((tmp / "a1" / "summary.json").read_text())
+        print(f"graded against the paper (issue 15): {summary['grading']['score']}")
+        print(grading.table(summary["grading"]["rows"]))
         cols = [c for c in out[1].columns if c != "session"]
         same = out[1][cols].equals(out[jobs][cols])
         print(f"parallel trials table equals the serial one: {same}")

@@ -161,7 +161,7 @@ def test_alpha_E_compared_by_per_subject_differences():
 
 
 def test_grading_against_the_paper():
-    from exotrial.analysis.grading import grade, score
+    from exotrial.analysis.grading import grade, score, table
 
     def pv(ub, ua, ba, n=6, sem=8.0):
         return {"U,B": {"mean": ub, "sem": sem, "n": n}, "U,A": {"mean": ua, "sem": sem, "n": n},
@@ -192,6 +192,11 @@ def test_grading_against_the_paper():
     summary["alpha_E_paired"]["B,A"]["mean"] = 0.05
     assert g["#4, #8: Ω_h(I_c = 0) / steady state [t_c, 15] s"] is None  # not computable
     assert score(grade(summary)) == "11 of 13 targets inside (1 not computable)"
+    lines = table([r.as_dict() for r in grade(summary)]).splitlines()
+    assert len(lines) == 13
+    assert lines[0].split()[0] == "inside" and "(target +20.5 to +62.9)" in lines[0]
+    assert [ln.split()[0] for ln in lines].count("OUTSIDE") == 1  # alpha_E
+    assert lines[8].split()[0] == "n/a" and "#4, #8" in lines[8]
 
 
 def test_end_to_end_study(tmp_path):

@@ -119,3 +119,12 @@ def score(grades: list[Grade]) -> str:
     inside = sum(g.inside is True for g in grades)
     na = sum(g.inside is None for g in grades)
     return f"{inside} of {len(grades)} targets inside" + (f" ({na} not computable)" if na else "")
+
+
+def table(rows: list[dict]) -> str:
+    """The grading as plain text, one measure a line: inside / OUTSIDE / n/a, the measure, ours
+    and the target (what ``exotrial-analyze`` and ``bench/study.py`` print)."""
+    mark = {True: "inside ", False: "OUTSIDE", None: "n/a    "}
+    width = max((len(r["measure"]) for r in rows), default=0)
+    return "\n".join(f"  {mark[r['inside']]}  {r['measure']:<{width}}  {r['ours']}  "
+                     f"(target {r['target']})" for r in rows)

@@ -38,6 +38,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"passive leg (I_h {leg.I_h}, b_h {leg.b_h}, k {leg.k_h + leg.k_grav} N m/rad) "
               f"stable down to I_c = {most_negative_stable_ic(leg):.3f} kg m^2")
         return EXIT_OK
+    from ..analysis import grading
     from ..analysis.figures import all_figures
     from ..analysis.report import write_report
     from ..analysis.study import analyse, write_tables
@@ -78,6 +79,7 @@ def main(argv: list[str] | None = None) -> int:
     print("t_c variations: " + ", ".join(f"{k} {v['mean']:+.1f} ± {v['sem']:.1f} %"
                                          for k, v in tc.items()))
     print(f"graded against the paper: {summary['grading']['score']} (report.html)")
+    print(grading.table(summary["grading"]["rows"]))
     return EXIT_OK
 
 
