@@ -27,10 +27,11 @@ from .controller import CompiledController
 
 _SUBJECT_PARAMS = ("a_max", "a_brake", "v_max", "w", "Omega_comfort", "K_e", "K_p", "K_i",
                    "noise", "brake_threshold", "A_comfort", "prop_tau_s", "K_cc", "B_cc",
-                   "cc_onset", "cc_full", "cc_rise_s", "cc_relax_s")
-_SUBJECT_STATE = ("effort", "integ", "tau", "noise_state", "prop_ms", "p_brake", "p_total",
-                  "p_brake_all", "p_total_all", "hard_time", "difficulty", "_vi",
-                  "Omega_ref_seen", "t", "_tick", "cocontraction", "sprint")
+                   "cc_share", "cc_s", "learn_s")
+_SUBJECT_STATE = ("effort", "integ", "tau", "noise_state", "prop_ms", "p_brake_all",
+                  "p_total_all", "hard_time", "difficulty", "_vi", "Omega_ref_seen", "t",
+                  "_tick", "cocontraction", "sprint", "I_hat", "b_hat", "omega_prev",
+                  "total_prev")
 _MECH_STATE = ("th_m", "om_m", "th", "om", "th_h", "om_h", "acc", "acc_h", "tau_s", "tau_b")
 _TRIP_VALUES = {sf.NONFINITE: ("tau", "theta", "omega", "tau_s"), sf.VELOCITY: ("omega",),
                 sf.SENSOR: ("tau_s", "theta"), sf.ANGLE_HARD: ("theta",),
@@ -225,8 +226,8 @@ def _pull_rig(r: np.ndarray, rig) -> None:
 
 def _subject_arrays(subject) -> tuple[np.ndarray, np.ndarray]:
     p = subject.p
-    s = np.array([getattr(p, n) for n in _SUBJECT_PARAMS] + [subject.dt]
-                 + [getattr(subject, n) for n in _SUBJECT_STATE])
+    s = np.array([getattr(p, n) for n in _SUBJECT_PARAMS] + [p.leg.b_h, p.leg.k_grav, p.leg.k_h]
+                 + [subject.dt] + [getattr(subject, n) for n in _SUBJECT_STATE])
     return s, np.array(subject._vis, dtype=float).reshape(-1, 2)
 
 

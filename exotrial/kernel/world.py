@@ -13,7 +13,7 @@ import math
 import numpy as np
 
 from ..sim.plant import K_LIMIT, KNEE_EXTENSION_LIMIT, KNEE_FLEXION_LIMIT
-from ..sim.subject import PERCEIVE_EVERY
+from ..sim.subject import B_HAT_MAX, I_HAT_MAX, I_HAT_MIN, LEARN_FROM, PERCEIVE_EVERY
 from .jit import njit
 
 # mechanics: parameters, then state
@@ -27,10 +27,10 @@ MECH_SIZE = 26
 RIG_SIZE = 26
 # subject: parameters, then state
 (A_MAX, A_BRAKE, V_MAX, W, OM_COMFORT, K_E, K_P, K_I, NOISE, BRAKE_TH, A_COMFORT, PROP_TAU,
- K_CC, B_CC, CC_ONSET, CC_FULL, CC_RISE, CC_RELAX, S_DT, EFFORT, INTEG, TAU, NOISE_STATE,
- PROP_MS, P_BRAKE, P_TOTAL, P_BRAKE_ALL, P_TOTAL_ALL, HARD_TIME, DIFFICULTY, VI,
- OM_REF_SEEN, S_T, TICK, COCON, SPRINT) = range(36)
-SUBJECT_SIZE = 36
+ K_CC, B_CC, CC_SHARE, CC_S, LEARN_S, LEG_B, LEG_KG, LEG_KH, S_DT, EFFORT, INTEG, TAU,
+ NOISE_STATE, PROP_MS, P_BRAKE_ALL, P_TOTAL_ALL, HARD_TIME, DIFFICULTY, VI, OM_REF_SEEN, S_T,
+ TICK, COCON, SPRINT, I_HAT, B_HAT, OM_PREV, TOT_PREV) = range(40)
+SUBJECT_SIZE = 40
 
 
 @njit(inline=True)
@@ -161,6 +161,8 @@ def subject_step(s, vis, g_buf, g_i, theta, omega):
     cmd *= 1.0 + s[NOISE] * 3.0 * s[NOISE_STATE]
     s[TAU] += (dt / 0.04) * (cmd - s[TAU])
     total = s[TAU] - s[COCON] * (s[B_CC] * omega + s[K_CC] * theta)
+    subject_learn(s, theta, omega)
+    s[OM_PREV], s[TOT_PREV] = omega, total
     s[TICK] += 1.0
     if s[TICK] >= PERCEIVE_EVERY:
         s[TICK] = 0.0
@@ -169,20 +171,31 @@ def subject_step(s, vis, g_buf, g_i, theta, omega):
 
 
 @njit(inline=True)
+def subject_learn(s, theta, omega):
+    """:meth:`Subject._learn`: the internal model's felt inertia and damping."""
+    if s[PROP_MS] < LEARN_FROM:
+        return
+    acc = (omega - s[OM_PREV]) / s[S_DT]
+    r = s[TOT_PREV] - (s[I_HAT] * acc + s[B_HAT] * omega + s[LEG_KG] * math.sin(theta)
+                       + s[LEG_KH] * theta)
+    k = s[S_DT] / s[LEARN_S]
+    w2 = (s[LEG_KG] + s[LEG_KH]) / s[I_HAT]
+    s[I_HAT] = min(I_HAT_MAX, max(I_HAT_MIN, s[I_HAT] + k * r * acc / (w2 * s[PROP_MS] + 1.0)))
+    s[B_HAT] = min(B_HAT_MAX, max(-B_HAT_MAX, s[B_HAT] + k * r * omega / (s[PROP_MS] + 0.1)))
+
+
+@njit(inline=True)
 def perceive_difficulty(s, omega, total, dt):
-    """:meth:`Subject._perceive_difficulty`: braking shares, co-contraction, the report."""
+    """:meth:`Subject._perceive_difficulty`: co-contraction, the braking share, the report."""
     k = dt / 2.0
     s[S_T] += dt
-    power, power_all = s[TAU] * omega, total * omega
-    s[P_BRAKE] += k * (max(0.0, -power) - s[P_BRAKE])
-    s[P_TOTAL] += k * (abs(power) - s[P_TOTAL])
+    power_all = total * omega
     s[P_BRAKE_ALL] += k * (max(0.0, -power_all) - s[P_BRAKE_ALL])
     s[P_TOTAL_ALL] += k * (abs(power_all) - s[P_TOTAL_ALL])
-    share = s[P_BRAKE] / s[P_TOTAL] if s[P_TOTAL] > 1e-3 else 0.0
     felt = s[P_BRAKE_ALL] / s[P_TOTAL_ALL] if s[P_TOTAL_ALL] > 1e-3 else 0.0
-    target = min(1.0, max(0.0, (share - s[CC_ONSET]) / (s[CC_FULL] - s[CC_ONSET])))
-    tau_c = s[CC_RISE] if target > s[COCON] else s[CC_RELAX]
-    s[COCON] += (dt / tau_c) * (target - s[COCON])
+    lost = max(0.0, s[LEG_B] - s[B_HAT])
+    target = min(1.0, s[CC_SHARE] * lost / s[B_CC]) if s[B_CC] > 0.0 else 0.0
+    s[COCON] += (dt / s[CC_S]) * (target - s[COCON])
     hard = s[S_T] > 5.0 and felt > s[BRAKE_TH]
     s[HARD_TIME] = s[HARD_TIME] + dt if hard else 0.0
     if s[HARD_TIME] >= 1.0:

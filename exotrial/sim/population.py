@@ -64,6 +64,8 @@ SEGMENT_CV = 0.10
 STRENGTH_CV = 0.25
 COCONTRACTION_SCALE = (1.0, 2.5)  # × (K_cc 6 N·m/rad, B_cc 0.8 N·m·s/rad)
 BRAKE_THRESHOLD = (0.52, 0.62)  # braking share felt as "hard to reverse" (calibration report)
+CC_SHARE = (0.6, 1.4)  # share of the damping lost to the exoskeleton that co-contraction restores
+LEARN_S = (3.0, 8.0)  # time constant of the internal model's learning, s of swinging
 
 
 def _truncated_normal(r: random.Random, limit: float = 2.5) -> float:
@@ -110,5 +112,6 @@ def draw(seed: int):
         visual_delay_s=r.uniform(0.12, 0.20),
         brake_threshold=r.uniform(*BRAKE_THRESHOLD),
         A_comfort=r.uniform(0.7, 0.9),
-        K_cc=6.0 * cc, B_cc=0.8 * cc, cc_onset=r.uniform(0.05, 0.20),
+        K_cc=6.0 * cc, B_cc=0.8 * cc, cc_share=r.uniform(*CC_SHARE),
+        learn_s=r.uniform(*LEARN_S),
         mass_kg=mass, height_m=height)

@@ -51,6 +51,8 @@ from dataclasses import dataclass
 from ..control.params import LegParams
 from .noise import Gauss
 
+LEARN_FROM = 0.05  # (rad/s)²: the internal model learns once the leg swings
+I_HAT_MIN, I_HAT_MAX, B_HAT_MAX = 0.1, 3.0, 3.0  # bounds of the internal model
 PERCEIVE_EVERY = 10  # steps between updates of the slow percepts (braking shares, co-contraction)
 
 
@@ -72,10 +74,9 @@ class SubjectParams:
     prop_tau_s: float = 0.5  # proprioceptive averaging of the felt RMS velocity, s
     K_cc: float = 6.0  # knee stiffness added by full co-contraction, N·m/rad
     B_cc: float = 0.8  # knee damping added by full co-contraction, N·m·s/rad
-    cc_onset: float = 0.1  # braking share at which the subject starts to co-contract
-    cc_full: float = 0.6  # braking share of full co-contraction
-    cc_rise_s: float = 2.0  # stiffening time constant, s
-    cc_relax_s: float = 20.0  # relaxing time constant, s
+    cc_share: float = 1.0  # share of the damping lost to the exoskeleton co-contraction restores
+    cc_s: float = 2.0  # time constant of co-contraction following its target, s
+    learn_s: float = 5.0  # time constant of the internal model's learning, s of swinging
     mass_kg: float = 76.5  # the person's body mass and height (the leg was built from them)
     height_m: float = 1.78
 
@@ -91,15 +92,16 @@ class Subject:
     """Muscle torque each tick from what the subject senses; see the module docstring."""
 
     __slots__ = ("p", "rng", "dt", "effort", "integ", "tau", "noise_state", "prop_ms",
-                 "p_brake", "p_total", "hard_time", "difficulty", "_vis", "_vi", "_nvis",
+                 "hard_time", "difficulty", "_vis", "_vi", "_nvis",
                  "sprint", "Omega_ref_seen", "t", "cocontraction", "p_brake_all",
-                 "p_total_all", "_tick")
+                 "p_total_all", "_tick", "I_hat", "b_hat", "omega_prev", "total_prev")
 
     def __init__(self, params: SubjectParams, dt: float, seed: int):
         self.p, self.dt = params, dt
         self.rng = Gauss(seed)
         self._nvis = max(1, round(params.visual_delay_s / dt))
         self.cocontraction = 0.0  # carried from trial to trial: a learnt defensive state
+        self.I_hat, self.b_hat = params.leg.I_h, params.leg.b_h  # it knows its own leg
         self.start_trial(sprint=False)
 
     def start_trial(self, sprint: bool) -> None:
@@ -107,7 +109,7 @@ class Subject:
         self.sprint = sprint
         self.effort = self.integ = self.tau = self.noise_state = 0.0
         self.prop_ms = 0.0  # proprioceptive mean square velocity
-        self.p_brake = self.p_total = self.p_brake_all = self.p_total_all = 0.0
+        self.p_brake_all = self.p_total_all = 0.0
         self.hard_time = 0.0
         self.difficulty = False
         self._vis = [(0.0, 0.0)] * self._nvis  # delayed (e_x, own-cursor speed)
@@ -115,6 +117,7 @@ class Subject:
         self.Omega_ref_seen = 0.0
         self.t = 0.0
         self._tick = 0
+        self.omega_prev = self.total_prev = 0.0
 
     def see(self, e_x: float, cursor_speed: float, target_speed: float) -> None:
         """What is on the screen now (the subject acts on it after the visual delay)."""
@@ -151,29 +154,47 @@ class Subject:
         self.tau += (dt / 0.04) * (cmd - self.tau)  # activation dynamics
         c = self.cocontraction
         total = self.tau - c * (p.B_cc * omega + p.K_cc * theta)
+        self._learn(theta, omega)
+        self.omega_prev, self.total_prev = omega, total
         self._tick += 1
         if self._tick >= PERCEIVE_EVERY:
             self._tick = 0
             self._perceive_difficulty(omega, total, PERCEIVE_EVERY * dt)
         return total
 
+    def _learn(self, theta: float, omega: float) -> None:
+        """The internal model learns the felt inertia and damping of leg and exoskeleton from
+        the motion: the residual of ``total = I_hat θ̈ + b_hat θ̇ + own gravity and stiffness``
+        (θ̈ felt over one step, the torque its own), correlated with θ̈ and θ̇ and normalised by
+        their mean squares, so that its time constant is ``learn_s`` of swinging."""
+        p, lg = self.p, self.p.leg
+        if self.prop_ms < LEARN_FROM:
+            return
+        acc = (omega - self.omega_prev) / self.dt
+        r = self.total_prev - (self.I_hat * acc + self.b_hat * omega + lg.k_grav * math.sin(theta)
+                               + lg.k_h * theta)
+        k = self.dt / p.learn_s
+        w2 = (lg.k_grav + lg.k_h) / self.I_hat  # the believed natural frequency, squared
+        self.I_hat = min(I_HAT_MAX, max(I_HAT_MIN, self.I_hat + k * r * acc
+                                        / (w2 * self.prop_ms + 1.0)))
+        self.b_hat = min(B_HAT_MAX, max(-B_HAT_MAX, self.b_hat + k * r * omega
+                                        / (self.prop_ms + 0.1)))
+
     def _perceive_difficulty(self, omega: float, total: float, dt: float) -> None:
-        """Braking shares of muscle power: the swing's own (drives co-contraction) and all of
-        it, co-contraction included (felt as difficulty reversing the leg). Sampled every
-        PERCEIVE_EVERY steps (25 Hz), plenty for 2 s averages of a ~1 Hz swing."""
+        """Co-contraction, and the braking share of all muscle power, co-contraction included
+        (felt as difficulty reversing the leg). Sampled every PERCEIVE_EVERY steps (25 Hz),
+        plenty for 2 s averages of a ~1 Hz swing."""
         p, k = self.p, dt / 2.0
         self.t += dt
-        power, power_all = self.tau * omega, total * omega
-        self.p_brake += k * (max(0.0, -power) - self.p_brake)
-        self.p_total += k * (abs(power) - self.p_total)
+        power_all = total * omega
         self.p_brake_all += k * (max(0.0, -power_all) - self.p_brake_all)
         self.p_total_all += k * (abs(power_all) - self.p_total_all)
-        share = self.p_brake / self.p_total if self.p_total > 1e-3 else 0.0
         felt = self.p_brake_all / self.p_total_all if self.p_total_all > 1e-3 else 0.0
-        # co-contraction: stiffen when the swing needs braking, relax slowly once it does not
-        target = min(1.0, max(0.0, (share - p.cc_onset) / (p.cc_full - p.cc_onset)))
-        tau_c = p.cc_rise_s if target > self.cocontraction else p.cc_relax_s
-        self.cocontraction += (dt / tau_c) * (target - self.cocontraction)
+        # co-contraction: its viscosity makes up a share of the damping the internal model has
+        # learnt the leg lost (the exoskeleton's negative damping), as fast as it is learnt
+        lost = max(0.0, p.leg.b_h - self.b_hat)
+        target = min(1.0, p.cc_share * lost / p.B_cc) if p.B_cc > 0.0 else 0.0
+        self.cocontraction += (dt / p.cc_s) * (target - self.cocontraction)
         settled = self.t > 5.0  # judged once the swing has settled, not in the start-up
         hard = settled and felt > p.brake_threshold
         self.hard_time = self.hard_time + dt if hard else 0.0
