@@ -64,7 +64,7 @@ SEGMENT_CV = 0.10
 STRENGTH_CV = 0.25
 COCONTRACTION_SCALE = (1.0, 2.5)  # × (K_cc 6 N·m/rad, B_cc 0.8 N·m·s/rad)
 BRAKE_THRESHOLD = (0.52, 0.62)  # braking share felt as "hard to reverse" (calibration report)
-CC_SHARE = (0.6, 1.4)  # share of the damping lost to the exoskeleton that co-contraction restores
+CC_SHARE = (0.5, 1.1)  # share of the damping lost to the exoskeleton that co-contraction restores
 LEARN_S = (3.0, 8.0)  # time constant of the internal model's learning, s of swinging
 
 
