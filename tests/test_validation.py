@@ -74,13 +74,15 @@ def test_removing_ic_slows_and_assist_tracks_worst(summary):
     assert rms["U,A"]["mean"] > rms["U,B"]["mean"] > 0  # §3.2: highest in ASSIST
 
 
-#: the targets of issue 15 this simulated population meets on held-out seeds (on the paper's
-#: protocol, seed sets 101, 201, 301 and 401, and here; U→B's mean missed once, in 101, by an
-#: outlier trial); the others are printed, listed in the README's simulation notes and the
-#: issue, not asserted: the between-subject spread of t_c (10-26 pp), ASSIST vs UNCOUPLED (-5
-#: to +17 %), #11 / #10 (0.82-0.93), the #4, #8 ratios (0.91-1.01, about 1) and alpha_E
-#: (positive in ASSIST: the simulated subjects end behind the target, the paper's ahead)
-HELD = ("t_c, BASELINE vs UNCOUPLED (%)", "t_c, ASSIST vs BASELINE (%)",
+#: the targets of issue 15 this simulated population meets on the paper's protocol on every
+#: seed set tried (101, 201, 301, 401, 501, 601; README's simulation notes) and here; steady-state
+#: RMS e_x highest in ASSIST is met on 5 of the 6 (401: 1.7 % under BASELINE) and here. The
+#: others are printed, listed in the README and the issue, not asserted: the between-subject
+#: spread of t_c (4-11 pp), #11 / #10 (0.900-0.934; 0.900 here, on its edge), the #4, #8 ratios
+#: (0.93-1.04, about 1) and alpha_E (positive in ASSIST: the simulated subjects end level with
+#: or behind the target, the paper's ahead)
+HELD = ("t_c, BASELINE vs UNCOUPLED (%)", "t_c, ASSIST vs UNCOUPLED (%)",
+        "t_c, ASSIST vs BASELINE (%)",
         "calibrated I_c: subjects within -0.16 to -0.11 (kg m²)", "calibrated I_c: mean (kg m²)",
         "f_c, BASELINE vs UNCOUPLED (%)",
         "f_c, ASSIST vs BASELINE (%)",

@@ -28,12 +28,18 @@ A person is drawn in three layers, each parameter with its source or reasoning:
     ``Omega_ref`` = 1.2 × the preferred velocity, so it is measured, not assumed);
   - visual delay 0.12-0.20 s (visuomotor reaction to a moving cursor);
   - ``K_e``, how hard the person closes the gap to the target, 0.6-1.4 1/s (a strategy);
-  - willingness to use the exoskeleton's energy rather than co-contract: the braking share at
-    which co-contraction starts, ``cc_onset`` 0.05-0.20, and its strength, ``K_cc`` 6-15
-    N·m/rad with ``B_cc`` 0.8-2.0 N·m·s/rad (scaled together by 1.0-2.5; knee stiffness under
-    voluntary co-contraction reaches tens of N·m/rad, so even the strongest is moderate). With
-    the single subject's 0.5-1.5 the simulated ASSIST trials were as fast as UNCOUPLED ones
-    (the negative damping's energy used in full; the paper's subjects stayed 19 % slower);
+  - how fast its internal model learns, ``learn_s`` 3-8 s of swinging (ours; a 10 s constant
+    left the model still wrong through much of catch trial #11, #11 / #10 0.82 on seeds 301-306,
+    against 0.94 with 5 s);
+  - willingness to use the exoskeleton's energy rather than co-contract: the share of the
+    damping lost to the exoskeleton that co-contraction restores, ``cc_share`` 0.5-1.1, and the
+    strength of full co-contraction, ``K_cc`` 6-15 N·m/rad with ``B_cc`` 0.8-2.0 N·m·s/rad
+    (scaled together by 1.0-2.5; knee stiffness under voluntary co-contraction reaches tens of
+    N·m/rad, so even the strongest is moderate). **Calibrated against the paper**: the paper
+    measures no co-contraction; ``cc_share`` sets how much slower ASSIST stays than UNCOUPLED
+    (the paper's +19.0 %). On seeds 301-306 (a bench of single trials) a share of 1.0 for all
+    gave +15 %, 1.5 gave +45 %, 0.6 gave +3 %; the range was then chosen on seeds 501-506 and
+    601-606. So t_c ASSIST vs UNCOUPLED tests this choice only on held-out seeds;
   - how the calibration report is made: the braking share felt as "hard to reverse",
     ``brake_threshold`` 0.52-0.62. **Calibrated against the paper**: the paper gives only the
     result, reports at -0.12 to -0.15 kg·m² (-0.1417 ± 0.0133); with 0.55-0.75 the reports

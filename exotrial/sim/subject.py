@@ -21,26 +21,36 @@ Model (ours; the paper has none):
 * Amplitude: past a comfortable angle the subject stops pushing outward (people keep the foot
   clear of the chair and the knee short of full extension), so vigour must come partly from
   frequency, as in the paper (Figure 9).
+* An internal model of the leg it moves (adaptation within the session, issue 15): the felt
+  inertia ``I_hat`` and damping ``b_hat`` of leg and exoskeleton together, learnt from the
+  motion. Each step the subject compares its own torque with what its model says the motion
+  needed (``I_hat θ̈ + b_hat θ̇`` plus its own leg's gravity and stiffness, which it knows)
+  and corrects both by the residual correlated with θ̈ and θ̇, normalised so that the time
+  constant is ``learn_s`` seconds of swinging (least-mean-squares identification; people
+  adapt to a changed limb load within tens of movements, Shadmehr & Mussa-Ivaldi 1994). It
+  starts at the subject's own leg and is carried from trial to trial, never reset: it never
+  reads the condition or I_c, it learns them. Alone it finds its own leg; coupled, the
+  exoskeleton's 0.22 kg·m² (I_arm + I_e^d) and, with I_c < 0, less inertia and the port's
+  negative damping (Re Z < 0, §2.2.3).
 * Co-contraction, the defensive strategy §2.3.1 expects of people facing unfamiliar, unstable
   dynamics (impedance control of the limb, Burdet et al., Nature 2001; Franklin et al. 2003):
-  when reversing the swing needs braking (the share of the rhythm torque's power that is
-  negative, averaged over 2 s, past ``cc_onset``) the subject stiffens the knee, adding
-  ``c·(K_cc θ + B_cc θ̇)`` of opposing torque, ``c`` rising with a 2 s time constant and
-  relaxing with 20 s, carried from trial to trial (it is learnt, not switched per trial; the
-  subject does not know when I_c changes). K_cc = 6 N·m/rad and B_cc = 0.8 N·m·s/rad are ours:
-  a modest co-contraction (knee stiffness under voluntary co-contraction reaches tens of
-  N·m/rad), damping ratio ~0.13 on the loaded leg (0.62 kg·m², 16 N·m/rad). It keeps the
-  simulated person from using the negative damping fully, as the paper's subjects did not
-  (ASSIST slower than UNCOUPLED, §3.1), and it is why removing I_c in a catch trial slows the
-  leg (§3.3).
+  the co-activated muscles' viscosity and stiffness, ``c·(K_cc θ + B_cc θ̇)`` of opposing
+  torque, make up a share ``cc_share`` of the damping its model has learnt the leg lost to the
+  exoskeleton (``c = cc_share·max(0, b_h − b_hat)/B_cc``, following with ``cc_s`` = 2 s). So
+  a person restores part of the damping it is used to, and ``cc_share`` is its strategy: below
+  1 it uses some of the exoskeleton's energy, above 1 it damps more than it lost. Because the
+  level comes from the learnt model, it is there from the start of the next trial (anticipated,
+  not a reflex to braking) and goes as the model relearns a leg that lost nothing (a catch
+  trial, §3.3). K_cc = 6 N·m/rad and B_cc = 0.8 N·m·s/rad at full co-contraction are ours: a
+  modest co-contraction (knee stiffness under voluntary co-contraction reaches tens of
+  N·m/rad). It keeps the simulated person from using the negative damping fully, as the
+  paper's subjects did not (ASSIST slower than UNCOUPLED, §3.1).
 * Perceived difficulty reversing the leg (calibration, §2.3.1): the share of *all* muscle power
   spent braking (co-contraction included), averaged over ~2 s. As I_c grows more negative the
   exoskeleton's negative damping (Re Z < 0, §2.2.3) outgrows the leg's own, the subject brakes
   and stiffens, and it reports difficulty when that share passes its threshold for 1 s, judged
   only after the first 5 s of a trial (the start-up from rest needs braking whatever I_c is).
-  The per-subject threshold is drawn from 0.55-0.75, a property of the simulated person; with
-  it the simulated reports fall at -0.13 to -0.18 (paper: -0.12 to -0.15; the analysis is not
-  tuned).
+  The per-subject threshold is drawn in :mod:`.population`, a property of the simulated person.
 """
 
 from __future__ import annotations
