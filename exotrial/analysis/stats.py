@@ -41,20 +41,25 @@ def subject_means(trials: pd.DataFrame, measure: str) -> pd.DataFrame:
     return a.groupby(["subject", "condition"])[measure].mean().unstack("condition")
 
 
+def mean_sem(values: pd.Series, per_subject: bool = False) -> dict:
+    """Mean over subjects, s.e.m. ``S/√N_s`` and N_s of one value per subject (NaN left out);
+    with ``per_subject``, the values too."""
+    v = values.dropna()
+    out = _mean_sem(v.to_numpy(dtype=float))
+    return out | {"per_subject": _per(v)} if per_subject else out
+
+
+def _pair(means: pd.DataFrame, x: str, y: str, of) -> dict:
+    if x not in means or y not in means:
+        return mean_sem(pd.Series(dtype=float), per_subject=True)
+    return mean_sem(of(means[x], means[y]), per_subject=True)
+
+
 def percentage_variations(trials: pd.DataFrame, measure: str) -> dict:
     """Eqs. (12)-(13): for each pair, per-subject R, their mean, s.e.m. and N_s."""
     means = subject_means(trials, measure)
-    out = {}
-    for name, (x, y) in PAIRS.items():
-        if x not in means or y not in means:
-            out[name] = {"mean": math.nan, "sem": math.nan, "n": 0, "per_subject": {}}
-            continue
-        R = ((means[y] - means[x]) / means[x] * 100).dropna()
-        n = len(R)
-        sem = float(R.std(ddof=1) / math.sqrt(n)) if n > 1 else math.nan
-        out[name] = {"mean": float(R.mean()) if n else math.nan, "sem": sem, "n": n,
-                     "per_subject": {str(k): float(v) for k, v in R.items()}}
-    return out
+    return {name: _pair(means, x, y, lambda a, b: (b - a) / a * 100)
+            for name, (x, y) in PAIRS.items()}
 
 
 def paired_differences(trials: pd.DataFrame, measure: str) -> dict:
@@ -65,20 +70,9 @@ def paired_differences(trials: pd.DataFrame, measure: str) -> dict:
     BASELINE (§3.2.4: "nearly zero"), eq. (12)'s ratio divides by noise; the paper shows alpha_E
     as per-condition means (Figure 12(b)), and so do we."""
     means = subject_means(trials, measure)
-    out: dict = {"by_condition": {}}
-    for c in CONDITIONS:
-        col = means[c].dropna() if c in means else pd.Series(dtype=float)
-        n = len(col)
-        out["by_condition"][c] = {
-            "mean": float(col.mean()) if n else math.nan, "n": n,
-            "sem": float(col.std(ddof=1) / math.sqrt(n)) if n > 1 else math.nan}
-    for name, (x, y) in PAIRS.items():
-        d = (means[y] - means[x]).dropna() if x in means and y in means else pd.Series(
-            dtype=float)
-        n = len(d)
-        out[name] = {"mean": float(d.mean()) if n else math.nan, "n": n,
-                     "sem": float(d.std(ddof=1) / math.sqrt(n)) if n > 1 else math.nan,
-                     "per_subject": {str(k): float(v) for k, v in d.items()}}
+    out: dict = {name: _pair(means, x, y, lambda a, b: b - a) for name, (x, y) in PAIRS.items()}
+    out["by_condition"] = {c: mean_sem(means[c] if c in means else pd.Series(dtype=float))
+                           for c in CONDITIONS}
     return out
 
 

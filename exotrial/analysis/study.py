@@ -15,7 +15,7 @@ from ..storage import StorageError, find_sessions, read_session
 from ..taskmath import cursors, omega_h
 from .hilbert import swing_mode
 from .measures import COLUMNS, Trial, measure
-from .stats import anova, catch_ratios, paired_differences, percentage_variations
+from .stats import anova, catch_ratios, mean_sem, paired_differences, percentage_variations
 
 SERIES_RATE_HZ = 20.0  # time histories for Figures 9 and 11, averaged on a common grid
 MEASURES = ("t_c", "Omega_h_tr", "f_c_tr", "A_c_tr", "rms_e_x_ss", "sigma_E", "alpha_E")
@@ -199,7 +199,7 @@ def summary(study: Study) -> dict:
                               "paper": PAPER.get(m, {})}
     a = study.trials[study.trials["condition"] == "ASSIST"]
     out["alpha_E_by_condition"] = {
-        c: _ms(study.trials[study.trials["condition"] == c]["alpha_E"])
+        c: mean_sem(study.trials[study.trials["condition"] == c]["alpha_E"])
         for c in ("UNCOUPLED", "BASELINE", "ASSIST")}
     out["alpha_E_paired"] = paired_differences(study.trials, "alpha_E")
     out["catch"] = catch_ratios(study.trials) | {"paper": PAPER["catch"]}
@@ -207,7 +207,7 @@ def summary(study: Study) -> dict:
     out["catch"]["p_ic_off_window_tc"] = _catch_p(a, "Omega_h_ss_tc")
     ics = {s["subject"]: s["values"].get("I_c_calibrated", {}).get("value")
            for s in study.sessions}
-    out["I_c_calibrated"] = {"per_subject": ics, **_ms(pd.Series(
+    out["I_c_calibrated"] = {"per_subject": ics, **mean_sem(pd.Series(
         [v for v in ics.values() if v is not None], dtype=float)), "paper": PAPER["I_c"]}
     from .grading import grade, score
 
@@ -231,13 +231,6 @@ def _catch_p(assist: pd.DataFrame, steady: str) -> float:
     if len(m) < 2:
         return math.nan
     return float(stats.ttest_rel(m["Omega_h_ic0"], m[steady]).pvalue)
-
-
-def _ms(s: pd.Series) -> dict:
-    s = s.dropna()
-    n = len(s)
-    return {"mean": float(s.mean()) if n else math.nan,
-            "sem": float(s.std(ddof=1) / math.sqrt(n)) if n > 1 else math.nan, "n": n}
 
 
 def write_tables(study: Study, out: Path) -> dict:
