@@ -28,9 +28,9 @@ A person is drawn in three layers, each parameter with its source or reasoning:
     ``Omega_ref`` = 1.2 × the preferred velocity, so it is measured, not assumed);
   - visual delay 0.12-0.20 s (visuomotor reaction to a moving cursor);
   - ``K_e``, how hard the person closes the gap to the target, 0.6-1.4 1/s (a strategy);
-  - how fast its internal model learns, ``learn_s`` 3-8 s of swinging (ours; a 10 s constant
-    left the model still wrong through much of catch trial #11, #11 / #10 0.82 on seeds 301-306,
-    against 0.94 with 5 s);
+  - how fast its internal model learns, ``learn_s`` 3-8 s of swinging (ours; with a 10 s
+    constant the model stayed wrong through much of catch trial #11: #11 / #10 0.895 on seeds
+    301-306 in a bench of single trials, against 0.937 with 5 s);
   - willingness to use the exoskeleton's energy rather than co-contract: the share of the
     damping lost to the exoskeleton that co-contraction restores, ``cc_share`` 0.5-1.1, and the
     strength of full co-contraction, ``K_cc`` 6-15 N·m/rad with ``B_cc`` 0.8-2.0 N·m·s/rad
