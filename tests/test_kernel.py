@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -286,3 +287,26 @@ def test_kernels_of_other_versions_unused_for_30_days_are_removed(tmp_path):
     os.utime(stale, (month_ago, month_ago))
     cache._prune(keep)
     assert keep.exists() and recent.exists() and not stale.exists()
+
+
+def test_an_edit_to_a_constant_the_kernels_compile_in_changes_their_folder(monkeypatch, tmp_path):
+    """numba compiles imported constants into the kernels: an edit to the module they come
+    from (e.g. the subject's learning bounds) must not load a kernel built with the old ones."""
+    import re
+
+    from exotrial.kernel import cache
+
+    here = Path(cache.__file__).parent
+    imported = {m.replace(".", "/") + ".py" for f in here.glob("*.py")
+                for m in re.findall(r"^from \.\.(\w+\.\w+) import", f.read_text(), re.M)}
+    hashed = {str(p.relative_to(here.parent)) for p in cache._CONSTANTS_FROM}
+    assert imported - {"control/controller.py", "control/design.py", "control/params.py",
+                       "device/trial.py"} <= hashed  # classes, not compiled-in constants
+    assert all(p.exists() for p in cache._CONSTANTS_FROM)
+    consts = tmp_path / "subject.py"
+    consts.write_text("LEARN_FROM = 0.05\n")
+    monkeypatch.setattr(cache, "_CONSTANTS_FROM", (consts,))
+    monkeypatch.setenv("EXOTRIAL_CACHE_DIR", str(tmp_path / "cache"))
+    before = cache.cache_dir.__wrapped__()
+    consts.write_text("LEARN_FROM = 0.02\n")
+    assert cache.cache_dir.__wrapped__() != before

@@ -1,13 +1,18 @@
 """The simulated subject: what it feels decides how it stiffens and when it reports difficulty."""
 
+from dataclasses import replace
+
+import numpy as np
 import pytest
 
 from exotrial.control.controller import Controller
 from exotrial.control.params import ControllerParams, DriveModel
 from exotrial.device.safety import Safety, SafetyLimits
-from exotrial.device.trial import TrialLoop, TrialSpec
+from exotrial.device.trial import CH, TrialLoop, TrialSpec
+from exotrial.kernel.fast_trial import FastTrial
+from exotrial.sim import subject as subject_mod
 from exotrial.sim.rig import SimRig
-from exotrial.sim.subject import SubjectParams
+from exotrial.sim.subject import Subject, SubjectParams
 from exotrial.sim.truth import PlantTruth
 
 
@@ -44,7 +49,8 @@ def test_negative_damping_makes_the_subject_stiffen_and_relax_as_it_relearns():
     assert 0.4 * at_switch < five_later < 0.9 * at_switch  # relaxing as it relearns its leg
     # carried into the next trial: the internal model is learnt, not switched per trial
     next_trial = _free_swing(rig, ((0.0, 0.0),), 2.0)
-    assert next_trial[0] > 0.25 * at_switch
+    assert levels[-1] > 0.2 * at_switch
+    assert next_trial[0] > 0.7 * levels[-1]  # where the last trial left it, not reset
 
 
 def test_the_internal_model_learns_the_felt_inertia_and_damping():
@@ -60,3 +66,93 @@ def test_the_internal_model_learns_the_felt_inertia_and_damping():
     assert abs(baseline[1] - p.leg.b_h) < 0.1
     assert p.leg.I_h < assist[0] < baseline[0] - 0.08  # part of the exoskeleton compensated
     assert assist[1] < p.leg.b_h - 0.15  # Re Z_e^p < 0: negative damping (§2.2.3)
+
+
+# ---- sprint trials: the catch-up, the drive, a lead kept in ASSIST (compiled loop: fast) ----
+
+def _sprint(rig: SimRig, coupled: bool, I_c: float, Omega_ref: float) -> np.ndarray:
+    """One 15 s sprint trial (compiled loop, equal sample for sample to the plain one)."""
+    rig.start_trial(coupled, True)
+    loop = TrialLoop(TrialSpec(15.0, coupled, True, ((0.0, I_c),), Omega_ref, 1.0), rig,
+                     Controller(DriveModel(), ControllerParams()), Safety(SafetyLimits(), 1e-3),
+                     1e-3)
+    fast = FastTrial(loop)
+    rows = fast.run(loop.n).copy()
+    fast.pull()
+    assert loop.safety.tripped is None
+    return rows
+
+
+def test_the_sprint_is_all_out_until_the_cursors_are_about_to_meet():
+    p = replace(SubjectParams.draw(3), tau_c=0.6)
+    rig = SimRig(PlantTruth(), p, 1e-3, 3)
+    sub = rig.subject
+    rig.start_trial(False, True)
+    loop = TrialLoop(TrialSpec(15.0, False, True, ((0.0, 0.0),), 2.4, 1.0), rig,
+                     Controller(DriveModel(), ControllerParams()), Safety(SafetyLimits(), 1e-3),
+                     1e-3)
+    a_max, ended = sub.p.a_max, None
+    while not loop.done and loop.task.t_c is None:
+        loop.tick()
+        if sub.sprinting:
+            assert sub.effort == a_max
+        elif ended is None:
+            ended = loop.t
+            e_seen, v_seen = sub._vis[sub._vi]
+            closing = v_seen - 2.4
+            assert closing > 0 and e_seen < sub.p.tau_c * closing  # time to contact < tau_c
+            assert sub.integ * p.K_i == pytest.approx(  # the drive its model says holds 2.4
+                subject_mod.DRIVE_PER_DAMPING * sub.b_hat * 2.4, rel=0.01)
+    assert ended is not None and loop.task.t_c is not None
+    assert 1.0 < ended < loop.task.t_c  # eased off before the cursors met, not at the start
+    while not loop.done:  # tracking: never all out again, never a negative drive
+        loop.tick()
+        assert sub.integ >= 0.0 and not sub.sprinting
+
+
+def test_each_sprint_varies_around_the_person_and_free_swing_is_the_person():
+    p = SubjectParams.draw(5)
+    a, b = Subject(p, 1e-3, 5), Subject(p, 1e-3, 5)
+    runs = []
+    for _ in range(8):
+        a.start_trial(sprint=True)
+        b.start_trial(sprint=True)
+        assert a.p == b.p  # the same seed, the same sprints
+        runs.append((a.p.a_max / p.a_max, a.p.K_e / p.K_e, a.p.tau_c / p.tau_c))
+    ratios = np.array(runs)
+    assert np.all(ratios.std(axis=0) > 0.05)  # vigour, gap gain and ease-off all vary
+    assert np.all(np.abs(np.log(ratios).mean(axis=0)) < 0.5)  # around the person's own
+    assert a.base == p and a.p.leg == p.leg  # the body does not change from trial to trial
+    a.start_trial(sprint=False)
+    assert a.p is p  # free swing (preferred speed, calibration): the person as drawn
+
+
+def test_cocontraction_follows_the_drive():
+    """Co-activation scales with the agonists' drive: the learnt level is all there while
+    sprinting, none of it when the subject is not pushing."""
+    p = SubjectParams.draw(2)
+    sub = Subject(p, 1e-3, 2)
+    sub.start_trial(sprint=True)
+    sub.cocontraction = 0.5
+    sprinting = sub.step(0.3, 2.0, 0.0) - sub.tau
+    assert sprinting == pytest.approx(-0.5 * (p.B_cc * 2.0 + p.K_cc * 0.3))
+    sub.start_trial(sprint=False)
+    sub.cocontraction = 0.5
+    sub.prop_ms = 3.0 * p.Omega_comfort ** 2  # swinging well above its comfort: braking
+    assert sub.step(0.3, 2.0, 0.0) - sub.tau == 0.0
+
+
+def test_in_assist_the_subject_overshoots_and_stays_ahead():
+    """The paper's right-plane zero (§3.2.4, Figure 11(c)): with the exoskeleton's energy the
+    drive falls to nothing and the subject stays ahead of the target; without it, level."""
+    p = SubjectParams.draw(101)
+    rig = SimRig(PlantTruth(), p, 1e-3, 101)
+    e_ss: dict[str, list[float]] = {"U": [], "B": [], "A": []}
+    for name, coupled, I_c in [("U", False, 0.0)] * 3 + [("B", True, 0.0)] * 3 + \
+            [("A", True, -0.14)] * 4:
+        rows = _sprint(rig, coupled, I_c, 1.2 * p.Omega_comfort)
+        e_ss[name].append(float(rows[10000:, CH["e_x"]].mean()))  # steady state, 10-15 s
+    mean = {k: float(np.mean(v)) for k, v in e_ss.items()}
+    assert max(e_ss["A"]) < -0.1  # every ASSIST trial ahead of the target (e_x < 0) ...
+    assert mean["A"] < min(mean["U"], mean["B"]) - 0.2  # ... by far more than without
+    assert abs(mean["U"]) < 0.2 and abs(mean["B"]) < 0.2  # about level

@@ -74,19 +74,19 @@ def test_removing_ic_slows_and_assist_tracks_worst(summary):
     assert rms["U,A"]["mean"] > rms["U,B"]["mean"] > 0  # §3.2: highest in ASSIST
 
 
-#: the targets of issue 15 this simulated population meets on the paper's protocol on every
-#: seed set tried (101, 201, 301, 401, 501, 601; README's simulation notes) and here; steady-state
-#: RMS e_x highest in ASSIST is met on 5 of the 6 (401: 1.7 % under BASELINE) and here. The
-#: others are printed, listed in the README and the issue, not asserted: the between-subject
-#: spread of t_c (4-11 pp), #11 / #10 (0.900-0.934; 0.900 here, on its edge), the #4, #8 ratios
-#: (0.93-1.04, about 1) and alpha_E (positive in ASSIST: the simulated subjects end level with
-#: or behind the target, the paper's ahead)
-HELD = ("t_c, BASELINE vs UNCOUPLED (%)", "t_c, ASSIST vs UNCOUPLED (%)",
-        "t_c, ASSIST vs BASELINE (%)",
+#: the targets of issue 15 this simulated population meets here (the default seeds on this
+#: shorter protocol) and on 9-10 of the 10 six-subject seed sets graded on the paper's protocol
+#: (README's simulation notes). Not asserted: #11 / #10, 0.886 here, inside on 9 of the 10
+#: sets (0.864-0.947): one trial each per subject, its trial-to-trial spread puts a mean of
+#: ~0.92 under 0.90 about one time in six
+HELD = ("t_c, BASELINE vs UNCOUPLED (%)", "t_c, BASELINE vs UNCOUPLED: between-subject s.d. (pp)",
+        "t_c, ASSIST vs UNCOUPLED (%)", "t_c, ASSIST vs BASELINE (%)",
         "calibrated I_c: subjects within -0.16 to -0.11 (kg m²)", "calibrated I_c: mean (kg m²)",
-        "f_c, BASELINE vs UNCOUPLED (%)",
-        "f_c, ASSIST vs BASELINE (%)",
-        "steady-state RMS e_x: ASSIST vs UNCOUPLED and BASELINE (%)")
+        "#4, #8: Ω_h(I_c = 0) / steady state [7.5, 15] s",
+        "#4, #8: Ω_h(I_c = 0) / steady state [t_c, 15] s",
+        "f_c, BASELINE vs UNCOUPLED (%)", "f_c, ASSIST vs BASELINE (%)",
+        "steady-state RMS e_x: ASSIST vs UNCOUPLED and BASELINE (%)",
+        "alpha_E, ASSIST − BASELINE (1/s, per-subject means)")
 
 
 def test_the_study_meets_the_papers_targets(summary):

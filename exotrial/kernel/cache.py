@@ -10,6 +10,9 @@ from importlib.metadata import version
 from pathlib import Path
 
 _HERE = Path(__file__).resolve().parent
+#: modules whose constants the kernels compile in: an edit there must not load a stale kernel
+_CONSTANTS_FROM = tuple(_HERE.parent / f for f in ("control/admittance.py", "device/safety.py",
+                                                   "sim/plant.py", "sim/subject.py"))
 FIRST_COMPILE_S = 20  # what compiling them takes, the first time on a machine (2-core VM: ~17 s)
 
 
@@ -19,7 +22,7 @@ def cache_dir() -> Path:
     ``EXOTRIAL_CACHE_DIR`` (or ``NUMBA_CACHE_DIR``) overrides the base, default
     ``~/.cache/exotrial``."""
     h = hashlib.sha256()
-    for f in sorted(_HERE.glob("*.py")):
+    for f in [*sorted(_HERE.glob("*.py")), *_CONSTANTS_FROM]:  # the kernels and their constants
         h.update(f.name.encode() + f.read_bytes())
     h.update(f"{sys.version} numba {version('numba')}".encode())
     base = (os.environ.get("EXOTRIAL_CACHE_DIR") or os.environ.get("NUMBA_CACHE_DIR")

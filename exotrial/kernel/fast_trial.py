@@ -27,11 +27,12 @@ from .controller import CompiledController
 
 _SUBJECT_PARAMS = ("a_max", "a_brake", "v_max", "w", "Omega_comfort", "K_e", "K_p", "K_i",
                    "noise", "brake_threshold", "A_comfort", "prop_tau_s", "K_cc", "B_cc",
-                   "cc_share", "cc_s", "learn_s")
+                   "cc_share", "cc_s", "learn_s", "tau_c",
+                   "lead_share")
 _SUBJECT_STATE = ("effort", "integ", "tau", "noise_state", "prop_ms", "p_brake_all",
                   "p_total_all", "hard_time", "difficulty", "_vi", "Omega_ref_seen", "t",
                   "_tick", "cocontraction", "sprint", "I_hat", "b_hat", "omega_prev",
-                  "total_prev")
+                  "total_prev", "sprinting")
 _MECH_STATE = ("th_m", "om_m", "th", "om", "th_h", "om_h", "acc", "acc_h", "tau_s", "tau_b")
 _TRIP_VALUES = {sf.NONFINITE: ("tau", "theta", "omega", "tau_s"), sf.VELOCITY: ("omega",),
                 sf.SENSOR: ("tau_s", "theta"), sf.ANGLE_HARD: ("theta",),
@@ -236,6 +237,7 @@ def _pull_subject(s: np.ndarray, vis: np.ndarray, subject) -> None:
     for n, v in zip(_SUBJECT_STATE, values, strict=True):
         setattr(subject, n, v)
     subject.difficulty, subject.sprint = bool(subject.difficulty), bool(subject.sprint)
+    subject.sprinting = bool(subject.sprinting)
     subject._vi, subject._tick = int(subject._vi), int(subject._tick)
     subject._vis = [tuple(x) for x in vis.tolist()]
 

@@ -13,7 +13,15 @@ import math
 import numpy as np
 
 from ..sim.plant import K_LIMIT, KNEE_EXTENSION_LIMIT, KNEE_FLEXION_LIMIT
-from ..sim.subject import B_HAT_MAX, I_HAT_MAX, I_HAT_MIN, LEARN_FROM, PERCEIVE_EVERY
+from ..sim.subject import (
+    B_HAT_MAX,
+    CC_DRIVE_FULL,
+    DRIVE_PER_DAMPING,
+    I_HAT_MAX,
+    I_HAT_MIN,
+    LEARN_FROM,
+    PERCEIVE_EVERY,
+)
 from .jit import njit
 
 # mechanics: parameters, then state
@@ -27,10 +35,10 @@ MECH_SIZE = 26
 RIG_SIZE = 26
 # subject: parameters, then state
 (A_MAX, A_BRAKE, V_MAX, W, OM_COMFORT, K_E, K_P, K_I, NOISE, BRAKE_TH, A_COMFORT, PROP_TAU,
- K_CC, B_CC, CC_SHARE, CC_S, LEARN_S, LEG_B, LEG_KG, LEG_KH, S_DT, EFFORT, INTEG, TAU,
- NOISE_STATE, PROP_MS, P_BRAKE_ALL, P_TOTAL_ALL, HARD_TIME, DIFFICULTY, VI, OM_REF_SEEN, S_T,
- TICK, COCON, SPRINT, I_HAT, B_HAT, OM_PREV, TOT_PREV) = range(40)
-SUBJECT_SIZE = 40
+ K_CC, B_CC, CC_SHARE, CC_S, LEARN_S, TAU_C, LEAD_SHARE, LEG_B, LEG_KG, LEG_KH, S_DT, EFFORT,
+ INTEG, TAU, NOISE_STATE, PROP_MS, P_BRAKE_ALL, P_TOTAL_ALL, HARD_TIME, DIFFICULTY, VI,
+ OM_REF_SEEN, S_T, TICK, COCON, SPRINT, I_HAT, B_HAT, OM_PREV, TOT_PREV, SPRINTING) = range(43)
+SUBJECT_SIZE = 43
 
 
 @njit(inline=True)
@@ -134,21 +142,45 @@ def subject_see(s, vis, e_x, cursor_speed, target_speed):
 
 
 @njit(inline=True)
+def drive_needed(s, speed):
+    """:meth:`Subject._drive_needed`."""
+    return max(0.0, DRIVE_PER_DAMPING * s[B_HAT] * speed)
+
+
+@njit(inline=True)
+def subject_speed_error(s, vis, speed):
+    """:meth:`Subject._speed_error`."""
+    if s[SPRINT] == 0.0:
+        return s[OM_COMFORT] - speed
+    vi = int(s[VI])
+    e_seen = vis[vi, 0]
+    closing = vis[vi, 1] - s[OM_REF_SEEN]
+    if s[SPRINTING] != 0.0 and closing > 0.0 and e_seen < s[TAU_C] * closing:
+        s[SPRINTING] = 0.0
+        s[INTEG] = drive_needed(s, s[OM_REF_SEEN]) / s[K_I]
+    gap = e_seen if e_seen > 0.0 else s[LEAD_SHARE] * e_seen
+    return s[OM_REF_SEEN] + s[K_E] * gap - speed
+
+
+@njit(inline=True)
+def subject_drive(s, err):
+    """:meth:`Subject._drive`."""
+    if s[SPRINTING] != 0.0:
+        return s[A_MAX]
+    s[INTEG] = max(0.0, s[INTEG] + s[S_DT] * err)
+    a = s[K_P] * err + s[K_I] * s[INTEG]
+    if a > s[A_MAX]:
+        a, s[INTEG] = s[A_MAX], min(s[INTEG], s[A_MAX] / s[K_I])
+    return max(a, -s[A_BRAKE])
+
+
+@njit(inline=True)
 def subject_step(s, vis, g_buf, g_i, theta, omega):
     """:meth:`Subject.step`: muscle torque for the next tick (the strap force is not used)."""
     dt = s[S_DT]
     s[PROP_MS] += (dt / s[PROP_TAU]) * (omega * omega - s[PROP_MS])
     speed = math.sqrt(s[PROP_MS])
-    if s[SPRINT] != 0.0:
-        err = s[OM_REF_SEEN] + s[K_E] * vis[int(s[VI]), 0] - speed
-    else:
-        err = s[OM_COMFORT] - speed
-    s[INTEG] += dt * err
-    a = s[K_P] * err + s[K_I] * s[INTEG]
-    if a > s[A_MAX]:
-        a, s[INTEG] = s[A_MAX], min(s[INTEG], s[A_MAX] / s[K_I])
-    elif a < -s[A_BRAKE]:
-        a, s[INTEG] = -s[A_BRAKE], max(s[INTEG], -s[A_BRAKE] / s[K_I])
+    a = subject_drive(s, subject_speed_error(s, vis, speed))
     s[EFFORT] = a
     th_ = math.tanh(omega / s[W])
     sgn = -1.0 if theta > 0.02 else 1.0
@@ -160,7 +192,8 @@ def subject_step(s, vis, g_buf, g_i, theta, omega):
     s[NOISE_STATE] += 0.1 * (gauss(g_buf, g_i, 0.0, 1.0) - s[NOISE_STATE])
     cmd *= 1.0 + s[NOISE] * 3.0 * s[NOISE_STATE]
     s[TAU] += (dt / 0.04) * (cmd - s[TAU])
-    total = s[TAU] - s[COCON] * (s[B_CC] * omega + s[K_CC] * theta)
+    c = s[COCON] * min(1.0, max(0.0, a) / (CC_DRIVE_FULL * s[A_MAX]))
+    total = s[TAU] - c * (s[B_CC] * omega + s[K_CC] * theta)
     subject_learn(s, theta, omega)
     s[OM_PREV], s[TOT_PREV] = omega, total
     s[TICK] += 1.0

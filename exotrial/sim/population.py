@@ -28,9 +28,20 @@ A person is drawn in three layers, each parameter with its source or reasoning:
     ``Omega_ref`` = 1.2 × the preferred velocity, so it is measured, not assumed);
   - visual delay 0.12-0.20 s (visuomotor reaction to a moving cursor);
   - ``K_e``, how hard the person closes the gap to the target, 0.6-1.4 1/s (a strategy);
-  - how fast its internal model learns, ``learn_s`` 3-8 s of swinging (ours; with a 10 s
-    constant the model stayed wrong through much of catch trial #11: #11 / #10 0.895 on seeds
-    301-306 in a bench of single trials, against 0.937 with 5 s);
+  - how fast its internal model learns, ``learn_s`` 2-5 s of swinging (ours; tens of swings,
+    Shadmehr & Mussa-Ivaldi 1994). **Calibrated against the paper**: with 3-8 s the model
+    stayed wrong through much of catch trial #11 and #11 / #10 came out 0.889-0.933 on seeds
+    101-601 (under 0.90 on 2 of 6 sets; the paper 0.96); 2-5 s gave 0.91-0.95;
+  - when the sprint gives way to tracking, the cursors' time to contact ``tau_c`` 0.4-0.9 s
+    (ours: about the time a ~1 Hz swing needs to shed its surplus speed in one or two
+    strokes);
+  - how much a lead over the target is corrected, ``lead_share`` 0.15-0.45 of a lag's gain.
+    **Calibrated against the paper**: the paper's subjects overshot in ASSIST and stayed
+    ahead (Figure 11(c), α_E < 0) and the lead shrank when I_c was taken away (§2.3.5, #4 and
+    #8 < 1). On seeds 101-601 a share of 1 (a lead corrected like a lag) left them nearly
+    level with the target after the overshoot: #4, #8 at or above 1 on 2-4 of 6 sets; 0.3
+    for all put them under 1 on 5-6 of 6. So these targets test this choice only on
+    held-out seeds;
   - willingness to use the exoskeleton's energy rather than co-contract: the share of the
     damping lost to the exoskeleton that co-contraction restores, ``cc_share`` 0.5-1.1, and the
     strength of full co-contraction, ``K_cc`` 6-15 N·m/rad with ``B_cc`` 0.8-2.0 N·m·s/rad
@@ -49,6 +60,20 @@ A person is drawn in three layers, each parameter with its source or reasoning:
     (ours, the single simulated subject's ranges: small beside gravity's ~12 N·m/rad);
   - where the person stops pushing outward, ``A_comfort`` 0.7-0.9 rad.
 
+* **One sprint to the next** (ours): people do not repeat a sprint the same way twice. Each
+  sprint trial draws the person's vigour (``a_max`` and ``a_brake`` together, coefficient of
+  variation 16 %), its gap gain ``K_e`` (30 %) and ``tau_c`` (50 %) afresh around its own
+  values (:func:`sprint`; the body and everything learnt stay). The paper gives no
+  trial-level spread, but its p-values imply one: condition p = 0.007 and trial number
+  p = 0.508 for t_c with 6 subjects, against 7e-28 for a population without this variation.
+  With it t_c varies by 14-18 % (mean coefficient of variation within a person and
+  condition) and the condition's p is 8e-9 to 0.25 across ten seed sets (trial: 0.11-0.98).
+  **Calibrated against the paper**: with 12 % / 25 % / 50 % the between-subject s.d. of t_c
+  U→B was 10-25 pp (under 15 on 2 of 6 sets); with 20 % vigour #11 / #10 fell under 0.90 on
+  3 of 6 (one trial each: its spread grows with the vigour's). 16 % / 30 % / 50 % was chosen
+  on seeds 101-601, so the s.d. target tests it only on held-out seeds. Free swing
+  (preferred speed, calibration) is the person as drawn.
+
 The subject still never reads the condition or ``I_c``.
 """
 
@@ -56,6 +81,7 @@ from __future__ import annotations
 
 import math
 import random
+from dataclasses import replace
 
 from ..control.params import LegParams
 
@@ -71,7 +97,11 @@ STRENGTH_CV = 0.25
 COCONTRACTION_SCALE = (1.0, 2.5)  # × (K_cc 6 N·m/rad, B_cc 0.8 N·m·s/rad)
 BRAKE_THRESHOLD = (0.52, 0.62)  # braking share felt as "hard to reverse" (calibration report)
 CC_SHARE = (0.5, 1.1)  # share of the damping lost to the exoskeleton that co-contraction restores
-LEARN_S = (3.0, 8.0)  # time constant of the internal model's learning, s of swinging
+LEARN_S = (2.0, 5.0)  # time constant of the internal model's learning, s of swinging
+TAU_C = (0.4, 0.9)  # time to contact at which the sprint gives way to tracking, s
+LEAD_SHARE = (0.15, 0.45)  # how much a lead over the target is corrected, share of a lag
+#: one sprint to the next (coefficients of variation): vigour, gap gain, when the sprint ends
+TRIAL_VIGOUR_CV, TRIAL_GAP_CV, TRIAL_TAU_C_CV = 0.16, 0.30, 0.50
 
 
 def _truncated_normal(r: random.Random, limit: float = 2.5) -> float:
@@ -120,4 +150,15 @@ def draw(seed: int):
         A_comfort=r.uniform(0.7, 0.9),
         K_cc=6.0 * cc, B_cc=0.8 * cc, cc_share=r.uniform(*CC_SHARE),
         learn_s=r.uniform(*LEARN_S),
-        mass_kg=mass, height_m=height)
+        mass_kg=mass, height_m=height,
+        tau_c=r.uniform(*TAU_C), lead_share=r.uniform(*LEAD_SHARE))
+
+
+def sprint(person, r: random.Random):
+    """The person as it runs one sprint trial: its vigour (``a_max``, ``a_brake``), how hard
+    it closes the gap (``K_e``) and when it eases off (``tau_c``) vary from one trial to the
+    next around its own (see the module docstring)."""
+    vigour = _lognormal(r, TRIAL_VIGOUR_CV)
+    return replace(person, a_max=person.a_max * vigour, a_brake=person.a_brake * vigour,
+                   K_e=person.K_e * _lognormal(r, TRIAL_GAP_CV),
+                   tau_c=person.tau_c * _lognormal(r, TRIAL_TAU_C_CV))

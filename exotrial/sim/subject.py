@@ -13,11 +13,31 @@ Model (ours; the paper has none):
   slower swings, §3.1); the second term pushes toward the centre at each reversal and starts
   the swing from rest.
 * Effort ``a`` (N·m) regulates swing vigour. Vision sets the goal, proprioception regulates
-  the leg: in sprint trials the subject wants a leg speed ``Omega_ref + K_e·e_x`` (read from the
-  cursors after the visual delay: catch up, then hold) and compares it with the RMS velocity it
-  feels in its own leg (0.5 s averaging); in free swing it keeps a comfortable felt RMS
-  velocity. A PI law, saturated at ``a_max`` for pushing and ``-a_brake`` for braking, with a
-  force-velocity factor, activation dynamics (40 ms) and signal-dependent motor noise.
+  the leg: the subject compares a wanted leg speed with the RMS velocity it feels in its own
+  leg (0.5 s averaging). In free swing it wants its comfortable speed. A sprint trial has two
+  phases, as the paper's instruction does (catch up, then track, §2.3.1):
+
+  - **the catch-up is all out**: effort ``a_max`` until the cursors' time to contact, the gap
+    seen over the speed by which its cursor is closing on the target's, falls under
+    ``tau_c`` (0.4-0.9 s). Timing an approach by the time to contact of the gap is Lee's tau
+    (Lee, Perception 1976; Lee, Ecol. Psychol. 1998);
+  - **then tracking**: it wants ``Omega_ref + K_e·gap`` (the cursors read after the visual
+    delay), a PI law saturated at ``a_max`` pushing and ``-a_brake`` braking. Its integral is a
+    drive level that holds the swing: never negative, and started at what the internal
+    model (below) says holds the target's speed, ``(π/2√2)·b_hat·Omega_ref`` (the power the
+    felt damping takes from a push of mean |θ̇|; Wolpert & Kawato's feed-forward internal
+    model). Where the model has learnt negative damping (ASSIST) that is nothing: the
+    exoskeleton's energy swings the leg and only braking is left. A lead over the target is
+    corrected only by ``lead_share`` of what a lag of the same size is (the gap is
+    ``e_x`` behind, ``lead_share·e_x`` ahead): the instruction was to catch up, and once
+    ahead the task feels done. With both, the subject overshoots in ASSIST and stays ahead,
+    as the paper's did (Figure 11(c), the right-plane zero α_E of §3.2.4; and the lead
+    shrinking when the catch trials take I_c away, §2.3.5), while in UNCOUPLED and BASELINE,
+    where the swing needs a push, the drive holds it level (α_E ≈ 0).
+
+  A force-velocity factor, activation dynamics (40 ms) and signal-dependent motor noise act on
+  the effort. Vigour, gap gain and ``tau_c`` vary from one sprint to the next
+  (:func:`.population.sprint`).
 * Amplitude: past a comfortable angle the subject stops pushing outward (people keep the foot
   clear of the chair and the knee short of full extension), so vigour must come partly from
   frequency, as in the paper (Figure 9).
@@ -35,16 +55,21 @@ Model (ours; the paper has none):
 * Co-contraction, the defensive strategy §2.3.1 expects of people facing unfamiliar, unstable
   dynamics (impedance control of the limb, Burdet et al., Nature 2001; Franklin et al. 2003):
   the co-activated muscles' viscosity and stiffness, ``c·(K_cc θ + B_cc θ̇)`` of opposing
-  torque, make up a share ``cc_share`` of the damping its model has learnt the leg lost to the
-  exoskeleton (``c = cc_share·max(0, b_h − b_hat)/B_cc``, following with ``cc_s`` = 2 s). So
-  a person restores part of the damping it is used to, and ``cc_share`` is its strategy: below
-  1 it uses some of the exoskeleton's energy, above 1 it damps more than it lost. Because the
-  level comes from the learnt model, it is there from the start of the next trial (anticipated,
-  not a reflex to braking) and goes as the model relearns a leg that lost nothing (a catch
-  trial, §3.3). K_cc = 6 N·m/rad and B_cc = 0.8 N·m·s/rad at full co-contraction are ours: a
-  modest co-contraction (knee stiffness under voluntary co-contraction reaches tens of
-  N·m/rad). It keeps the simulated person from using the negative damping fully, as the
-  paper's subjects did not (ASSIST slower than UNCOUPLED, §3.1).
+  torque. Its learnt level makes up a share ``cc_share`` of the damping its model has learnt
+  the leg lost to the exoskeleton (``cc_share·max(0, b_h − b_hat)/B_cc``, following with
+  ``cc_s`` = 2 s). So a person restores part of the damping it is used to, and ``cc_share`` is
+  its strategy: below 1 it uses some of the exoskeleton's energy, above 1 it damps more than it
+  lost. Because the level comes from the learnt model, it is there from the start of the next
+  trial (anticipated, not a reflex to braking) and goes as the model relearns a leg that lost
+  nothing (a catch trial, §3.3). How much of it acts scales with the drive: antagonists are
+  co-activated in proportion to the agonists' activation (the "common drive" of agonist and
+  antagonist, De Luca & Mambrito, J. Neurophysiol. 1987), so ``c`` = level ×
+  ``min(1, a⁺/(CC_DRIVE_FULL·a_max))``: all of it while sprinting, little while the
+  exoskeleton swings the leg. ``CC_DRIVE_FULL`` = 0.5 is ours. K_cc = 6 N·m/rad and B_cc =
+  0.8 N·m·s/rad at full co-contraction are ours too: a modest co-contraction (knee stiffness
+  under voluntary co-contraction reaches tens of N·m/rad). It keeps the simulated person from
+  using the negative damping fully in the catch-up, as the paper's subjects did not (ASSIST
+  slower than UNCOUPLED, §3.1).
 * Perceived difficulty reversing the leg (calibration, §2.3.1): the share of *all* muscle power
   spent braking (co-contraction included), averaged over ~2 s. As I_c grows more negative the
   exoskeleton's negative damping (Re Z < 0, §2.2.3) outgrows the leg's own, the subject brakes
@@ -56,13 +81,17 @@ Model (ours; the paper has none):
 from __future__ import annotations
 
 import math
+import random
 from dataclasses import dataclass
 
 from ..control.params import LegParams
+from . import population
 from .noise import Gauss
 
 LEARN_FROM = 0.05  # (rad/s)²: the internal model learns once the leg swings
 I_HAT_MIN, I_HAT_MAX, B_HAT_MAX = 0.1, 3.0, 3.0  # bounds of the internal model
+DRIVE_PER_DAMPING = math.pi / (2.0 * math.sqrt(2.0))  # RMS / mean |ω| of a sinusoid
+CC_DRIVE_FULL = 0.5  # drive, as a share of a_max, at which the learnt co-contraction is all there
 PERCEIVE_EVERY = 10  # steps between updates of the slow percepts (braking shares, co-contraction)
 
 
@@ -87,6 +116,8 @@ class SubjectParams:
     cc_share: float = 1.0  # share of the damping lost to the exoskeleton co-contraction restores
     cc_s: float = 2.0  # time constant of co-contraction following its target, s
     learn_s: float = 5.0  # time constant of the internal model's learning, s of swinging
+    tau_c: float = 0.6  # time to contact of the cursors at which the sprint gives way, s
+    lead_share: float = 1.0  # how much a lead over the target is corrected, share of a lag
     mass_kg: float = 76.5  # the person's body mass and height (the leg was built from them)
     height_m: float = 1.78
 
@@ -101,14 +132,16 @@ class SubjectParams:
 class Subject:
     """Muscle torque each tick from what the subject senses; see the module docstring."""
 
-    __slots__ = ("p", "rng", "dt", "effort", "integ", "tau", "noise_state", "prop_ms",
-                 "hard_time", "difficulty", "_vis", "_vi", "_nvis",
+    __slots__ = ("p", "base", "trial_rng", "rng", "dt", "effort", "integ", "tau", "noise_state",
+                 "prop_ms", "sprinting", "hard_time", "difficulty", "_vis", "_vi", "_nvis",
                  "sprint", "Omega_ref_seen", "t", "cocontraction", "p_brake_all",
                  "p_total_all", "_tick", "I_hat", "b_hat", "omega_prev", "total_prev")
 
     def __init__(self, params: SubjectParams, dt: float, seed: int):
-        self.p, self.dt = params, dt
+        self.p = self.base = params
+        self.dt = dt
         self.rng = Gauss(seed)
+        self.trial_rng = random.Random(seed * 7919 + 1)
         self._nvis = max(1, round(params.visual_delay_s / dt))
         self.cocontraction = 0.0  # carried from trial to trial: a learnt defensive state
         self.I_hat, self.b_hat = params.leg.I_h, params.leg.b_h  # it knows its own leg
@@ -117,6 +150,8 @@ class Subject:
     def start_trial(self, sprint: bool) -> None:
         """Begin a trial at rest: sprint (watch the cursors) or free swing (comfortable)."""
         self.sprint = sprint
+        self.sprinting = sprint
+        self.p = population.sprint(self.base, self.trial_rng) if sprint else self.base
         self.effort = self.integ = self.tau = self.noise_state = 0.0
         self.prop_ms = 0.0  # proprioceptive mean square velocity
         self.p_brake_all = self.p_total_all = 0.0
@@ -140,18 +175,7 @@ class Subject:
         p, dt = self.p, self.dt
         self.prop_ms += (dt / p.prop_tau_s) * (omega * omega - self.prop_ms)
         speed = math.sqrt(self.prop_ms)  # felt RMS velocity of the leg
-        if self.sprint:  # vision sets the goal, proprioception regulates the leg
-            e_seen, _ = self._vis[self._vi]  # oldest sample = delayed view
-            err = self.Omega_ref_seen + p.K_e * e_seen - speed
-        else:
-            err = p.Omega_comfort - speed
-        self.integ += dt * err
-        a = p.K_p * err + p.K_i * self.integ
-        if a > p.a_max:
-            a, self.integ = p.a_max, min(self.integ, p.a_max / p.K_i)
-        elif a < -p.a_brake:
-            a, self.integ = -p.a_brake, max(self.integ, -p.a_brake / p.K_i)
-        self.effort = a
+        a = self.effort = self._drive(self._speed_error(speed))
         th_ = math.tanh(omega / p.w)
         s = th_ + (1.0 - abs(th_)) * (-1.0 if theta > 0.02 else 1.0)
         cmd = a * s
@@ -162,7 +186,7 @@ class Subject:
         self.noise_state += 0.1 * (self.rng() - self.noise_state)
         cmd *= 1.0 + p.noise * 3.0 * self.noise_state
         self.tau += (dt / 0.04) * (cmd - self.tau)  # activation dynamics
-        c = self.cocontraction
+        c = self.cocontraction * min(1.0, max(0.0, a) / (CC_DRIVE_FULL * p.a_max))
         total = self.tau - c * (p.B_cc * omega + p.K_cc * theta)
         self._learn(theta, omega)
         self.omega_prev, self.total_prev = omega, total
@@ -171,6 +195,42 @@ class Subject:
             self._tick = 0
             self._perceive_difficulty(omega, total, PERCEIVE_EVERY * dt)
         return total
+
+    def _speed_error(self, speed: float) -> float:
+        """Wanted minus felt leg speed. Vision sets the goal in sprint trials: the target's
+        speed plus a gap gain times the gap seen (a lead is corrected only by ``lead_share``
+        of a lag), proprioception the felt speed; in free swing, the comfortable speed. The
+        sprint ends when the cursors' time to contact falls under ``tau_c`` (Lee's tau); the
+        drive then starts where the internal model says it holds the target's speed."""
+        p = self.p
+        if not self.sprint:
+            return p.Omega_comfort - speed
+        e_seen, v_seen = self._vis[self._vi]  # oldest sample = delayed view
+        closing = v_seen - self.Omega_ref_seen
+        if self.sprinting and closing > 0.0 and e_seen < p.tau_c * closing:
+            self.sprinting = False
+            self.integ = self._drive_needed(self.Omega_ref_seen) / p.K_i
+        gap = e_seen if e_seen > 0.0 else p.lead_share * e_seen
+        return self.Omega_ref_seen + p.K_e * gap - speed
+
+    def _drive(self, err: float) -> float:
+        """Effort: all of ``a_max`` while sprinting; then a PI law on the speed error whose
+        integral, a drive level, is never negative (a push that holds the swing), saturated
+        at ``a_max`` pushing and ``-a_brake`` braking."""
+        p = self.p
+        if self.sprinting:
+            return p.a_max
+        self.integ = max(0.0, self.integ + self.dt * err)
+        a = p.K_p * err + p.K_i * self.integ
+        if a > p.a_max:
+            a, self.integ = p.a_max, min(self.integ, p.a_max / p.K_i)
+        return max(a, -p.a_brake)
+
+    def _drive_needed(self, speed: float) -> float:
+        """The drive its internal model says holds the leg at RMS ``speed``: the power the
+        felt damping takes (``b_hat ω²``) from a push of mean ``|ω|`` ≈ 0.9 × RMS (a
+        sinusoidal swing); none where the model has learnt negative damping."""
+        return max(0.0, DRIVE_PER_DAMPING * self.b_hat * speed)
 
     def _learn(self, theta: float, omega: float) -> None:
         """The internal model learns the felt inertia and damping of leg and exoskeleton from
