@@ -74,26 +74,15 @@ def test_removing_ic_slows_and_assist_tracks_worst(summary):
     assert rms["U,A"]["mean"] > rms["U,B"]["mean"] > 0  # §3.2: highest in ASSIST
 
 
-#: the targets of issue 15 this simulated population meets here (the default seeds on this
-#: shorter protocol) and on 9-10 of the 10 six-subject seed sets graded on the paper's protocol
-#: (README's simulation notes). Not asserted: #11 / #10, 0.886 here, inside on 9 of the 10
-#: sets (0.864-0.947): one trial each per subject, its trial-to-trial spread puts a mean of
-#: ~0.92 under 0.90 about one time in six
-HELD = ("t_c, BASELINE vs UNCOUPLED (%)", "t_c, BASELINE vs UNCOUPLED: between-subject s.d. (pp)",
-        "t_c, ASSIST vs UNCOUPLED (%)", "t_c, ASSIST vs BASELINE (%)",
-        "calibrated I_c: subjects within -0.16 to -0.11 (kg m²)", "calibrated I_c: mean (kg m²)",
-        "#4, #8: Ω_h(I_c = 0) / steady state [7.5, 15] s",
-        "#4, #8: Ω_h(I_c = 0) / steady state [t_c, 15] s",
-        "f_c, BASELINE vs UNCOUPLED (%)", "f_c, ASSIST vs BASELINE (%)",
-        "steady-state RMS e_x: ASSIST vs UNCOUPLED and BASELINE (%)",
-        "alpha_E, ASSIST − BASELINE (1/s, per-subject means)")
-
-
 def test_the_study_meets_the_papers_targets(summary):
+    """Every target of issue 15, here (the default seeds on this shorter protocol). On the
+    paper's protocol each of 14 six-subject seed sets met 11-13 of the 13 (README's simulation
+    notes). Nearest their edges here: #11 / #10 0.913 (target ≥ 0.90) and #4, #8 over
+    [7.5, 15] s 0.984 (< 1)."""
     rows = {r["measure"]: r for r in summary["grading"]["rows"]}
     for r in rows.values():
         print(f"{'inside' if r['inside'] else 'OUTSIDE'}  {r['measure']}: {r['ours']} "
               f"(target {r['target']})")
-    assert set(HELD) <= set(rows)
-    missed = {m: rows[m]["ours"] for m in HELD if not rows[m]["inside"]}
+    assert len(rows) == 13
+    missed = {m: r["ours"] for m, r in rows.items() if not r["inside"]}
     assert not missed, missed

@@ -82,8 +82,12 @@ from __future__ import annotations
 import math
 import random
 from dataclasses import replace
+from typing import TYPE_CHECKING
 
 from ..control.params import LegParams
+
+if TYPE_CHECKING:
+    from .subject import SubjectParams
 
 G = 9.81
 #: the paper's subjects (§2.3): body mass and height, mean and s.d.
@@ -133,7 +137,7 @@ def leg(r: random.Random, mass: float, height: float) -> LegParams:
                      b_h=r.uniform(0.2, 0.32), k_h=r.uniform(0.3, 0.8))
 
 
-def draw(seed: int):
+def draw(seed: int) -> SubjectParams:
     """One simulated person (``SubjectParams``) from a seed; see the module docstring."""
     from .subject import SubjectParams
 
@@ -154,7 +158,7 @@ def draw(seed: int):
         tau_c=r.uniform(*TAU_C), lead_share=r.uniform(*LEAD_SHARE))
 
 
-def sprint(person, r: random.Random):
+def sprint(person: SubjectParams, r: random.Random) -> SubjectParams:
     """The person as it runs one sprint trial: its vigour (``a_max``, ``a_brake``), how hard
     it closes the gap (``K_e``) and when it eases off (``tau_c``) vary from one trial to the
     next around its own (see the module docstring)."""

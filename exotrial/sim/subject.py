@@ -56,14 +56,18 @@ Model (ours; the paper has none):
   dynamics (impedance control of the limb, Burdet et al., Nature 2001; Franklin et al. 2003):
   the co-activated muscles' viscosity and stiffness, ``c·(K_cc θ + B_cc θ̇)`` of opposing
   torque. Its learnt level makes up a share ``cc_share`` of the damping its model has learnt
-  the leg lost to the exoskeleton (``cc_share·max(0, b_h − b_hat)/B_cc``, following with
-  ``cc_s`` = 2 s). So a person restores part of the damping it is used to, and ``cc_share`` is
-  its strategy: below 1 it uses some of the exoskeleton's energy, above 1 it damps more than it
-  lost. Because the level comes from the learnt model, it is there from the start of the next
-  trial (anticipated, not a reflex to braking) and goes as the model relearns a leg that lost
-  nothing (a catch trial, §3.3). How much of it acts scales with the drive: antagonists are
-  co-activated in proportion to the agonists' activation (the "common drive" of agonist and
-  antagonist, De Luca & Mambrito, J. Neurophysiol. 1987), so ``c`` = level ×
+  the leg lost to the exoskeleton (``cc_share·max(0, b_h − b_hat)/B_cc``). So a person
+  restores part of the damping it is used to, and ``cc_share`` is its strategy: below 1 it
+  uses some of the exoskeleton's energy, above 1 it damps more than it lost. The level follows
+  that target within a swing (``cc_s`` = 0.5 s; the model is what learns slowly).
+  **Calibrated against the paper**: with 2 s the level stayed up through the catch-up of catch
+  trial #11, and #11 / #10 was 0.912-0.945 on seeds 101-601; with 0.5 s it was 0.941-0.971
+  (the paper 0.96), everything else within a point or two. Because the level comes from the
+  learnt model, it is there from the start of the next trial (anticipated, not a reflex to
+  braking) and goes as the model relearns a leg that lost nothing (a catch trial, §3.3). How
+  much of it acts scales with the drive: antagonists are co-activated in proportion to the
+  agonists' activation (the "common drive" of agonist and antagonist, De Luca & Mambrito,
+  J. Neurophysiol. 1987), so ``c`` = level ×
   ``min(1, a⁺/(CC_DRIVE_FULL·a_max))``: all of it while sprinting, little while the
   exoskeleton swings the leg. ``CC_DRIVE_FULL`` = 0.5 is ours. K_cc = 6 N·m/rad and B_cc =
   0.8 N·m·s/rad at full co-contraction are ours too: a modest co-contraction (knee stiffness
@@ -114,7 +118,7 @@ class SubjectParams:
     K_cc: float = 6.0  # knee stiffness added by full co-contraction, N·m/rad
     B_cc: float = 0.8  # knee damping added by full co-contraction, N·m·s/rad
     cc_share: float = 1.0  # share of the damping lost to the exoskeleton co-contraction restores
-    cc_s: float = 2.0  # time constant of co-contraction following its target, s
+    cc_s: float = 0.5  # time constant of co-contraction following its target, s
     learn_s: float = 5.0  # time constant of the internal model's learning, s of swinging
     tau_c: float = 0.6  # time to contact of the cursors at which the sprint gives way, s
     lead_share: float = 1.0  # how much a lead over the target is corrected, share of a lag
@@ -141,6 +145,8 @@ class Subject:
         self.p = self.base = params
         self.dt = dt
         self.rng = Gauss(seed)
+        # a stream of its own for the sprint-to-sprint variation: the motor noise stays the
+        # same draw for draw whatever the trials vary
         self.trial_rng = random.Random(seed * 7919 + 1)
         self._nvis = max(1, round(params.visual_delay_s / dt))
         self.cocontraction = 0.0  # carried from trial to trial: a learnt defensive state
