@@ -1,4 +1,5 @@
-"""The simulated subject: what it feels decides how it stiffens and when it reports difficulty."""
+"""The simulated subject: how it sprints and tracks, what it learns, how it stiffens and when it
+reports difficulty: all from what it feels and sees."""
 
 from dataclasses import replace
 
