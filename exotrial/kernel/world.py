@@ -148,16 +148,22 @@ def drive_needed(s, speed):
 
 
 @njit(inline=True)
+def end_sprint_near_contact(s, e_seen, closing):
+    """:meth:`Subject._end_sprint_near_contact`."""
+    if closing > 0.0 and e_seen < s[TAU_C] * closing:
+        s[SPRINTING] = 0.0
+        s[INTEG] = drive_needed(s, s[OM_REF_SEEN]) / s[K_I]
+
+
+@njit(inline=True)
 def subject_speed_error(s, vis, speed):
     """:meth:`Subject._speed_error`."""
     if s[SPRINT] == 0.0:
         return s[OM_COMFORT] - speed
     vi = int(s[VI])
     e_seen = vis[vi, 0]
-    closing = vis[vi, 1] - s[OM_REF_SEEN]
-    if s[SPRINTING] != 0.0 and closing > 0.0 and e_seen < s[TAU_C] * closing:
-        s[SPRINTING] = 0.0
-        s[INTEG] = drive_needed(s, s[OM_REF_SEEN]) / s[K_I]
+    if s[SPRINTING] != 0.0:
+        end_sprint_near_contact(s, e_seen, vis[vi, 1] - s[OM_REF_SEEN])
     gap = e_seen if e_seen > 0.0 else s[LEAD_SHARE] * e_seen
     return s[OM_REF_SEEN] + s[K_E] * gap - speed
 

@@ -128,9 +128,7 @@ class SubjectParams:
     @staticmethod
     def draw(seed: int) -> SubjectParams:
         """One person of the simulated population from a seed (:mod:`.population`)."""
-        from .population import draw
-
-        return draw(seed)
+        return population.draw(seed)
 
 
 class Subject:
@@ -205,19 +203,22 @@ class Subject:
     def _speed_error(self, speed: float) -> float:
         """Wanted minus felt leg speed. Vision sets the goal in sprint trials: the target's
         speed plus a gap gain times the gap seen (a lead is corrected only by ``lead_share``
-        of a lag), proprioception the felt speed; in free swing, the comfortable speed. The
-        sprint ends when the cursors' time to contact falls under ``tau_c`` (Lee's tau); the
-        drive then starts where the internal model says it holds the target's speed."""
+        of a lag), proprioception the felt speed; in free swing, the comfortable speed."""
         p = self.p
         if not self.sprint:
             return p.Omega_comfort - speed
         e_seen, v_seen = self._vis[self._vi]  # oldest sample = delayed view
-        closing = v_seen - self.Omega_ref_seen
-        if self.sprinting and closing > 0.0 and e_seen < p.tau_c * closing:
-            self.sprinting = False
-            self.integ = self._drive_needed(self.Omega_ref_seen) / p.K_i
+        if self.sprinting:
+            self._end_sprint_near_contact(e_seen, v_seen - self.Omega_ref_seen)
         gap = e_seen if e_seen > 0.0 else p.lead_share * e_seen
         return self.Omega_ref_seen + p.K_e * gap - speed
+
+    def _end_sprint_near_contact(self, e_seen: float, closing: float) -> None:
+        """The sprint ends when the cursors' time to contact falls under ``tau_c`` (Lee's
+        tau); the drive then starts where the internal model says the target's speed holds."""
+        if closing > 0.0 and e_seen < self.p.tau_c * closing:
+            self.sprinting = False
+            self.integ = self._drive_needed(self.Omega_ref_seen) / self.p.K_i
 
     def _drive(self, err: float) -> float:
         """Effort: all of ``a_max`` while sprinting; then a PI law on the speed error whose
