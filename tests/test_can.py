@@ -109,14 +109,21 @@ def test_refuses_to_enable_without_heartbeat_consumer():
 
 
 def run_with_fault(pair, inject, at_tick=300):
+    """Ticks paced to the wall clock, as the worker runs them: a fault judged by time (the
+    drive's heartbeat, three producer times) must be given that time, whatever the speed of
+    the machine (unpaced, a fast one ran the 1700 ticks after the injection in under 300 ms)."""
     loop = pair.loop(2.0)
     rows = []
+    start = time.perf_counter()
     while not loop.done:
         if loop.k == at_tick:
             inject(pair)
         rows.append(loop.tick())
         if loop.safety.tripped:
             break
+        rest = start + loop.k * loop.dt - time.perf_counter()
+        if rest > 0:
+            time.sleep(rest)
     pair.rig.disable()
     return loop, np.array(rows)
 
