@@ -157,3 +157,40 @@ def test_in_assist_the_subject_overshoots_and_stays_ahead():
     assert max(e_ss["A"]) < -0.1  # every ASSIST trial ahead of the target (e_x < 0) ...
     assert mean["A"] < min(mean["U"], mean["B"]) - 0.2  # ... by far more than without
     assert abs(mean["U"]) < 0.2 and abs(mean["B"]) < 0.2  # about level
+
+
+def _swing_frequency(seed: int, sprint: bool) -> float:
+    """Swing frequency (Hz, from the zero crossings of θ after the first 0.5 s) of the plain
+    loop: the catch-up of an UNCOUPLED sprint to a fast target (until t_c, at most 6 s), or
+    10 s of free swing."""
+    p = SubjectParams.draw(seed)
+    rig = SimRig(PlantTruth(), p, 1e-3, seed)
+    rig.start_trial(False, sprint)
+    spec = TrialSpec(6.0 if sprint else 10.0, False, sprint, ((0.0, 0.0),),
+                     1.4 * p.Omega_comfort if sprint else 0.0, 1.0)
+    loop = TrialLoop(spec, rig, Controller(DriveModel(), ControllerParams()),
+                     Safety(SafetyLimits(), 1e-3), 1e-3)
+    theta = []
+    while not loop.done and loop.task.t_c is None:
+        theta.append(loop.tick()[CH["theta"]])
+    th = np.array(theta[500:])
+    cross = np.flatnonzero(np.signbit(th[:-1]) != np.signbit(th[1:]))
+    assert len(cross) >= 5  # two swings at least
+    return 0.5 * (len(cross) - 1) / ((cross[-1] - cross[0]) * 1e-3)
+
+
+def test_the_drive_leads_the_leg_so_the_catch_up_swings_faster(monkeypatch):
+    """In fast cyclic movement activation leads the motion (the antagonist brakes the limb
+    before it reverses): at full effort the drive turns before the leg does, an active
+    stiffness that raises the catch-up's frequency; free swing, at little effort, barely
+    changes. Without the lead the catch-up swung slower than free swing."""
+    sub = Subject(SubjectParams.draw(3), 1e-3, 3)
+    sub.start_trial(sprint=True)
+    assert sub.step(0.6, 0.5, 0.0) < 0.0  # still moving outward, already pushed back
+    seeds = (2, 3)  # subjects whose catch-up lasts several swings
+    led = [(_swing_frequency(s, True), _swing_frequency(s, False)) for s in seeds]
+    monkeypatch.setattr(subject_mod, "DRIVE_LEAD", 0.0)  # the plain loop reads it each step
+    unled = [(_swing_frequency(s, True), _swing_frequency(s, False)) for s in seeds]
+    for (sprint, free), (sprint0, free0) in zip(led, unled, strict=True):
+        assert sprint > 1.03 * sprint0
+        assert free == pytest.approx(free0, rel=0.01)

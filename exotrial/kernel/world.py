@@ -16,6 +16,7 @@ from ..sim.plant import K_LIMIT, KNEE_EXTENSION_LIMIT, KNEE_FLEXION_LIMIT
 from ..sim.subject import (
     B_HAT_MAX,
     CC_DRIVE_FULL,
+    DRIVE_LEAD,
     DRIVE_PER_DAMPING,
     I_HAT_MAX,
     I_HAT_MIN,
@@ -188,7 +189,9 @@ def subject_step(s, vis, g_buf, g_i, theta, omega):
     speed = math.sqrt(s[PROP_MS])
     a = subject_drive(s, subject_speed_error(s, vis, speed))
     s[EFFORT] = a
-    th_ = math.tanh(omega / s[W])
+    lead = DRIVE_LEAD * min(1.0, max(0.0, a) / s[A_MAX]) * math.sqrt(
+        (s[LEG_KG] + s[LEG_KH]) / s[I_HAT])
+    th_ = math.tanh((omega - lead * theta) / s[W])
     sgn = -1.0 if theta > 0.02 else 1.0
     cmd = a * (th_ + (1.0 - abs(th_)) * sgn)
     if cmd * omega > 0:

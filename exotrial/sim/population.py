@@ -74,6 +74,10 @@ A person is drawn in three layers, each parameter with its source or reasoning:
   on seeds 101-601, so the s.d. target tests it only on held-out seeds. Free swing
   (preferred speed, calibration) is the person as drawn.
 
+The figures in these calibration notes were measured before the drive's lead
+(:data:`.subject.DRIVE_LEAD`) was added to the subject; the lead was chosen after them, with
+every range here fixed (its note gives the figures with and without it).
+
 The subject still never reads the condition or ``I_c``.
 """
 

@@ -7,11 +7,24 @@ parameter: every difference between conditions comes out of the physics in ``pla
 
 Model (ours; the paper has none):
 
-* Rhythm generator: muscle torque in phase with the leg's velocity,
-  ``τ = a · s(θ, θ̇)``, ``s = tanh(θ̇/w) + (1-|tanh(θ̇/w)|)·(-sign θ)``. Velocity feedback is the
-  simplest oscillator that locks to the leg's own natural frequency (so more inertia means
-  slower swings, §3.1); the second term pushes toward the centre at each reversal and starts
-  the swing from rest.
+* Rhythm generator: muscle torque in phase with the leg's velocity, led by a phase that grows
+  with effort: ``τ = a · s(θ, ψ)``, ``s = tanh(ψ/w) + (1-|tanh(ψ/w)|)·(-sign θ)``,
+  ``ψ = θ̇ − φ·ω̂_n·θ``. Velocity feedback is the simplest oscillator that locks to the leg's
+  own natural frequency (so more inertia means slower swings, §3.1); the second term pushes
+  toward the centre at each reversal and starts the swing from rest. The lead
+  ``φ = DRIVE_LEAD · a⁺/a_max`` (``ω̂_n`` the natural frequency its internal model believes,
+  ``√((k_grav + k_h)/I_hat)``) turns the drive before the leg reverses: in fast cyclic
+  movement activation leads the motion, the antagonist braking the limb before it reverses
+  (the triphasic pattern, Hallett, Shahani & Young, J. Neurol. Neurosurg. Psychiatry 1975).
+  It acts as an active stiffness, so a sprint swings faster, as the paper's subjects did in
+  the catch-up (Figure 9(b)). Without it, the wide swing of the catch-up ran at 0.89 of the
+  pendulum's natural frequency (slower than free swing). With it, 1.00 (0.94-1.13 for 5-95 %
+  of the UNCOUPLED trials of 48 subjects, seeds 2301-3001). Free swing, at little effort,
+  barely changes (under 1 %).
+  ``DRIVE_LEAD`` = 0.5 rad (29°) at full effort is ours. **Calibrated against the paper**:
+  on seeds 101-601 and 701-1401, 0 (no lead), 0.5 and 0.8 met 170, 175 and 175 of 182
+  targets. With 0.5, t_c BASELINE vs UNCOUPLED came closer to the paper's +41.7 % (mean +39
+  against +34 over 22 seed sets), and so did its between-subject s.d. (27 against 22 pp).
 * Effort ``a`` (N·m) regulates swing vigour. Vision sets the goal, proprioception regulates
   the leg: the subject compares a wanted leg speed with the RMS velocity it feels in its own
   leg (0.5 s averaging). In free swing it wants its comfortable speed. A sprint trial has two
@@ -96,6 +109,7 @@ LEARN_FROM = 0.05  # (rad/s)²: the internal model learns once the leg swings
 I_HAT_MIN, I_HAT_MAX, B_HAT_MAX = 0.1, 3.0, 3.0  # bounds of the internal model
 DRIVE_PER_DAMPING = math.pi / (2.0 * math.sqrt(2.0))  # RMS / mean |ω| of a sinusoid
 CC_DRIVE_FULL = 0.5  # drive, as a share of a_max, at which the learnt co-contraction is all there
+DRIVE_LEAD = 0.5  # the drive's phase lead over the leg's velocity at full effort, rad
 PERCEIVE_EVERY = 10  # steps between updates of the slow percepts (braking shares, co-contraction)
 
 
@@ -180,7 +194,10 @@ class Subject:
         self.prop_ms += (dt / p.prop_tau_s) * (omega * omega - self.prop_ms)
         speed = math.sqrt(self.prop_ms)  # felt RMS velocity of the leg
         a = self.effort = self._drive(self._speed_error(speed))
-        th_ = math.tanh(omega / p.w)
+        # the drive leads the motion, more so the harder it pushes (module docstring)
+        lead = DRIVE_LEAD * min(1.0, max(0.0, a) / p.a_max) * math.sqrt(
+            (p.leg.k_grav + p.leg.k_h) / self.I_hat)
+        th_ = math.tanh((omega - lead * theta) / p.w)
         s = th_ + (1.0 - abs(th_)) * (-1.0 if theta > 0.02 else 1.0)
         cmd = a * s
         if cmd * omega > 0:  # concentric: force-velocity, and no outward push past A_comfort
