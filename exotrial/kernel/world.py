@@ -189,8 +189,8 @@ def subject_step(s, vis, g_buf, g_i, theta, omega):
     speed = math.sqrt(s[PROP_MS])
     a = subject_drive(s, subject_speed_error(s, vis, speed))
     s[EFFORT] = a
-    lead = DRIVE_LEAD * min(1.0, max(0.0, a) / s[A_MAX]) * math.sqrt(
-        (s[LEG_KG] + s[LEG_KH]) / s[I_HAT])
+    w2 = (s[LEG_KG] + s[LEG_KH]) / s[I_HAT]
+    lead = DRIVE_LEAD * min(1.0, max(0.0, a) / s[A_MAX]) * math.sqrt(w2)
     th_ = math.tanh((omega - lead * theta) / s[W])
     sgn = -1.0 if theta > 0.02 else 1.0
     cmd = a * (th_ + (1.0 - abs(th_)) * sgn)
@@ -203,7 +203,7 @@ def subject_step(s, vis, g_buf, g_i, theta, omega):
     s[TAU] += (dt / 0.04) * (cmd - s[TAU])
     c = s[COCON] * min(1.0, max(0.0, a) / (CC_DRIVE_FULL * s[A_MAX]))
     total = s[TAU] - c * (s[B_CC] * omega + s[K_CC] * theta)
-    subject_learn(s, theta, omega)
+    subject_learn(s, theta, omega, w2)
     s[OM_PREV], s[TOT_PREV] = omega, total
     s[TICK] += 1.0
     if s[TICK] >= PERCEIVE_EVERY:
@@ -213,7 +213,7 @@ def subject_step(s, vis, g_buf, g_i, theta, omega):
 
 
 @njit(inline=True)
-def subject_learn(s, theta, omega):
+def subject_learn(s, theta, omega, w2):
     """:meth:`Subject._learn`: the internal model's felt inertia and damping."""
     if s[PROP_MS] < LEARN_FROM:
         return
@@ -221,7 +221,6 @@ def subject_learn(s, theta, omega):
     r = s[TOT_PREV] - (s[I_HAT] * acc + s[B_HAT] * omega + s[LEG_KG] * math.sin(theta)
                        + s[LEG_KH] * theta)
     k = s[S_DT] / s[LEARN_S]
-    w2 = (s[LEG_KG] + s[LEG_KH]) / s[I_HAT]
     s[I_HAT] = min(I_HAT_MAX, max(I_HAT_MIN, s[I_HAT] + k * r * acc / (w2 * s[PROP_MS] + 1.0)))
     s[B_HAT] = min(B_HAT_MAX, max(-B_HAT_MAX, s[B_HAT] + k * r * omega / (s[PROP_MS] + 0.1)))
 

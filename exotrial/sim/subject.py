@@ -194,9 +194,9 @@ class Subject:
         self.prop_ms += (dt / p.prop_tau_s) * (omega * omega - self.prop_ms)
         speed = math.sqrt(self.prop_ms)  # felt RMS velocity of the leg
         a = self.effort = self._drive(self._speed_error(speed))
+        w2 = (p.leg.k_grav + p.leg.k_h) / self.I_hat  # the believed natural frequency, squared
         # the drive leads the motion, more so the harder it pushes (module docstring)
-        lead = DRIVE_LEAD * min(1.0, max(0.0, a) / p.a_max) * math.sqrt(
-            (p.leg.k_grav + p.leg.k_h) / self.I_hat)
+        lead = DRIVE_LEAD * min(1.0, max(0.0, a) / p.a_max) * math.sqrt(w2)
         th_ = math.tanh((omega - lead * theta) / p.w)
         s = th_ + (1.0 - abs(th_)) * (-1.0 if theta > 0.02 else 1.0)
         cmd = a * s
@@ -209,7 +209,7 @@ class Subject:
         self.tau += (dt / 0.04) * (cmd - self.tau)  # activation dynamics
         c = self.cocontraction * min(1.0, max(0.0, a) / (CC_DRIVE_FULL * p.a_max))
         total = self.tau - c * (p.B_cc * omega + p.K_cc * theta)
-        self._learn(theta, omega)
+        self._learn(theta, omega, w2)
         self.omega_prev, self.total_prev = omega, total
         self._tick += 1
         if self._tick >= PERCEIVE_EVERY:
@@ -256,11 +256,12 @@ class Subject:
         sinusoidal swing); none where the model has learnt negative damping."""
         return max(0.0, DRIVE_PER_DAMPING * self.b_hat * speed)
 
-    def _learn(self, theta: float, omega: float) -> None:
+    def _learn(self, theta: float, omega: float, w2: float) -> None:
         """The internal model learns the felt inertia and damping of leg and exoskeleton from
         the motion: the residual of ``total = I_hat θ̈ + b_hat θ̇ + own gravity and stiffness``
         (θ̈ felt over one step, the torque its own), correlated with θ̈ and θ̇ and normalised by
-        their mean squares, so that its time constant is ``learn_s`` of swinging."""
+        their mean squares, so that its time constant is ``learn_s`` of swinging (``w2``, the
+        natural frequency squared its model believes, normalises the inertia's step)."""
         p, lg = self.p, self.p.leg
         if self.prop_ms < LEARN_FROM:
             return
@@ -268,7 +269,6 @@ class Subject:
         r = self.total_prev - (self.I_hat * acc + self.b_hat * omega + lg.k_grav * math.sin(theta)
                                + lg.k_h * theta)
         k = self.dt / p.learn_s
-        w2 = (lg.k_grav + lg.k_h) / self.I_hat  # the believed natural frequency, squared
         self.I_hat = min(I_HAT_MAX, max(I_HAT_MIN, self.I_hat + k * r * acc
                                         / (w2 * self.prop_ms + 1.0)))
         self.b_hat = min(B_HAT_MAX, max(-B_HAT_MAX, self.b_hat + k * r * omega
