@@ -27,8 +27,7 @@ from .controller import CompiledController
 
 _SUBJECT_PARAMS = ("a_max", "a_brake", "v_max", "w", "Omega_comfort", "K_e", "K_p", "K_i",
                    "noise", "brake_threshold", "A_comfort", "prop_tau_s", "K_cc", "B_cc",
-                   "cc_share", "cc_s", "learn_s", "tau_c",
-                   "lead_share")
+                   "cc_share", "cc_s", "learn_s", "tau_c", "lead_share")
 _SUBJECT_STATE = ("effort", "integ", "tau", "noise_state", "prop_ms", "p_brake_all",
                   "p_total_all", "hard_time", "difficulty", "_vi", "Omega_ref_seen", "t",
                   "_tick", "cocontraction", "sprint", "I_hat", "b_hat", "omega_prev",
