@@ -101,7 +101,8 @@ class NoConsumer(SimulatedDrive):
 def test_refuses_to_enable_without_heartbeat_consumer():
     p = Pair(NoConsumer)
     try:
-        with pytest.raises(CanSetupError, match="heartbeat consumer"):
+        with pytest.raises(CanSetupError, match=r"Consumer heartbeat time \(0x1016:01\) read "
+                           r"back as 0x0, written 0x640032; refusing to enable"):
             p.rig.connect()
         assert p.drive.state == "switch_on_disabled"
     finally:
@@ -493,9 +494,12 @@ def test_a_drive_that_does_not_answer_is_one_line_with_what_to_check(why):
 def test_the_bundled_eds_is_what_the_project_writes_and_canopen_reads_it():
     from canopen.objectdictionary import import_od
 
-    from exotrial.sim.drive_eds import EDS_PATH, eds_text
+    from exotrial.sim.drive_eds import EDS_PATH, FAULT_REACTION_EDS_PATH, WITHOUT, eds_text
 
-    assert EDS_PATH.read_text(encoding="utf-8") == eds_text()  # python -m exotrial.sim.drive_eds
+    for path in WITHOUT:  # python -m exotrial.sim.drive_eds
+        assert path.read_text(encoding="utf-8") == eds_text(path)
+    lean = import_od(str(FAULT_REACTION_EDS_PATH), 3)
+    assert 0x6007 not in lean and 0x605A not in lean and 0x605E in lean and 0x1029 in lean
     od = import_od(str(EDS_PATH), 3)
     assert od[0x1800][1].default == 0x183 and od[0x6061].access_type == "ro"
     assert od[0x6071].pdo_mappable and not od[0x6502].writable

@@ -26,13 +26,18 @@ def _rig(tmp_path, truth: dict, base: str = "sim", name: str = "rig.yaml"):
     return p
 
 
+def check_cli(args: list[str]) -> int:
+    """`exotrial-rig check` without the host's timing probe (its own test: test_watchdog)."""
+    return rig_cli(["check", "--host-probe-s", "0", *args])
+
+
 def _report(out):
     return json.loads(next(out.glob("commissioning-*.json")).read_text())
 
 
 def test_check_passes_on_a_well_wired_rig_and_records_the_run(tmp_path, capsys):
     out = tmp_path / "data"
-    assert rig_cli(["check", "--rig", "sim", "--out", str(out)]) == 0
+    assert check_cli(["--rig", "sim", "--out", str(out)]) == 0
     text = capsys.readouterr().out
     assert "all checks passed" in text and "FAIL" not in text
     rep = _report(out)
@@ -59,7 +64,7 @@ def test_check_passes_on_a_well_wired_rig_and_records_the_run(tmp_path, capsys):
 def test_check_fails_the_row_of_a_miswired_sensor_and_names_it(tmp_path, capsys, wiring,
                                                                fails, words):
     out = tmp_path / "data"
-    assert rig_cli(["check", "--rig", str(_rig(tmp_path, wiring)), "--out", str(out)]) == 1
+    assert check_cli(["--rig", str(_rig(tmp_path, wiring)), "--out", str(out)]) == 1
     rep = _report(out)
     failed = {r["name"] for r in rep["rows"] if not r["ok"]}
     assert failed == fails
@@ -72,6 +77,7 @@ def test_check_over_can_sim_reads_the_drive_and_its_error_history(tmp_path, caps
 
     class Args:
         cmd, rig, out, pulse, realtime, seed = "check", "can-sim", str(tmp_path), 1.5, False, 1
+        host_probe_s = 0.0
 
     assert rig_mod.check(Args(), inject={"drive_errors": [0x2310, 0x8130]}) == 1
     rows = {r["name"]: r for r in _report(tmp_path)["rows"]}
@@ -89,6 +95,7 @@ def test_a_run_the_safety_stops_fails_the_check(tmp_path, capsys):
 
     class Args:
         cmd, rig, out, pulse, realtime, seed = "check", "sim", str(tmp_path), 1.5, False, 1
+        host_probe_s = 0.0
 
     assert rig_mod.check(Args(), inject={"sensor_fault": "nan", "sensor_at_s": 3.0}) == 1
     rows = {r["name"]: r for r in _report(tmp_path)["rows"]}
@@ -162,9 +169,9 @@ def test_a_relative_eds_path_follows_the_new_rig_file(tmp_path):
 
 
 def test_bad_input_is_refused_with_a_reason(tmp_path, capsys):
-    assert rig_cli(["check", "--rig", "nonexistent-rig", "--out", str(tmp_path)]) == 1
+    assert check_cli(["--rig", "nonexistent-rig", "--out", str(tmp_path)]) == 1
     assert "nonexistent-rig" in capsys.readouterr().err
-    assert rig_cli(["check", "--rig", "sim", "--pulse", "3", "--out", str(tmp_path)]) == 1
+    assert check_cli(["--rig", "sim", "--pulse", "3", "--out", str(tmp_path)]) == 1
     assert "must be in (0, 2.0]" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         rig_cli(["identify", "--rig", "sim"])  # --out is required
@@ -197,10 +204,10 @@ def _two_axis_rig(tmp_path, base: str, radius: float, name: str):
 @pytest.mark.parametrize("base", ["sim", "can-sim"])
 def test_two_axis_imu_passes_the_check_and_a_wrong_radius_fails_it(tmp_path, capsys, base):
     good = _two_axis_rig(tmp_path, base, 0.30, "good.yaml")  # the simulated IMU sits at 0.3 m
-    assert rig_cli(["check", "--rig", str(good), "--out", str(tmp_path / "g")]) == 0
+    assert check_cli(["--rig", str(good), "--out", str(tmp_path / "g")]) == 0
     if base == "sim":
         bad = _two_axis_rig(tmp_path, base, 0.25, "bad.yaml")
-        assert rig_cli(["check", "--rig", str(bad), "--out", str(tmp_path / "b")]) == 1
+        assert check_cli(["--rig", str(bad), "--out", str(tmp_path / "b")]) == 1
         rows = {r["name"]: r for r in _report(tmp_path / "b")["rows"]}
         assert not rows["IMU vs encoder (scale)"]["ok"]
         slope = float(rows["IMU vs encoder (scale)"]["value"].split()[-1])

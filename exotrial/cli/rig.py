@@ -30,6 +30,8 @@ def _parser() -> argparse.ArgumentParser:
     c.add_argument("--out", default="data", help="folder for commissioning-<date-time>.json "
                    "and the run's HDF5 (default data/)")
     c.add_argument("--pulse", type=float, default=1.5, help="pulse torque, N m (at most 2)")
+    c.add_argument("--host-probe-s", type=float, default=10.0, help="seconds of the host's "
+                   "1 kHz timing probe (default 10; 0 leaves it out)")
     i = sub.add_parser("identify", help="fit I_arm, b_arm, k_arm, friction; write a rig file")
     i.add_argument("--rig", required=True, help="rig file (path or bundled name)")
     i.add_argument("--out", required=True, help="the new rig file to write (NEW_RIG.yaml)")
@@ -83,8 +85,15 @@ def check(args, inject: dict | None = None) -> int:
         data, info, path = rs.run(torque, "CHECK")
         time.sleep(0.3)  # a few idle cycles: the drive's state after the run
         idle_after = dict(rs.device.idle_status) or idle_before
-        rows = ck.bus_rows(rs.rig.backend, rs.ready_info, idle_after)
+        ready = dict(rs.ready_info)  # the rig as it came up (gone with the worker)
+        rows = ck.bus_rows(rs.rig.backend, ready, idle_after)
         rows.append(ck.state_row(info, idle_after))
+        watchdog = ready.get("watchdog") or {}
+        host_loss = rs.device.host_loss()
+        rows.append(ck.host_loss_row(host_loss, watchdog))
+        probe = rs.device.host_probe(args.host_probe_s) if args.host_probe_s > 0 else {}
+        if probe:
+            rows += ck.host_rows(probe)
     dt = rs.ctl.dt
     if not info["done"]:
         rows.append(ck.Row("run", "pulse run", f"stopped at {len(data) * dt:.2f} s",
@@ -102,7 +111,11 @@ def check(args, inject: dict | None = None) -> int:
     report = {"rig_file": str(rs.rig_path), "rig": rs.rig.name, "backend": rs.rig.backend,
               "clock": rs.clock, "date": _dt.datetime.now().astimezone().isoformat(),
               "passed": ok, "rows": [r.as_dict() for r in rows], "rest": rest_vals,
-              "drive_identity": rs.ready_info.get("drive_identity"), "data_file": str(path)}
+              "drive_identity": ready.get("drive_identity"), "data_file": str(path),
+              # the commissioning record a drive without 0x6007 needs (can.commissioned)
+              "eds": (ready.get("eds") or {}).get("eds"),
+              "eds_sha256": (ready.get("eds") or {}).get("eds_sha256"),
+              "watchdog": watchdog, "host_loss": host_loss, "host": probe}
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     dest = out / f"commissioning-{_dt.datetime.now().strftime('%Y%m%d-%H%M%S')}.json"
@@ -113,6 +126,9 @@ def check(args, inject: dict | None = None) -> int:
     dest.write_text(json.dumps(report, indent=2, default=str))
     failed = [r.name for r in rows if not r.ok]
     print(f"{'all checks passed' if ok else 'FAILED: ' + ', '.join(failed)} -> {dest}")
+    if watchdog.get("needs_commissioning") and host_loss.get("ok"):
+        print(f"this drive has no 0x6007: sessions on it need this record; set "
+              f"`can: commissioned: {dest.resolve()}` in the rig file")
     return EXIT_OK if ok else EXIT_FAILED
 
 

@@ -206,3 +206,49 @@ def format_table(rows: list[Row]) -> str:
         if not r.ok and r.message:
             out.append(f"  -> {r.message}")
     return "\n".join(out)
+
+
+def host_loss_row(result: dict, watchdog: dict) -> Row:
+    """The drive withheld from its host (drive_watchdog.host_loss): it must leave operation
+    enabled and send its EMCY within the consumer time + the margin."""
+    if "not_applicable" in result:
+        return Row("bus", "host loss", "simulated rig", "(CAN rigs only)", True,
+                   result["not_applicable"])
+    how = watchdog.get("path", "?")
+    ms = result.get("reaction_ms")
+    emcy = result.get("emcy")
+    value = (f"{ms:.0f} ms, EMCY 0x{emcy:04X}" if ms is not None else "no EMCY") + \
+        f", then '{result.get('state') or '?'}' (NMT {result.get('nmt') or '?'}; by {how})"
+    return Row("bus", "host loss", value,
+               f"leaves operation enabled, EMCY within {result.get('limit_ms', 0):.0f} ms",
+               bool(result.get("ok")), "" if result.get("ok") else
+               f"{result.get('why')}: the drive does not stop by itself when the host dies; "
+               "check its heartbeat consumer and fault reaction (0x1016, 0x605E, 0x6007)")
+
+
+def host_rows(probe: dict) -> list[Row]:
+    """The loop's computer: the scheduling it got (and how to grant SCHED_FIFO where it was
+    refused), its CPU and memory, and the probe of its 1 kHz timing."""
+    policy = str(probe.get("policy", "?"))
+    fifo = "SCHED_FIFO" in policy or "throttled" in policy
+    pinned = probe.get("cpu")
+    rows = [Row("host", "scheduling", policy + (f", CPU {pinned}, memory "
+                                                f"{probe.get('mlockall', '?')}" if pinned
+                                                is not None else ""),
+                "SCHED_FIFO (or spinning where RT tasks are throttled)", fifo,
+                "" if fifo else probe.get("grant", ""))]
+    if "periods" not in probe:
+        rows.append(Row("host", "1 kHz timing", "not measured", "measured", False,
+                        probe.get("why", "")))
+        return rows
+    ok = bool(probe.get("ok"))
+    rows.append(Row(
+        "host", "1 kHz timing",
+        f"{probe['periods']} periods: error p99 {probe['error_p99_us']:.0f} µs, p99.9 "
+        f"{probe['error_p999_us']:.0f} µs, max {probe['error_max_us']:.0f} µs; late "
+        f"{probe['late_worst_1000']} in the worst 1000, {probe['over_deadline']} over "
+        f"{probe['deadline_ms']:.0f} ms",
+        f"<= {probe['late_limit_per_1000']} late in 1000, none over the deadline", ok,
+        "" if ok else "this computer would trip DEADLINE in trials: close other programs, "
+        "grant SCHED_FIFO, pin the loop (rig file realtime.cpu) on an isolated CPU"))
+    return rows

@@ -37,12 +37,15 @@ import struct
 import threading
 import time
 from pathlib import Path
+from typing import Literal
 
 import can
 import canopen
 from canopen.objectdictionary import ObjectDictionary, ODVariable, import_od
 from canopen.sdo.exceptions import SdoError
 from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from . import drive_watchdog
 
 CW_SHUTDOWN, CW_SWITCH_ON, CW_ENABLE, CW_QUICK_STOP, CW_FAULT_RESET = 0x06, 0x07, 0x0F, 0x02, 0x80
 SW_FAULT = 0x0008
@@ -55,12 +58,18 @@ RPDO1 = (0x1400, 0x1600, 0x200, (0x60400010, 0x60710010))  # controlword, target
 TPDO1 = (0x1800, 0x1A00, 0x180, (0x60410010, 0x60640020, 0x60770010))  # status, position, torque
 #: names of the objects the start-up touches (CiA 301, CiA 402), for messages
 OBJECT_NAMES = {0x1016: "Consumer heartbeat time", 0x1017: "Producer heartbeat time",
-                0x1018: "Identity object", 0x1400: "RPDO1 communication parameter",
+                0x1018: "Identity object", 0x1029: "Error behaviour",
+                0x1400: "RPDO1 communication parameter",
                 0x1600: "RPDO1 mapping parameter", 0x1800: "TPDO1 communication parameter",
                 0x1A00: "TPDO1 mapping parameter", 0x6007: "Abort connection option code",
-                0x605A: "Quick stop option code", 0x6060: "Modes of operation",
+                0x605A: "Quick stop option code", 0x605E: "Fault reaction option code",
+                0x6060: "Modes of operation",
                 0x6061: "Modes of operation display", 0x60C2: "Interpolation time period",
                 0x6502: "Supported drive modes"}
+#: what a drive may lack (CiA 301/402 make them optional): without 0x6007 its reaction to a
+#: lost host is its own fault reaction, configured by 0x605E where it has one and verified live
+#: at commissioning (device/drive_watchdog.py); 0x1016 is never optional here
+OPTIONAL_OBJECTS = (0x1029, 0x6007, 0x605A, 0x605E)
 STATE_TIMEOUT_S = 0.1  # a CiA 402 transition the drive has not shown by then is a fault
 AXIS_LSB = 0.002  # m/s² per count: the two-axis IMU frame (rig file imu: two_axis_linear)
 PRESENCE_SHARE = 0.8  # of the frames expected in the presence window, at least this many
@@ -106,6 +115,25 @@ class CanSettings(BaseModel):
         2, ge=0, le=8, description="0x605A, what the drive does on a quick stop. Default 2: "
         "stop on the quick-stop ramp, then switch on disabled (motor unpowered): the leg "
         "strapped in is left free, never held. 6 would stay in quick stop active.")
+    fault_reaction_option: Literal[0, 2] = Field(
+        0, description="0x605E, for a drive without 0x6007 (its reaction to a lost host is "
+        "then a fault): 0 disable the drive function at once, the motor free (default: the "
+        "leg strapped in is left free, never held), or 2 slow down on the quick-stop ramp; "
+        "either ends in fault, unpowered (CiA 402).")
+    comm_error_behaviour: Literal[0, 2] = Field(
+        0, description="0x1029:01, where the drive has it: the NMT state a communication error "
+        "(the host's heartbeat lost) leads to: 0 pre-operational (default: its PDOs stop, SDO "
+        "stays for diagnosis), 2 stopped. 1 (no change) is not offered.")
+    host_loss_margin_ms: float = Field(
+        50.0, gt=0, description="The host-loss check (exotrial-rig check) passes when the "
+        "drive leaves operation enabled and sends its EMCY within the consumer time "
+        "(host_heartbeat_timeout_ms) + this margin.")
+    commissioned: str | None = Field(
+        None, description="The commissioning record (`exotrial-rig check --out DIR` writes "
+        "commissioning-<date-time>.json), relative to the rig file. Needed for a session on "
+        "a drive without 0x6007: its reaction to a lost host was measured there; the record "
+        "must be of the drive that answers (0x1018 with its serial, the EDS's SHA-256, the "
+        "watchdog as configured).")
 
     @model_validator(mode="after")
     def _ids_distinct(self) -> CanSettings:
@@ -208,6 +236,9 @@ class CanRig(can.Listener):
         self.imu_two_axis = False  # the IMU frame carries two linear axes (rig file imu:)
         self.axes = (0.0, 0.0)
         self.bus_load: dict = {}  # the estimate made at connect
+        self.watchdog: dict = {}  # how the drive stops when the host is lost (drive_watchdog)
+        self.emcy_log: list[tuple[float, int]] = []  # (monotonic time, code) of each EMCY
+        self.drive_nmt: int | None = None  # the NMT state its latest heartbeat reported
 
     # ---- receive thread (python-can notifier) ---------------------------------------------
     def on_message_received(self, msg: can.Message) -> None:
@@ -241,9 +272,15 @@ class CanRig(can.Listener):
         elif a == 0x080 + c.node_id and len(d) >= 2:
             code = struct.unpack_from("<H", d)[0]
             if code:
+                self.emcy_log.append((time.monotonic(), code))
+                del self.emcy_log[:-100]
                 self._set_fault(f"drive EMCY 0x{code:04x}")
         elif a == 0x700 + c.node_id:
             self._drive_hb = time.monotonic()
+            self.drive_nmt = d[0] & 0x7F if d else None
+            if self._reading and self.drive_nmt not in (5, None) and not self._resetting:
+                state = drive_watchdog.NMT_STATES.get(self.drive_nmt, self.drive_nmt)
+                self._set_fault(f"drive left NMT operational (its heartbeat says {state})")
 
     def _answered(self) -> None:
         """Wake the tick once its SYNC is answered: the drive's TPDO and, when the torque
@@ -300,9 +337,10 @@ class CanRig(can.Listener):
             raise CanSetupError(f"drive {c.node_id}: 0x6502 (supported drive modes) reads "
                                 f"0x{supported:08x}, without cyclic synchronous torque (bit 9)")
         self._write(0x1017, 0, "<H", c.drive_heartbeat_ms)
-        self._write(0x1016, 1, "<I", (c.host_id << 16) | c.host_heartbeat_timeout_ms)
-        self._write(0x6007, 0, "<h", c.abort_connection_option)
-        self._write(0x605A, 0, "<h", c.quick_stop_option)
+        try:  # 0x1016 and the reaction to a lost host, each read back (drive_watchdog.py)
+            self.watchdog = drive_watchdog.configure(self)
+        except drive_watchdog.WatchdogRefused as e:
+            raise CanSetupError(str(e)) from None
         value, exponent = interpolation_period(self.dt)
         self._write(0x60C2, 1, "<B", value)
         self._write(0x60C2, 2, "<b", exponent)
@@ -313,14 +351,10 @@ class CanRig(can.Listener):
                 self._configure_pdo(comm, mapping, base + c.node_id, entries)
         self._write(0x6060, 0, "<b", CST_MODE)
         self._await_mode(CST_MODE)
-        consumer = self._read(0x1016, 1, "<I")
-        abort = self._read(0x6007, 0, "<h")
+        consumer = self._read(0x1016, 1, "<I")  # again, after the PDOs: still the host's
         if consumer & 0xFFFF != c.host_heartbeat_timeout_ms or consumer >> 16 != c.host_id:
             raise CanSetupError(f"drive {c.node_id}: heartbeat consumer read back as "
                                 f"0x{consumer:08x}; refusing to enable without it")
-        if abort != c.abort_connection_option:
-            raise CanSetupError(f"drive {c.node_id}: abort-connection option read back as "
-                                f"{abort}; refusing to enable without it")
         self.node.nmt.send_command(0x01)  # start
         self._drive_hb = 0.0
         deadline = time.monotonic() + timeout
@@ -380,7 +414,10 @@ class CanRig(can.Listener):
         another drive's."""
         if not len(self.od):
             return
-        missing = [f"0x{i:04X} ({OBJECT_NAMES[i]})" for i in OBJECT_NAMES if i not in self.od]
+        missing = [f"0x{i:04X} ({OBJECT_NAMES[i]})" for i in OBJECT_NAMES
+                   if i not in self.od and i not in OPTIONAL_OBJECTS]
+        if 0x1016 not in self.od:
+            missing[0] += ": nothing would stop the drive if the host died"
         mapped = [e >> 16 for *_, entries in (RPDO1, TPDO1) for e in entries]
         missing += [f"0x{i:04X} (PDO-mappable)" for i in mapped
                     if i not in self.od or not self.od[i].pdo_mappable]
@@ -514,6 +551,10 @@ class CanRig(can.Listener):
             return self._imu_theta, 0.0, self.acc, self.gyro
         return self.theta, self.tau_s, self.acc, self.gyro
 
+    def host_loss(self) -> dict:
+        """Commissioning: the drive's own reaction to a lost host, measured (drive_watchdog)."""
+        return drive_watchdog.host_loss(self)
+
     def keep_still(self) -> None:
         """A person is asked by the operator; can_sim's simulated subject here."""
         if self.simulation is not None:
@@ -579,13 +620,17 @@ class CanRig(can.Listener):
             self._owed = 0
         self._drive_hb = time.monotonic()  # a fresh window to hear the drive's heartbeat
         try:
+            # NMT start: a lost host may have left it pre-operational or stopped (0x1029);
+            # to a drive already operational it changes nothing (CiA 301)
+            self.node.nmt.send_command(0x01)
+            self.drive_nmt = None  # unknown until its next heartbeat
             self._send_cyclic(0x0000, 0)  # bit 7 low, then high: the rising edge
             self._wait_reply()
             deadline = time.monotonic() + timeout
             while time.monotonic() < deadline:
                 self._send_cyclic(CW_FAULT_RESET, 0)
-                self._wait_reply()
-                if not self.statusword & SW_FAULT and self.fault is None:
+                fresh = self._wait_reply()  # this SYNC's statusword, not an older one
+                if fresh and not self.statusword & SW_FAULT and self.fault is None:
                     return
         finally:
             self._resetting = False

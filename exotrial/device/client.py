@@ -177,6 +177,16 @@ class DeviceClient:
             if silent > DEAD_AFTER_S:
                 raise WorkerDied(f"device worker silent for {silent:.1f} s mid-trial")
 
+    def host_loss(self) -> dict:
+        """Commissioning: the drive's reaction to a lost host, measured by the worker."""
+        self.send("host_loss")
+        return self.wait_for("host_loss", timeout=10)[1]
+
+    def host_probe(self, seconds: float) -> dict:
+        """Commissioning: ``seconds`` of the platform's 1 kHz timing, measured by the worker."""
+        self.send("host_probe", seconds)
+        return self.wait_for("host_probe", timeout=seconds + 30)[1]
+
     def close(self) -> None:
         self._alive = False
         with contextlib.suppress(WorkerDied):

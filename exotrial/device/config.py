@@ -6,7 +6,7 @@ from __future__ import annotations
 from dataclasses import asdict
 
 from ..control.params import ControllerParams
-from .rigfile import RigFile
+from .rigfile import RigFile, read_record
 from .safety import SafetyLimits
 from .worker import WorkerConfig
 
@@ -29,7 +29,12 @@ def safety_limits(rig: RigFile, ctl: ControllerParams, torque_limit: float, angl
 
 def worker_config(rig: RigFile, ctl: ControllerParams, limits: SafetyLimits, seed: int,
                   clock: str, rig_file: str = "", nobody: bool = False) -> WorkerConfig:
+    """The worker's configuration; the commissioning record the rig file names is read here
+    (the worker judges it against the drive that answers)."""
+    record_file = rig.can.commissioned if rig.can else None
     return WorkerConfig(rig.drive.model_dump(), ctl.model_dump(), asdict(limits), seed, clock,
                         rig.backend, can=rig.can.model_dump() if rig.can else None,
                         truth=rig.plant_truth().model_dump(), rig_file=rig_file,
-                        nobody=nobody, imu=rig.imu.model_dump())
+                        nobody=nobody, imu=rig.imu.model_dump(),
+                        commissioning=read_record(record_file) if record_file else None,
+                        commissioning_file=record_file or "", realtime_cpu=rig.realtime.cpu)

@@ -85,6 +85,18 @@ class ImuSettings(BaseModel):
         return self
 
 
+class RealtimeSettings(BaseModel):
+    """The computer that runs the 1 kHz loop (commissioned by `exotrial-rig check`)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    cpu: int | None = Field(
+        None, ge=0, description="Pin the worker process to this CPU in real time (keep it "
+        "free of other work, e.g. with the kernel's isolcpus), with its memory locked "
+        "(mlockall) and the start-up's objects frozen out of the garbage collector, where "
+        "permitted. None: the scheduler chooses.")
+
+
 class RigFile(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
@@ -100,6 +112,8 @@ class RigFile(BaseModel):
     imu: ImuSettings = Field(default_factory=ImuSettings,
                              description="What the IMU delivers (angular, or two linear axes).")
     can: CanSettings | None = Field(None, description="CAN settings (backend can, can_sim).")
+    realtime: RealtimeSettings = Field(default_factory=RealtimeSettings,
+                                       description="The loop's computer: CPU pinning.")
 
     @model_validator(mode="after")
     def _can_needs_settings(self) -> RigFile:
@@ -131,16 +145,43 @@ def load_rig(path: str | Path) -> RigFile:
     base = path.resolve().parent
     rig = validate_text(text, str(path), RigFile, model_vocabulary(RigFile),
                         semantic=lambda r: _eds_problems(r, base))
-    if rig.can is not None and rig.can.eds:
-        eds = str((base / rig.can.eds).resolve())
-        rig = rig.model_copy(update={"can": rig.can.model_copy(update={"eds": eds})})
+    if rig.can is not None:  # relative paths: from the rig file's folder
+        paths = {k: str((base / getattr(rig.can, k)).resolve())
+                 for k in ("eds", "commissioned") if getattr(rig.can, k)}
+        rig = rig.model_copy(update={"can": rig.can.model_copy(update=paths)})
     return rig
 
 
+def read_record(path: str | Path) -> dict:
+    """A commissioning record (`exotrial-rig check --out`): JSON with the drive's identity."""
+    import json
+
+    record = json.loads(Path(path).read_text(encoding="utf-8"))
+    if not isinstance(record, dict) or "drive_identity" not in record:
+        raise ValueError("not a commissioning record of exotrial-rig check (no drive_identity)")
+    return record
+
+
 def _eds_problems(rig: RigFile, base: Path) -> list[tuple]:
-    """The EDS named in the rig file must exist and parse (canopen's own EDS reader)."""
-    if rig.can is None or not rig.can.eds:
+    """The EDS named in the rig file must exist and parse (canopen's own EDS reader); so must
+    the commissioning record it names."""
+    if rig.can is None:
         return []
+    problems = []
+    if rig.can.commissioned:
+        record = base / rig.can.commissioned
+        expected = "the JSON record `exotrial-rig check --out DIR` wrote, relative to the rig file"
+        try:
+            read_record(record)
+        except (OSError, ValueError) as e:
+            why = "no such file" if not record.is_file() else f"not readable ({e})"
+            problems.append((("can", "commissioned"), why, expected, str(record)))
+    if not rig.can.eds:
+        return problems
+    return problems + _eds_problem(rig, base)
+
+
+def _eds_problem(rig: RigFile, base: Path) -> list[tuple]:
     eds = base / rig.can.eds
     expected = "an EDS or DCF file (CiA 306), relative to the rig file"
     if not eds.is_file():

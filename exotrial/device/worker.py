@@ -42,6 +42,7 @@ from ..kernel.controller import CompiledController
 from ..kernel.fast_trial import FastTrial
 from ..sim.subject import SubjectParams
 from ..sim.truth import PlantTruth
+from . import drive_watchdog, host_timing
 from . import safety as sf
 from .backend import open_backend
 from .imu import TwoAxisImu
@@ -92,6 +93,11 @@ class WorkerConfig:
     #: makes it when the config has none); None: the worker designs it (importing
     #: scipy.signal, ~0.8 s)
     design: dict | None = None
+    #: the commissioning record the rig file names (can.commissioned), its content; a
+    #: session on a drive without 0x6007 starts only with a matching one (drive_watchdog)
+    commissioning: dict | None = None
+    commissioning_file: str = ""
+    realtime_cpu: int | None = None  # rig file realtime.cpu: pin the worker, lock its memory
 
 
 @dataclass
@@ -166,6 +172,16 @@ class Worker:
         if cfg.inject.get("sensor_fault"):
             self.rig = FaultyRig(self.rig, cfg.inject["sensor_fault"], cfg.inject["sensor_at_s"])
         self.safety = Safety(self.limits, self.params.dt)
+        #: the computer as the loop got it (host_timing): pinned, memory locked, gc frozen
+        self.host = (host_timing.pin_and_lock(cfg.realtime_cpu) if cfg.clock == "realtime"
+                     else {"cpu": None})
+        self.came_up = {"drive_identity": getattr(self.rig, "identity", {}),
+                        "eds": getattr(self.rig, "eds_info", {}),
+                        "watchdog": getattr(self.rig, "watchdog", {})}
+        #: a session (not commissioning) on a drive that needs a commissioning record and has
+        #: no matching one: every trial is refused with this line
+        self.refusal = "" if cfg.nobody else drive_watchdog.commissioning_problem(
+            cfg.commissioning, self.came_up, cfg.rig_file, cfg.commissioning_file)
         self.latched: sf.Trip | None = None
         self._calibrating = False
         self.last_heard = time.monotonic()
@@ -186,10 +202,10 @@ class Worker:
     def serve(self) -> None:
         """Between trials: the idle loop at the bus cycle, commands, the watchdog."""
         self.send("ready", policy=self.policy, pid=os.getpid(), spin_us=self.spin_s * 1e6,
-                  kernel_warm_s=self.warm_s,
-                  drive_identity=getattr(self.rig, "identity", {}),
+                  kernel_warm_s=self.warm_s, **self.came_up, host=self.host,
+                  commissioning_refusal=self.refusal,
+                  commissioning=self.cfg.commissioning if not self.refusal else None,
                   bus_load=getattr(self.rig, "bus_load", {}),
-                  eds=getattr(self.rig, "eds_info", {}),
                   error_history=getattr(self.rig, "error_history", None),
                   heartbeat=_heartbeat_settings(self.cfg.can) if self.cfg.can else {})
         dt, last_status = self.params.dt, 0.0
@@ -249,7 +265,9 @@ class Worker:
         if cmd == "heartbeat":
             self.send("heartbeat", t=time.monotonic())
         elif cmd == "start_trial":
-            if self.latched is not None:
+            if self.refusal:
+                self.send("refused", reason=self.refusal)
+            elif self.latched is not None:
                 self.send("refused", reason=f"latched fault: {self.latched}; reset first")
             else:
                 self.run_trial(TrialSpec(**arg))
@@ -265,6 +283,37 @@ class Worker:
             self.send("fault", reason="operator stop", code=sf.OPERATOR)
         elif cmd == "calibrating":
             self._calibrating = bool(arg)
+        elif cmd == "host_loss":
+            self.send("host_loss", **self._host_loss())
+            self.last_heard = time.monotonic()  # the session's heartbeats waited meanwhile
+        elif cmd == "host_probe":
+            self.send("host_probe", **self._host_probe(float(arg)))
+            self.last_heard = time.monotonic()
+
+    def _host_loss(self) -> dict:
+        """Commissioning, nobody on the rig: the host withheld from the enabled drive
+        (drive_watchdog.host_loss); a latched fault or a session's worker refuses it."""
+        if self.latched is not None or not self.cfg.nobody:
+            return {"ok": False, "why": "only from `exotrial-rig check`, with no fault latched"}
+        check = getattr(self.rig, "host_loss", None)
+        if check is None:  # the simulated rig: no drive of its own outside the loop
+            return {"ok": True, "not_applicable": "the simulated rig has no drive of its own: "
+                    "its torque exists only while the loop ticks (check can_sim for the CAN "
+                    "path)"}
+        return check()
+
+    def _host_probe(self, seconds: float) -> dict:
+        """The platform's 1 kHz timing on the real-time schedule, the rig kept alive
+        (commissioning only: the session's heartbeats are not read meanwhile)."""
+        if not self.cfg.nobody:
+            return {"ok": False, "why": "only from `exotrial-rig check`"}
+        policy, spin = ((self.policy, self.spin_s) if self.cfg.clock == "realtime"
+                        else choose_clock(self.params.dt))
+        out = host_timing.probe(seconds, self.params.dt, spin, self.rig.idle, _wait_until)
+        out.update(policy=policy, spin_us=spin * 1e6, **self.host)
+        if "SCHED_FIFO" not in policy and "throttled" not in policy:
+            out["grant"] = host_timing.GRANT_FIFO
+        return out
 
     def run_trial(self, spec: TrialSpec) -> None:
         self.safety.reset()

@@ -16,10 +16,15 @@ from .runner import Session, SessionRunner
 
 def bring_up(runner: SessionRunner, new: bool = True) -> None:
     """Start the device worker and bring the rig up before anything runs. A rig that never
-    came up raises RigUnreachable (one line for the operator); for a ``new`` session its
+    came up, or a drive on its own fault reaction without a matching commissioning record
+    (drive_watchdog), raises RigUnreachable (one line for the operator); for a ``new`` session its
     folder, which holds nothing yet, is removed: no session exists for a rig that never ran."""
     try:
-        runner.open_device()
+        refusal = runner.open_device().ready_info.get("commissioning_refusal")
+        if refusal:  # a drive without 0x6007 and no matching commissioning record
+            runner.close()
+            raise RigUnreachable(f"rig {runner.s.store.manifest.get('rig_file', '')}: "
+                                 f"{refusal}")
     except RigUnreachable:
         if new:
             runner.s.store.discard()

@@ -40,6 +40,8 @@ MODE_BITS = {1: 0, 3: 2, 4: 3, 6: 5, 7: 6, 8: 7, 9: 8, 10: 9}
 PDO_OBJECTS = (0x1400, 0x1600, 0x1800, 0x1A00)
 ABORT = {"access": 0x06010000, "state": 0x08000022,  # the refusals canopen does not make
          "not_mappable": 0x06040041, "too_long": 0x06040042}
+#: the NMT state a heartbeat reports (CiA 301)
+NMT_CODE = {"OPERATIONAL": 5, "STOPPED": 4, "PRE-OPERATIONAL": 127}
 # statusword per CiA 402 state (low bits)
 SW = {"switch_on_disabled": 0x0040, "ready": 0x0021, "switched_on": 0x0023,
       "enabled": 0x0027, "quick_stop": 0x0007, "fault": 0x0008}
@@ -145,6 +147,7 @@ class SimulatedDrive(can.Listener):
         device_values(self.node.object_dictionary)
         self.node.sdo.network = self.node.nmt.network = _Replies(self)
         self.node.add_write_callback(self._on_write)
+        self.node.add_read_callback(self._on_read)
         self.od = DriveValues(self.node)
         self._mapped_at: dict[int, tuple[int, bool]] = {}  # (od.version, valid and mapped)
         self.nmt = "PRE-OPERATIONAL"
@@ -153,6 +156,7 @@ class SimulatedDrive(can.Listener):
         self.host_seen = None  # time of the last host heartbeat (bus time)
         self.t = 0.0
         self.emcy: list[int] = []
+        self.fault_reaction: int | None = None  # the 0x605E option of the latest fault
         self.inject: set[str] = set()
         #: sensor frames: "stop" (none sent), "freeze" (the same bytes again, counter stuck) or
         #: "delay:N" (N frames late) from trial time ``at`` s: {"torque": ("stop", 0.5)}
@@ -204,8 +208,7 @@ class SimulatedDrive(can.Listener):
                 if hb_ms and now >= next_beat:
                     next_beat = now + hb_ms / 1000.0
                     if "no_heartbeat" not in self.inject:
-                        self.send(0x700 + self.id,
-                                  bytes([5 if self.nmt == "OPERATIONAL" else 127]))
+                        self.send(0x700 + self.id, bytes([NMT_CODE[self.nmt]]))
                 consumer = self._u(0x1016, 1) & 0xFFFF if self._has(0x1016) else 0  # ms
                 wake = now + 0.02
                 if consumer and self.host_seen is not None and self.state != "fault":
@@ -238,7 +241,7 @@ class SimulatedDrive(can.Listener):
         a, d = msg.arbitration_id, bytes(msg.data)
         if a == 0x000 and len(d) >= 2 and d[1] in (0, self.id):
             self._nmt(d[0])
-        elif a == 0x600 + self.id:
+        elif a == 0x600 + self.id and self.nmt != "STOPPED":  # CiA 301: no SDO when stopped
             self.node.sdo.on_request(a, d, msg.timestamp)
         elif a == 0x200 + self.id and self.nmt == "OPERATIONAL" and self._mapped(0x1400):
             self._rpdo(d)
@@ -254,7 +257,7 @@ class SimulatedDrive(can.Listener):
             self.state, self.target = "switch_on_disabled", 0.0
             self.od.reset_communication()
             self.host_seen = None
-        self.send(0x700 + self.id, bytes([{"OPERATIONAL": 5, "STOPPED": 4}.get(self.nmt, 127)]))
+        self.send(0x700 + self.id, bytes([NMT_CODE[self.nmt]]))
 
     def _on_write(self, index: int, subindex: int, od, data: bytes) -> None:
         """canopen's write callback: refuse as real drives do (SdoAbortedError), and let
@@ -265,6 +268,15 @@ class SimulatedDrive(can.Listener):
             raise SdoAbortedError(ABORT[refused])
         if index == 0x6060:
             self._mode_requested(struct.unpack("<b", data[:1])[0])
+
+    def _on_read(self, index: int, subindex: int, od) -> int | None:
+        """canopen's read callback: 0x6041 read by SDO shows the state (as in the TPDO)."""
+        if index == 0x6041:
+            return self.statusword()
+        return None
+
+    def statusword(self) -> int:
+        return SW[self.state] | (SW_FAULT if "fault_bit" in self.inject else 0)
 
     def _refuse_write(self, index: int, sub: int) -> str:
         """Why this drive refuses a write canopen's own checks let through ("" if none)."""
@@ -323,28 +335,49 @@ class SimulatedDrive(can.Listener):
 
     def _connection_lost(self) -> None:
         """The host's heartbeat expired: EMCY 0x8130 (CiA 301), then what 0x6007 says (CiA
-        402): 1 fault, 2 disable voltage, 3 quick stop (as 0x605A says), 0 nothing at all."""
+        402): 1 fault, 2 disable voltage, 3 quick stop (as 0x605A says), 0 nothing at all.
+        A drive without 0x6007 does what its maker chose; this one, as CiA 402 drives
+        typically do, faults (the 0x605E reaction, then fault). Then 0x1029:01, where the
+        drive has it: the NMT state a communication error leads to (CiA 301)."""
         option = self._u(0x6007, 0, "<h") if self._has(0x6007) else 1
         if option == 1:
             self._fault(0x8130)
+        else:
+            self.log_error(0x8130)
+            self.host_seen = None  # reported once; the consumer restarts with the next beat
+            self.send(0x080 + self.id, struct.pack("<HB5x", 0x8130, 0x11))
+            if option == 2:
+                self.state, self.target = "switch_on_disabled", 0.0
+            elif option == 3:
+                self._quick_stop()
+        self._communication_error()
+
+    def _communication_error(self) -> None:
+        """0x1029:01 (CiA 301): 0 to pre-operational (from operational), 1 no change, 2 to
+        stopped; either of the first and the last ends the PDOs."""
+        if not self._has(0x1029):
             return
-        self.log_error(0x8130)
-        self.host_seen = None  # reported once; the consumer restarts with the next heartbeat
-        self.send(0x080 + self.id, struct.pack("<HB5x", 0x8130, 0x11))
-        if option == 2:
-            self.state, self.target = "switch_on_disabled", 0.0
-        elif option == 3:
-            self._quick_stop()
+        behaviour = self._u(0x1029, 1, "<B")
+        if behaviour == 0 and self.nmt == "OPERATIONAL":
+            self.nmt = "PRE-OPERATIONAL"
+        elif behaviour == 2:
+            self.nmt = "STOPPED"
 
     def _quick_stop(self) -> None:
         """Quick stop (the ramp is instant here); 0x605A 5-8: stay in quick stop active;
-        0-4: on to switch on disabled (motor unpowered)."""
-        stay = self._u(0x605A, 0, "<h") in (5, 6, 7, 8)
+        0-4: on to switch on disabled (motor unpowered); without 0x605A: 2, CiA 402's
+        default."""
+        option = self._u(0x605A, 0, "<h") if self._has(0x605A) else 2  # CiA 402's default
+        stay = option in (5, 6, 7, 8)
         self.state = ("quick_stop" if stay and self.state in ("enabled", "quick_stop")
                       else "switch_on_disabled")
         self.target = 0.0
 
     def _fault(self, code: int) -> None:
+        """Fault reaction, then fault (CiA 402): the reaction 0x605E names (0 disable drive
+        function, the motor free; 1-4 a ramp first, instant here) ends with no torque either
+        way; ``fault_reaction`` keeps which was taken, as the drive's own record."""
+        self.fault_reaction = self._u(0x605E, 0, "<h") if self._has(0x605E) else None
         self.state, self.target = "fault", 0.0
         self.log_error(code)
         self.send(0x080 + self.id, struct.pack("<HB5x", code, 0x01))
@@ -368,7 +401,7 @@ class SimulatedDrive(can.Listener):
         self.rig.write(self.target if enabled else 0.0)
         self.rig.advance()
         theta, tau_s, acc, gyro = self.rig.read()
-        sw = SW[self.state] | (SW_FAULT if "fault_bit" in self.inject else 0)
+        sw = self.statusword()
         if "late_tpdo" in self.inject:  # once: this SYNC's answer comes 5 ms late
             self.inject.discard("late_tpdo")
             self._stall_transmit(0.005)

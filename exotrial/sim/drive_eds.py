@@ -3,8 +3,10 @@
 The simulated drive (:mod:`exotrial.sim.can_drive`) loads its object dictionary from this file
 (objects, access types, defaults) exactly as a real drive's EDS describes a real one, and the
 CAN rig checks its start-up against it. It holds the CiA 301 communication objects and the CiA
-402 objects the rig uses. ``python -m exotrial.sim.drive_eds`` rewrites the bundled file;
-tests/test_can.py checks that the committed file is what this module writes.
+402 objects the rig uses, in two variants: with 0x6007/0x605A (the host sets what the drive does
+when the host is lost) and without them (the drive's own fault reaction, 0x605E, configured and
+verified live at commissioning). ``python -m exotrial.sim.drive_eds`` rewrites the bundled
+files; tests/test_can.py checks that the committed files are what this module writes.
 """
 
 from __future__ import annotations
@@ -12,7 +14,12 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-EDS_PATH = Path(__file__).resolve().parent.parent / "bundled" / "eds" / "exotrial-sim-drive.eds"
+EDS_DIR = Path(__file__).resolve().parent.parent / "bundled" / "eds"
+EDS_PATH = EDS_DIR / "exotrial-sim-drive.eds"
+#: the same drive without 0x6007 and 0x605A (optional in CiA 402): what it does when the host
+#: is lost is its own (a fault, then the 0x605E reaction), as on ZeroErr's eDriver
+FAULT_REACTION_EDS_PATH = EDS_DIR / "exotrial-sim-drive-fault-reaction.eds"
+WITHOUT = {EDS_PATH: (), FAULT_REACTION_EDS_PATH: (0x6007, 0x605A)}
 IDENTITY = {"vendor_id": 0x00EC0001, "product_code": 0x00000402, "revision": 0x00010000}
 U8, U16, U32, I8, I16, I32 = 0x0005, 0x0006, 0x0007, 0x0002, 0x0003, 0x0004
 
@@ -31,6 +38,8 @@ OBJECTS: list[tuple[int, str, list]] = [
         (2, "Product code", U32, "ro", f"0x{IDENTITY['product_code']:08X}", 0),
         (3, "Revision number", U32, "ro", f"0x{IDENTITY['revision']:08X}", 0),
         (4, "Serial number", U32, "ro", "0x00000001", 0)]),
+    (0x1029, "Error behaviour", [(0, "Highest sub-index supported", U8, "ro", "1", 0),
+                                 (1, "Communication error", U8, "rw", "0", 0)]),
     (0x1400, "RPDO1 communication parameter", [
         (0, "Highest sub-index supported", U8, "ro", "2", 0),
         (1, "COB-ID used by RPDO", U32, "rw", "$NODEID+0x200", 0),
@@ -53,6 +62,7 @@ OBJECTS: list[tuple[int, str, list]] = [
     (0x6040, "Controlword", [(None, "", U16, "rw", "0", 1)]),
     (0x6041, "Statusword", [(None, "", U16, "ro", "0", 1)]),
     (0x605A, "Quick stop option code", [(None, "", I16, "rw", "2", 0)]),
+    (0x605E, "Fault reaction option code", [(None, "", I16, "rw", "2", 0)]),
     (0x6060, "Modes of operation", [(None, "", I8, "rw", "0", 0)]),
     (0x6061, "Modes of operation display", [(None, "", I8, "ro", "0", 1)]),
     (0x6064, "Position actual value", [(None, "", I32, "ro", "0", 1)]),
@@ -71,10 +81,11 @@ def _entry(section: str, name: str, dtype: int, access: str, default: str, pdo: 
             f"AccessType={access}\nDefaultValue={default}\nPDOMapping={pdo}\n")
 
 
-def eds_text() -> str:
-    """The EDS, as CiA 306 lays it out."""
+def eds_text(path: Path = EDS_PATH) -> str:
+    """The EDS written at ``path`` (one of ``WITHOUT``'s), as CiA 306 lays it out."""
     ident = IDENTITY
-    head = ("[FileInfo]\nFileName=exotrial-sim-drive.eds\nFileVersion=1\nFileRevision=0\n"
+    objects = [o for o in OBJECTS if o[0] not in WITHOUT[path]]
+    head = (f"[FileInfo]\nFileName={path.name}\nFileVersion=1\nFileRevision=0\n"
             "EDSVersion=4.0\nDescription=exotrial's simulated CiA 402 knee-exoskeleton drive\n"
             "CreatedBy=exotrial\n\n[DeviceInfo]\nVendorName=exotrial (simulated)\n"
             f"VendorNumber=0x{ident['vendor_id']:08X}\nProductName=Simulated CiA 402 drive\n"
@@ -87,8 +98,8 @@ def eds_text() -> str:
             "LSS_Supported=0\n\n[DummyUsage]\n"
             + "".join(f"Dummy000{i}=0\n" for i in range(1, 8)) + "\n[Comments]\nLines=0\n\n")
     mandatory = [0x1000, 0x1001, 0x1018]
-    optional = [i for i, _, _ in OBJECTS if i < 0x2000 and i not in mandatory]
-    profile = [i for i, _, _ in OBJECTS if i >= 0x6000]
+    optional = [i for i, _, _ in objects if i < 0x2000 and i not in mandatory]
+    profile = [i for i, _, _ in objects if i >= 0x6000]
     lists = ""
     for title, indices in (("MandatoryObjects", mandatory),
                            ("OptionalObjects", optional + profile)):
@@ -96,7 +107,7 @@ def eds_text() -> str:
         lists += "".join(f"{n}=0x{i:04X}\n" for n, i in enumerate(indices, 1)) + "\n"
     lists += "[ManufacturerObjects]\nSupportedObjects=0\n\n"
     body = ""
-    for index, name, entries in OBJECTS:
+    for index, name, entries in objects:
         if entries[0][0] is None:
             _, _, dtype, access, default, pdo = entries[0]
             body += _entry(f"{index:04X}", name, dtype, access, default, pdo) + "\n"
@@ -108,6 +119,7 @@ def eds_text() -> str:
 
 
 if __name__ == "__main__":
-    EDS_PATH.parent.mkdir(parents=True, exist_ok=True)
-    EDS_PATH.write_text(eds_text(), encoding="utf-8")
-    print(f"wrote {EDS_PATH}", file=sys.stderr)
+    EDS_DIR.mkdir(parents=True, exist_ok=True)
+    for target in WITHOUT:
+        target.write_text(eds_text(target), encoding="utf-8")
+        print(f"wrote {target}", file=sys.stderr)

@@ -1,0 +1,187 @@
+"""What the drive does when the host dies: configured where the dictionary allows, measured
+live where it does not, and a commissioning record that gates the sessions of such a drive.
+
+Two paths, in this order of preference (CiA 301/402):
+
+* **0x6007** (abort connection option code): the host sets the reaction to a lost heartbeat
+  (quick stop by default, then 0x605A's end state).
+* **The drive's own fault reaction**, where 0x6007 is missing (it is optional in CiA 402): a
+  lost heartbeat is then a communication error that faults the drive, and 0x605E (fault
+  reaction option code) says how it stops (0 the motor free at once, the default; 2 the
+  quick-stop ramp), both ending in fault, unpowered. Such a drive runs sessions only after its
+  reaction was measured (:func:`host_loss`, the ``host loss`` row of ``exotrial-rig check``)
+  and the record of that run matches the drive that answers (:func:`commissioning_problem`).
+
+Either way the heartbeat consumer (0x1016) is written and read back, and 0x1029:01 (error
+behaviour: the NMT state a communication error leads to) and 0x605A where the drive has them.
+A drive with no heartbeat consumer is refused: nothing would stop it if the host died.
+"""
+
+from __future__ import annotations
+
+import struct
+import time
+
+#: the watchdog paths (the record keeps which one a drive is on)
+ABORT_OPTION, FAULT_REACTION = "0x6007", "fault reaction"
+EMCY_HEARTBEAT = 0x8130  # CiA 301: life guard or heartbeat error
+NMT_STATES = {0: "boot-up", 4: "stopped", 5: "operational", 127: "pre-operational"}
+
+
+class WatchdogRefused(RuntimeError):  # noqa: N818 (reads as the event it is)
+    """The drive has no way to stop by itself when the host dies."""
+
+
+def configure(rig) -> dict:
+    """Write the watchdog's objects by SDO (pre-operational, before the PDOs), read every one
+    back, and return what is configured: ``{"path", "configured": {"0x1016:01": value, ...},
+    "needs_commissioning"}``. CanSetupError (rig._write/_read) or WatchdogRefused otherwise."""
+    c, od = rig.cfg, rig.od
+    has = (lambda index: index in od) if len(od) else (lambda index: True)
+    if not has(0x1016):
+        raise WatchdogRefused(
+            f"drive {c.node_id}: its EDS ({c.eds}) has no 0x1016 (consumer heartbeat time): "
+            "nothing would stop the drive if the host died, so it cannot run a person's trials")
+    writes = [(0x1016, 1, "<I", (c.host_id << 16) | c.host_heartbeat_timeout_ms)]
+    path = ABORT_OPTION if has(0x6007) else FAULT_REACTION
+    if path == ABORT_OPTION:
+        writes.append((0x6007, 0, "<h", c.abort_connection_option))
+    elif has(0x605E):
+        writes.append((0x605E, 0, "<h", c.fault_reaction_option))
+    if has(0x605A):  # the quick stop the host itself sends on every fault
+        writes.append((0x605A, 0, "<h", c.quick_stop_option))
+    if has(0x1029):
+        writes.append((0x1029, 1, "<B", c.comm_error_behaviour))
+    for index, sub, fmt, value in writes:
+        rig._write(index, sub, fmt, value)
+    configured = {}
+    for index, sub, fmt, value in writes:
+        got = rig._read(index, sub, fmt)
+        if got != value:
+            from .can_rig import OBJECT_NAMES, CanSetupError
+
+            raise CanSetupError(f"drive {c.node_id}: {OBJECT_NAMES.get(index, 'object')} "
+                                f"(0x{index:04X}:{sub:02X}) read back as 0x{got:x}, written "
+                                f"0x{value:x}; refusing to enable without it")
+        configured[f"0x{index:04X}:{sub:02X}"] = value
+    return {"path": path, "configured": configured,
+            "needs_commissioning": path != ABORT_OPTION}
+
+
+def describe(watchdog: dict) -> str:
+    """One line: how this drive stops when the host is lost."""
+    if not watchdog:
+        return ""
+    cfg = watchdog.get("configured", {})
+    if watchdog.get("path") == ABORT_OPTION:
+        return (f"0x6007 = {cfg.get('0x6007:00')} on heartbeat loss (consumer "
+                f"{cfg.get('0x1016:01', 0) & 0xFFFF} ms)")
+    reaction = cfg.get("0x605E:00")
+    how = {0: "motor free at once", 2: "quick-stop ramp"}.get(reaction, "the maker's default")
+    return (f"the drive's fault reaction (no 0x6007; 0x605E: {how}) on heartbeat loss "
+            f"(consumer {cfg.get('0x1016:01', 0) & 0xFFFF} ms); verified at commissioning")
+
+
+def host_loss(rig, settle_s: float = 0.05) -> dict:
+    """Withhold the host (no heartbeat, RPDO or SYNC) from a drive enabled in CST at zero
+    torque, and watch its frames: it must leave operation enabled and send its EMCY within
+    the consumer time + the margin. Then bring it back (NMT start, fault reset). Nobody may
+    be on the rig. Returns the measured row: ok, reaction_ms, emcy, state, nmt, limit_ms."""
+    c = rig.cfg
+    limit_ms = c.host_heartbeat_timeout_ms + c.host_loss_margin_ms
+    out = {"ok": False, "limit_ms": limit_ms, "reaction_ms": None, "emcy": None,
+           "state": "", "nmt": "", "why": ""}
+    rig.start_trial(coupled=True, sprint=False)
+    for _ in range(round(settle_s / rig.dt)):  # a few periods enabled, zero torque
+        rig.write(0.0)
+        rig.advance()
+        time.sleep(rig.dt)
+    if rig.fault or not rig.enabled:
+        out["why"] = f"the drive could not be enabled for the check: {rig.fault or 'disabled'}"
+        rig.disable()
+        return out
+    seen = len(rig.emcy_log)
+    t0 = time.monotonic()
+    watch_until = t0 + 2 * limit_ms / 1000.0  # twice the limit: a late reaction is measured
+    while time.monotonic() < watch_until and len(rig.emcy_log) == seen:
+        rig._receive(min(0.005, max(watch_until - time.monotonic(), 0.0)))
+    if len(rig.emcy_log) > seen:
+        at, code = rig.emcy_log[seen]
+        out["reaction_ms"], out["emcy"] = (at - t0) * 1000.0, code
+    _next_heartbeat(rig, (c.drive_heartbeat_ms * 1.5 + 20) / 1000.0)  # its NMT state now
+    out["nmt"] = NMT_STATES.get(rig.drive_nmt, str(rig.drive_nmt))
+    sw = _statusword_by_sdo(rig)
+    if sw is not None:
+        from .can_rig import cia402_state
+
+        out["state"], out["statusword"] = cia402_state(sw), sw
+    left = out["state"] not in ("", "operation enabled")
+    in_time = out["reaction_ms"] is not None and out["reaction_ms"] <= limit_ms
+    out["ok"] = left and in_time
+    if not out["ok"]:
+        out["why"] = (f"the drive stayed '{out['state'] or 'unknown'}'" if not left else
+                      "no EMCY from the drive" if out["reaction_ms"] is None else
+                      f"the drive took {out['reaction_ms']:.0f} ms (limit {limit_ms:.0f})")
+    recover(rig)
+    return out
+
+
+def _next_heartbeat(rig, timeout: float) -> None:
+    """Read the bus until the drive's next heartbeat (its NMT state after the reaction)."""
+    before, end = rig._drive_hb, time.monotonic() + timeout
+    while rig._drive_hb == before and time.monotonic() < end:
+        rig._receive(min(0.005, max(end - time.monotonic(), 0.0)))
+
+
+def _statusword_by_sdo(rig) -> int | None:
+    """0x6041 by SDO (no SYNC: no TPDO); a drive in NMT stopped answers no SDO, so it is
+    asked to enter pre-operational first."""
+    from canopen.sdo.exceptions import SdoError
+
+    if rig.drive_nmt == 4:
+        rig.node.nmt.send_command(0x80)
+        time.sleep(0.01)
+    with rig.receiving_sdo():
+        try:
+            return struct.unpack("<H", rig.node.sdo.upload(0x6041, 0)[:2])[0]
+        except SdoError:
+            return None
+
+
+def recover(rig) -> None:
+    """After a host loss: the drive back in NMT operational and its fault reset."""
+    rig.enabled, rig.tau = False, 0.0
+    if rig.drive_nmt != 5:
+        rig.node.nmt.send_command(0x01)
+        rig.drive_nmt = None  # unknown until its next heartbeat
+    if rig.fault is None:
+        rig._set_fault("host loss check")  # the reset below runs the CiA 402 fault reset
+    rig.reset_fault()
+
+
+def commissioning_problem(record: dict | None, came_up: dict, rig_file: str,
+                          record_file: str | None) -> str:
+    """Why a session may not start on this drive ("" when it may): a drive on the fault
+    reaction path needs a passing commissioning record of this very drive (0x1018 with its
+    serial, the EDS's SHA-256, the watchdog as configured now)."""
+    watchdog = came_up.get("watchdog") or {}
+    if not watchdog.get("needs_commissioning"):
+        return ""
+    ident = came_up.get("drive_identity") or {}
+    who = (f"drive serial 0x{ident.get('serial', 0):08X}" if ident else "the drive")
+    todo = (f"run `exotrial-rig check --rig {rig_file or 'RIG'} --out DIR` with nobody on the "
+            "rig, then set can.commissioned in the rig file to the record it writes")
+    head = f"{who} stops on host loss by its own fault reaction (it has no 0x6007)"
+    if record is None:
+        return f"{head}, and the rig file names no commissioning record: {todo}"
+    where = record_file or "the commissioning record"
+    loss = next((r for r in record.get("rows", []) if r.get("name") == "host loss"), None)
+    if (record.get("drive_identity") or {}) != ident:
+        return f"{head}; {where} is of another drive ({record.get('drive_identity')}): {todo}"
+    if (record.get("eds_sha256") or "") != ((came_up.get("eds") or {}).get("eds_sha256") or ""):
+        return f"{head}; {where} was made with another EDS: {todo}"
+    if (record.get("watchdog") or {}).get("configured") != watchdog.get("configured"):
+        return f"{head}; {where} measured another watchdog configuration: {todo}"
+    if loss is None or not loss.get("ok"):
+        return f"{head}; the host-loss check in {where} did not pass: {todo}"
+    return ""
