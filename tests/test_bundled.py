@@ -15,7 +15,7 @@ from tests.conftest import ROOT
 
 def test_bundled_files_are_package_data_and_the_repo_links_show_them():
     assert bundled_names("protocols") == ["demo", "sprint-inertia-compensation"]
-    assert bundled_names("rigs") == ["can-example", "can-sim", "sim"]
+    assert bundled_names("rigs") == ["can-example", "can-sim", "can-sim-fault-reaction", "sim"]
     assert (ROOT / "protocols").resolve() == bundled_dir("protocols").resolve()
 
 
@@ -47,6 +47,10 @@ def test_init_writes_editable_copies_and_never_overwrites(tmp_path):
     written, kept = init_study(tmp_path / "study")
     assert not written and demo in kept and "trials: 2" in demo.read_text()
     assert load_protocol(demo).blocks[0].trials == 2
+    from exotrial.device.rigfile import load_rig
+
+    for rig in (tmp_path / "study" / "rigs").glob("*.yaml"):  # each copy loads, EDS found
+        load_rig(rig)
 
 
 def test_run_from_another_folder_with_defaults(tmp_path):

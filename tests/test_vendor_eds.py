@@ -20,13 +20,13 @@ import functools
 import math
 import os
 import struct
-import time
 from pathlib import Path
 
 import pytest
 from canopen.objectdictionary import import_od
 
-from exotrial.device.can_rig import OBJECT_NAMES, CanSetupError
+from exotrial.device import drive_watchdog
+from exotrial.device.can_rig import OBJECT_NAMES, OPTIONAL_OBJECTS, CanSetupError
 from exotrial.sim.can_drive import SimulatedDrive
 from tests.test_can import SETTINGS, Pair
 
@@ -35,9 +35,12 @@ pytestmark = pytest.mark.skipif(not FILES, reason="no vendor EDS named in EXOTRI
 
 
 def lacks(eds: Path) -> list[int]:
-    """What the rig needs that this EDS does not describe (an independent reading of it)."""
+    """What the rig needs that this EDS does not describe and no other path replaces (an
+    independent reading of it): 0x6007, 0x605A, 0x605E and 0x1029 are optional, the drive's
+    fault reaction standing in for 0x6007 once verified at commissioning."""
     od = import_od(str(eds), 1)
-    needed = [*OBJECT_NAMES, 0x6040, 0x6041, 0x6064, 0x6071, 0x6077]
+    needed = [i for i in OBJECT_NAMES if i not in OPTIONAL_OBJECTS]
+    needed += [0x6040, 0x6041, 0x6064, 0x6071, 0x6077]
     return [i for i in needed if i not in od]
 
 
@@ -58,6 +61,7 @@ def test_a_vendor_drive_configures_enables_streams_and_stops(vendor):
             v.rig.connect()
         assert f"0x{missing[0]:04X}" in str(e.value) and str(eds) in str(e.value)
         assert v.drive.state == "switch_on_disabled" and v.drive.target == 0.0
+        print(f"\n{eds.name}: refused: {e.value}")
         return
     info = import_od(str(eds), 1).device_information  # before: once up, the host must
     v.rig.connect()  # not go quiet for the drive's heartbeat consumer time (50 ms)
@@ -80,8 +84,14 @@ def test_a_vendor_drive_configures_enables_streams_and_stops(vendor):
     step = v.rig.cfg.rated_torque_Nm / 1000.0  # RPDO1 carries per mille of rated torque
     assert max(abs(a - b) for a, b in zip(sent, taken, strict=True)) <= step / 2 + 1e-9
     assert max(abs(t) for t in taken) > 0.4
-    time.sleep(3 * v.rig.cfg.host_heartbeat_timeout_ms / 1000.0)  # the host goes silent
-    assert v.drive.state != "enabled" and v.drive.target == 0.0
+    path = v.rig.watchdog["path"]
+    assert path == (drive_watchdog.ABORT_OPTION if 0x6007 in v.drive.node.object_dictionary
+                    else drive_watchdog.FAULT_REACTION)
+    loss = v.rig.host_loss()  # the host goes silent: the commissioning row's measurement
+    assert loss["ok"] and loss["emcy"] == 0x8130, loss
+    assert loss["state"] != "operation enabled" and v.drive.target == 0.0
     if 0x1003 in v.drive.node.object_dictionary:  # the error history is optional (CiA 301)
         assert struct.unpack("<I", od[(0x1003, 1)])[0] == 0x8130  # the drive logged why
+    print(f"\n{eds.name}: {path}; host loss {loss['reaction_ms']:.0f} ms -> "
+          f"'{loss['state']}', NMT {loss['nmt']}; configured {v.rig.watchdog['configured']}")
 

@@ -1,7 +1,8 @@
 """`exotrial-init DIR`: a study folder with editable copies of the bundled protocols and rigs.
 
 Writes ``DIR/protocols/*.yaml`` (with the JSON Schema beside them, so editors with the YAML
-language server complete and check as you type) and ``DIR/rigs/*.yaml``. Never overwrites: a
+language server complete and check as you type), ``DIR/rigs/*.yaml`` and the simulated drives'
+EDS files they name (``DIR/eds/*.eds``). Never overwrites: a
 file that is already there is left as it is and named in the output.
 """
 
@@ -19,11 +20,14 @@ from ._common import EXIT_INVALID, EXIT_OK
 def init_study(folder: Path) -> tuple[list[Path], list[Path]]:
     """Copy the bundled files into ``folder``; return (written, left as they were)."""
     written, kept = [], []
-    for kind in KINDS:
+    # the simulated drives' EDS files too: a rig file names its EDS relative to itself
+    sources = [(kind, bundled_dir(kind)) for kind in KINDS]
+    sources.append(("eds", bundled_dir("rigs").parent / "eds"))
+    for kind, src_dir in sources:
         dest = folder / kind
         dest.mkdir(parents=True, exist_ok=True)
-        for src in sorted(bundled_dir(kind).iterdir()):
-            if src.suffix not in (".yaml", ".json"):
+        for src in sorted(src_dir.iterdir()):
+            if src.suffix not in (".yaml", ".json", ".eds"):
                 continue
             target = dest / src.name
             if target.exists():

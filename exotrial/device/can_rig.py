@@ -189,14 +189,6 @@ class CanRig(can.Listener):
         self.eds_info = ({"eds": settings.eds, "eds_sha256": hashlib.sha256(
             Path(settings.eds).read_bytes()).hexdigest()} if settings.eds else {})
         self.node = self.network.add_node(canopen.RemoteNode(settings.node_id, self.od))
-        self._last_sdo = (0, 0)  # the object of the latest SDO download, for messages
-        download = self.node.sdo.download
-
-        def tracked(index, subindex, data, force_segment=False):
-            self._last_sdo = (index, subindex)
-            return download(index, subindex, data, force_segment)
-
-        self.node.sdo.download = tracked  # canopen's PdoMap.save() writes through it
         # its receive thread is stopped once the drive is up: a short cycle lets it finish
         # within 10 ms, well inside the drive's heartbeat consumer time
         self.network.NOTIFIER_CYCLE = 0.01
@@ -345,10 +337,7 @@ class CanRig(can.Listener):
         self._write(0x60C2, 1, "<B", value)
         self._write(0x60C2, 2, "<b", exponent)
         for comm, mapping, base, entries in (RPDO1, TPDO1):
-            if len(self.od):  # canopen's PDO maps, from the EDS
-                self._save_pdo_map(comm, base + c.node_id, entries)
-            else:  # no EDS: the same CiA 301 sequence by plain SDO
-                self._configure_pdo(comm, mapping, base + c.node_id, entries)
+            self._configure_pdo(comm, mapping, base + c.node_id, entries)
         self._write(0x6060, 0, "<b", CST_MODE)
         self._await_mode(CST_MODE)
         consumer = self._read(0x1016, 1, "<I")  # again, after the PDOs: still the host's
@@ -370,30 +359,23 @@ class CanRig(can.Listener):
         self._wait_reply()
 
     def _configure_pdo(self, comm: int, mapping: int, cob_id: int, entries: tuple) -> None:
-        """CiA 301 order: invalidate, count 0, transmission type, entries, count, validate."""
-        self._write(comm, 1, "<I", cob_id | PDO_INVALID)
-        self._write(mapping, 0, "<B", 0)
-        self._write(comm, 2, "<B", 1)  # synchronous, every SYNC
-        for i, entry in enumerate(entries, 1):
-            self._write(mapping, i, "<I", entry)
-        self._write(mapping, 0, "<B", len(entries))
-        self._write(comm, 1, "<I", cob_id)
-
-    def _save_pdo_map(self, comm: int, cob_id: int, entries: tuple) -> None:
-        """One PDO through canopen's PdoMap (its save(): COB-ID invalidated, transmission
-        type, mapping count 0, entries, count, COB-ID valid again), every SYNC."""
-        pdo = (self.node.rpdo if comm == RPDO1[0] else self.node.tpdo)[1]
-        pdo.clear()
-        for entry in entries:
-            pdo.add_variable(entry >> 16, (entry >> 8) & 0xFF, entry & 0xFF)
-        pdo.cob_id, pdo.trans_type, pdo.enabled = cob_id, 1, True
-        try:
-            pdo.save()
-        except SdoError as e:
-            raise CanSetupError(self._sdo_failed("writing", *self._last_sdo, e)) from e
-        # the loop reads TPDO1 itself (on_message_received): canopen's own decoding of every
-        # frame would only cost the receive thread time
-        self.network.unsubscribe(pdo.cob_id, pdo.on_message)
+        """CiA 301 order: invalidate, count 0, transmission type 1 (every SYNC), entries, count,
+        validate; then every value read back. By explicit sub-index: canopen's PdoMap.save()
+        (2.4) writes no entry at all into a mapping object of type ARRAY (ZeroErr's eDriver
+        EDS), as its SDO array's length is read from the drive after it has set it to 0."""
+        writes = [(comm, 1, cob_id | PDO_INVALID), (mapping, 0, 0), (comm, 2, 1)]
+        writes += [(mapping, i, e) for i, e in enumerate(entries, 1)]
+        writes += [(mapping, 0, len(entries)), (comm, 1, cob_id)]
+        fmt = {(comm, 1): "<I", (comm, 2): "<B", (mapping, 0): "<B"}
+        for index, sub, value in writes:
+            self._write(index, sub, fmt.get((index, sub), "<I"), value)
+        for index, sub, value in writes[2:]:  # the end state of each (COB-ID valid)
+            got = self._read(index, sub, fmt.get((index, sub), "<I"))
+            if got & (0xFFFFFFFF if (index, sub) != (comm, 1) else 0x800007FF) != value:
+                raise CanSetupError(
+                    f"drive {self.cfg.node_id}: 0x{index:04X}:{sub:02X} read back as "
+                    f"0x{got:x}, written 0x{value:x}: the PDO is not as configured; "
+                    "refusing to enable")
 
     def _await_mode(self, mode: int) -> None:
         """0x6061 must follow 0x6060 (canopen's own mode setter only logs on a timeout)."""
@@ -431,16 +413,20 @@ class CanRig(can.Listener):
         info = self.od.device_information
         want = {"vendor_id": info.vendor_number, "product_code": info.product_number}
         for key, value in want.items():
-            if value is not None and self.identity[key] != value:
+            if value is not None and self.identity.get(key, value) != value:
                 raise CanSetupError(
                     f"drive {self.cfg.node_id}: 0x1018 reads {key.replace('_', ' ')} "
                     f"0x{self.identity[key]:08X}, its EDS ({self.cfg.eds}) says 0x{value:08X}: "
                     f"the wrong EDS in the rig file, or another drive at node {self.cfg.node_id}")
 
     def _identity(self) -> dict:
-        """0x1018: vendor id, product code, revision, serial (for the session manifest)."""
+        """0x1018: vendor id, product code, revision, serial (for the session manifest and
+        the commissioning record); CiA 301 makes all but the vendor id optional, so those an
+        EDS leaves out (ZeroErr's eDriver has no serial) are not asked for."""
         fields = ("vendor_id", "product_code", "revision", "serial")
-        return {name: self._read(0x1018, i, "<I") for i, name in enumerate(fields, 1)}
+        ident = self.od.get(0x1018) if len(self.od) else None
+        return {name: self._read(0x1018, i, "<I") for i, name in enumerate(fields, 1)
+                if ident is None or i == 1 or i in ident}
 
     def _error_history(self) -> list[int] | None:
         """0x1003, the drive's error history, newest first (None: the drive has no 0x1003,

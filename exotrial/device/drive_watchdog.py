@@ -168,7 +168,9 @@ def commissioning_problem(record: dict | None, came_up: dict, rig_file: str,
     if not watchdog.get("needs_commissioning"):
         return ""
     ident = came_up.get("drive_identity") or {}
-    who = (f"drive serial 0x{ident.get('serial', 0):08X}" if ident else "the drive")
+    who = (f"drive serial 0x{ident['serial']:08X}" if "serial" in ident else
+           f"drive 0x{ident.get('vendor_id', 0):08X}/0x{ident.get('product_code', 0):08X} "
+           "(no serial in its 0x1018: the record matches any drive of this product)")
     todo = (f"run `exotrial-rig check --rig {rig_file or 'RIG'} --out DIR` with nobody on the "
             "rig, then set can.commissioned in the rig file to the record it writes")
     head = f"{who} stops on host loss by its own fault reaction (it has no 0x6007)"

@@ -1,0 +1,337 @@
+"""Drives without 0x6007 made safe: their fault reaction configured (0x605E, 0x1029:01, the
+0x1016 heartbeat consumer), their reaction to a lost host measured live at commissioning, and
+sessions on them gated by a commissioning record of the very drive that answers; the host's
+own 1 kHz timing commissioned too."""
+
+from __future__ import annotations
+
+import functools
+import json
+import struct
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from exotrial.cli.rig import main as rig_cli
+from exotrial.cli.run import main as run_cli
+from exotrial.device import drive_watchdog, host_timing
+from exotrial.device.can_rig import CanSetupError
+from exotrial.sim.can_drive import SimulatedDrive
+from exotrial.sim.drive_eds import EDS_PATH, FAULT_REACTION_EDS_PATH
+from tests.conftest import ROOT
+from tests.test_can import SETTINGS, Pair
+
+LEAN = SETTINGS.model_copy(update={"eds": str(FAULT_REACTION_EDS_PATH)})
+FULL = SETTINGS.model_copy(update={"eds": str(EDS_PATH)})
+
+
+def lean_pair(settings=LEAN, drive_cls=SimulatedDrive) -> Pair:
+    p = Pair(drive_cls=functools.partial(drive_cls, eds=Path(settings.eds)), settings=settings)
+    p.rig.connect()
+    return p
+
+
+@pytest.mark.parametrize("option", [0, 2])
+def test_a_drive_without_0x6007_configures_its_fault_reaction_and_reads_it_back(option):
+    p = lean_pair(LEAN.model_copy(update={"fault_reaction_option": option}))
+    try:
+        od = p.drive.od
+        assert struct.unpack("<h", od[(0x605E, 0)])[0] == option
+        assert od[(0x1029, 1)] == b"\x00"  # communication error -> pre-operational
+        assert struct.unpack("<I", od[(0x1016, 1)])[0] == (100 << 16) | 50
+        w = p.rig.watchdog
+        assert w["path"] == drive_watchdog.FAULT_REACTION and w["needs_commissioning"]
+        assert w["configured"] == {"0x1016:01": (100 << 16) | 50, "0x605E:00": option,
+                                   "0x1029:01": 0}
+        assert "0x605E" in drive_watchdog.describe(w)
+    finally:
+        p.close()
+
+
+def test_a_drive_with_0x6007_needs_no_record():
+    p = lean_pair(FULL)
+    try:
+        w = p.rig.watchdog
+        assert w["path"] == drive_watchdog.ABORT_OPTION and not w["needs_commissioning"]
+        assert w["configured"]["0x6007:00"] == 3 and w["configured"]["0x605A:00"] == 2
+        assert drive_watchdog.commissioning_problem(None, {"watchdog": w}, "r.yaml", None) == ""
+    finally:
+        p.close()
+
+
+class ReadsBackWrong(SimulatedDrive):
+    """A drive that takes 0x605E but keeps its own value (a parameter locked by the maker)."""
+
+    def _on_read(self, index, subindex, od):
+        return 1 if index == 0x605E else super()._on_read(index, subindex, od)
+
+
+def test_a_fault_reaction_that_does_not_read_back_is_refused():
+    p = Pair(drive_cls=functools.partial(ReadsBackWrong, eds=FAULT_REACTION_EDS_PATH),
+             settings=LEAN)
+    try:
+        with pytest.raises(CanSetupError, match=r"Fault reaction option code \(0x605E:00\) "
+                           r"read back as 0x1, written 0x0; refusing to enable"):
+            p.rig.connect()
+        assert p.drive.state == "switch_on_disabled"
+    finally:
+        p.close()
+
+
+def test_a_drive_without_a_heartbeat_consumer_stays_refused(tmp_path):
+    text = FAULT_REACTION_EDS_PATH.read_text(encoding="utf-8")
+    start = text.index("[1016]")
+    text = text[:start] + text[text.index("[1017]"):]
+    eds = tmp_path / "no-consumer.eds"
+    eds.write_text(text, encoding="utf-8")
+    p = Pair(drive_cls=functools.partial(SimulatedDrive, eds=eds),
+             settings=SETTINGS.model_copy(update={"eds": str(eds)}))
+    try:
+        with pytest.raises(CanSetupError, match=r"lacks 0x1016 \(Consumer heartbeat time\): "
+                           r"nothing would stop the drive if the host died"):
+            p.rig.connect()
+    finally:
+        p.close()
+
+
+@pytest.mark.parametrize("settings, state, how", [
+    (LEAN, "fault", drive_watchdog.FAULT_REACTION),
+    (LEAN.model_copy(update={"comm_error_behaviour": 2}), "fault", drive_watchdog.FAULT_REACTION),
+    (FULL, "switch on disabled", drive_watchdog.ABORT_OPTION),
+])
+def test_host_loss_is_measured_and_the_drive_comes_back(settings, state, how):
+    """Withheld from its host while enabled, the drive stops by itself within the consumer
+    time + margin (EMCY 0x8130, out of operation enabled); then NMT start and fault reset
+    bring it back, and it enables again."""
+    p = lean_pair(settings)
+    try:
+        got = p.rig.host_loss()
+        assert got["ok"], got
+        assert got["emcy"] == 0x8130 and got["state"] == state
+        assert 45 <= got["reaction_ms"] <= got["limit_ms"] == 100
+        nmt = "stopped" if settings.comm_error_behaviour == 2 else "pre-operational"
+        assert got["nmt"] == nmt and p.rig.watchdog["path"] == how
+        if how == drive_watchdog.FAULT_REACTION:
+            assert p.drive.fault_reaction == settings.fault_reaction_option  # 0x605E taken
+        assert p.drive.target == 0.0
+        assert p.rig.fault is None and p.drive.nmt == "OPERATIONAL", p.rig.fault
+        p.rig.start_trial(coupled=True, sprint=False)  # usable again
+        assert p.rig.enabled and p.drive.state == "enabled", p.rig.fault
+        for _ in range(50):
+            p.rig.idle()
+            time.sleep(0.001)
+        assert p.rig.fault is None
+    finally:
+        p.close()
+
+
+class NeverReacts(SimulatedDrive):
+    """A drive that acknowledges its heartbeat consumer but never acts on it."""
+
+    def _connection_lost(self) -> None:
+        self.host_seen = None
+
+
+def test_host_loss_fails_for_a_drive_that_keeps_driving():
+    p = lean_pair(LEAN, NeverReacts)
+    try:
+        got = p.rig.host_loss()
+        assert not got["ok"] and got["emcy"] is None and got["state"] == "operation enabled"
+        assert got["why"] == "the drive stayed 'operation enabled'"
+    finally:
+        p.close()
+
+
+def test_a_drive_that_left_nmt_operational_is_a_fault():
+    """0x1029 took the drive out of operational (its PDOs stop): the next heartbeat says so."""
+    p = lean_pair()
+    try:
+        for _ in range(20):
+            p.rig.idle()
+        p.drive.nmt = "PRE-OPERATIONAL"
+        end = time.monotonic() + 0.3  # its next heartbeat (100 ms)
+        while p.rig.fault is None and time.monotonic() < end:
+            p.rig.idle()
+            time.sleep(0.001)
+        assert p.rig.fault and "left NMT operational" in p.rig.fault, p.rig.fault
+    finally:
+        p.close()
+
+
+CAME_UP = {"drive_identity": {"vendor_id": 1, "product_code": 2, "revision": 3, "serial": 7},
+           "eds": {"eds": "d.eds", "eds_sha256": "ab"},
+           "watchdog": {"path": drive_watchdog.FAULT_REACTION, "needs_commissioning": True,
+                        "configured": {"0x1016:01": 1, "0x605E:00": 0}}}
+RECORD = {"drive_identity": dict(CAME_UP["drive_identity"]), "eds_sha256": "ab",
+          "watchdog": dict(CAME_UP["watchdog"]), "rows": [{"name": "host loss", "ok": True}]}
+
+
+@pytest.mark.parametrize("change, words", [
+    (lambda r: None, "names no commissioning record"),
+    (lambda r: r["drive_identity"].update(serial=8), "is of another drive"),
+    (lambda r: r.update(eds_sha256="cd"), "was made with another EDS"),
+    (lambda r: r["watchdog"].update(configured={"0x1016:01": 1, "0x605E:00": 2}),
+     "measured another watchdog configuration"),
+    (lambda r: r.update(rows=[{"name": "host loss", "ok": False}]), "did not pass"),
+])
+def test_the_record_must_be_of_the_drive_that_answered(change, words):
+    record = json.loads(json.dumps(RECORD))
+    record = None if change(record) is None and words.startswith("names") else record
+    why = drive_watchdog.commissioning_problem(record, CAME_UP, "lab.yaml", "rec.json")
+    assert words in why and "serial 0x00000007" in why
+    assert "run `exotrial-rig check --rig lab.yaml --out DIR`" in why
+    assert drive_watchdog.commissioning_problem(RECORD, CAME_UP, "lab.yaml", "rec.json") == ""
+
+
+def _lab_rig(tmp_path: Path, record: Path | None = None) -> Path:
+    text = (ROOT / "rigs" / "can-sim-fault-reaction.yaml").read_text()
+    text = text.replace("../eds/", str(FAULT_REACTION_EDS_PATH.parent) + "/")
+    if record is not None:
+        text += f"  commissioned: {record.name}\n"
+    rig = tmp_path / ("lab-commissioned.yaml" if record else "lab.yaml")
+    rig.write_text(text)
+    return rig
+
+
+@pytest.fixture(scope="module")
+def commissioned(tmp_path_factory):
+    """The lab's rig file, `exotrial-rig check` run on it, and the record it wrote."""
+    import contextlib
+    import io
+
+    tmp = tmp_path_factory.mktemp("lab")
+    rig = _lab_rig(tmp)
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        code = rig_cli(["check", "--rig", str(rig), "--out", str(tmp), "--host-probe-s", "0"])
+    return tmp, rig, next(tmp.glob("commissioning-*.json")), code, out.getvalue()
+
+
+def test_a_session_needs_a_matching_record_and_runs_with_one(commissioned, capsys):
+    """The issue's 'done when': refused with the instruction, commissioned by exotrial-rig
+    check (the host-loss row measured), then a session runs and keeps the record."""
+    from exotrial.storage.reader import read_session
+
+    tmp_path, rig, record, code, out = commissioned
+    assert run_cli(["--protocol", "demo", "--rig", str(rig), "--out", str(tmp_path / "s")]) == 1
+    err = capsys.readouterr().err
+    assert "stops on host loss by its own fault reaction" in err
+    assert f"run `exotrial-rig check --rig {rig}" in err and "Traceback" not in err
+    assert not list((tmp_path / "s").rglob("session.json"))  # nothing left behind
+    assert code == 0 and "host loss" in out and "then 'fault'" in out
+    assert "commissioned:" in out
+    rec = json.loads(record.read_text())
+    assert rec["host_loss"]["ok"] and rec["drive_identity"]["serial"] == 1
+    assert rec["eds_sha256"] and rec["watchdog"]["path"] == "fault reaction"
+    good = _lab_rig(tmp_path, record)
+    assert run_cli(["--protocol", "demo", "--rig", str(good), "--out", str(tmp_path / "s")]) == 0
+    session = read_session(next((tmp_path / "s").rglob("session.json")).parent)
+    assert {t.status for t in session.trials} == {"complete"}
+    came_up = json.loads(next((tmp_path / "s").rglob("session.json")).read_text())["rig_came_up"]
+    assert came_up["commissioning"]["host_loss"] == rec["host_loss"]
+    assert came_up["watchdog"]["configured"]["0x605E:00"] == 0
+
+
+def test_a_commissioned_drive_runs_a_trial_at_the_real_time_clock(commissioned):
+    """The same drive and record at the 1 kHz wall clock: a coupled trial completes (a
+    trip the 2-core VMs here show now and then under load is retried once)."""
+    from exotrial.control.params import ControllerParams
+    from exotrial.device.client import DeviceClient
+    from exotrial.device.config import safety_limits, worker_config
+    from exotrial.device.rigfile import load_rig
+    from exotrial.device.trial import TrialSpec
+
+    tmp, _, record, _, _ = commissioned
+    rig = load_rig(_lab_rig(tmp, record))
+    ctl = ControllerParams()
+    cfg = worker_config(rig, ctl, safety_limits(rig, ctl, 5.0, -1.0, 1.4, 6.0), 1, "realtime")
+    dev = DeviceClient(cfg)
+    try:
+        assert dev.ready_info["commissioning_refusal"] == ""
+        assert dev.ready_info["watchdog"]["path"] == "fault reaction"
+        for _ in range(2):
+            data, info = dev.run_trial(TrialSpec(1.0, True, False, ((0.0, -0.05),), 0.0, 1.0))
+            if info["done"]:
+                break
+            dev.send("reset")
+            dev.wait_for("reset_done", timeout=5)
+        assert info["done"] and len(data) == 1000, info.get("fault")
+    finally:
+        dev.close()
+
+
+def test_the_worker_refuses_trials_without_the_record(tmp_path):
+    """The second layer: whatever the session side does, the worker refuses a trial."""
+    from exotrial.control.params import ControllerParams
+    from exotrial.device.client import DeviceClient, TrialRefused
+    from exotrial.device.config import safety_limits, worker_config
+    from exotrial.device.rigfile import load_rig
+    from exotrial.device.trial import TrialSpec
+
+    rig = load_rig(_lab_rig(tmp_path))
+    ctl = ControllerParams()
+    cfg = worker_config(rig, ctl, safety_limits(rig, ctl, 5.0, -1.0, 1.4, 6.0), 1, "fast")
+    dev = DeviceClient(cfg)
+    try:
+        assert "names no commissioning record" in dev.ready_info["commissioning_refusal"]
+        with pytest.raises(TrialRefused, match="fault reaction"):
+            dev.run_trial(TrialSpec(0.1, True, False, ((0.0, 0.0),), 0.0, 1.0))
+    finally:
+        dev.close()
+
+
+def test_a_rig_file_naming_a_missing_record_is_located(tmp_path):
+    from exotrial.device.rigfile import load_rig
+    from exotrial.protocol.errors import ProtocolError
+
+    rig = _lab_rig(tmp_path)
+    rig.write_text(rig.read_text() + "  commissioned: nowhere.json\n")
+    with pytest.raises(ProtocolError, match=r"can\.commissioned.*no such file"):
+        load_rig(rig)
+
+
+def test_host_loss_on_the_simulated_rig_and_the_host_rows(tmp_path, capsys):
+    """sim: the host-loss row says why it does not apply; the host is probed (1 s) and its
+    scheduling and timing rows are in the record, with numbers."""
+    assert rig_cli(["check", "--rig", "sim", "--out", str(tmp_path), "--host-probe-s",
+                    "1"]) in (0, 1)
+    rec = json.loads(next(tmp_path.glob("commissioning-*.json")).read_text())
+    rows = {r["name"]: r for r in rec["rows"]}
+    assert rows["host loss"]["ok"] and "no drive of its own" in rows["host loss"]["message"]
+    assert rec["host"]["periods"] == 1000 and rec["host"]["error_max_us"] >= 0
+    assert "1 kHz timing" in rows and "scheduling" in rows
+    assert "error p99" in rows["1 kHz timing"]["value"]
+
+
+def test_the_timing_judgement_follows_the_deadline_trip():
+    dt = 1e-3
+    quiet = np.full(5000, dt)
+    assert host_timing.judge(quiet, dt)["ok"]
+    late = quiet.copy()
+    late[100:151] = 1.6e-3  # 51 late periods in one 1000: the worker would trip
+    verdict = host_timing.judge(late, dt)
+    assert not verdict["ok"] and verdict["late_worst_1000"] == 51
+    spread = quiet.copy()
+    spread[::100] = 1.6e-3  # 10 in every 1000: fine
+    assert host_timing.judge(spread, dt)["ok"]
+    stall = quiet.copy()
+    stall[10] = 0.025
+    assert host_timing.judge(stall, dt)["over_deadline"] == 1
+    assert not host_timing.judge(stall, dt)["ok"]
+
+
+def test_pinning_and_locking_say_what_they_got():
+    """In a process of its own (it pins and locks the process it runs in)."""
+    import subprocess
+    import sys
+
+    assert host_timing.pin_and_lock(None) == {"cpu": None}
+    code = ("import json, os; from exotrial.device.host_timing import pin_and_lock; "
+            "got = pin_and_lock(0); got['now'] = sorted(os.sched_getaffinity(0)); "
+            "print(json.dumps(got))")
+    got = json.loads(subprocess.run([sys.executable, "-c", code], capture_output=True,
+                                    text=True, check=True, timeout=60).stdout)
+    assert got["affinity"] == "CPU 0" and got["now"] == [0] and got["gc_frozen"]
+    assert got["mlockall"] == "locked" or got["mlockall"].startswith("refused (")
