@@ -6,3 +6,4 @@ from __future__ import annotations
 #: finish (it is kept and resumable)
 EXIT_OK, EXIT_INVALID, EXIT_USAGE, EXIT_UNFINISHED = 0, 1, 2, 3
 
+

@@ -8,6 +8,7 @@ import sys
 import time
 from pathlib import Path
 
+from ..provenance import add_version
 from ..storage import StorageError
 from ._common import EXIT_INVALID, EXIT_OK
 from ._progress import Progress
@@ -21,6 +22,7 @@ def main(argv: list[str] | None = None) -> int:
         prog="exotrial-analyze", description="PATH... are session folders, subject folders or "
         "a study folder; 'impedance' draws Figure 4 from the controller model and reports the "
         "most negative I_c a passive leg stays stable with.")
+    add_version(ap)
     ap.add_argument("paths", nargs="+", metavar="PATH")
     ap.add_argument("--out", default="analysis", help="output folder (default analysis/)")
     ap.add_argument("--jobs", type=int, default=0, help="sessions measured at once (default: "

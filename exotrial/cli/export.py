@@ -8,6 +8,7 @@ import sys
 import time
 from pathlib import Path
 
+from ..provenance import add_version
 from ..storage import StorageError, find_sessions, read_session
 from ._common import EXIT_INVALID, EXIT_OK, EXIT_USAGE
 from ._progress import Progress
@@ -35,6 +36,7 @@ def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(
         prog="exotrial-export", description="Export recorded sessions: one file (csv: one "
         "folder) per session. PATH... are session, subject or study folders.")
+    add_version(ap)
     ap.add_argument("paths", nargs="+", metavar="SESSION_OR_STUDY")
     ap.add_argument("--to", required=True, choices=("nwb", "mat", "csv"), help="the format")
     ap.add_argument("--out", required=True, help="output folder (created if missing)")

@@ -14,6 +14,7 @@ import sys
 from pathlib import Path
 
 from ..protocol.bundled import KINDS, bundled_dir
+from ..provenance import add_version
 from ._common import EXIT_INVALID, EXIT_OK
 
 
@@ -39,7 +40,8 @@ def init_study(folder: Path) -> tuple[list[Path], list[Path]]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="exotrial-init", description=__doc__.splitlines()[0])
+    ap = add_version(argparse.ArgumentParser(prog="exotrial-init",
+                                             description=__doc__.splitlines()[0]))
     ap.add_argument("folder", help="study folder to create or complete")
     args = ap.parse_args(argv)
     folder = Path(args.folder)

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from ..protocol.errors import ProtocolError
+from ..provenance import add_version
 from ._common import EXIT_INVALID, EXIT_OK
 
 EXIT_FAILED = 1  # a check row failed, or the rig could not be brought up
@@ -24,6 +25,7 @@ EXIT_FAILED = 1  # a check row failed, or the rig could not be brought up
 def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="exotrial-rig", description="Commission a rig with nobody "
                                  "on it and the arm free: check its sensors, identify its arm.")
+    add_version(ap)
     sub = ap.add_subparsers(dest="cmd", required=True)
     c = sub.add_parser("check", help="sensors present, fresh, at rest, right sign and scale")
     c.add_argument("--rig", required=True, help="rig file (path or bundled name)")

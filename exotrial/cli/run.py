@@ -13,6 +13,7 @@ from pathlib import Path
 
 from ..protocol import ProtocolError, expand, expected_duration_s, load_protocol, protocol_schema
 from ..protocol.bundled import resolve
+from ..provenance import add_version
 from ..storage import StorageError
 from ..storage.ids import InvalidId
 from ._common import EXIT_INVALID, EXIT_OK, EXIT_UNFINISHED, EXIT_USAGE
@@ -20,7 +21,7 @@ from ._progress import Progress
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="exotrial-run", description=__doc__)
+    ap = add_version(argparse.ArgumentParser(prog="exotrial-run", description=__doc__))
     ap.add_argument("--schema", action="store_true", help="print the protocol JSON Schema")
     ap.add_argument("--check", nargs="+", metavar="FILE", help="validate protocol files")
     ap.add_argument("--protocol", help="protocol YAML to run, or a bundled protocol's name "

@@ -19,7 +19,8 @@ from ..device.config import safety_limits, worker_config
 from ..device.rigfile import RigFile, load_rig
 from ..device.trial import CHANNELS, TrialSpec
 from ..protocol.bundled import resolve
-from ..session.provenance import git_commit, loop_timing
+from ..provenance import software
+from ..session.provenance import loop_timing
 from ..storage import SessionStore
 
 #: the angle limits of a commissioning run (the protocol defaults' soft limits); the arm swings
@@ -72,7 +73,8 @@ class RigSession:
             who = "rig-" + (re.sub(r"[^A-Za-z0-9_.-]", "-", self.rig.name).strip("-.") or "rig")
             self.store = SessionStore.create(self.data_dir, who[:64], {
                 "kind": "commissioning", "rig_file": str(self.rig_path),
-                "rig": self.rig.model_dump(), "software_commit": git_commit(),
+                "rig": self.rig.model_dump(), "software_commit": software()["commit"],
+                "software": software(),
                 "rig_came_up": {k: self.ready_info.get(k) for k in
                                 ("drive_identity", "eds", "bus_load") if self.ready_info.get(k)}})
         return self.store

@@ -10,9 +10,11 @@ import argparse
 import os
 import sys
 
+from ..provenance import add_version
+
 
 def parse(argv: list[str]) -> argparse.Namespace:
-    ap = argparse.ArgumentParser(prog="exotrial-gui")
+    ap = add_version(argparse.ArgumentParser(prog="exotrial-gui"))
     ap.add_argument("--protocol", help="protocol file, or a bundled protocol's name (default: "
                     "the setup dialog's last choice, else demo)")
     ap.add_argument("--rig", help="rig file, or a bundled rig's name (default: the setup "

@@ -1,10 +1,8 @@
 """What each trial file and the manifest record about where their numbers came from: the loop's
-timing from the recorded periods, the plan's identity, the software's git commit."""
+timing from the recorded periods and the plan's identity (the software's own record is
+``exotrial.provenance``)."""
 
 from __future__ import annotations
-
-import subprocess
-from pathlib import Path
 
 import numpy as np
 
@@ -26,12 +24,3 @@ def plan_attrs(plan: TrialPlan) -> dict:
     return {"seq": plan.seq, "block": plan.block, "condition": plan.condition.value,
             "index": plan.index, "catch": plan.catch.value if plan.catch else "",
             "dropped": plan.dropped, "coupled": plan.coupled, "task": plan.task}
-
-
-def git_commit() -> str:
-    try:
-        out = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True,
-                             cwd=Path(__file__).parent, timeout=5)
-        return out.stdout.strip() or "unknown"
-    except (OSError, subprocess.SubprocessError):
-        return "unknown"

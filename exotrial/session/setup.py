@@ -9,8 +9,8 @@ from ..device.rigfile import RigFile, load_rig
 from ..device.unreachable import RigUnreachable
 from ..protocol import ProtocolError, load_protocol, parse_protocol
 from ..protocol.bundled import resolve
+from ..provenance import software
 from ..storage import SessionStore, open_session
-from .provenance import git_commit
 from .runner import Session, SessionRunner
 
 
@@ -43,7 +43,8 @@ def new_session(protocol: str | Path, rig: str | Path, subject: str, out: str | 
     meta = {"operator": operator, "protocol_file": str(protocol.resolve()),
             "protocol_text": text, "protocol_sha256": hashlib.sha256(text.encode()).hexdigest(),
             "rig_file": str(rig.resolve()), "rig": r.model_dump(), "seed": seed,
-            "software_commit": git_commit(), "protocol": p.model_dump(mode="json"),
+            "software_commit": software()["commit"],
+            "software": software(), "protocol": p.model_dump(mode="json"),
             # a person's trials are compressed (the write hides in the rest between trials); a
             # simulated session's, which its seed regenerates, are not: 5 ms a trial, not 35
             "compression": "gzip" if clock == "realtime" else "none"}
