@@ -7,7 +7,6 @@ import numpy as np
 import pytest
 
 from exotrial.cli.rig import main as rig_cli
-from exotrial.commissioning.identify import _move_eds, _set_drive
 from exotrial.control.impedance import port_impedance
 from exotrial.device.rigfile import load_rig
 from exotrial.sim.impedance import measure_impedance
@@ -151,21 +150,59 @@ def test_identify_over_can_sim(tmp_path):
     assert d.k_arm == pytest.approx(TRUTH["k_arm"], rel=0.10)
 
 
-def test_rig_file_editing_keeps_everything_else():
-    text = ("# my rig\nname: r\ndrive:\n  I_arm: 0.185  # data sheet\n  J_m: 0.015\n"
-            "can:\n  eds: x.eds\n")
-    out = _set_drive(text, {"I_arm": 0.2, "b_arm": 0.1})
-    assert "# my rig" in out and "  J_m: 0.015" in out and "  I_arm: 0.2  # identified" in out
-    assert "  b_arm: 0.1  # identified" in out and out.index("b_arm") < out.index("can:")
-    assert "0.185" not in out
-    assert "drive:\n  I_arm: 0.3  # identified" in _set_drive("name: r\n", {"I_arm": 0.3})
+CORPUS = {  # rig files as people write them: identify must keep every comment, and load
+    "block": ("# my rig\nname: r\ndrive:\n  I_arm: 0.185  # data sheet\n  # the motor\n"
+              "  J_m: 0.015\ncan:\n  eds: x.eds  # the vendor's\n"),
+    "flow": "# flow style\nname: r\ndrive: {I_arm: 0.185, J_m: 0.015}  # one line\n",
+    "commented": ("# lab 2's rig\nname: r  # the name\n\n# the model\ndrive:\n"
+                  "  # inertia from CAD\n  I_arm: 0.19\n\n  b_arm: 0.08   # guessed\n"
+                  "sensors:\n  torque_max_age_periods: 3  # default\n"),
+    "empty drive": "name: r\ndrive:\n# nothing yet\nsensors: {}\n",
+    "no drive": "name: r  # minimal\n",
+    "minimal": "",
+}
+
+
+@pytest.mark.parametrize("kind", CORPUS)
+def test_identify_edits_any_rig_file_keeping_every_comment(tmp_path, kind):
+    import re
+
+    from exotrial.commissioning.identify import edit_rig
+    from exotrial.sim.drive_eds import EDS_PATH
+
+    (tmp_path / "x.eds").write_text(EDS_PATH.read_text())  # the block file's drive
+    text = CORPUS[kind]
+    out = edit_rig(text, {"I_arm": 0.2, "b_arm": 0.1, "k_arm": 3.5}, tmp_path, tmp_path)
+    for comment in re.findall(r"#[^\n]*", text):
+        assert comment.lstrip("# ").strip() in out, (comment, out)
+    (tmp_path / "new.yaml").write_text(out)
+    d = load_rig(tmp_path / "new.yaml").drive
+    assert (d.I_arm, d.b_arm, d.k_arm) == (0.2, 0.1, 3.5)
+    if "J_m" in text:
+        assert d.J_m == 0.015
+    assert out.count("drive:") == 1
+
+
+def test_identified_values_are_marked_with_what_they_replaced():
+    import re
+
+    from exotrial.commissioning.identify import edit_rig
+
+    out = edit_rig(CORPUS["block"], {"I_arm": 0.2, "b_arm": 0.1}, ROOT, ROOT)
+    assert "I_arm: 0.2    # identified (was 0.185); data sheet" in out
+    assert "  # the motor\n  J_m: 0.015" in out and re.search(r"b_arm: 0.1 +# identified\n", out)
+    assert "drive: {I_arm: 0.2, J_m: 0.015, b_arm: 0.1} # one line" in edit_rig(
+        CORPUS["flow"], {"I_arm": 0.2, "b_arm": 0.1}, ROOT, ROOT)
 
 
 def test_a_relative_eds_path_follows_the_new_rig_file(tmp_path):
+    from exotrial.commissioning.identify import edit_rig
+
     (tmp_path / "a").mkdir()
     (tmp_path / "b" / "c").mkdir(parents=True)
-    out = _move_eds("can:\n  eds: drive.eds\n", tmp_path / "a", tmp_path / "b" / "c")
-    assert "eds: ../../a/drive.eds" in out
+    out = edit_rig("can:\n  eds: drive.eds\n  commissioned: rec.json\n", {"I_arm": 0.2},
+                   tmp_path / "a", tmp_path / "b" / "c")
+    assert "eds: ../../a/drive.eds" in out and "commissioned: ../../a/rec.json" in out
 
 
 def test_bad_input_is_refused_with_a_reason(tmp_path, capsys):

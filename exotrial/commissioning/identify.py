@@ -1,18 +1,22 @@
 """`exotrial-rig identify`: excite the free arm, fit its model, write a new rig file.
 
-The new rig file is the input rig file's text with ``I_arm``, ``b_arm`` and ``k_arm`` under
-``drive:`` replaced (or added) and a comment block at the top saying where they came from;
-every other line and comment is kept. The torque sensor sits between the output drum and the
-arm, so the fit sees the arm alone (``J_p`` stays the data sheet's). Coulomb friction is
-reported, not written: the controller does not cancel it.
+The new rig file is the input rig file with ``I_arm``, ``b_arm`` and ``k_arm`` under ``drive:``
+replaced (or added) and a comment block at the top saying where they came from, edited by
+ruamel.yaml's round trip: every other field, comment and the file's layout are kept, whatever
+the style of ``drive:`` (block, flow, empty or missing). The torque sensor sits between the
+output drum and the arm, so the fit sees the arm alone (``J_p`` stays the data sheet's).
+Coulomb friction is reported, not written: the controller does not cancel it.
 """
 
 from __future__ import annotations
 
 import datetime as _dt
+import io
 import os
-import re
 from pathlib import Path
+
+from ruamel.yaml import YAML
+from ruamel.yaml.comments import CommentedMap
 
 from ..device.rigfile import RigFile
 from .excitation import PERIOD_S, multisine
@@ -49,37 +53,56 @@ def new_rig_text(rig_path: Path, out_path: Path, fit: ArmFit, data_file: Path,
             f"#   Coulomb friction {v['coulomb']:.3g} ± {ci['coulomb']:.2g} N m (reported, "
             "not used by the controller); torque-sensor offset "
             f"{v['tau_offset']:+.3g} N m", ""]
-    body = _set_drive(text, {k: round(v[k], 5) for k in FITTED})
-    body = _move_eds(body, Path(rig_path).parent, Path(out_path).parent)
+    body = edit_rig(text, {k: round(v[k], 5) for k in FITTED}, Path(rig_path).parent,
+                    Path(out_path).parent)
     return "\n".join(head) + "\n" + body
 
 
-def _set_drive(text: str, values: dict[str, float]) -> str:
-    """Replace or add ``key: value`` lines under the top-level ``drive:`` mapping."""
-    lines = text.splitlines()
-    start = next((i for i, ln in enumerate(lines) if re.match(r"drive:\s*(#.*)?$", ln)), None)
-    if start is None:
-        block = ["drive:"] + [f"  {k}: {v}  # identified" for k, v in values.items()]
-        return "\n".join(lines + block) + "\n"
-    end = next((i for i in range(start + 1, len(lines))
-                if lines[i].strip() and not lines[i].startswith((" ", "\t", "#"))), len(lines))
-    indent = next((re.match(r"\s+", lines[i]).group(0) for i in range(start + 1, end)
-                   if lines[i].strip() and not lines[i].lstrip().startswith("#")), "  ")
-    todo = dict(values)
-    for i in range(start + 1, end):
-        m = re.match(rf"{indent}(\w+):", lines[i])
-        if m and m.group(1) in todo:
-            lines[i] = f"{indent}{m.group(1)}: {todo.pop(m.group(1))}  # identified"
-    lines[start + 1:start + 1] = [f"{indent}{k}: {v}  # identified" for k, v in todo.items()]
-    return "\n".join(lines) + "\n"
+def _yaml() -> YAML:
+    y = YAML()  # round trip: comments, order, flow or block style and quotes kept
+    y.preserve_quotes = True
+    y.width = 4096  # never re-wrap a long line
+    return y
 
 
-def _move_eds(text: str, old_dir: Path, new_dir: Path) -> str:
-    """A relative ``eds:`` path is relative to the rig file: keep it pointing at the EDS."""
-    def fix(m: re.Match) -> str:
-        p = m.group(2).strip().strip("'\"")
-        if os.path.isabs(p):
-            return m.group(0)
-        moved = os.path.relpath((old_dir / p).resolve(), new_dir.resolve())
-        return f"{m.group(1)}{moved}"
-    return re.sub(r"^(\s+eds:\s*)([^#\n]+)", fix, text, flags=re.M)
+def edit_rig(text: str, values: dict[str, float], old_dir: Path, new_dir: Path) -> str:
+    """``values`` into the rig file's ``drive:`` mapping (whatever its style, created where
+    missing or empty), each marked ``identified`` (an old value and its comment kept in the
+    note), and relative ``can:`` paths re-pointed from ``new_dir``; every other line, comment
+    and the layout as they were (ruamel.yaml's round trip)."""
+    y = _yaml()
+    doc = y.load(text)
+    if doc is None:
+        doc = CommentedMap()
+    if not isinstance(doc, CommentedMap):
+        raise ValueError("the rig file is not a YAML mapping: nothing to edit")
+    drive = doc.get("drive")
+    if drive is None:
+        drive = doc["drive"] = CommentedMap()
+    if not isinstance(drive, CommentedMap):
+        raise ValueError(f"drive: is a {type(drive).__name__}, not a mapping: fix the rig file")
+    for key, value in values.items():
+        old = drive.get(key)
+        drive[key] = value
+        if not drive.fa.flow_style():
+            _note(drive, key, "identified" if old is None else f"identified (was {old})")
+    can = doc.get("can")
+    if isinstance(can, CommentedMap):
+        for key in ("eds", "commissioned"):
+            p = can.get(key)
+            if isinstance(p, str) and p and not os.path.isabs(p):
+                can[key] = os.path.relpath((old_dir / p).resolve(), new_dir.resolve())
+    out = io.StringIO()
+    y.dump(doc, out)
+    return out.getvalue()
+
+
+def _note(mapping: CommentedMap, key: str, note: str) -> None:
+    """An end-of-line ``# note`` on ``key``, before the comment it already has (kept)."""
+    token = (mapping.ca.items.get(key) or [None] * 4)[2]
+    if token is None:
+        mapping.yaml_add_eol_comment(note, key)
+    elif token.value.lstrip().startswith("#"):
+        token.value = f"# {note}; {token.value.lstrip()[1:].lstrip()}"
+    else:  # full-line comments below the key, none on its line
+        token.value = f"  # {note}{token.value}"
