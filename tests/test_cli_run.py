@@ -87,3 +87,30 @@ def test_demo_in_real_time_over_can_sim_completes_every_trial(tmp_path, capsys):
     statuses = [t.status for t in session.trials]
     assert len(statuses) == 7 and set(statuses) == {"complete"}, statuses
     assert "FAULT" not in capsys.readouterr().err
+
+
+def test_check_tells_rig_files_by_their_content_and_locates_their_problems(capsys, tmp_path):
+    rigs = sorted((PROTOCOLS.parent / "rigs").glob("*.yaml"))
+    assert main(["--check", *map(str, rigs), str(PROTOCOLS / "demo.yaml")]) == 0
+    out = capsys.readouterr().out
+    assert out.count(": OK — rig ") == len(rigs) and ": OK — demo v" in out
+    assert "backend can_sim" in out and "INVALID" not in out
+    bad = tmp_path / "lab.yaml"  # no `backend:`: a rig file all the same, by its keys
+    bad.write_text("name: lab\ndrive:\n  I_arm: -1\ncan:\n  node_id: 300\n")
+    assert main(["--check", str(bad)]) == 1
+    out = capsys.readouterr().out
+    assert f"{bad}:3:10: drive.I_arm: Input should be greater than 0" in out
+    assert f"{bad}:5:12: can.node_id" in out and "blocks" not in out  # not a protocol's errors
+
+
+def test_rig_schema_is_committed_and_in_sync(capsys):
+    from exotrial.device.rigfile import rig_schema
+
+    assert main(["--schema", "rig"]) == 0
+    printed = json.loads(capsys.readouterr().out)
+    committed = json.loads((PROTOCOLS.parent / "rigs" / "rig.schema.json").read_text())
+    assert printed == committed == rig_schema(), (
+        "rigs/rig.schema.json is stale: run `exotrial-run --schema rig > rigs/rig.schema.json`")
+    assert "commissioned" in committed["$defs"]["CanSettings"]["properties"]
+    for rig in (PROTOCOLS.parent / "rigs").glob("*.yaml"):  # editors find it
+        assert rig.read_text().startswith("# yaml-language-server: $schema=./rig.schema.json")

@@ -22,8 +22,10 @@ from ._progress import Progress
 
 def build_parser() -> argparse.ArgumentParser:
     ap = add_version(argparse.ArgumentParser(prog="exotrial-run", description=__doc__))
-    ap.add_argument("--schema", action="store_true", help="print the protocol JSON Schema")
-    ap.add_argument("--check", nargs="+", metavar="FILE", help="validate protocol files")
+    ap.add_argument("--schema", nargs="?", const="protocol", choices=("protocol", "rig"),
+                    help="print the JSON Schema of protocol files (default) or rig files")
+    ap.add_argument("--check", nargs="+", metavar="FILE", help="validate protocol and rig "
+                    "files (told apart by their content)")
     ap.add_argument("--protocol", help="protocol YAML to run, or a bundled protocol's name "
                     "(demo, sprint-inertia-compensation)")
     ap.add_argument("--subject", default="sim01", help="subject id (default sim01)")
@@ -44,19 +46,41 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def check(files: list[str]) -> int:
-    """Validate protocol files; print a summary of each valid one and every problem."""
+    """Validate protocol and rig files (a rig file is told by its content); print a summary
+    of each valid one and every problem, located."""
+    from ..device.rigfile import load_rig, looks_like_rig
+
     status = EXIT_OK
     for f in files:
         try:
-            p = load_protocol(f)
+            path = resolve("protocols", f)
+            is_rig = path.is_file() and looks_like_rig(path.read_text(encoding="utf-8",
+                                                                      errors="replace"))
+            p = load_rig(f) if is_rig else load_protocol(f)
         except ProtocolError as e:
             status = EXIT_INVALID
             print(f"{f}: INVALID ({len(e.problems)} problem{'s' * (len(e.problems) != 1)})")
             for prob in e.problems:
                 print(f"  {prob}")
             continue
-        print(summary(f, p))
+        print(rig_summary(f, p) if is_rig else summary(f, p))
     return status
+
+
+def rig_summary(f: str, r) -> str:
+    """One valid rig file: its backend, drive model and, over CAN, its drive and watchdog."""
+    d = r.drive
+    lines = [f"{f}: OK — rig {r.name}, backend {r.backend}, I_arm {d.I_arm} kg m^2, torque "
+             f"limit {d.torque_limit} N m, IMU {r.imu.mode}"]
+    if r.can is not None:
+        c = r.can
+        eds = c.eds or ("the simulated drive's own" if r.backend == "can_sim" else
+                        "none (the start-up cannot check the drive against its EDS)")
+        lines.append(f"  CAN {c.interface}:{c.channel} at {c.bitrate} bit/s, drive node "
+                     f"{c.node_id}, EDS {eds}")
+        if c.commissioned:
+            lines.append(f"  commissioning record {c.commissioned}")
+    return "\n".join(lines)
 
 
 def summary(f: str, p) -> str:
@@ -221,7 +245,9 @@ def main(argv: list[str] | None = None) -> int:
     ap = build_parser()
     args = ap.parse_args(argv)
     if args.schema:
-        print(json.dumps(protocol_schema(), indent=2))
+        from ..device.rigfile import rig_schema
+
+        print(json.dumps(rig_schema() if args.schema == "rig" else protocol_schema(), indent=2))
         return EXIT_OK
     if args.check:
         missing = [f for f in args.check if not Path(f).exists()]

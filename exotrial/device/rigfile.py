@@ -136,6 +136,32 @@ class RigFile(BaseModel):
         return self
 
 
+def rig_schema() -> dict:
+    """JSON Schema of rig files, generated from the models (committed as
+    ``rigs/rig.schema.json``, for editors' completion as the protocol schema is)."""
+    schema = RigFile.model_json_schema()
+    schema["$schema"] = "https://json-schema.org/draft/2020-12/schema"
+    schema["title"] = "exotrial rig file"
+    return schema
+
+
+def looks_like_rig(text: str) -> bool:
+    """Whether a YAML file is a rig file, by its content: a mapping whose top-level keys are
+    rig-file fields (``backend:``, ``can:``, ``drive:`` ...) and not a protocol's."""
+    import yaml
+
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError:
+        return False
+    if not isinstance(data, dict) or not data:
+        return False
+    keys = set(map(str, data))
+    return "backend" in keys or (keys <= set(RigFile.model_fields) and "blocks" not in keys
+                                 and bool(keys & {"drive", "can", "sim", "imu", "sensors",
+                                                  "realtime"}))
+
+
 def load_rig(path: str | Path) -> RigFile:
     """Load a rig file (a path, or a bundled rig's name); raise ProtocolError listing every
     problem with file:line:column. A ``can.eds`` path is relative to the rig file; it comes

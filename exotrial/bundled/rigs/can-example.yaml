@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=./rig.schema.json
 # An example of the real rig over CAN (SocketCAN on can0). Check every value against the
 # drive's and the sensors' manuals before use; see exotrial/device/can_rig.py.
 name: knee-exo-lab1

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=./rig.schema.json
 # Dry run of the CAN path with a drive whose EDS has no 0x6007 (abort connection option) and no
 # 0x605A, as ZeroErr's eDriver: on a lost host it faults by its own fault reaction, which the
 # rig configures (0x605E, 0x1029:01, the 0x1016 heartbeat consumer) and `exotrial-rig check`
