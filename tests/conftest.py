@@ -28,5 +28,7 @@ def write(tmp_path):
 
 @pytest.fixture(autouse=True)
 def _own_settings(tmp_path_factory, monkeypatch):
-    """QSettings (the GUI's remembered choices) in a folder of the test's own, never ~/.config."""
+    """QSettings (the GUI's remembered choices) and the spill folder of trials a full disk kept
+    out in folders of the test's own, never ~/.config or ~/.cache."""
     monkeypatch.setenv("XDG_CONFIG_HOME", str(tmp_path_factory.mktemp("config")))
+    monkeypatch.setenv("EXOTRIAL_SPILL_DIR", str(tmp_path_factory.mktemp("spill")))

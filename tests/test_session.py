@@ -1,7 +1,9 @@
 """Session runner + storage end to end on the simulated rig, actions, resume, crash safety."""
 
+import contextlib
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -207,22 +209,43 @@ def test_sigkill_mid_session_leaves_completed_trials_readable(tmp_path, delay):
     assert len(open_session(folder).manifest["trials"]) == len(again.s.plans)
 
 
-def test_io_error_marks_that_trial_failed_and_keeps_the_others(runner, monkeypatch):
+def test_a_trial_that_cannot_be_written_is_kept_and_written_at_reset(runner, monkeypatch):
+    """ENOSPC (or EIO) while the trial's file is written: the trial is kept (memory and a
+    spill file elsewhere), the session stops in FAULT, earlier trials are intact, and Reset
+    once the disk takes writes again writes it, with its original timestamps, before anything
+    else runs."""
+    from exotrial.storage import spill
     from exotrial.storage.store import SessionStore
 
     runner.start_next()
     first = runner.results[0].path
+    write_h5 = SessionStore._write_h5
 
     def full(*a, **k):
         raise OSError(28, "No space left on device")
 
     monkeypatch.setattr(SessionStore, "_write_h5", staticmethod(full))
     res = runner.start_next()
-    assert res.outcome == "failed" and "No space left" in res.fault
-    assert runner.state is State.FAULT
-    attrs = read_trial(first).attrs
-    assert attrs["outcome"] == "complete"
+    assert res.outcome == "kept" and "No space left" in res.fault and runner.state is State.FAULT
+    assert "Free space on that disk, then Reset" in res.fault
+    assert read_trial(first).attrs["outcome"] == "complete"
     assert not list(runner.s.store.folder.glob("*.tmp"))
+    (kept,) = spill.waiting(runner.s.store.folder)
+    assert res.path == kept and str(kept) in res.fault
+    runner.reset()  # the disk still full: the fault stays, the trial still kept
+    assert runner.state is State.FAULT and spill.waiting(runner.s.store.folder) == [kept]
+    started_at = spill.load(kept)[3]["started_at"]
+    monkeypatch.setattr(SessionStore, "_write_h5", staticmethod(write_h5))
+    runner.reset()
+    assert runner.state is State.READY and not spill.waiting(runner.s.store.folder)
+    m = runner.s.store.manifest
+    assert [t["seq"] for t in m["trials"]] == [0, 1]
+    rec = read_trial(runner.s.store.folder / m["trials"][1]["file"])
+    assert rec.attrs["outcome"] == "complete" and len(rec.arrays["t"]) > 1000
+    assert rec.attrs["started_at"] == started_at  # when it ran, not when it was written
+    assert runner.next_index == 2
+    runner.start_next()
+    assert runner.results[-1].outcome == "complete"
 
 
 SHORT_RT = """\
@@ -348,3 +371,53 @@ def test_cli_says_why_a_session_stopped_and_exits_3(tmp_path, capsys, monkeypatc
     err = capsys.readouterr().err
     assert code == 3 and "session stopped: PREFERRED #1 ended in a fault" in err
     assert "--resume" in err and "Traceback" not in err
+
+
+@pytest.fixture
+def small_volume(tmp_path):
+    """A 40 MB tmpfs of the test's own (root only; skipped where mounting is refused)."""
+    vol = tmp_path / "vol"
+    vol.mkdir()
+    done = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=40m", "tmpfs", str(vol)],
+                          capture_output=True)
+    if done.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs here: {done.stderr.decode().strip()}")
+    yield vol
+    subprocess.run(["umount", "-l", str(vol)], check=False)
+
+
+def test_a_disk_that_fills_during_a_trial_loses_no_trial(small_volume, monkeypatch):
+    """The issue's case on a real small filesystem: another program fills it while BASELINE
+    runs; that trial is kept, the session stops resumable; with space freed, --resume writes it
+    (with its original timestamps) first and the session completes."""
+    from exotrial.storage import spill
+    from exotrial.storage import store as store_mod
+
+    monkeypatch.setattr(store_mod, "MIN_FREE_BYTES", 1024 * 1024)  # the 40 MB volume starts
+    r = new_session(DEMO_PROTOCOL, RIG, "full1", small_volume, 1)
+    filler = small_volume / "other-program.bin"
+
+    def fill(what, info):  # the other program, while BASELINE runs
+        if what == "trial_started" and info["plan"] == "BASELINE #1":
+            with open(filler, "wb") as f, contextlib.suppress(OSError):
+                while shutil.disk_usage(small_volume).free > 300_000:
+                    f.write(b"\0" * 65536)
+                    f.flush()
+
+    r.listeners.append(fill)
+    with pytest.raises(ActionRefused):
+        r.run_all()
+    folder = r.s.store.folder
+    kept = [x for x in r.results if x.outcome == "kept"]
+    assert [x.plan.label for x in kept] == ["BASELINE #1"] and "No space left" in kept[0].fault
+    (spilled,) = spill.waiting(folder)
+    started_at = spill.load(spilled)[3]["started_at"]
+    assert not list(folder.glob("*BASELINE*.h5"))
+    filler.unlink()  # space is freed
+    again = resume_session(folder)
+    baseline = next(folder.glob("trial-*-BASELINE-1.h5"))
+    assert read_trial(baseline).attrs["started_at"] == started_at and not spill.waiting(folder)
+    again.run_all()
+    m = open_session(folder).manifest
+    assert [t["seq"] for t in m["trials"]] == list(range(len(again.s.plans)))
+    assert all(t["outcome"] == "complete" for t in m["trials"])

@@ -146,6 +146,7 @@ def run_one(args, seed: int, subject: str, out: str, study: Study | None = None)
     runner = (resume_session(args.resume, clock, args.rig) if args.resume
               else new_session(args.protocol, args.rig or "sim", subject, out, seed,
                                args.operator, clock))
+    subject = runner.s.store.manifest.get("subject", subject)  # resumed: the session's own
     if study is not None:
         study.started(runner)
     for notice in runner.notices:

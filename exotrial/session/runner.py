@@ -25,6 +25,7 @@ from ..device.trial import CH, CHANNELS, TrialSpec
 from ..kernel.cache import first_run_notice
 from ..protocol import Condition, Protocol, TrialPlan, expand, ic_at
 from ..storage import SessionStore, StorageError
+from ..storage.store import TrialKept
 from ..taskmath import time_to_zero_error
 from .provenance import loop_timing, plan_attrs
 
@@ -70,7 +71,9 @@ class ActionRefused(RuntimeError):  # noqa: N818 (reads as the event it is)
 @dataclass
 class TrialResult:
     plan: TrialPlan
-    outcome: str  # complete | aborted | incomplete | failed (not recorded) | refused (never ran)
+    #: complete | aborted | incomplete | failed (not recorded) | refused (never ran) | kept (ran,
+    #: not yet written: the disk was full; written at Reset or on resume)
+    outcome: str
     t_c: float | None
     path: Path | None
     fault: str = ""
@@ -114,6 +117,8 @@ class SessionRunner:
         self._pause_requested = False
         self._running: TrialPlan | None = None
         self._idle_fault = ""  # a rig fault the worker found between trials
+        #: a trial that ran but could not be written (disk full): written before anything else
+        self._kept: TrialKept | None = None
         self._state_lock = threading.RLock()
         self._device_lock = threading.Lock()
         self.notes: list[str] = []
@@ -133,6 +138,7 @@ class SessionRunner:
         #: more attributes for each trial's file, asked for as it is written (a view's own
         #: measurements of the trial, e.g. the GUI's frame timing)
         self.trial_extras: list[Callable[[], dict]] = []
+        session.store.write_spilled()  # resumed: a trial a full disk kept out goes in first
         self._restore_values()
 
     def open_device(self) -> DeviceClient:
@@ -280,8 +286,19 @@ class SessionRunner:
                 self.device.send("abort")
 
     def reset(self) -> None:
-        """Clear a latched fault in the worker (filters and reference restart from rest)."""
+        """Clear a latched fault in the worker (filters and reference restart from rest);
+        first, a trial a full disk kept out of the folder is written (or the fault stays)."""
         self._require("reset")
+        if self._kept is not None:
+            try:
+                path = self.s.store.write_kept(self._kept)
+            except StorageError as e:
+                self.emit("fault", reason=f"reset: the kept trial still cannot be written: {e}")
+                return
+            self._kept = None
+            self._restore_values()  # the values it sets, and the next trial, from the folder
+            self.state = State.FAULT  # (_restore_values marks a finished schedule DONE)
+            self.emit("notice", message=f"the kept trial is written: {path.name}")
         dev = self.open_device()
         dev.send("reset")
         _, info = dev.wait_for("reset_done", timeout=5)
@@ -291,6 +308,8 @@ class SessionRunner:
         self._idle_fault = ""
         self._stopped = False
         self._set_state(State.READY)
+        if self.next_index >= len(self.s.plans):  # the kept trial was the last one
+            self._set_state(State.DONE)
 
     # ---- running trials -----------------------------------------------------------------
     def _current_condition(self) -> Condition | None:
@@ -412,6 +431,10 @@ class SessionRunner:
         try:
             path = self.s.store.write_trial(plan_attrs(plan), CHANNELS, data, attrs,
                                             info.get("events", []))
+        except TrialKept as e:  # ran, not written: kept (memory, spill file) until it can be
+            self._kept = e
+            self.emit("fault", reason=str(e))
+            return TrialResult(plan, "kept", t_c, e.spilled, str(e))
         except StorageError as e:  # the trial failed to record: say so, stop, keep the rest
             self.emit("fault", reason=str(e))
             return TrialResult(plan, "failed", t_c, None, str(e))

@@ -11,6 +11,7 @@ from __future__ import annotations
 import contextlib
 import datetime as _dt
 import hashlib
+import io
 import json
 import os
 import shutil
@@ -20,11 +21,21 @@ import h5py
 import numpy as np
 
 from .. import __version__
+from . import spill
 from .errors import StorageError
 from .ids import InvalidId, check_id, inside
 from .reader import FORMAT, SESSION_FORMAT, read_manifest, read_trial
 
 MIN_FREE_BYTES = 200 * 1024 * 1024  # a trial is ~2 MB; refuse to start with < 200 MB free
+
+
+class TrialKept(StorageError):  # noqa: N818 (reads as the event it is)
+    """A trial that ran could not be written to its folder: it is kept (in ``record``, and in
+    the spill file ``spilled`` unless that failed too) until it can be (``write_kept``)."""
+
+    def __init__(self, message: str, record: tuple, spilled: Path | None):
+        super().__init__(message)
+        self.record, self.spilled = record, spilled
 
 
 def _atomic_write_bytes(path: Path, data: bytes) -> None:
@@ -35,6 +46,28 @@ def _atomic_write_bytes(path: Path, data: bytes) -> None:
         os.fsync(f.fileno())
     os.replace(tmp, path)
     _fsync_dir(path.parent)
+
+
+def _h5_image(plan_attrs: dict, channels: tuple, data: np.ndarray, attrs: dict, events: list,
+              compression: str) -> bytes:
+    """One trial as the bytes of an HDF5 file. ``compression`` "gzip" (level 1, shuffled:
+    ~40 % smaller, ~35 ms per 15 s trial) or "none" (~5 ms); HDF5 records the filter, so every
+    reader reads both."""
+    opts = ({"compression": "gzip", "compression_opts": 1, "shuffle": True}
+            if compression == "gzip" else {})
+    buf = io.BytesIO()
+    with h5py.File(buf, "w") as f:
+        f.attrs["format"] = FORMAT
+        for k, v in {**plan_attrs, **attrs}.items():
+            f.attrs[k] = "" if v is None else v
+        g = f.create_group("channels")
+        for i, (ch, unit) in enumerate(channels):
+            ds = g.create_dataset(ch, data=np.ascontiguousarray(data[:, i]), **opts)
+            ds.attrs["unit"] = unit
+        ev = np.array([(k, str(w).encode(), v) for k, w, v in events],
+                      dtype=[("sample", "i8"), ("what", "S16"), ("value", "f8")])
+        f.create_dataset("events", data=ev)
+    return buf.getvalue()
 
 
 def _fsync_dir(d: Path) -> None:
@@ -86,8 +119,16 @@ class SessionStore:
         return True
 
     def save_manifest(self) -> None:
+        """StorageError (never a bare OSError) when it cannot be written: the previous one is
+        intact (atomic replace), and a resume rebuilds what it missed from the trial files."""
         data = json.dumps(self.manifest, indent=2, default=str).encode()
-        _atomic_write_bytes(self.folder / "session.json", data)
+        try:
+            _atomic_write_bytes(self.folder / "session.json", data)
+        except OSError as e:
+            with contextlib.suppress(OSError):
+                (self.folder / "session.json.tmp").unlink(missing_ok=True)
+            raise StorageError(f"{self.folder / 'session.json'} could not be written ({e}): "
+                               f"free space, then exotrial-run --resume {self.folder}") from e
 
     def set_value(self, name: str, value: float, provenance: dict) -> None:
         """A session value (Omega_ref, I_c calibrated) with where it came from."""
@@ -106,8 +147,10 @@ class SessionStore:
         """Write one trial durably; return its path. Refuses to overwrite.
 
         A trial run again (Repeat, or a required trial after a fault) is a new file with its
-        attempt number, ``trial-0000-PREFERRED-1-a2.h5``: every run is kept."""
-        self.check_free()
+        attempt number, ``trial-0000-PREFERRED-1-a2.h5``: every run is kept. The free-space
+        rule is for starting a trial (``check_free``); a trial that has run is written if it
+        fits, and one that cannot be (disk full, I/O error) raises TrialKept with its record."""
+        record = (plan_attrs, channels, data, attrs, events)
         attempt = 1 + sum(t["seq"] == plan_attrs["seq"] for t in self.manifest["trials"])
         name = (f"trial-{plan_attrs['seq']:04d}-{plan_attrs['condition']}-"
                 f"{plan_attrs['index']}{f'-a{attempt}' if attempt > 1 else ''}.h5")
@@ -119,38 +162,62 @@ class SessionStore:
         try:
             self._write_h5(tmp, plan_attrs, channels, data, attrs, events,
                            self.manifest.get("compression", "gzip"))
-        except OSError as e:  # disk full, I/O error: this trial failed, earlier ones are intact
-            tmp.unlink(missing_ok=True)
-            raise StorageError(f"{path}: could not be written ({e}); earlier trials are "
-                               "intact") from e
+        except OSError as e:  # disk full, I/O error: kept elsewhere, earlier ones intact
+            with contextlib.suppress(OSError):
+                tmp.unlink(missing_ok=True)
+            raise self._kept(path, e, record) from e
         os.replace(tmp, path)
         _fsync_dir(self.folder)
         self.manifest["trials"].append({"file": name, **plan_attrs,
                                         "outcome": attrs.get("outcome")})
-        self.save_manifest()
+        try:
+            self.save_manifest()
+        except StorageError as e:  # the trial is on disk; a resume lists it (adopt_orphans)
+            raise StorageError(f"{name} is written, but the session's manifest could not be "
+                               f"updated ({e}): free space, then exotrial-run --resume "
+                               f"{self.folder} lists it") from e
         return path
+
+    def _kept(self, path: Path, e: OSError, record: tuple) -> TrialKept:
+        """Keep a trial that could not be written: in a spill file elsewhere (and in memory)."""
+        try:
+            where = spill.keep(self.folder, path.name, *record)
+            kept = f"kept in {where} and in memory"
+        except OSError as e2:
+            where, kept = None, f"kept in memory only (the spill folder failed too: {e2})"
+        return TrialKept(f"{path.name} could not be written to {self.folder} ({e}): the trial "
+                         f"is {kept}; earlier trials are intact. Free space on that disk, then "
+                         f"Reset (or exotrial-run --resume {self.folder}) writes it before "
+                         "anything else runs", record, where)
+
+    def write_kept(self, kept: TrialKept) -> Path:
+        """Write a kept trial now (TrialKept again if it still cannot be); its spill file goes."""
+        path = self.write_trial(*kept.record)
+        if kept.spilled is not None:
+            spill.done(kept.spilled)
+        return path
+
+    def write_spilled(self) -> list[Path]:
+        """Write every trial kept for this session in the spill folder (a resume does this
+        before anything runs), in the order they ran; TrialKept if one still cannot be."""
+        written = []
+        for p in spill.waiting(self.folder):
+            written.append(self.write_kept(TrialKept("", spill.load(p), p)))
+        return written
 
     @staticmethod
     def _write_h5(tmp: Path, plan_attrs: dict, channels: tuple, data: np.ndarray, attrs: dict,
                   events: list, compression: str) -> None:
-        """``compression`` "gzip" (level 1, shuffled: ~40 % smaller, ~35 ms per 15 s trial)
-        or "none" (~5 ms); HDF5 records the filter, so every reader reads both."""
-        opts = ({"compression": "gzip", "compression_opts": 1, "shuffle": True}
-                if compression == "gzip" else {})
-        with h5py.File(tmp, "w") as f:
-            f.attrs["format"] = FORMAT
-            for k, v in {**plan_attrs, **attrs}.items():
-                f.attrs[k] = "" if v is None else v
-            g = f.create_group("channels")
-            for i, (ch, unit) in enumerate(channels):
-                ds = g.create_dataset(ch, data=np.ascontiguousarray(data[:, i]), **opts)
-                ds.attrs["unit"] = unit
-            ev = np.array([(k, str(w).encode(), v) for k, w, v in events],
-                          dtype=[("sample", "i8"), ("what", "S16"), ("value", "f8")])
-            f.create_dataset("events", data=ev)
+        """The trial's HDF5 file, built in memory, then written, flushed and fsynced by plain
+        file I/O, so a full disk or an I/O error is an OSError here. (HDF5 writing to the disk
+        itself crashed the process with a segmentation fault when a 40 MB volume filled during
+        ``flush``: h5py 3.16.)"""
+        tmp.write_bytes(b"")  # fails at once where the folder takes no new file
+        image = _h5_image(plan_attrs, channels, data, attrs, events, compression)
+        with open(tmp, "wb") as f:
+            f.write(image)
             f.flush()
-            os.fsync(f.id.get_vfd_handle())
-
+            os.fsync(f.fileno())
 
     def adopt_orphans(self) -> None:
         """A crash between a trial's rename and the manifest update leaves a complete trial file
