@@ -286,3 +286,29 @@ def test_damaged_data_is_named_left_out_and_reported(tmp_path):
         str(victim), str(newer / "session.json"), str(empty.s.store.folder)}
     assert summary["n_trials"] == 7 + 6  # the good session, and the rest of the damaged one
     assert str(victim) in (tmp_path / "A" / "report.html").read_text()
+
+
+def test_the_report_lists_each_sessions_faults_and_refusals_from_its_log(tmp_path):
+    import json
+
+    import pytest
+
+    from exotrial.cli.analyze import main
+    from exotrial.session.runner import ActionRefused
+    from exotrial.session.setup import new_session
+    from tests.conftest import DEMO_PROTOCOL, ROOT
+
+    r = new_session(DEMO_PROTOCOL, ROOT / "rigs/sim.yaml", "inc1", tmp_path / "D", 1,
+                    operator="op3")
+    r.worker_config.inject = {"sensor_fault": "full_scale", "sensor_at_s": 1.0}
+    with pytest.raises(ActionRefused):
+        r.run_all()  # PREFERRED faults three times: the session stops
+    assert main([str(tmp_path / "D"), "--out", str(tmp_path / "A")]) == 0
+    summary = json.loads((tmp_path / "A" / "summary.json").read_text())
+    (rows,) = summary["incidents"].values()
+    faults = [x for x in rows if x["event"] == "fault"]
+    assert len(faults) == 3 and all(x["plan"] == "PREFERRED #1" for x in faults)
+    assert all("sensor value out of range" in x["message"] and x["operator"] == "op3"
+               for x in faults)
+    html = (tmp_path / "A" / "report.html").read_text()
+    assert "Faults and refusals, per session" in html and html.count("sensor value out") == 3

@@ -140,6 +140,10 @@ def test_nwb_round_trip_every_trial_channel_and_attribute(study, tmp_path):
         assert (ev["what"] == "I_c").sum() == n_switch > 0
         reported = sum(bool(st.trial.attrs.get("difficulty_reported")) for st in rs.trials)
         assert (ev["what"] == "difficulty").sum() == reported == 1  # the calibration's report
+        log = nwb.intervals["session_log"].to_dataframe()  # the session log, every line
+        assert len(log) == len(rs.log) and list(log.message) == list(rs.log.message)
+        assert (log.event == "trial_started").sum() == len(rs.trials)
+        assert log.start_time.is_monotonic_increasing and (log.start_time >= 0).all()
     finally:
         io.close()
 

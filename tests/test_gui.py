@@ -81,7 +81,12 @@ def test_notes_are_recorded(fast, qtbot):
     runner, _, win, _ = fast
     win.note_edit.setText("subject adjusted the strap")
     qtbot.keyClick(win.note_edit, Qt.Key_Return)
-    assert "subject adjusted the strap" in runner.s.store.manifest["notes"]
+    (note,) = runner.s.store.manifest["notes"]
+    assert note["text"] == "subject adjusted the strap" and note["trial"] == 0 and note["at"]
+    assert win.log.item(0).text() == "note: subject adjusted the strap"  # the log's record
+    logged = [e for e in __import__("exotrial.storage.sessionlog", fromlist=["read_log"])
+              .read_log(runner.s.store.folder) if e["event"] == "note"]
+    assert logged[0]["source"] == "operator window" and logged[0]["data"]["text"] == note["text"]
     res = runner.start_next()
     attrs = __import__("exotrial.storage", fromlist=["read_trial"]).read_trial(res.path).attrs
     assert attrs["operator_notes"] == "subject adjusted the strap"  # kept with its trial

@@ -15,7 +15,7 @@ import pytest
 from exotrial.protocol import Condition
 from exotrial.session.runner import ActionRefused, State
 from exotrial.session.setup import new_session, resume_session
-from exotrial.storage import StorageError, open_session, read_trial
+from exotrial.storage import StorageError, open_session, read_session, read_trial
 from tests.conftest import DEMO_PROTOCOL, ROOT
 
 RIG = ROOT / "rigs" / "sim.yaml"
@@ -204,9 +204,14 @@ def test_sigkill_mid_session_leaves_completed_trials_readable(tmp_path, delay):
         assert attrs["outcome"] == "complete" and len(ch["t"]) > 0
     assert not [p for p in folder.iterdir() if p.suffix == ".h5" and p.name not in
                 {t["file"] for t in m["trials"]}]  # no listed-less finished files
+    lines = (folder / "session.log.jsonl").read_text().splitlines()
+    assert lines and all(json.loads(line) for line in lines)  # every line whole
     again = resume_session(folder)
     again.run_all()
     assert len(open_session(folder).manifest["trials"]) == len(again.s.plans)
+    log = read_session(folder).log  # one log: the killed run's lines, then the resume's
+    assert list(log.event[log.event == "session"].index) and "resumed" in set(
+        d.get("opened") for d in log.data[log.event == "session"])
 
 
 def test_a_trial_that_cannot_be_written_is_kept_and_written_at_reset(runner, monkeypatch):
@@ -421,3 +426,54 @@ def test_a_disk_that_fills_during_a_trial_loses_no_trial(small_volume, monkeypat
     m = open_session(folder).manifest
     assert [t["seq"] for t in m["trials"]] == list(range(len(again.s.plans)))
     assert all(t["outcome"] == "complete" for t in m["trials"])
+
+
+def test_the_log_tells_what_happened_who_did_it_and_when(tmp_path):
+    """The issue's audit: a fault, a reset, a note, a STOP and a refused start rebuilt in
+    order from session.log.jsonl, with their times and the operator."""
+    import datetime as dt
+
+    r = new_session(DEMO_PROTOCOL, RIG, "log1", tmp_path, 1, operator="op7")
+    r.worker_config.inject = {"sensor_fault": "full_scale", "sensor_at_s": 1.0}
+    r.start_next()  # PREFERRED faults (the torque sensor at full scale)
+    r.reset()
+    r.note("strap adjusted")
+    r.stop()
+    with pytest.raises(ActionRefused):
+        r.start_next()  # refused: not allowed while FAULT
+    r.reset()
+    r.close()
+    log = read_session(r.s.store.folder).log
+    steps = [(e, d.get("action", "")) for e, d in zip(log.event, log.data, strict=True)
+             if e in ("command", "fault", "refused", "note", "trial_started", "trial_ended")]
+    assert steps == [("command", "start_next"), ("trial_started", ""), ("fault", ""),
+                     ("trial_ended", ""), ("command", "reset"), ("note", ""), ("command", "stop"),
+                     ("fault", ""), ("command", "start_next"), ("refused", "start_next"),
+                     ("command", "reset")]
+    faults = log[log.event == "fault"]
+    assert "sensor value out of range" in faults.message.iloc[0]
+    assert faults.message.iloc[1] == "FAULT: operator stop"
+    assert set(log.operator) == {"op7"} and set(log.source) == {"headless"}
+    assert log.mono_s.is_monotonic_increasing
+    times = [dt.datetime.fromisoformat(t) for t in log.time]
+    assert all(t.tzinfo is not None for t in times) and times == sorted(times)
+    assert log[log.event == "note"].data.iloc[0]["text"] == "strap adjusted"
+    ends = [d for e, d in zip(log.event, log.data, strict=True) if e == "rig"]
+    assert ends[0]["at"] == "trial start" and ends[1]["at"] == "trial end" and ends[1]["fault"]
+    assert log[log.event == "trial_ended"].trial.iloc[0] == 0
+
+
+def test_resume_names_the_sessions_own_subject(tmp_path, capsys, monkeypatch):
+    from exotrial.cli import run as cli
+    from exotrial.session import runner as runner_mod
+
+    r = new_session(DEMO_PROTOCOL, RIG, "full2", tmp_path, 1)
+    r.close()
+
+    def refuse(self):
+        raise ActionRefused("interrupted")
+
+    monkeypatch.setattr(runner_mod.SessionRunner, "run_all", refuse)
+    assert cli.main(["--resume", str(r.s.store.folder)]) == 3
+    err = capsys.readouterr().err
+    assert "full2: session stopped: interrupted" in err and "sim01" not in err

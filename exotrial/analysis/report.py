@@ -62,6 +62,19 @@ def _catch_table(c: dict) -> str:
             + "".join(rows) + "</table>")
 
 
+def _incidents(summary: dict) -> str:
+    """Each session's faults, refusals and worker silences, from its log, in order."""
+    def line(r: dict) -> str:
+        plan = f" ({html.escape(r['plan'])})" if r.get("plan") else ""
+        who = f" — operator {html.escape(r['operator'])}" if r.get("operator") else ""
+        return (f"<li>{html.escape(r['time'])} <b>{html.escape(r['event'])}</b>{plan}: "
+                f"{html.escape(r['message'])}{who}</li>")
+
+    parts = [f"<h3>{html.escape(session)}</h3><ul>{''.join(map(line, rows)) or '<li>none</li>'}"
+             "</ul>" for session, rows in summary.get("incidents", {}).items()]
+    return "".join(parts) or "<p>no session logs</p>"
+
+
 def write_report(summary: dict, figures: list[str], out: Path) -> Path:
     c = summary["catch"]
     ic = summary["I_c_calibrated"]
@@ -88,6 +101,7 @@ Grey columns: the paper's published values where it gives them.</p>
 (s.e.m., n={ic['n']}); paper: −0.1417 ± 0.0133 (s.d.), range −0.12 to −0.15.</p>
 <h2>Missing values</h2><ul>{missing}</ul>
 <h2>Left out (damaged or unreadable files)</h2><ul>{skipped}</ul>
+<h2>Faults and refusals, per session (session.log.jsonl)</h2>{_incidents(summary)}
 <h2>Figures</h2>{imgs}</body></html>"""
     path = out / "report.html"
     path.write_text(body, encoding="utf-8")

@@ -32,6 +32,10 @@ PAPER = {
 }
 
 
+#: what the report lists per session from its log (session.log.jsonl)
+INCIDENTS = ("fault", "refused", "worker_silent")
+
+
 @dataclass
 class Study:
     trials: pd.DataFrame
@@ -64,8 +68,14 @@ def measure_session(folder: Path, on_row=None) -> SessionPart:
         return SessionPart(None, [], {}, None, [{"file": str(folder),
                                                  "problem": "no trials recorded"}])
     subject, sid = rs.subject, rs.folder.name
+    log = rs.log
+    incidents = log[log.event.isin(INCIDENTS)]
     part = SessionPart({"subject": subject, "session": sid, "folder": str(rs.folder),
-                        "values": rs.manifest.get("values", {})}, [], {}, None, [])
+                        "values": rs.manifest.get("values", {}),
+                        "incidents": [{"time": e.time, "event": e.event, "plan": e.plan,
+                                       "operator": e.operator, "message": e.message}
+                                      for e in incidents.itertuples(index=False)]},
+                       [], {}, None, [])
     for st in rs.iter_trials():
         if st.trial is None:
             part.skipped.append({"file": str(rs.folder / st.file), "problem": st.problem})
@@ -214,6 +224,8 @@ def summary(study: Study) -> dict:
     grades = grade(out)
     out["grading"] = {"score": score(grades), "rows": [g.as_dict() for g in grades]}
     out["skipped"] = list(study.skipped)
+    out["incidents"] = {f"{s['subject']}/{s['session']}": s.get("incidents", [])
+                        for s in study.sessions}
     out["missing"] = {str(k): int(v) for k, v in
                       study.trials["missing"].replace("", np.nan).dropna().value_counts().items()}
     return out

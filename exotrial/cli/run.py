@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import os
 import sys
 import threading
@@ -99,9 +100,26 @@ def summary(f: str, p) -> str:
     return "\n".join(lines)
 
 
+#: the session-log events the terminal shows (as the log words them), beside the bar
+SHOWN = frozenset({"fault", "calibrated", "tared", "worker_silent"})
+
+
+class _ToBar(logging.Handler):
+    """The session log's records, the ones a person at the terminal needs, as bar notes."""
+
+    def __init__(self, bar: Progress, label: str):
+        super().__init__(logging.INFO)
+        self.bar, self.label = bar, label
+
+    def emit(self, record: logging.LogRecord) -> None:
+        if getattr(record, "event", "") in SHOWN:
+            self.bar.note(f"{self.label}  {record.getMessage()}")
+
+
 def progress(runner, label: str = "", bar: Progress | None = None) -> Progress:
     """A progress bar in a terminal (one plain line per finished trial otherwise); a study
-    passes its own bar, shared by its sessions."""
+    passes its own bar, shared by its sessions. Faults and values set are the session log's
+    records, shown by a handler on its logger."""
     total = len(runner.s.plans)
     bar = bar or Progress(total - runner.next_index, "trial", label)
 
@@ -110,15 +128,9 @@ def progress(runner, label: str = "", bar: Progress | None = None) -> Progress:
             t_c = "-" if info["t_c"] is None else f"{info['t_c']:.2f} s"
             bar.step(f"{label}{info['done']:>3}/{total} {info['plan']:<16} t_c={t_c:<8} "
                      f"{info['outcome']}")
-        elif what == "calibrated":
-            bar.note(f"{label}  calibrated I_c = {info['I_c']:.3f} kg m^2 ({info['why']})")
-        elif what == "fault":
-            bar.note(f"{label}  FAULT: {info['reason']}")
-        elif what == "tared":
-            bar.note(f"{label}  sensor zero: torque {info['tau_offset']:+.3f} N m, IMU "
-                     f"{info['imu_bias']:+.3f} rad/s^2")
 
     runner.listeners.append(on)
+    runner.log.logger.addHandler(_ToBar(bar, label))
     return bar
 
 

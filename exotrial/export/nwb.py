@@ -25,6 +25,7 @@ from ..storage import RecordedSession
 from .timeline import TRIAL_COLUMNS, PlacedTrial, place, session_start, trial_events, trial_row
 
 SIMULATED_BACKENDS = ("sim", "can_sim")
+LOG_RESOLUTION_S = 1e-3  # the session log's times are to the ms: each entry spans its ms
 
 
 def session_stem(rs: RecordedSession) -> str:
@@ -73,6 +74,7 @@ def build(rs: RecordedSession, placed: list[PlacedTrial], meta: Metadata | None 
     _add_channels(nwb, placed)
     _add_trials(nwb, rs, placed)
     _add_events(nwb, placed)
+    _add_log(nwb, rs, session_start(m))
     return nwb
 
 
@@ -175,6 +177,35 @@ def _add_events(nwb: NWBFile, placed: list[PlacedTrial]) -> None:
                    what=e["what"],
                    value=e["value"], text=e["text"])
     nwb.add_time_intervals(ev)
+
+
+def _add_log(nwb: NWBFile, rs: RecordedSession, start) -> None:
+    """The session log (session.log.jsonl): every event, command, fault, refusal and note,
+    at its time on the session's clock (its wall time less the session's start)."""
+    import datetime as _dt
+
+    log = rs.log
+    if log.empty:
+        return
+    table = TimeIntervals(name="session_log", description="the session log (exotrial's "
+                          "session.log.jsonl): events, operator commands, faults, refusals, "
+                          "notes, each at the moment it was logged")
+    for col, desc in (("event", "what happened (trial_started, command, fault, note ...)"),
+                      ("level", "INFO or WARNING"), ("trial", "the seq of the trial running "
+                       "or next (-1: none)"), ("operator", "the operator id of the setup"),
+                      ("source", "operator window or headless"),
+                      ("message", "the line a person reads"), ("details", "the event's fields, "
+                       "'name=value; ...'"), ("wall_time", "ISO 8601 with the zone")):
+        table.add_column(name=col, description=desc)
+    for e in log.itertuples(index=False):
+        t = max(0.0, (_dt.datetime.fromisoformat(e.time) - start).total_seconds())
+        trial = -1 if e.trial is None or e.trial != e.trial else int(e.trial)
+        table.add_row(start_time=t, stop_time=t + LOG_RESOLUTION_S, event=e.event,
+                      level=e.level, trial=trial,
+                      operator=e.operator or "", source=e.source or "", message=e.message,
+                      details="; ".join(f"{k}={v}" for k, v in (e.data or {}).items()),
+                      wall_time=e.time)
+    nwb.add_time_intervals(table)
 
 
 def write(rs: RecordedSession, out: Path, on_trial=None, meta: Metadata | None = None) -> Path:

@@ -12,6 +12,7 @@ the GUI never blocks the runner or the worker.
 
 from __future__ import annotations
 
+import logging
 import queue
 import threading
 import time
@@ -40,6 +41,8 @@ class RunnerBridge(QObject):
         self._gui_thread = threading.current_thread()
         runner.listeners.append(self._on_event)
         runner.live.append(self._on_rows)
+        runner.log.source = "operator window"
+        runner.log.logger.addHandler(_LogToWindow(self))
         self._pump = QTimer(self)
         self._pump.timeout.connect(self.pump)
         self._pump.start(10)
@@ -107,3 +110,23 @@ class RunnerBridge(QObject):
 
         self._thread = threading.Thread(target=work, daemon=True, name="exotrial-trial")
         self._thread.start()
+
+
+#: the session log's events the operator window lists (as the log words them)
+WINDOW_SHOWN = frozenset({"trial_started", "trial_ended", "fault", "error", "refused",
+                          "calibrated", "tare", "tared", "notice", "worker_silent", "note"})
+
+
+class _LogToWindow(logging.Handler):
+    """The session log's records for the operator window's log list: the window shows the
+    log's own words, through the bridge's queue (records come from the runner's threads)."""
+
+    def __init__(self, bridge: RunnerBridge):
+        super().__init__(logging.INFO)
+        self.bridge = bridge
+
+    def emit(self, record: logging.LogRecord) -> None:
+        event = getattr(record, "event", "")
+        if event in WINDOW_SHOWN:
+            self.bridge._on_event("log", {"event": event, "message": record.getMessage(),
+                                          "level": record.levelname})

@@ -188,7 +188,7 @@ class OperatorWindow(QMainWindow):
     def act(self, action: str) -> None:
         reason = self.runner.check(action)
         if reason:
-            self.log_line(f"refused: {reason}")
+            self.runner.log_refused(action, reason)  # the log's record reaches the list
             return
         if action == "start_next":
             self.bridge.start_next()
@@ -199,8 +199,7 @@ class OperatorWindow(QMainWindow):
     def add_note(self) -> None:
         text = self.note_edit.text().strip()
         if text:
-            self.runner.note(text)
-            self.log_line(f"note: {text}")
+            self.runner.note(text)  # logged with its time; the record reaches the list
             self.note_edit.clear()
 
     def log_line(self, text: str) -> None:
@@ -221,11 +220,13 @@ class OperatorWindow(QMainWindow):
         if what in ("status", "device"):  # 50 Hz from the worker: just remember it
             self.status.update(info)
             return
+        if what == "log":  # the session log's own words (bridge.WINDOW_SHOWN)
+            self.log_line(info["message"])
+            return
         if what == "trial_started":
             self.trial_state[info["seq"]] = "running"
             for plot in self.plot_items:  # the trial's whole time axis, fixed
                 plot.setXRange(0, r.s.plans[info["seq"]].duration_s, padding=0)
-            self.log_line(f"started {info['plan']}")
         elif what == "trial_ended":
             res = r.results[-1] if r.results else None
             if res is not None:
@@ -234,7 +235,6 @@ class OperatorWindow(QMainWindow):
                 data = self.bridge.snapshot()
                 self.summary[res.plan.seq] = trial_summary(res, data)
                 self.overview.trial_ended(res, data)
-            self.log_line(f"ended {info['plan']}: {info['outcome']}")
             self.subject.show_message("Stopped" if r.state is State.FAULT else "Rest")
         elif what == "skipped":
             self.trial_state[info["seq"]] = "skipped"
@@ -242,24 +242,13 @@ class OperatorWindow(QMainWindow):
             self.banner.setText(f"FAULT: {info.get('reason')} — torque is off; data recorded so "
                                 "far is saved. Press 'Reset after fault' to continue.")
             self.banner.show()
-            self.log_line(f"FAULT: {info.get('reason')}")
             self.subject.show_message("Stopped")
         elif what == "state" and info["new"] == "READY":
             self.banner.hide()
-        elif what == "calibrated":
-            self.log_line(f"calibrated I_c = {info['I_c']:.3f} kg·m² ({info['why']})")
         elif what == "countdown":
             self.subject.show_message(f"{int(info['left_s']) + 1}")
         elif what == "tare":
             self.subject.show_message("Keep still")
-            self.log_line(f"{info['message']} ({info['duration_s']:.1f} s)")
-        elif what == "tared":
-            self.log_line(f"sensor zero: torque {info['tau_offset']:+.3f} N·m, IMU "
-                          f"{info['imu_bias']:+.3f} rad/s²")
-        elif what == "notice":
-            self.log_line(info["message"])
-        elif what == "worker_silent":
-            self.log_line(f"worker silent for {info['silent_s'] * 1e3:.0f} ms")
         self._render_schedule()
         self.update_controls()
 

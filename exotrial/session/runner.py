@@ -27,6 +27,7 @@ from ..protocol import Condition, Protocol, TrialPlan, expand, ic_at
 from ..storage import SessionStore, StorageError
 from ..storage.store import TrialKept
 from ..taskmath import time_to_zero_error
+from .log import QUIET, SessionLog
 from .provenance import loop_timing, plan_attrs
 
 
@@ -119,6 +120,13 @@ class SessionRunner:
         self._idle_fault = ""  # a rig fault the worker found between trials
         #: a trial that ran but could not be written (disk full): written before anything else
         self._kept: TrialKept | None = None
+        m = session.store.manifest
+        #: the session log (session.log.jsonl): every event, command and fault, as it happens
+        self.log = SessionLog(session.store.folder, m.get("operator", ""), m.get("subject", ""))
+        resumed = bool(m.get("trials")) or self.log.path.stat().st_size > 0
+        self.log.event("session", {"opened": "resumed" if resumed else "new", "clock": clock,
+                                   "protocol": session.protocol.name,
+                                   "rig": session.rig.name, "folder": str(session.store.folder)})
         self._state_lock = threading.RLock()
         self._device_lock = threading.Lock()
         self.notes: list[str] = []
@@ -178,9 +186,14 @@ class SessionRunner:
         if self.device is not None:
             self.device.close()
             self.device = None
+            self.emit("worker_closed")
 
     # ---- events and state ---------------------------------------------------------------
     def emit(self, what: str, **info) -> None:
+        if what not in QUIET:  # the log first: a listener that raises loses nothing
+            plan = self._running or (self.s.plans[self.next_index]
+                                     if self.next_index < len(self.s.plans) else None)
+            self.log.event(what, info, plan.seq if plan else None, plan.label if plan else "")
         for fn in self.listeners:
             fn(what, info)
 
@@ -223,9 +236,16 @@ class SessionRunner:
         return None
 
     def _require(self, action: str) -> None:
+        """Every operator action passes here: logged with who pressed it, refused with why."""
+        self.emit("command", action=action)
         reason = self.check(action)
         if reason:
+            self.log_refused(action, reason)
             raise ActionRefused(reason)
+
+    def log_refused(self, action: str, reason: str) -> None:
+        """An action refused (here, or by a view that asked ``check`` first): logged."""
+        self.emit("refused", action=action, reason=reason)
 
     # ---- operator actions ---------------------------------------------------------------
     def pause(self) -> None:
@@ -262,9 +282,16 @@ class SessionRunner:
         self.open_device().send("abort")
 
     def note(self, text: str) -> None:
+        """An operator's note: into the log and the manifest with its time and trial, and
+        into the next trial file written."""
+        at = _dt.datetime.now().astimezone().isoformat(timespec="seconds")
+        self.emit("note", text=text)
         self.notes.append(text)
         self._trial_notes.append(text)
-        self.s.store.manifest.setdefault("notes", []).append(text)
+        plan = self._running or (self.s.plans[self.next_index]
+                                 if self.next_index < len(self.s.plans) else None)
+        self.s.store.manifest.setdefault("notes", []).append(
+            {"text": text, "at": at, "trial": plan.seq if plan else None})
         self.s.store.save_manifest()
 
     def stop(self) -> None:
@@ -323,6 +350,7 @@ class SessionRunner:
             plan = self.s.plans[self.next_index]
             self._running = plan
             self._set_state(State.RUNNING)
+        self.emit("rig", at="trial start", **_rig_status(self.idle_status))
         self.emit("trial_started", plan=plan.label, seq=plan.seq)
         result = self._run(plan)
         self._running = None
@@ -397,6 +425,7 @@ class SessionRunner:
         try:
             data, info = dev.run_trial(spec, tap, self._device_event, calibrating=calib)
         except TrialRefused as e:  # nothing ran (a fault latched, e.g. between trials)
+            self.emit("refused", action="start_next", reason=str(e))
             self.emit("fault", reason=str(e))
             return TrialResult(plan, "refused", None, None, str(e))
         except WorkerDied as e:  # keep what arrived, say what happened
@@ -404,6 +433,11 @@ class SessionRunner:
             info = {"done": False, "difficulty": False, "fault": str(e), "events": [],
                     "stop_reason": "", "missed_samples": 0}
             self.device = None
+        self.emit("rig", at="trial end", **_rig_status({
+            "samples": len(data), "done": info.get("done"), "stop_reason":
+            info.get("stop_reason", ""), "fault": info.get("fault", ""),
+            **({"theta": float(data[-1, CH["theta"]]), "tau_s": float(data[-1, CH["tau_s"]])}
+               if len(data) else {})}))
         difficulty = calib and bool(info.get("difficulty"))
         outcome = ("complete" if info["done"] or difficulty
                    else "incomplete" if "worker" in info["fault"] else "aborted")
@@ -590,3 +624,8 @@ class SessionRunner:
                 if attrs.get("difficulty_reported"):
                     self._set_ic(float(ch["I_c"][-1]), plan, float(ch["t"][-1]),
                                  "subject reported difficulty (recovered on resume)")
+
+
+def _rig_status(status: dict) -> dict:
+    """The rig's state for the log: rounded numbers, the drive's state as it says it."""
+    return {k: (round(v, 4) if isinstance(v, float) else v) for k, v in status.items()}

@@ -170,6 +170,19 @@ class RecordedSession:
     def trials(self) -> list[SessionTrial]:
         return self.read_all()
 
+    @cached_property
+    def log(self):
+        """The session log (``session.log.jsonl``) as a table, a row an entry, oldest first:
+        time, mono_s, level, event, trial, plan, operator, source, message, data (a pandas
+        DataFrame; empty for a session recorded before sessions kept one)."""
+        import pandas as pd
+
+        from .sessionlog import read_log
+
+        cols = ["time", "mono_s", "level", "event", "trial", "plan", "operator", "source",
+                "message", "data"]
+        return pd.DataFrame(read_log(self.folder), columns=cols)
+
 
 def _session_trial(folder: Path, entry: dict) -> SessionTrial:
     name = entry["file"]

@@ -25,6 +25,7 @@ from . import spill
 from .errors import StorageError
 from .ids import InvalidId, check_id, inside
 from .reader import FORMAT, SESSION_FORMAT, read_manifest, read_trial
+from .sessionlog import LOG_FILE
 
 MIN_FREE_BYTES = 200 * 1024 * 1024  # a trial is ~2 MB; refuse to start with < 200 MB free
 
@@ -108,11 +109,14 @@ class SessionStore:
         return store
 
     def discard(self) -> bool:
-        """Remove a session folder that holds nothing but its manifest (a session whose rig
-        never came up); True if removed. A folder with any trial in it is never touched."""
-        if any(p.name != "session.json" for p in self.folder.iterdir()):
+        """Remove a session folder that holds nothing but its manifest and its log (a session
+        whose rig never came up); True if removed. A folder with any trial in it is never
+        touched."""
+        own = {"session.json", LOG_FILE}
+        if any(p.name not in own for p in self.folder.iterdir()):
             return False
-        (self.folder / "session.json").unlink()
+        for name in own:
+            (self.folder / name).unlink(missing_ok=True)
         self.folder.rmdir()
         with contextlib.suppress(OSError):  # the subject's folder, if this was its only one
             self.folder.parent.rmdir()

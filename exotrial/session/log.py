@@ -1,0 +1,146 @@
+"""The session log: every event, state change, command, fault, refusal, reset, note and
+warning of a session, as it happens, in ``session.log.jsonl`` in the session folder.
+
+One JSON object a line: ``time`` (ISO 8601 with the zone, ms), ``mono_s`` (the monotonic
+clock: intervals that no clock change can bend), ``level``, ``event``, ``trial`` (the seq of
+the trial running or next) and ``plan``, ``operator`` and ``source`` (who pressed it: the
+operator id from the setup, through the operator window or headless), ``message`` (the line a
+person reads) and ``data`` (the event's fields). Written through stdlib ``logging``: the file is
+one handler; the CLI's messages and the operator window's log list are handlers on the same
+records (:func:`message` is their one wording). Each line is one ``write`` then flushed and
+fsynced, so a crash (SIGKILL included) loses at most the line being written and every line on
+disk parses. A resumed session appends.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import itertools
+import json
+import logging
+import os
+import sys
+import time
+from pathlib import Path
+
+from ..storage.sessionlog import LOG_FILE
+
+#: events too frequent to log (the worker's 50 Hz status, each second of a countdown or rest)
+QUIET = frozenset({"status", "countdown", "rest"})
+WARNING_EVENTS = frozenset({"fault", "refused", "worker_silent", "error"})
+_ids = itertools.count()
+
+
+def message(what: str, info: dict) -> str:
+    """The one human-readable line of an event (the CLI, the operator window, the log)."""
+    if what == "trial_started":
+        return f"started {info.get('plan')}"
+    if what == "trial_ended":
+        t_c = info.get("t_c")
+        return f"ended {info.get('plan')}: {info.get('outcome')}" + (
+            f", t_c = {t_c:.2f} s" if isinstance(t_c, float) else "")
+    if what in ("fault", "error"):
+        return f"FAULT: {info.get('reason')}"
+    if what == "refused":
+        return f"refused: {info.get('reason')}"
+    if what == "calibrated":
+        return f"calibrated I_c = {info['I_c']:.3f} kg·m² ({info['why']})"
+    if what == "tare":
+        return f"{info['message']} ({info['duration_s']:.1f} s)"
+    if what == "tared":
+        return (f"sensor zero: torque {info['tau_offset']:+.3f} N·m, IMU "
+                f"{info['imu_bias']:+.3f} rad/s²")
+    if what == "worker_silent":
+        return f"worker silent for {info['silent_s'] * 1e3:.0f} ms"
+    if what == "note":
+        return f"note: {info.get('text')}"
+    if what == "command":
+        return f"{info.get('action')} pressed"
+    if what == "state":
+        return f"state {info.get('old')} -> {info.get('new')}"
+    if what == "skipped":
+        return f"skipped {info.get('plan')}"
+    if what == "rig":
+        return f"rig at the {info.get('at')}: " + ", ".join(
+            f"{k} {v}" for k, v in info.items() if k != "at")
+    if what == "notice":
+        return str(info.get("message"))
+    if what == "session":
+        return (f"session {info.get('opened')}: protocol {info.get('protocol')}, rig "
+                f"{info.get('rig')}, {info.get('clock')} clock, {info.get('folder')}")
+    if what == "device":
+        return (f"device worker up: backend {info.get('backend')}, {info.get('clock')} clock, "
+                f"{info.get('policy')}")
+    if what == "worker_closed":
+        return "device worker closed (torque off, bus closed)"
+    return f"{what}: " + ", ".join(f"{k} {v}" for k, v in info.items())
+
+
+class JsonLines(logging.Handler):
+    """One JSON object a line, appended, flushed and fsynced as each record comes (the file
+    is opened for each record: a session's records are few, and no descriptor is held by a
+    session that is done)."""
+
+    def __init__(self, path: Path):
+        super().__init__(logging.DEBUG)
+        self.path = Path(path)
+        self.path.touch()
+        self._warned = False
+
+    def handleError(self, record: logging.LogRecord) -> None:  # noqa: N802 (logging's name)
+        """One line, once: a log that cannot be written must not stop the session."""
+        if not self._warned:
+            self._warned = True
+            print(f"exotrial: the session log {self.path} could not be written "
+                  f"({sys.exc_info()[1]}); the session goes on", file=sys.stderr)
+
+    def emit(self, record: logging.LogRecord) -> None:
+        entry = {"time": _dt.datetime.fromtimestamp(record.created).astimezone().isoformat(
+                     timespec="milliseconds"),
+                 "mono_s": round(getattr(record, "mono_s", time.monotonic()), 6),
+                 "level": record.levelname, "event": getattr(record, "event", "log"),
+                 "trial": getattr(record, "trial", None), "plan": getattr(record, "plan", ""),
+                 "operator": getattr(record, "operator", ""),
+                 "source": getattr(record, "source", ""), "message": record.getMessage(),
+                 "data": getattr(record, "data", {})}
+        line = (json.dumps(entry, default=_plain, ensure_ascii=False) + "\n").encode()
+        try:
+            fd = os.open(self.path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+            try:
+                os.write(fd, line)  # one write: a kill lands between lines, not inside one
+                os.fsync(fd)
+            finally:
+                os.close(fd)
+        except OSError:  # a full disk must not stop the session: this record is lost
+            self.handleError(record)
+
+
+def _plain(value):
+    """JSON for what events carry: numpy scalars and arrays, paths, enums."""
+    if hasattr(value, "tolist"):
+        return value.tolist()
+    return str(value)
+
+
+class SessionLog:
+    """A session's logger (``exotrial.session.<n>``, propagating to ``exotrial.session``, where
+    the CLI attaches its handler) with the file handler on its folder."""
+
+    def __init__(self, folder: Path, operator: str = "", subject: str = ""):
+        self.path = Path(folder) / LOG_FILE
+        self.operator, self.subject = operator, subject
+        self.source = "headless"  # the operator window sets "operator window"
+        # not registered with logging's manager (which keeps every logger for ever): its
+        # records still reach the handlers of "exotrial.session" (the CLI's) and above
+        self.logger = logging.Logger(f"exotrial.session.{next(_ids)}", logging.DEBUG)
+        self.logger.parent = logging.getLogger("exotrial.session")
+        self.file = JsonLines(self.path)
+        self.logger.addHandler(self.file)
+
+    def event(self, what: str, info: dict, trial: int | None = None, plan: str = "") -> None:
+        level = logging.WARNING if what in WARNING_EVENTS else logging.INFO
+        self.logger.log(level, "%s", message(what, info), extra={
+            "event": what, "data": info, "trial": trial, "plan": plan,
+            "operator": self.operator, "source": self.source, "subject": self.subject,
+            "mono_s": time.monotonic()})
+
