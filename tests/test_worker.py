@@ -178,9 +178,13 @@ def _frozen(client):
         time.sleep(0.3)  # well past the 80 ms the session side waits, whatever its scheduling
         os.kill(client.proc.pid, signal.SIGCONT)
 
-    threading.Timer(0.3, freeze).start()
+    timer = threading.Timer(0.3, freeze)
+    timer.start()
     events = []
-    data, info = client.run_trial(short(2.0), on_event=lambda w, i: events.append(w))
+    try:
+        data, info = client.run_trial(short(2.0), on_event=lambda w, i: events.append(w))
+    finally:  # a trial that tripped before the freeze: the worker lives on until it thaws
+        timer.join()
     return info, events, data
 
 
