@@ -306,3 +306,40 @@ def test_subject_display_full_screen_on_the_second_screen_else_beside(tmp_path, 
     assert out.returncode == 0, out.stderr
     [line] = [x for x in out.stdout.splitlines() if not x.startswith("exotrial-gui:")]
     assert line.startswith(expect), out.stdout
+
+
+def test_a_one_sample_torque_spike_is_a_pixel_columns_extreme_on_screen(fast, qtbot):
+    """12 s of flat torque with one 1 ms spike of 15 N·m: in the rendered frame, the torque
+    plot has the sensor curve's colour at the spike's column, up to the spike's height (the
+    old stride, every 16th sample, would have dropped this sample: 7777 % 16 != 0)."""
+    from PySide6.QtCore import QPointF
+
+    _, bridge, win, _ = fast
+    win.timer.stop()
+    rows = np.zeros((12000, bridge._buf.shape[1]))
+    rows[:, CH["t"]] = np.arange(len(rows)) * 1e-3
+    rows[7777, CH["tau_s"]] = 15.0
+    bridge._on_rows(rows)
+    win.resize(1280, 800)
+    win.refresh()
+    qtbot.wait(50)
+    img = win.plots.grab().toImage()
+    vb = win.plot_items[-1].vb  # τ_s, τ_cmd
+
+    def pixel(t: float, y: float) -> tuple[int, int]:
+        p = win.plots.mapFromScene(vb.mapViewToScene(QPointF(t, y)))
+        return round(p.x()), round(p.y())
+
+    x0, y_top = pixel(7.777, 12.0)  # 80 % of the spike
+    _, y_zero = pixel(7.777, 0.0)
+    orange = [(x, y) for x in range(x0 - 2, x0 + 3) for y in range(y_top - 30, y_zero)
+              if _near(img.pixelColor(x, y), (0xFF, 0x7F, 0x0E))]
+    assert orange and min(y for _, y in orange) <= y_top, "the spike is not on screen"
+    away, _ = pixel(3.0, 0.0)  # elsewhere the curve stays at 0
+    assert not [y for y in range(y_top - 30, y_zero - 5)
+                if _near(img.pixelColor(away, y), (0xFF, 0x7F, 0x0E))]
+
+
+def _near(c, rgb, tol=60) -> bool:
+    return all(abs(a - b) <= tol for a, b in zip((c.red(), c.green(), c.blue()), rgb,
+                                                   strict=True))

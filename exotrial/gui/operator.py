@@ -2,7 +2,8 @@
 
 A view over :class:`SessionRunner`: every control calls a runner action and is enabled only
 when ``runner.check(action)`` allows it (the reason is in the tooltip otherwise). Plots are fed
-from the bridge's sample buffer at the frame rate, decimated for display only. Between trials
+from the bridge's sample buffer at the frame rate, every sample, decimated by pyqtgraph's
+peak mode (each pixel column its samples' min and max: no spike is lost to the display). Between trials
 the status panel shows the rig as the worker's idle loop reports it. One dark theme for every
 panel (pyqtgraph's black plots, and the lists and labels beside them), see ``THEME``.
 
@@ -48,7 +49,6 @@ CONTROLS = (("start_next", "&Start next"), ("pause", "&Pause"), ("resume", "Res&
             ("reset", "&Reset after fault"), ("mark_difficulty", "Subject reports &difficulty"))
 STATE_COLORS = {"pending": "#888", "running": "#1f77b4", "complete": "#2ca02c",
                 "aborted": "#d62728", "incomplete": "#ff7f0e", "skipped": "#aaa"}
-DISPLAY_POINTS = 600  # per curve on screen: decimated for display only
 FRAME_S = 1 / 60.0  # the display's nominal refresh interval
 #: the whole window in pyqtgraph's dark palette, so lists and labels match the plots
 THEME = ("QWidget{background:#101010;color:#dddddd}QListWidget{background:#181818;"
@@ -117,6 +117,10 @@ class OperatorWindow(QMainWindow):
             plot.showGrid(x=True, y=False, alpha=0.25)
             plot.setMenuEnabled(False)
             plot.hideButtons()
+            # every pixel column keeps its samples' min and max: a 1 ms spike stays on screen
+            # (striding kept one sample in 16 and could drop it); off-screen samples skipped
+            plot.setDownsampling(auto=True, mode="peak")
+            plot.setClipToView(True)
             if key == "tau":
                 legend = plot.addLegend(offset=(-10, 2), labelTextSize="8pt")
                 self.curves["tau_s"] = plot.plot(pen=pg.mkPen("#ff7f0e", width=1),
@@ -282,11 +286,9 @@ class OperatorWindow(QMainWindow):
             self.update_controls()
         data = self.bridge.snapshot()
         if len(data):
-            step = max(1, len(data) // DISPLAY_POINTS)
-            d = data[::step]
-            t = d[:, CH["t"]]
+            t = data[:, CH["t"]]  # every sample: the plots decimate by peak, per pixel
             for key in ("theta", "Omega_h", "e_x", "I_c", "tau_s", "tau_cmd"):
-                self.curves[key].setData(t, d[:, CH[key]])
+                self.curves[key].setData(t, data[:, CH[key]])
             last = data[-1]
             if self.runner.Omega_ref:
                 self.ref_line.setValue(self.runner.Omega_ref)
