@@ -23,7 +23,7 @@ from PySide6.QtWidgets import QApplication  # noqa: E402
 
 from exotrial.gui.bridge import RunnerBridge  # noqa: E402
 from exotrial.gui.operator import OperatorWindow  # noqa: E402
-from exotrial.gui.subject_view import SubjectView  # noqa: E402
+from exotrial.gui.subject_view import subject_view  # noqa: E402
 from exotrial.session.setup import new_session  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -57,14 +57,18 @@ def run(with_gui: bool, tmp: Path) -> dict:
         return out
     app = QApplication.instance() or QApplication([])
     bridge = RunnerBridge(runner)
-    subject = SubjectView()
+    subject = subject_view()
     win = OperatorWindow(bridge, subject)
     win.timer.stop()  # frames are driven here, to time them
     win.show()
     subject.resize(1280, 720)
     subject.show()
-    frames, lat = [], []
-    for _ in range(2):  # PREFERRED, BASELINE
+    frames, lat, stale = [], [], 0
+    seen = bridge.new_rows
+    while len([r for r in runner.results if r.outcome == "complete"]) < 2:  # PREFERRED, BASELINE
+        if runner.state.value == "FAULT":  # a real-time trip on this VM: reset, run it again
+            print(f"  {runner.results[-1].plan.label}: {runner.results[-1].fault}; again")
+            runner.reset()
         bridge.start_next()
         while bridge.busy:
             t0 = time.perf_counter()
@@ -72,9 +76,16 @@ def run(with_gui: bool, tmp: Path) -> dict:
             app.processEvents()  # ... and Qt paints the changed widgets (offscreen too)
             t1 = time.perf_counter()
             frames.append(t1 - t0)
-            if bridge.last_arrival:
-                lat.append(t1 - bridge.last_arrival)  # age of the newest sample on screen
+            if bridge.new_rows != seen:  # a frame that draws new samples: their age on screen
+                seen = bridge.new_rows
+                lat.append(t1 - bridge.last_arrival)
+            else:  # nothing new to draw (the tare's end, writing the trial, ...)
+                stale += 1
             time.sleep(max(0.0, 1 / 60 - (time.perf_counter() - t0)))
+    out["stale"] = stale
+    out["subject_frames"] = subject.frame_clock.intervals_all() if hasattr(
+        subject, "frame_clock") else np.array([])
+    out["timing_source"] = getattr(subject, "timing_source", "timer")
     runner.close()
     out["frames"], out["lat"] = np.array(frames), np.array(lat)
     out["p99"] = p99_period(runner)
@@ -88,8 +99,14 @@ if __name__ == "__main__":
     f, lat = gui["frames"] * 1e3, gui["lat"] * 1e3
     print(f"frame time (operator plots + subject display): median {np.median(f):.1f} ms, "
           f"p99 {np.percentile(f, 99):.1f} ms (target p99 <= 16.7 ms), {len(f)} frames")
-    print(f"sample arrival -> frame drawn: median {np.median(lat):.1f} ms, p99 "
-          f"{np.percentile(lat, 99):.1f} ms; plus the stream latency of bench/worker.py "
-          "(p99 ~1.3 ms) = sample-to-screen (target p99 <= 20 ms)")
+    print(f"sample arrival -> frame drawn, over the {len(lat)} frames that drew new samples: "
+          f"median {np.median(lat):.1f} ms, p99 {np.percentile(lat, 99):.1f} ms; plus the "
+          "stream latency of bench/worker.py (p99 ~1.3 ms) = sample-to-screen (target p99 <= "
+          f"20 ms); {gui['stale']} frames had no new sample (not counted)")
+    sf = gui["subject_frames"] * 1e3
+    if len(sf):
+        print(f"subject display, intervals between its {gui['timing_source']}s: median "
+              f"{np.median(sf):.1f} ms, p99 {np.percentile(sf, 99):.1f} ms, max {sf.max():.1f} "
+              f"ms, {len(sf)} intervals")
     print(f"worker period p99: with GUI {gui['p99'] * 1e3:.3f} ms, without "
           f"{base['p99'] * 1e3:.3f} ms, ratio {gui['p99'] / base['p99']:.2f} (target <= 1.5)")

@@ -201,9 +201,14 @@ def test_session_overview_after_trials_and_frame_timing_in_the_files(fast, qtbot
     from exotrial.storage import read_trial
 
     runner, bridge, win, subject = fast
+    assert win.frame_stats() == {  # none drawn: every attribute all the same, frames 0
+        "frames": 0, "frame_interval_median_s": pytest.approx(float("nan"), nan_ok=True),
+        "frame_interval_p99_s": pytest.approx(float("nan"), nan_ok=True),
+        "frame_interval_max_s": pytest.approx(float("nan"), nan_ok=True), "frames_dropped": 0,
+        "refresh_hz": subject.refresh_hz(), "frame_timing": "timer"}
     # a simulated-time trial is over in a frame or two (the compiled loop): the frames the
-    # window counts are stood in for, so that what reaches the file is known
-    win.frame_intervals = [0.016, 0.017, 0.030]
+    # display counts are stood in for, so that what reaches the file is known
+    subject.frame_clock._intervals = [0.016, 0.017, 0.030]
     counted = win.frame_stats()
     assert counted["frames"] == 4 and counted["frames_dropped"] == 1
     assert counted["frame_interval_median_s"] == 0.017 and counted["frame_interval_max_s"] == 0.030
@@ -247,8 +252,46 @@ def test_setup_dialog_remembers_and_shows_whole_paths(qtbot, tmp_path):
     assert d.shown["protocols"].text().endswith("demo.yaml")  # elided in the middle
     d.rig.setText(str(ROOT / "rigs/can-sim.yaml"))
     d.buttons.accepted.emit()
+    d.operator.setText("op9")
+    d.buttons.accepted.emit()
     assert SetupDialog.remembered() == {"protocol": "demo", "rig": str(ROOT / "rigs/can-sim.yaml"),
-                                        "out": str(tmp_path / "d1")}
+                                        "out": str(tmp_path / "d1"), "operator": "op9"}
+
+
+def test_the_operator_window_and_the_subject_screen_are_remembered(qtbot, tmp_path,
+                                                                    monkeypatch):
+    """The window's geometry is saved on quit and restored at the next launch, and the screen
+    the subject display went to is the default next time (--fullscreen-screen overrides)."""
+    from PySide6.QtWidgets import QApplication
+
+    from exotrial.gui import controller as mod
+    from exotrial.gui.app import parse
+    from exotrial.gui.setup_dialog import settings
+
+    values = {"protocol": "demo", "rig": "sim", "subject": "g1", "out": str(tmp_path),
+              "operator": "", "resume": None}
+    monkeypatch.setattr(mod.SetupDialog, "exec", lambda self: mod.SetupDialog.Accepted)
+    monkeypatch.setattr(mod.SetupDialog, "values", lambda self: values)  # Start pressed
+
+    def launch(*extra):
+        ctl = mod.GuiController(parse(["--fast", "--out", str(tmp_path), *extra]))
+        ctl.args.auto = False  # as with a display: the remembered choices apply
+        assert ctl.start()
+        qtbot.addWidget(ctl.window)
+        qtbot.addWidget(ctl.subject)
+        return ctl
+
+    ctl = launch("--fullscreen-screen", "0")
+    assert int(settings().value("subject_screen")) == 0
+    ctl.window.setGeometry(5, 50, 790, 520)  # inside the offscreen 800 x 600 screen
+    ctl.remember_geometry()
+    ctl.runner.close()
+    QApplication.instance().aboutToQuit.disconnect(ctl.remember_geometry)
+    again = launch()
+    assert again.window.geometry().size().toTuple() == (790, 520)
+    assert again.subject.isFullScreen()  # on the remembered screen 0
+    again.runner.close()
+    QApplication.instance().aboutToQuit.disconnect(again.remember_geometry)
 
 
 def test_on_one_screen_the_subject_display_is_beside_the_operator_window(fast, qtbot):
@@ -322,6 +365,7 @@ def test_a_one_sample_torque_spike_is_a_pixel_columns_extreme_on_screen(fast, qt
     bridge._on_rows(rows)
     win.resize(1280, 800)
     win.refresh()
+    win.refresh()  # both plot groups (each is drawn on alternate frames)
     qtbot.wait(50)
     img = win.plots.grab().toImage()
     vb = win.plot_items[-1].vb  # τ_s, τ_cmd

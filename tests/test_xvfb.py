@@ -4,8 +4,10 @@ Not offscreen: the setup dialog, the operator window and the subject display are
 windows on an Xvfb server, driven by key presses from xdotool (the buttons' Alt mnemonics,
 Esc for STOP). Run with ``pytest -m xvfb`` after ``apt-get install xvfb xdotool`` (and Qt's
 xcb libraries, see the README); skipped without them. Screenshots of the whole X screen are
-saved and checked. Simulated time (``--fast``) with 600 s trials (a few seconds of wall time),
-so a STOP lands mid-trial: in real time the 2-core VMs here trip DEADLINE under Xvfb.
+saved and checked. Simulated time (``--fast``) paced to real time (``--pace 1``: the compiled
+loop alone runs a 600 s trial in under a second) with 20 s trials, so a person's key press, and
+the STOP here, lands mid-trial; in real time the 2-core VMs here trip DEADLINE under Xvfb. Run
+by ``.ci/run`` (it installs Xvfb and xdotool with apt-get where they are missing).
 """
 
 from __future__ import annotations
@@ -28,7 +30,7 @@ pytestmark = [pytest.mark.xvfb, pytest.mark.skipif(
 SHORT = """\
 name: xvfb
 version: "1"
-task: {trial_duration_s: 600, countdown_s: 0, rest_s: 0}
+task: {trial_duration_s: 20, countdown_s: 0, rest_s: 0}
 preferred_velocity: {duration_s: 3, discard_initial_s: 1}
 blocks:
   - {kind: uncoupled, trials: 3, drop_first: false}
@@ -112,7 +114,7 @@ def test_operator_clicks_through_setup_start_stop_reset(display, tmp_path):
     env = {k: v for k, v in os.environ.items() if k != "QT_QPA_PLATFORM"}
     env.update(DISPLAY=display, XDG_CONFIG_HOME=str(tmp_path / "config"))
     app = subprocess.Popen([sys.executable, "-m", "exotrial.cli.gui", "--protocol", str(protocol),
-                            "--subject", "xv01", "--out", str(out), "--fast"],
+                            "--subject", "xv01", "--out", str(out), "--fast", "--pace", "1"],
                            env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
         dialog = wait_window(display, "new session")

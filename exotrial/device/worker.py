@@ -98,6 +98,9 @@ class WorkerConfig:
     commissioning: dict | None = None
     commissioning_file: str = ""
     realtime_cpu: int | None = None  # rig file realtime.cpu: pin the worker, lock its memory
+    #: simulated time paced to at most this many times real time (0: as fast as it goes): a
+    #: dry run an operator can follow and press STOP in (exotrial-gui --pace)
+    pace: float = 0.0
 
 
 @dataclass
@@ -354,6 +357,8 @@ class Worker:
                 else:
                     now, period = time.perf_counter(), dt
                     pending.append(loop.tick(dt))
+                    if self.cfg.pace and loop.k % 20 == 0:
+                        _pace(t_prev, loop.k * dt, self.cfg.pace)
                     if len(pending) >= 250 or loop.done:
                         if not self.ring.put_many(pending):
                             stop_reason = "sample ring full for 5 s: session side not reading"
@@ -386,11 +391,16 @@ class Worker:
         The objects are brought up to date (pull) before anything reads or changes them, and
         the arrays after (push)."""
         stop_reason, difficulty = "", False
-        last_status = time.perf_counter()
+        last_status = start = time.perf_counter()
+        pace = self.cfg.pace
+        # paced: chunks of 20 ms of wall time, so a command is seen within one
+        chunk = max(1, round(0.02 * pace / self.params.dt)) if pace else COMPILED_CHUNK
         try:
             while fast.k < loop.n:
-                rows = fast.run(min(loop.n, fast.k + COMPILED_CHUNK),
+                rows = fast.run(min(loop.n, fast.k + chunk),
                                 stop_every=50 if self._calibrating else 0)
+                if pace:
+                    _pace(start, fast.k * self.params.dt, pace)
                 if not self.ring.put_many(rows):
                     stop_reason = "sample ring full for 5 s: session side not reading"
                 if fast.tripped:
@@ -542,6 +552,13 @@ def choose_clock(dt: float) -> tuple[str, float]:
     if spin >= dt and rt_throttled():
         return "SCHED_OTHER (spinning: real-time tasks are throttled)", spin
     return _try_realtime_priority(), spin
+
+
+def _pace(start: float, sim_s: float, pace: float) -> None:
+    """Simulated time no faster than ``pace`` times the wall clock since ``start``."""
+    rest = start + sim_s / pace - time.perf_counter()
+    if rest > 0:
+        time.sleep(rest)
 
 
 def _wait_until(deadline: float, spin_s: float) -> None:

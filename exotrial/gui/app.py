@@ -29,6 +29,9 @@ def parse(argv: list[str]) -> argparse.Namespace:
                     help="run the whole session by itself (simulated subject), then exit")
     ap.add_argument("--fast", action="store_true",
                     help="simulated time instead of the real-time 1 kHz clock")
+    ap.add_argument("--pace", type=float, default=0.0, metavar="X",
+                    help="with --fast: simulated time at most X times real time (1: as slow as "
+                         "real time, for a dry run an operator follows and can STOP)")
     ap.add_argument("--realtime", action="store_true",
                     help="with no display: keep the real-time 1 kHz clock (default there: "
                          "simulated time)")

@@ -18,8 +18,8 @@ from ..storage import StorageError
 from ..storage.ids import InvalidId
 from .bridge import RunnerBridge
 from .operator import OperatorWindow
-from .setup_dialog import SetupDialog
-from .subject_view import SubjectView
+from .setup_dialog import SetupDialog, settings
+from .subject_view import subject_view
 
 DEFAULTS = {"protocol": str(bundled_dir("protocols") / "demo.yaml"),
             "rig": str(bundled_dir("rigs") / "sim.yaml"), "out": "data"}
@@ -50,13 +50,14 @@ class GuiController:
         # explicit arguments first; then (in the dialog) what the operator chose last time;
         # then the bundled demo on the simulated rig. --auto never uses the remembered ones.
         remembered = {} if a.auto else SetupDialog.remembered()
-        values = {"subject": a.subject, "operator": a.operator, "resume": a.resume}
+        values = {"subject": a.subject, "resume": a.resume,
+                  "operator": a.operator or remembered.get("operator", "")}
         for key, default in DEFAULTS.items():
             values[key] = getattr(a, key) or remembered.get(key) or default
         while True:  # the setup dialog until a session opens with its rig up
             if not a.auto:
                 dlg = SetupDialog(values["protocol"], values["rig"], values["subject"],
-                                  values["out"])
+                                  values["out"], values["operator"])
                 if dlg.exec() != SetupDialog.Accepted:
                     return False
                 values = dlg.values()
@@ -69,10 +70,18 @@ class GuiController:
                 return False
             QMessageBox.critical(None, "exotrial", problem)
         self.bridge = RunnerBridge(self.runner)
-        self.subject = SubjectView()
+        self.subject = subject_view()
         self.window = OperatorWindow(self.bridge, self.subject)
+        geometry = None if a.auto else settings().value("operator_geometry")
+        if geometry is not None:  # where the operator left it last time
+            self.window.restoreGeometry(geometry)
         self.window.show()
-        self._place_subject(a.fullscreen_screen)
+        if not a.auto:  # where the operator leaves it, for the next launch
+            QApplication.instance().aboutToQuit.connect(self.remember_geometry)
+        screen = a.fullscreen_screen
+        if screen is None and not a.auto and settings().value("subject_screen") is not None:
+            screen = int(settings().value("subject_screen"))  # --fullscreen-screen overrides
+        self._place_subject(screen)
         self.bridge.event.connect(self.on_event)
         print(f"exotrial-gui: session {self.runner.s.store.folder}", flush=True)
         for notice in self.runner.notices:
@@ -95,6 +104,8 @@ class GuiController:
                                        values["out"], a.seed, values["operator"], clock))
         except (ProtocolError, StorageError, InvalidId, RigChanged) as e:
             return str(e)
+        if a.fast and a.pace > 0:  # simulated time an operator can follow (and STOP)
+            self.runner.worker_config.pace = a.pace
         self.first_run = first_run_notice()
         if self.first_run:  # the window is not up yet: the terminal hears it now, the log later
             print(f"exotrial-gui: {self.first_run}", flush=True)
@@ -112,6 +123,7 @@ class GuiController:
         if screen_no is None and len(screens) > 1:
             screen_no = 1
         if screen_no is not None and 0 <= screen_no < len(screens):
+            settings().setValue("subject_screen", screen_no)
             self.subject.setScreen(screens[screen_no])
             self.subject.move(screens[screen_no].geometry().topLeft())
             self.subject.showFullScreen()
@@ -163,6 +175,9 @@ class GuiController:
         if what == "error" and self.args.auto:
             print(f"exotrial-gui: {info['reason']}", flush=True)
             self.finish(1)
+
+    def remember_geometry(self) -> None:
+        settings().setValue("operator_geometry", self.window.saveGeometry())
 
     def finish(self, code: int) -> None:
         if self.finished:

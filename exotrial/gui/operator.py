@@ -3,24 +3,25 @@
 A view over :class:`SessionRunner`: every control calls a runner action and is enabled only
 when ``runner.check(action)`` allows it (the reason is in the tooltip otherwise). Plots are fed
 from the bridge's sample buffer at the frame rate, every sample, decimated by pyqtgraph's
-peak mode (each pixel column its samples' min and max: no spike is lost to the display). Between trials
-the status panel shows the rig as the worker's idle loop reports it. One dark theme for every
-panel (pyqtgraph's black plots, and the lists and labels beside them), see ``THEME``.
+peak mode (each pixel column its samples' min and max: no spike is lost to the display).
+Between trials the status panel shows the rig as the worker's idle loop reports it. One dark
+theme for every panel (pyqtgraph's black plots, and the lists and labels beside them), see
+``THEME``.
 
-Frame timing (as PsychoPy counts dropped frames): the interval of every frame of the window's
-60 Hz loop while a trial runs, summarised into the trial's HDF5 attributes
-(``frame_interval_*``, ``frames_dropped``: intervals over 1.5x the nominal 16.7 ms).
+Frame timing (as PsychoPy counts dropped frames): the subject display's own frames while a trial
+runs, by their buffer swaps where OpenGL is there (subject_view.py), summarised into the trial's
+HDF5 attributes (``frames``, ``frame_interval_*``, ``frames_dropped``: intervals over 1.5
+refresh periods, ``refresh_hz``, ``frame_timing``), written for every trial.
 """
 
 from __future__ import annotations
-
-import time
 
 import numpy as np
 import pyqtgraph as pg
 from PySide6.QtCore import Qt, QTimer
 from PySide6.QtGui import QColor, QKeySequence, QShortcut
 from PySide6.QtWidgets import (
+    QGraphicsItem,
     QGridLayout,
     QHBoxLayout,
     QLabel,
@@ -43,13 +44,18 @@ from .subject_view import SubjectView
 PLOTS = (("theta", "θ (rad)", (-1.6, 1.6)), ("Omega_h", "Ω_h (rad/s)", (0, 6)),
          ("e_x", "e_x (rad)", (-4, 4)), ("I_c", "I_c (kg·m²)", (-0.25, 0.05)),
          ("tau", "τ_s, τ_cmd (N·m)", (-20, 20)))  # fixed ranges: static axes redraw cheaply
+PLOT_RANGE_S = 15.0  # the plots' time axis until a trial sets its own
+#: the operator's plots are redrawn every other frame (30 fps: a person reading a trace needs
+#: no more), the subject display every frame: a frame that redraws the plots costs ~12 ms
+#: here offscreen (the whole plot view repaints, whichever curves changed: redrawing half of
+#: them each frame cost as much), one that does not ~2 ms
+PLOT_EVERY = 2
 #: action, button text with its Alt mnemonic (an operator's hands stay on the keyboard)
 CONTROLS = (("start_next", "&Start next"), ("pause", "&Pause"), ("resume", "Res&ume"),
             ("abort", "&Abort trial"), ("repeat", "Re&peat trial"), ("skip", "S&kip"),
             ("reset", "&Reset after fault"), ("mark_difficulty", "Subject reports &difficulty"))
 STATE_COLORS = {"pending": "#888", "running": "#1f77b4", "complete": "#2ca02c",
                 "aborted": "#d62728", "incomplete": "#ff7f0e", "skipped": "#aaa"}
-FRAME_S = 1 / 60.0  # the display's nominal refresh interval
 #: the whole window in pyqtgraph's dark palette, so lists and labels match the plots
 THEME = ("QWidget{background:#101010;color:#dddddd}QListWidget{background:#181818;"
          "border:1px solid #333}QLineEdit{background:#181818;border:1px solid #444}"
@@ -68,8 +74,6 @@ class OperatorWindow(QMainWindow):
         self.t_c: dict[int, float | None] = {}
         self.status = {"backend": self.runner.worker_config.backend, "clock": self.runner.clock}
         self.summary: dict[int, str] = {}  # one line per ended trial: t_c, max Ω_h, fault
-        self.frame_intervals: list[float] = []  # this trial's, for its HDF5 attributes
-        self._last_frame = 0.0
         self._was_busy = False
         self.runner.trial_extras.append(self.frame_stats)
         self.setStyleSheet(THEME)
@@ -112,15 +116,13 @@ class OperatorWindow(QMainWindow):
             plot.getAxis("left").enableAutoSIPrefix(False)  # the unit is in the label
             plot.enableAutoRange(False)
             plot.setYRange(*yr, padding=0)
-            plot.setXRange(0, 15, padding=0)
+            plot.setXRange(0, PLOT_RANGE_S, padding=0)
             self.plot_items.append(plot)
             plot.showGrid(x=True, y=False, alpha=0.25)
             plot.setMenuEnabled(False)
             plot.hideButtons()
-            # every pixel column keeps its samples' min and max: a 1 ms spike stays on screen
-            # (striding kept one sample in 16 and could drop it); off-screen samples skipped
-            plot.setDownsampling(auto=True, mode="peak")
-            plot.setClipToView(True)
+            for name in ("left", "bottom"):  # static axes: repainted from a cached pixmap
+                plot.getAxis(name).setCacheMode(QGraphicsItem.CacheMode.DeviceCoordinateCache)
             if key == "tau":
                 legend = plot.addLegend(offset=(-10, 2), labelTextSize="8pt")
                 self.curves["tau_s"] = plot.plot(pen=pg.mkPen("#ff7f0e", width=1),
@@ -258,25 +260,18 @@ class OperatorWindow(QMainWindow):
 
     # ---- frame ----------------------------------------------------------------------------
     def frame_stats(self) -> dict:
-        """This trial's frame timing, for its HDF5 attributes (the runner asks at its end)."""
-        f = np.array(self.frame_intervals)
-        self.frame_intervals = []
-        if len(f) == 0:
-            return {}
-        return {"frame_interval_median_s": float(np.median(f)),
-                "frame_interval_p99_s": float(np.percentile(f, 99)),
-                "frame_interval_max_s": float(f.max()),
-                "frames_dropped": int(np.count_nonzero(f > 1.5 * FRAME_S)),
-                "frames": len(f) + 1}
+        """This trial's frame timing of the subject display, for its HDF5 attributes (the
+        runner asks at its end; every attribute, ``frames`` 0 when none was drawn)."""
+        return self.subject.frame_stats()
 
     def _count_frame(self) -> None:
-        now = time.perf_counter()
-        if self.bridge.busy and self.runner.state is State.RUNNING:
-            if self._last_frame:
-                self.frame_intervals.append(now - self._last_frame)
-            self._last_frame = now
-        else:
-            self._last_frame = 0.0
+        """The subject display times its frames while a trial runs (subject_view.FrameClock),
+        and draws one every frame then, whether or not it changed (as a display flips every
+        refresh: a still "Keep still" is frames too, not one frame of a second and a half)."""
+        recording = self.bridge.busy and self.runner.state is State.RUNNING
+        self.subject.frame_clock.recording = recording
+        if recording:
+            self.subject.update()
 
     def refresh(self) -> None:
         self._count_frame()
@@ -286,9 +281,8 @@ class OperatorWindow(QMainWindow):
             self.update_controls()
         data = self.bridge.snapshot()
         if len(data):
-            t = data[:, CH["t"]]  # every sample: the plots decimate by peak, per pixel
-            for key in ("theta", "Omega_h", "e_x", "I_c", "tau_s", "tau_cmd"):
-                self.curves[key].setData(t, data[:, CH[key]])
+            if self._frame % PLOT_EVERY == 0:
+                self._plot(data)
             last = data[-1]
             if self.runner.Omega_ref:
                 self.ref_line.setValue(self.runner.Omega_ref)
@@ -305,6 +299,14 @@ class OperatorWindow(QMainWindow):
         self._frame += 1
         if self._frame % 12 == 0:  # 5 Hz is as fast as anyone reads a status panel
             self._render_status()
+
+    def _plot(self, data: np.ndarray) -> None:
+        """Each pixel column's min and max of its samples: a 1 ms spike stays on screen (a
+        stride of every 16th sample could drop it), ~2 points a column to draw."""
+        columns = max(50, int(self.plot_items[0].vb.width()))
+        t, rows = peak_columns(data, columns, PLOT_RANGE_S)
+        for key in ("theta", "Omega_h", "e_x", "I_c", "tau_s", "tau_cmd"):
+            self.curves[key].setData(t, rows[:, CH[key]])
 
     def _render_status(self) -> None:
         s, r = self.status, self.runner
@@ -334,12 +336,13 @@ class OperatorWindow(QMainWindow):
                                                else "") + f"; bus {idle.get('bus', '?')}<br>")
 
     def _frames_line(self) -> str:
-        f = self.frame_intervals
+        f = self.subject.frame_clock._intervals
         if len(f) < 2:
             return ""
-        dropped = sum(1 for x in f if x > 1.5 * FRAME_S)
-        return (f"<br><b>Frames:</b> median {np.median(f) * 1e3:.1f} ms, max "
-                f"{max(f) * 1e3:.0f} ms, dropped {dropped}")
+        period = 1.0 / self.subject.refresh_hz()
+        dropped = sum(1 for x in f if x > 1.5 * period)
+        return (f"<br><b>Frames ({self.subject.timing_source}):</b> median "
+                f"{np.median(f) * 1e3:.1f} ms, max {max(f) * 1e3:.0f} ms, dropped {dropped}")
 
 
 def trial_summary(res, data: np.ndarray) -> str:
@@ -352,3 +355,25 @@ def trial_summary(res, data: np.ndarray) -> str:
     if res.fault:
         parts.append(f"fault: {res.fault[:40]}")
     return ("  " + ", ".join(parts)) if parts else ""
+
+
+def peak_columns(data: np.ndarray, columns: int, span_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """Decimate rows for a plot ``columns`` pixels wide spanning ``span_s``: per column, the
+    rows holding each channel's min and max (pyqtgraph's "peak" mode, vectorised: 0.2 ms for
+    12 000 rows, where pyqtgraph's own on the full data cost a 60 fps frame ~10 ms). Returns
+    (t, rows) with 2 rows a column, in time order; short data comes back whole."""
+    t = data[:, CH["t"]]
+    dt = float(t[1] - t[0]) if len(t) > 1 else 1e-3
+    per = max(1, int(span_s / dt / columns))  # samples per pixel column
+    n = len(data) // per * per
+    if per == 1 or n == 0:
+        return t, data
+    blocks = data[:n].reshape(-1, per, data.shape[1])
+    lo, hi = blocks.min(axis=1), blocks.max(axis=1)
+    out = np.empty((2 * len(blocks), data.shape[1]))
+    out[0::2], out[1::2] = lo, hi
+    times = blocks[:, 0, CH["t"]]
+    tt = np.repeat(times, 2)
+    if n < len(data):  # the newest samples that do not fill a column yet, as they are
+        out, tt = np.vstack([out, data[n:]]), np.concatenate([tt, t[n:]])
+    return tt, out

@@ -1,7 +1,8 @@
 """Session setup: subject, operator, protocol (validated on pick), rig, data folder, resume.
 
 Paths are shown whole, elided in the middle (the full path in the tooltip); the last protocol,
-rig and data folder are remembered between launches (``QSettings``, organisation "exotrial").
+rig, data folder and operator id are remembered between launches (``QSettings``, organisation
+"exotrial"), with the operator window's geometry and the subject display's screen.
 """
 
 from __future__ import annotations
@@ -27,17 +28,23 @@ from ..protocol.bundled import resolve
 from ..storage.ids import id_problem
 
 
+def settings() -> QSettings:
+    """What the GUI remembers between launches: the setup's choices, the operator window's
+    geometry and the screen the subject display went to."""
+    return QSettings("exotrial", "exotrial-gui")
+
+
 class SetupDialog(QDialog):
     """Defaults let a newcomer press Start and see a simulated session run."""
 
-    def __init__(self, protocol: str, rig: str, subject: str, out: str):
+    def __init__(self, protocol: str, rig: str, subject: str, out: str, operator: str = ""):
         super().__init__()
         self.setWindowTitle("exotrial — new session")
         self.setMinimumWidth(640)
         form = QFormLayout(self)
         self.shown: dict[str, QLabel] = {}  # the resolved path under each path field
         self.subject = QLineEdit(subject)
-        self.operator = QLineEdit()
+        self.operator = QLineEdit(operator)
         self.protocol = self._path_row(form, "Protocol", protocol, "YAML (*.yaml *.yml)")
         self.rig = self._path_row(form, "Rig", rig, "YAML (*.yaml *.yml)")
         self.out = QLineEdit(out)
@@ -66,13 +73,15 @@ class SetupDialog(QDialog):
 
     @staticmethod
     def remembered() -> dict:
-        """The protocol, rig and data folder chosen at the last Start (empty the first time)."""
-        s = QSettings("exotrial", "exotrial-gui")
-        return {k: s.value(k) for k in ("protocol", "rig", "out") if s.value(k)}
+        """The protocol, rig, data folder and operator id chosen at the last Start (empty the
+        first time)."""
+        s = settings()
+        return {k: s.value(k) for k in ("protocol", "rig", "out", "operator") if s.value(k)}
 
     def _remember(self) -> None:
-        s = QSettings("exotrial", "exotrial-gui")
-        for key, edit in (("protocol", self.protocol), ("rig", self.rig), ("out", self.out)):
+        s = settings()
+        for key, edit in (("protocol", self.protocol), ("rig", self.rig), ("out", self.out),
+                          ("operator", self.operator)):
             s.setValue(key, edit.text())
 
     def _show_path(self, edit: QLineEdit) -> None:

@@ -1,24 +1,78 @@
-"""The subject's display (Figure 5): two cursors on a scrolling field, nothing else."""
+"""The subject's display (Figure 5): two cursors on a scrolling field, nothing else; and the
+timing of its frames as they reach the screen.
+
+Where OpenGL is there (a real X or Wayland display), the display is a ``QOpenGLWidget`` and its
+frames are timed by ``frameSwapped``: the moment each frame's buffer swap was issued, which is
+what PsychoPy reports and a reviewer means by dropped frames (a frame over 1.5 refresh periods).
+Where it is not (offscreen, CI), the same painting runs on a plain ``QWidget`` and each frame
+is timed when its paint ends ("timer": the 60 Hz timer's pace, not the screen's), and the
+trial's attributes say which (``frame_timing``).
+"""
 
 from __future__ import annotations
 
+import time
+
+import numpy as np
 from PySide6.QtCore import QRectF, Qt
-from PySide6.QtGui import QColor, QFont, QPainter, QPen
+from PySide6.QtGui import QColor, QFont, QGuiApplication, QOpenGLContext, QPainter, QPen
+from PySide6.QtOpenGLWidgets import QOpenGLWidget
 from PySide6.QtWidgets import QWidget
 
 FIELD_RAD = 12.0  # cursor distance (rad of x) spanned by one screen width before it scrolls
+DROPPED_FACTOR = 1.5  # a frame interval over this many refresh periods is a dropped frame
+NO_GL_PLATFORMS = ("offscreen", "minimal", "vnc")
 
 
-class SubjectView(QWidget):
-    """Target cursor at Omega_ref·t, the subject's at ∫Omega_h dt; the field scrolls with them."""
+class FrameClock:
+    """The intervals between frames while a trial records them."""
 
     def __init__(self):
-        super().__init__()
+        self.recording = False
+        self._last = 0.0
+        self._intervals: list[float] = []
+        self._all: list[float] = []  # every interval recorded, for benches
+
+    def tick(self) -> None:
+        now = time.perf_counter()
+        if self.recording:
+            if self._last:
+                self._intervals.append(now - self._last)
+                self._all.append(now - self._last)
+            self._last = now
+        else:
+            self._last = 0.0
+
+    def stats(self, refresh_hz: float, source: str) -> dict:
+        """This trial's frame timing (always every attribute: ``frames`` 0 when none was
+        drawn), and a fresh count for the next trial."""
+        f = np.array(self._intervals)
+        frames = len(f) + 1 if len(f) else 0
+        self._intervals, self._last = [], 0.0
+        period = 1.0 / refresh_hz
+        pick = (lambda fn: float(fn(f))) if len(f) else (lambda fn: float("nan"))
+        return {"frames": frames, "frame_interval_median_s": pick(np.median),
+                "frame_interval_p99_s": pick(lambda x: np.percentile(x, 99)),
+                "frame_interval_max_s": pick(np.max),
+                "frames_dropped": int(np.count_nonzero(f > DROPPED_FACTOR * period)),
+                "refresh_hz": float(refresh_hz), "frame_timing": source}
+
+    def intervals_all(self) -> np.ndarray:
+        return np.array(self._all)
+
+
+class _Field:
+    """The display's state and painting, shared by the plain and the OpenGL widget."""
+
+    timing_source = "timer"
+
+    def _init_field(self) -> None:
         self.setWindowTitle("exotrial — subject display")
         self.setMinimumSize(320, 180)  # beside the operator window on a small screen
         self.x_ref = self.x_h = 0.0
         self.message = "Please wait"
         self.running = False
+        self.frame_clock = FrameClock()
 
     def show_cursors(self, x_ref: float, x_h: float) -> None:
         self.x_ref, self.x_h, self.running, self.message = x_ref, x_h, True, ""
@@ -28,6 +82,15 @@ class SubjectView(QWidget):
         self.running, self.message = False, text
         self.update()
 
+    def refresh_hz(self) -> float:
+        """The screen's refresh rate (60 where it does not say)."""
+        screen = self.screen()
+        rate = screen.refreshRate() if screen is not None else 0.0
+        return rate if rate and rate > 1 else 60.0
+
+    def frame_stats(self) -> dict:
+        return self.frame_clock.stats(self.refresh_hz(), self.timing_source)
+
     def cursor_px(self) -> tuple[float, float]:
         """Screen x of the target and the subject's cursor (for tests and drawing)."""
         w = self.width()
@@ -35,8 +98,7 @@ class SubjectView(QWidget):
         scale = w / FIELD_RAD
         return (self.x_ref - left) * scale, (self.x_h - left) * scale
 
-    def paintEvent(self, _event) -> None:
-        p = QPainter(self)
+    def _paint(self, p: QPainter) -> None:
         p.fillRect(self.rect(), QColor("#101820"))
         w, h = self.width(), self.height()
         if not self.running:
@@ -54,10 +116,48 @@ class SubjectView(QWidget):
         xr, xh = self.cursor_px()
         self._cursor(p, xr, h * 0.35, QColor("#e8b04a"))  # target
         self._cursor(p, xh, h * 0.65, QColor("#4ad2e8"))  # subject
-        p.end()
 
     @staticmethod
     def _cursor(p: QPainter, x: float, y: float, color: QColor) -> None:
         p.setPen(Qt.NoPen)
         p.setBrush(color)
         p.drawEllipse(QRectF(x - 18, y - 18, 36, 36))
+
+
+class SubjectView(_Field, QWidget):
+    """Target cursor at Omega_ref·t, the subject's at ∫Omega_h dt; the field scrolls with them.
+    A plain widget: each frame timed when its paint ends."""
+
+    def __init__(self):
+        QWidget.__init__(self)
+        self._init_field()
+
+    def paintEvent(self, _event) -> None:
+        p = QPainter(self)
+        self._paint(p)
+        p.end()
+        self.frame_clock.tick()
+
+
+class GLSubjectView(_Field, QOpenGLWidget):
+    """The same display in an OpenGL widget: each frame timed by its buffer swap."""
+
+    timing_source = "swap"
+
+    def __init__(self):
+        QOpenGLWidget.__init__(self)
+        self._init_field()
+        self.frameSwapped.connect(self.frame_clock.tick)
+
+    def paintGL(self) -> None:
+        p = QPainter(self)
+        self._paint(p)
+        p.end()
+
+
+def subject_view() -> SubjectView | GLSubjectView:
+    """The OpenGL display where an OpenGL context can be made, the plain one elsewhere."""
+    if QGuiApplication.platformName() in NO_GL_PLATFORMS:
+        return SubjectView()
+    ctx = QOpenGLContext()
+    return GLSubjectView() if ctx.create() else SubjectView()
