@@ -143,3 +143,30 @@ def test_operator_clicks_through_setup_start_stop_reset(display, tmp_path):
         assert img.std() > 10  # not blank
         red = np.all(np.abs(img.astype(int) - (0xD0, 0, 0)) < 30, axis=-1)
         assert red.sum() > 2000  # the STOP button is on screen
+    # the subject display is an OpenGL window here: its frames timed by buffer swaps
+    assert first["frame_timing"] == "swap" and first["frames"] > 0 and first["refresh_hz"] > 0
+    for attrs in (first, stopped, again):
+        assert {"frames", "frame_interval_median_s", "frames_dropped", "refresh_hz",
+                "frame_timing"} <= set(attrs)
+
+
+def test_a_real_time_trial_records_swap_timed_frames_at_the_screens_rate(display, tmp_path):
+    """The real-time clock in a real X window, driven by the GUI itself (--auto): every trial
+    file has the subject display's swap-timed frames, at about the screen's rate (a trial the
+    loop aborts on a VM stall still has its frames)."""
+    out = tmp_path / "data"
+    protocol = tmp_path / "rt.yaml"
+    protocol.write_text(SHORT.replace("trial_duration_s: 20", "trial_duration_s: 3")
+                        .replace("trials: 3", "trials: 1"))
+    env = {k: v for k, v in os.environ.items() if k != "QT_QPA_PLATFORM"}
+    env.update(DISPLAY=display, XDG_CONFIG_HOME=str(tmp_path / "config"))
+    done = subprocess.run([sys.executable, "-m", "exotrial.cli.gui", "--protocol",
+                           str(protocol), "--subject", "xv01", "--out", str(out), "--auto"],
+                          env=env, capture_output=True, text=True, timeout=180)
+    files = sorted(out.glob("xv01/*/trial-*.h5"))
+    assert files, done.stdout + done.stderr
+    for f in files:
+        a = read_trial(f).attrs
+        assert a["frame_timing"] == "swap" and a["clock"] == "realtime", dict(a)
+        rate = a["frames"] / a["actual_duration_s"]
+        assert 0.3 * a["refresh_hz"] < rate < 1.5 * a["refresh_hz"], (rate, dict(a))
