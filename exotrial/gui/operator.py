@@ -279,10 +279,16 @@ class OperatorWindow(QMainWindow):
         if busy != self._was_busy:  # the trial thread ended after its last event: Start
             self._was_busy = busy   # next comes back now, not at the next event
             self.update_controls()
-        data = self.bridge.snapshot()
+        plot_frame = self._frame % PLOT_EVERY == 0
+        # the whole buffer only where plots are drawn; the cursors need the newest row alone
+        data = self.bridge.snapshot() if plot_frame else self.bridge.latest()
         if len(data):
-            if self._frame % PLOT_EVERY == 0:
+            if plot_frame:
                 self._plot(data)
+                p = data[-min(len(data), 1000):, CH["period"]]
+                self.status["period_ms"] = float(np.median(p) * 1e3)
+                self.status["jitter_us"] = float(np.std(p) * 1e6)
+                self.status["late"] = int(np.count_nonzero(p > 1.5e-3))
             last = data[-1]
             if self.runner.Omega_ref:
                 self.ref_line.setValue(self.runner.Omega_ref)
@@ -292,10 +298,6 @@ class OperatorWindow(QMainWindow):
                     self.subject.show_cursors(last[CH["x_ref"]], last[CH["x_h"]])
                 elif plan is not None:
                     self.subject.show_message("Swing at a comfortable rhythm")
-            p = data[-min(len(data), 1000):, CH["period"]]
-            self.status["period_ms"] = float(np.median(p) * 1e3)
-            self.status["jitter_us"] = float(np.std(p) * 1e6)
-            self.status["late"] = int(np.count_nonzero(p > 1.5e-3))
         self._frame += 1
         if self._frame % 12 == 0:  # 5 Hz is as fast as anyone reads a status panel
             self._render_status()
