@@ -31,49 +31,46 @@ WARNING_EVENTS = frozenset({"fault", "refused", "worker_silent", "error"})
 _ids = itertools.count()
 
 
+def _trial_ended(i: dict) -> str:
+    t_c = i.get("t_c")
+    return f"ended {i.get('plan')}: {i.get('outcome')}" + (
+        f", t_c = {t_c:.2f} s" if isinstance(t_c, float) else "")
+
+
+def _fields(i: dict, skip: tuple = ()) -> str:
+    return ", ".join(f"{k} {v}" for k, v in i.items() if k not in skip)
+
+
+#: each event's wording, one entry a kind (an event without one: its name and its fields)
+WORDING = {
+    "trial_started": lambda i: f"started {i.get('plan')}",
+    "trial_ended": _trial_ended,
+    "fault": lambda i: f"FAULT: {i.get('reason')}",
+    "error": lambda i: f"FAULT: {i.get('reason')}",
+    "refused": lambda i: f"refused: {i.get('reason')}",
+    "calibrated": lambda i: f"calibrated I_c = {i['I_c']:.3f} kg·m² ({i['why']})",
+    "tare": lambda i: f"{i['message']} ({i['duration_s']:.1f} s)",
+    "tared": lambda i: (f"sensor zero: torque {i['tau_offset']:+.3f} N·m, IMU "
+                        f"{i['imu_bias']:+.3f} rad/s²"),
+    "worker_silent": lambda i: f"worker silent for {i['silent_s'] * 1e3:.0f} ms",
+    "note": lambda i: f"note: {i.get('text')}",
+    "command": lambda i: f"{i.get('action')} pressed",
+    "state": lambda i: f"state {i.get('old')} -> {i.get('new')}",
+    "skipped": lambda i: f"skipped {i.get('plan')}",
+    "rig": lambda i: f"rig at the {i.get('at')}: {_fields(i, ('at',))}",
+    "notice": lambda i: str(i.get("message")),
+    "session": lambda i: (f"session {i.get('opened')}: protocol {i.get('protocol')}, rig "
+                          f"{i.get('rig')}, {i.get('clock')} clock, {i.get('folder')}"),
+    "device": lambda i: (f"device worker up: backend {i.get('backend')}, {i.get('clock')} "
+                         f"clock, {i.get('policy')}"),
+    "worker_closed": lambda i: "device worker closed (torque off, bus closed)",
+}
+
+
 def message(what: str, info: dict) -> str:
     """The one human-readable line of an event (the CLI, the operator window, the log)."""
-    if what == "trial_started":
-        return f"started {info.get('plan')}"
-    if what == "trial_ended":
-        t_c = info.get("t_c")
-        return f"ended {info.get('plan')}: {info.get('outcome')}" + (
-            f", t_c = {t_c:.2f} s" if isinstance(t_c, float) else "")
-    if what in ("fault", "error"):
-        return f"FAULT: {info.get('reason')}"
-    if what == "refused":
-        return f"refused: {info.get('reason')}"
-    if what == "calibrated":
-        return f"calibrated I_c = {info['I_c']:.3f} kg·m² ({info['why']})"
-    if what == "tare":
-        return f"{info['message']} ({info['duration_s']:.1f} s)"
-    if what == "tared":
-        return (f"sensor zero: torque {info['tau_offset']:+.3f} N·m, IMU "
-                f"{info['imu_bias']:+.3f} rad/s²")
-    if what == "worker_silent":
-        return f"worker silent for {info['silent_s'] * 1e3:.0f} ms"
-    if what == "note":
-        return f"note: {info.get('text')}"
-    if what == "command":
-        return f"{info.get('action')} pressed"
-    if what == "state":
-        return f"state {info.get('old')} -> {info.get('new')}"
-    if what == "skipped":
-        return f"skipped {info.get('plan')}"
-    if what == "rig":
-        return f"rig at the {info.get('at')}: " + ", ".join(
-            f"{k} {v}" for k, v in info.items() if k != "at")
-    if what == "notice":
-        return str(info.get("message"))
-    if what == "session":
-        return (f"session {info.get('opened')}: protocol {info.get('protocol')}, rig "
-                f"{info.get('rig')}, {info.get('clock')} clock, {info.get('folder')}")
-    if what == "device":
-        return (f"device worker up: backend {info.get('backend')}, {info.get('clock')} clock, "
-                f"{info.get('policy')}")
-    if what == "worker_closed":
-        return "device worker closed (torque off, bus closed)"
-    return f"{what}: " + ", ".join(f"{k} {v}" for k, v in info.items())
+    wording = WORDING.get(what)
+    return wording(info) if wording else f"{what}: {_fields(info)}"
 
 
 class JsonLines(logging.Handler):
