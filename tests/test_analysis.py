@@ -312,3 +312,43 @@ def test_the_report_lists_each_sessions_faults_and_refusals_from_its_log(tmp_pat
                for x in faults)
     html = (tmp_path / "A" / "report.html").read_text()
     assert "Faults and refusals, per session" in html and html.count("sensor value out") == 3
+
+
+def test_a_subject_who_never_catches_the_target_is_named_and_the_ns_say_so(tmp_path):
+    """Issue 31: one of three subjects made to miss the target in every sprint trial (t_c
+    undefined, as a weak simulated subject's are): every graded line shows the subjects it
+    stands on, the headline says "on 2 of 3 subjects", and the subject is named with why, in
+    summary.json's left_out, the terminal table and report.html."""
+    from exotrial.analysis import grading
+    from exotrial.analysis.report import write_report
+    from exotrial.analysis.study import analyse, summary
+    from exotrial.cli.run import main as run
+    from tests.conftest import DEMO_PROTOCOL, ROOT
+
+    study_dir = tmp_path / "study"
+    assert run(["--subjects", "3", "--protocol", str(DEMO_PROTOCOL), "--rig",
+                str(ROOT / "rigs/sim.yaml"), "--out", str(study_dir)]) == 0
+    study = analyse([study_dir])
+    t = study.trials
+    weak = (t["subject"] == "sim02") & t["condition"].isin(["UNCOUPLED", "BASELINE", "ASSIST"])
+    t.loc[weak, "t_c"] = np.nan
+    t.loc[weak, "missing"] = "no zero crossing of e_x: t_c and transient means undefined"
+    s = summary(study)
+    assert s["measures"]["t_c"]["percentage_variation"]["U,B"]["n"] == 2
+    (lost,) = [x for x in s["left_out"] if x["measure"] == "t_c"]
+    sprints = int(weak.sum() - (t[weak]["dropped"].astype(bool)
+                                | (t[weak]["outcome"] != "complete")
+                                | (t[weak]["catch"] == "ic_off")).sum())
+    assert lost["subject"] == "sim02" and lost["left_out"] and lost["trials_without"] == sprints
+    assert lost["text"].startswith(f"sim02: target not caught in {sprints} of {sprints} "
+                                   "sprint trials: left out of t_c")
+    assert s["grading"]["score"].endswith(", on 2 of 3 subjects")
+    rows = {r["measure"]: r for r in s["grading"]["rows"]}
+    assert rows["t_c, BASELINE vs UNCOUPLED (%)"]["n"] == 2
+    assert rows["calibrated I_c: mean (kg m²)"]["n"] == 3
+    text = grading.table(s["grading"]["rows"])
+    assert "t_c, BASELINE vs UNCOUPLED (%)" in text and "n = 2 subjects" in text
+    out = tmp_path / "A"
+    out.mkdir()
+    html = write_report(s, [], out).read_text()
+    assert "on 2 of 3 subjects" in html and lost["text"] in html and "(n=2)" in html

@@ -387,3 +387,20 @@ def test_a_one_sample_torque_spike_is_a_pixel_columns_extreme_on_screen(fast, qt
 def _near(c, rgb, tol=60) -> bool:
     return all(abs(a - b) <= tol for a, b in zip((c.red(), c.green(), c.blue()), rgb,
                                                    strict=True))
+
+
+def test_a_sprint_trial_without_t_c_says_target_not_caught(fast):
+    """Issue 31, for a real session: a sprint trial that ran to its end without the cursors
+    meeting does not measure agility, and the schedule line and the overview say so."""
+    from exotrial.gui.operator import trial_summary
+    from exotrial.session.runner import TrialResult
+
+    runner, _, win, _ = fast
+    plan = next(p for p in runner.s.plans if p.task == "sprint")
+    res = TrialResult(plan, "complete", None, None)
+    data = np.zeros((10, len(CH)))
+    assert "target not caught" in trial_summary(res, data)
+    assert "target not caught" not in trial_summary(TrialResult(plan, "complete", 3.2, None),
+                                                    data)
+    win.overview.trial_ended(res, data)
+    assert f"target not caught:</b> trial {plan.seq + 1}" in win.overview.values.text()

@@ -477,3 +477,20 @@ def test_resume_names_the_sessions_own_subject(tmp_path, capsys, monkeypatch):
     assert cli.main(["--resume", str(r.s.store.folder)]) == 3
     err = capsys.readouterr().err
     assert "full2: session stopped: interrupted" in err and "sim01" not in err
+
+
+def test_a_subject_who_misses_the_target_in_the_first_block_is_warned_of(tmp_path,
+                                                                         monkeypatch):
+    """Issue 31's protocol check: when the first sprint block's trials mostly miss the
+    target, the log (and so the operator window and the terminal) warn that Omega_ref may be
+    too high for this person; said once."""
+    from exotrial.session import runner as runner_mod
+
+    monkeypatch.setattr(runner_mod, "time_to_zero_error", lambda t, e: None)  # never caught
+    r = new_session(DEMO_PROTOCOL, RIG, "miss1", tmp_path, 1)
+    r.run_all()
+    log = read_session(r.s.store.folder).log
+    warned = log[log.event == "warning"]
+    assert len(warned) == 1 and warned.level.iloc[0] == "WARNING"
+    assert "caught in 0 of 1 sprint trials of the first block" in warned.message.iloc[0]
+    assert "may be too high for this subject" in warned.message.iloc[0]

@@ -24,6 +24,7 @@ class Grade:
     ours: str
     target: str
     inside: bool | None  # None: not computable from this study
+    n: int | None = None  # the subjects the value stands on (None: not a per-subject value)
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -42,7 +43,28 @@ def _below(x: float, limit: float) -> bool | None:
 
 
 def grade(summary: dict) -> list[Grade]:
-    """Every graded measure of ``summary`` (``analysis.study.summary``)."""
+    """Every graded measure of ``summary`` (``analysis.study.summary``), each with the number
+    of subjects it stands on."""
+    g = _grades(summary)
+    pv = {m: d["percentage_variation"] for m, d in summary["measures"].items()}
+    alpha = summary.get("alpha_E_paired") or {}
+    catch = summary["catch"]
+    ics = [v for v in summary["I_c_calibrated"].get("per_subject", {}).values()
+           if v is not None]
+    counts = [pv["t_c"]["U,B"].get("n"), pv["t_c"]["U,B"].get("n"), pv["t_c"]["U,A"].get("n"),
+              pv["t_c"]["B,A"].get("n"), len(ics), len(ics),
+              (catch.get("ic_off_whole") or {}).get("n"),
+              (catch.get("ic_off_window") or {}).get("n"),
+              (catch.get("ic_off_window_tc") or {}).get("n"), pv["f_c_tr"]["U,B"].get("n"),
+              pv["f_c_tr"]["B,A"].get("n"),
+              min(pv["rms_e_x_ss"]["U,A"].get("n", 0), pv["rms_e_x_ss"]["B,A"].get("n", 0)),
+              (alpha.get("B,A") or {}).get("n")]
+    for grade_, n in zip(g, counts, strict=True):
+        grade_.n = None if n is None else int(n)
+    return g
+
+
+def _grades(summary: dict) -> list[Grade]:
     pv = {m: d["percentage_variation"] for m, d in summary["measures"].items()}
     tc = pv["t_c"]
     ub = tc["U,B"]
@@ -114,11 +136,17 @@ def _both_positive(a: float, b: float) -> bool | None:
     return bool(a > 0 and b > 0)
 
 
-def score(grades: list[Grade]) -> str:
-    """"k of m targets inside (j not computable)"."""
+def score(grades: list[Grade], n_subjects: int | None = None) -> str:
+    """"k of m targets inside (j not computable)", and ", on s of N subjects" when a graded
+    value stands on fewer subjects than the study has."""
     inside = sum(g.inside is True for g in grades)
     na = sum(g.inside is None for g in grades)
-    return f"{inside} of {len(grades)} targets inside" + (f" ({na} not computable)" if na else "")
+    text = f"{inside} of {len(grades)} targets inside" + (f" ({na} not computable)" if na
+                                                          else "")
+    counted = [g.n for g in grades if g.n is not None and g.inside is not None]
+    if n_subjects and counted and min(counted) < n_subjects:
+        text += f", on {min(counted)} of {n_subjects} subjects"
+    return text
 
 
 def table(rows: list[dict]) -> str:
@@ -127,4 +155,8 @@ def table(rows: list[dict]) -> str:
     mark = {True: "inside ", False: "OUTSIDE", None: "n/a    "}
     width = max((len(r["measure"]) for r in rows), default=0)
     return "\n".join(f"  {mark[r['inside']]}  {r['measure']:<{width}}  {r['ours']}  "
-                     f"(target {r['target']})" for r in rows)
+                     f"(target {r['target']}){_n(r)}" for r in rows)
+
+
+def _n(row: dict) -> str:
+    return "" if row.get("n") is None else f"  n = {row['n']} subjects"

@@ -20,7 +20,8 @@ def _variation_table(summary: dict) -> str:
         pv, paper = d["percentage_variation"], d.get("paper", {})
         cells = []
         for k in PAIR_LABELS:
-            ours = f"{_f(pv[k]['mean'])} ± {_f(pv[k]['sem'], '{:.1f}')}"
+            ours = (f"{_f(pv[k]['mean'])} ± {_f(pv[k]['sem'], '{:.1f}')} "
+                    f"<small>(n={pv[k].get('n', 0)})</small>")
             ref = f"{paper[k][0]:+.1f} ± {paper[k][1]:.1f}" if k in paper else ""
             cells.append(f"<td>{ours}</td><td class=p>{ref}</td>")
         p = d["anova_p"]
@@ -41,11 +42,14 @@ def _grading_table(summary: dict) -> str:
     mark = {True: "inside", False: "<b>outside</b>", None: "n/a"}
     rows = "".join(f"<tr><th>{html.escape(r['measure'])}</th><td class=p>"
                    f"{html.escape(r['paper'])}</td><td>{html.escape(r['ours'])}</td><td>"
+                   f"{'' if r.get('n') is None else r['n']}</td><td>"
                    f"{html.escape(r['target'])}</td><td>{mark[r['inside']]}</td></tr>"
                    for r in g["rows"])
+    lost = "".join(f"<li>{html.escape(x['text'])}</li>" for x in summary.get("left_out", []))
     return (f"<h2>Graded against the paper: {html.escape(g['score'])}</h2><table><tr>"
-            "<th>measure</th><th class=p>paper</th><th>ours</th><th>target</th><th></th></tr>"
-            f"{rows}</table>")
+            "<th>measure</th><th class=p>paper</th><th>ours</th><th>n subjects</th>"
+            f"<th>target</th><th></th></tr>{rows}</table>"
+            + (f"<p>Left out of statistics:</p><ul>{lost}</ul>" if lost else ""))
 
 
 def _catch_table(c: dict) -> str:

@@ -219,10 +219,13 @@ def summary(study: Study) -> dict:
            for s in study.sessions}
     out["I_c_calibrated"] = {"per_subject": ics, **mean_sem(pd.Series(
         [v for v in ics.values() if v is not None], dtype=float)), "paper": PAPER["I_c"]}
+    from .coverage import left_out
     from .grading import grade, score
 
     grades = grade(out)
-    out["grading"] = {"score": score(grades), "rows": [g.as_dict() for g in grades]}
+    out["grading"] = {"score": score(grades, out["n_subjects"]),
+                      "rows": [g.as_dict() for g in grades]}
+    out["left_out"] = left_out(study.trials, MEASURES)
     out["skipped"] = list(study.skipped)
     out["incidents"] = {f"{s['subject']}/{s['session']}": s.get("incidents", [])
                         for s in study.sessions}

@@ -101,7 +101,7 @@ def summary(f: str, p) -> str:
 
 
 #: the session-log events the terminal shows (as the log words them), beside the bar
-SHOWN = frozenset({"fault", "calibrated", "tared", "worker_silent"})
+SHOWN = frozenset({"fault", "calibrated", "tared", "worker_silent", "warning"})
 
 
 class _ToBar(logging.Handler):

@@ -119,7 +119,8 @@ class RunnerBridge(QObject):
 
 #: the session log's events the operator window lists (as the log words them)
 WINDOW_SHOWN = frozenset({"trial_started", "trial_ended", "fault", "error", "refused",
-                          "calibrated", "tare", "tared", "notice", "worker_silent", "note"})
+                          "calibrated", "tare", "tared", "notice", "worker_silent", "note",
+                          "warning"})
 
 
 class _LogToWindow(logging.Handler):

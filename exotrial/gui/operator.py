@@ -347,11 +347,18 @@ class OperatorWindow(QMainWindow):
                 f"{np.median(f) * 1e3:.1f} ms, max {max(f) * 1e3:.0f} ms, dropped {dropped}")
 
 
+def not_caught(res) -> bool:
+    """A sprint trial that ran to its end without the cursors ever meeting (no t_c)."""
+    return res.plan.task == "sprint" and res.outcome == "complete" and res.t_c is None
+
+
 def trial_summary(res, data: np.ndarray) -> str:
     """The schedule's one line for an ended trial: t_c, max Ω_h, the fault if any."""
     parts = []
     if res.t_c is not None:
         parts.append(f"t_c={res.t_c:.2f} s")
+    elif not_caught(res):  # the trial does not measure agility: the operator must see it
+        parts.append("target not caught")
     if len(data):
         parts.append(f"max Ω_h={np.max(data[:, CH['Omega_h']]):.2f}")
     if res.fault:

@@ -67,7 +67,9 @@ class SessionOverview(QWidget):
         plan = result.plan
         self.points.append({"trial": plan.seq + 1, "t_c": result.t_c,
                             "condition": plan.condition.value, "catch": plan.catch is not None,
-                            "dropped": result.outcome in DROPPED, "outcome": result.outcome})
+                            "dropped": result.outcome in DROPPED, "outcome": result.outcome,
+                            "not_caught": (plan.task == "sprint" and result.t_c is None
+                                           and result.outcome == "complete")})
         self._replot()
         if plan.condition.value == "CALIBRATION" and len(data):
             self.cal_curve.setData(data[:, CH["t"]], data[:, CH["I_c"]])
@@ -98,6 +100,10 @@ class SessionOverview(QWidget):
             source = ", ".join(f"trial {v[k] + 1}" if k == "trial" else f"{k} {_short(v[k])}"
                                for k in sorted(v) if k != "value")  # trials 1-based
             parts.append(f"<b>{name}:</b> {v['value']:.3f} {unit} <small>({source})</small>")
+        missed = [p["trial"] for p in self.points if p.get("not_caught")]
+        if missed:  # those trials do not measure agility
+            parts.append(f"<b style='color:#ff7f0e'>target not caught:</b> trial"
+                         f"{'s' * (len(missed) > 1)} {', '.join(map(str, missed))}")
         self.values.setText(" &nbsp; ".join(parts))
 
 

@@ -27,7 +27,7 @@ from ..storage.sessionlog import LOG_FILE
 
 #: events too frequent to log (the worker's 50 Hz status, each second of a countdown or rest)
 QUIET = frozenset({"status", "countdown", "rest"})
-WARNING_EVENTS = frozenset({"fault", "refused", "worker_silent", "error"})
+WARNING_EVENTS = frozenset({"fault", "refused", "worker_silent", "error", "warning"})
 _ids = itertools.count()
 
 
@@ -59,6 +59,7 @@ WORDING = {
     "skipped": lambda i: f"skipped {i.get('plan')}",
     "rig": lambda i: f"rig at the {i.get('at')}: {_fields(i, ('at',))}",
     "notice": lambda i: str(i.get("message")),
+    "warning": lambda i: f"WARNING: {i.get('message')}",
     "session": lambda i: (f"session {i.get('opened')}: protocol {i.get('protocol')}, rig "
                           f"{i.get('rig')}, {i.get('clock')} clock, {i.get('folder')}"),
     "device": lambda i: (f"device worker up: backend {i.get('backend')}, {i.get('clock')} "

@@ -120,6 +120,7 @@ class SessionRunner:
         self._idle_fault = ""  # a rig fault the worker found between trials
         #: a trial that ran but could not be written (disk full): written before anything else
         self._kept: TrialKept | None = None
+        self._warned_target = False  # the first block's sprints mostly missed the target
         m = session.store.manifest
         #: the session log (session.log.jsonl): every event, command and fault, as it happens
         self.log = SessionLog(session.store.folder, m.get("operator", ""), m.get("subject", ""))
@@ -358,6 +359,7 @@ class SessionRunner:
         self.next_index = self._after(plan, result)
         self.emit("trial_ended", plan=plan.label, outcome=result.outcome, t_c=result.t_c,
                   done=self.next_index, total=len(self.s.plans))
+        self._check_target_reached(plan)
         if result.fault:
             self._set_state(State.FAULT)
         elif self.next_index >= len(self.s.plans):
@@ -368,6 +370,28 @@ class SessionRunner:
                 self._pause_requested = False
                 self._set_state(State.PAUSED)
         return result
+
+    def _check_target_reached(self, plan: TrialPlan) -> None:
+        """At the end of the first sprint block: if the subject caught the target in fewer
+        than half of its complete trials, the Ω_ref factor may be too high for this person
+        (the paper's six caught it in every trial). Said once, as a warning in the log and
+        the operator window."""
+        sprints = [p for p in self.s.plans if p.task == "sprint"]
+        if self._warned_target or not sprints or plan.block != sprints[0].block:
+            return
+        nxt = self.s.plans[self.next_index] if self.next_index < len(self.s.plans) else None
+        if nxt is not None and nxt.block == plan.block:
+            return  # the block is not over yet
+        done = [r for r in self.results if r.plan.block == plan.block
+                and r.outcome == "complete" and r.plan.task == "sprint"]
+        caught = sum(r.t_c is not None for r in done)
+        if done and caught < len(done) / 2:
+            self._warned_target = True
+            factor = self.s.protocol.task.target_speed_factor
+            self.emit("warning", message=(
+                f"the target was caught in {caught} of {len(done)} sprint trials of the first "
+                f"block: Omega_ref ({self.Omega_ref:.2f} rad/s, {factor} x the preferred "
+                "speed) may be too high for this subject"))
 
     def run_all(self) -> list[TrialResult]:
         """Headless: start every trial in turn (resetting after a fault), until done. A trial
