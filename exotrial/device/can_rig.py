@@ -6,12 +6,13 @@ Same calls as the simulated rig (``start_trial``, ``read``, ``write``, ``advance
 Start-up (:meth:`CanRig.connect`), in the order CiA 301/402 drives require: the bus load
 estimated (refused above 70 %); NMT reset communication (pre-operational); the drive's
 identity (0x1018) read; 0x6502 must list cyclic synchronous torque; by SDO the heartbeat
-producer time, the consumer time for the host, the abort-connection option (quick stop on
-heartbeat loss), the quick-stop option code, the interpolation period (the control period);
+producer time, then the drive's reaction to a lost host (drive_watchdog.py: the consumer time
+for the host, and 0x6007 or, on a drive without it, its 0x605E fault reaction; 0x605A and
+0x1029:01 where present; each read back), the interpolation period (the control period);
 each PDO configured as CiA 301 says (COB-ID invalidated, mapping count 0, transmission type
-1 = every SYNC, entries, count, COB-ID valid again); 0x6060 = 10 and 0x6061 polled until it
-shows 10; the consumer time and abort option read back; **refuse to enable** unless all is as
-written; NMT start; wait for the drive's heartbeat. Every SDO abort is reported with the
+1 = every SYNC, entries, count, COB-ID valid again) and read back; 0x6060 = 10 and 0x6061
+polled until it shows 10; **refuse to enable** unless all is as written; NMT start; wait for
+the drive's heartbeat. Every SDO abort is reported with the
 object's name, its index and the abort code's meaning.
 
 Every tick, from the control loop itself (never a background periodic sender that would keep
