@@ -71,11 +71,17 @@ class ReadsBackWrong(SimulatedDrive):
 def test_a_fault_reaction_that_does_not_read_back_is_refused():
     p = Pair(drive_cls=functools.partial(ReadsBackWrong, eds=FAULT_REACTION_EDS_PATH),
              settings=LEAN)
+    state = connect_refused(p, r"Fault reaction option code \(0x605E:00\) read back as 0x1, "
+                            r"written 0x0; refusing to enable")
+    assert state == "switch_on_disabled"
+
+
+def connect_refused(p: Pair, words: str) -> str:
+    """The rig's start-up refuses with ``words``; the drive's state after it (both closed)."""
     try:
-        with pytest.raises(CanSetupError, match=r"Fault reaction option code \(0x605E:00\) "
-                           r"read back as 0x1, written 0x0; refusing to enable"):
+        with pytest.raises(CanSetupError, match=words):
             p.rig.connect()
-        assert p.drive.state == "switch_on_disabled"
+        return p.drive.state
     finally:
         p.close()
 
@@ -88,12 +94,8 @@ def test_a_drive_without_a_heartbeat_consumer_stays_refused(tmp_path):
     eds.write_text(text, encoding="utf-8")
     p = Pair(drive_cls=functools.partial(SimulatedDrive, eds=eds),
              settings=SETTINGS.model_copy(update={"eds": str(eds)}))
-    try:
-        with pytest.raises(CanSetupError, match=r"lacks 0x1016 \(Consumer heartbeat time\): "
-                           r"nothing would stop the drive if the host died"):
-            p.rig.connect()
-    finally:
-        p.close()
+    connect_refused(p, r"lacks 0x1016 \(Consumer heartbeat time\): nothing would stop the "
+                       r"drive if the host died")
 
 
 @pytest.mark.parametrize("settings, state, how", [
