@@ -18,6 +18,7 @@ from exotrial.device.safety import Safety, SafetyLimits
 from exotrial.device.trial import CH, TrialLoop, TrialSpec
 from exotrial.sim.can_drive import SimulatedDrive
 from exotrial.sim.can_link import link
+from exotrial.sim.sensor_outputs import SensorOutputs
 from exotrial.sim.rig import SimRig
 from exotrial.sim.subject import SubjectParams
 from exotrial.sim.truth import PlantTruth
@@ -30,7 +31,8 @@ class Pair:
     """The CAN rig and a simulated drive: on python-can's virtual bus (the drive has its own
     receive thread), or on can_sim's in-process link (the drive answers in the host's send)."""
 
-    def __init__(self, drive_cls=SimulatedDrive, settings=SETTINGS, on_link=False):
+    def __init__(self, drive_cls=SimulatedDrive, settings=SETTINGS, on_link=False,
+                 sensors=None, two_axis=False):
         ch = f"exotrial-test-{next(_channels)}"
         if on_link:
             self.bus_host, self.bus_drive = link(ch)
@@ -38,11 +40,10 @@ class Pair:
             self.bus_host = can.Bus(interface="virtual", channel=ch, receive_own_messages=False)
             self.bus_drive = can.Bus(interface="virtual", channel=ch, receive_own_messages=False)
         sim = SimRig(PlantTruth(), SubjectParams.draw(1), 1e-3, 1)
-        self.drive = drive_cls(self.bus_drive, sim, settings.node_id,
-                               {"torque": settings.torque_frame_id, "imu": settings.imu_frame_id},
-                               settings.rated_torque_Nm, settings.counts_per_rev,
-                               counter=settings.sensor_counter)
-        self.rig = CanRig(settings, 1e-3, bus=self.bus_host)
+        self.rig = CanRig(settings, 1e-3, bus=self.bus_host, sensors=sensors,
+                          two_axis=two_axis)
+        self.drive = drive_cls(self.bus_drive, sim, settings.node_id, settings.rated_torque_Nm,
+                               settings.counts_per_rev, SensorOutputs(self.rig.plan))
         # designed before connect: once connected, the host must not go quiet for the drive's
         # 50 ms heartbeat consumer time before the trial starts (the worker's idle loop sees to
         # that; a test has only the time between its lines)
@@ -78,12 +79,12 @@ def test_streaming_trial_over_can(pair):
     loop = pair.loop(1.0)
     data = loop.run_fast()
     assert loop.safety.tripped is None and len(data) == 1000
-    assert pair.drive.state == "enabled"
+    assert pair.drive.state == "operation enabled"
     assert np.ptp(data[:, CH["theta"]]) > 0.01  # the leg swings; the encoder follows
     pair.rig.disable()
     time.sleep(0.02)  # the drive handles the frame on its own thread
     # quick stop with 0x605A = 2 (the default): the ramp, then switch on disabled, motor off
-    assert pair.drive.state == "switch_on_disabled" and pair.drive.target == 0.0
+    assert pair.drive.state == "switch on disabled" and pair.drive.target == 0.0
 
 
 class NoConsumer(SimulatedDrive):
@@ -104,7 +105,7 @@ def test_refuses_to_enable_without_heartbeat_consumer():
         with pytest.raises(CanSetupError, match=r"Consumer heartbeat time \(0x1016:01\) read "
                            r"back as 0x0, written 0x640032; refusing to enable"):
             p.rig.connect()
-        assert p.drive.state == "switch_on_disabled"
+        assert p.drive.state == "switch on disabled"
     finally:
         p.close()
 
@@ -149,9 +150,9 @@ def test_faults_end_safe(pair, name, inject, words):
     assert trip is not None and trip.code == sf.RIG and re.search(words, trip.detail), trip
     assert data[-1, CH["tau_cmd"]] == 0.0 and pair.rig.tau == 0.0
     deadline = time.monotonic() + 0.2  # the drive takes the quick stop on its own thread
-    while time.monotonic() < deadline and pair.drive.state not in ("quick_stop", "fault"):
+    while time.monotonic() < deadline and pair.drive.state not in ("quick stop active", "fault"):
         time.sleep(0.005)
-    assert pair.drive.target == 0.0 or pair.drive.state in ("quick_stop", "fault")
+    assert pair.drive.target == 0.0 or pair.drive.state in ("quick stop active", "fault")
 
 
 def test_transmit_queue_full(pair, monkeypatch):
@@ -167,17 +168,17 @@ def test_host_loop_frozen_drive_stops_by_itself(pair):
     loop = pair.loop(1.0)
     for _ in range(200):
         loop.tick()
-    assert pair.drive.state == "enabled"
+    assert pair.drive.state == "operation enabled"
     time.sleep(0.12)  # the loop freezes: no RPDO, no SYNC, no host heartbeat
     # 0x6007 = 3 (quick stop) and 0x605A = 2 (then switch on disabled): the motor unpowered
-    assert pair.drive.state == "switch_on_disabled" and pair.drive.target == 0.0
+    assert pair.drive.state == "switch on disabled" and pair.drive.target == 0.0
     assert pair.drive.od[(0x1003, 1)] == struct.pack("<I", 0x8130)  # logged
     for _ in range(5):  # the host back, still asking for torque: the drive stays off
         pair.rig.advance()
-    assert pair.drive.state == "switch_on_disabled" and "EMCY 0x8130" in pair.rig.fault
+    assert pair.drive.state == "switch on disabled" and "EMCY 0x8130" in pair.rig.fault
 
 
-@pytest.mark.parametrize("option,state", [(1, "fault"), (2, "switch_on_disabled")])
+@pytest.mark.parametrize("option,state", [(1, "fault"), (2, "switch on disabled")])
 def test_heartbeat_loss_reaction_follows_0x6007(option, state):
     p = Pair(settings=SETTINGS.model_copy(update={"abort_connection_option": option}))
     try:
@@ -202,7 +203,7 @@ def test_uncoupled_keeps_the_drive_disabled(pair):
     loop = TrialLoop(spec, pair.rig, Controller(DriveModel(), ControllerParams()),
                      Safety(SafetyLimits(), 1e-3), 1e-3)
     data = loop.run_fast()
-    assert pair.drive.state == "ready" and np.all(data[:, CH["tau_cmd"]] == 0.0)
+    assert pair.drive.state == "ready to switch on" and np.all(data[:, CH["tau_cmd"]] == 0.0)
 
 
 def test_idle_keeps_the_drive_alive_and_reports_its_state(pair):
@@ -219,7 +220,7 @@ def test_host_silent_drive_stops_by_itself_then_fault_reset(pair):
     for _ in range(50):
         pair.rig.idle()
     time.sleep(0.12)  # the host loop freezes: no heartbeat for 120 ms (consumer time 50 ms)
-    assert pair.drive.state == "switch_on_disabled" and pair.drive.target == 0.0
+    assert pair.drive.state == "switch on disabled" and pair.drive.target == 0.0
     for _ in range(5):
         pair.rig.idle()
     assert "EMCY 0x8130" in pair.rig.fault
@@ -281,9 +282,9 @@ def test_no_sensor_frames_the_coupled_trial_refuses_naming_them(pair):
     loop.tick()
     trip = loop.safety.tripped
     assert trip is not None and trip.code == sf.RIG and loop.k == 1
-    assert "sensors missing before enabling: torque (frame 0x300" in trip.detail
-    assert "imu (frame 0x310" in trip.detail
-    assert pair.drive.state != "enabled" and pair.drive.target == 0.0
+    assert "sensors missing before enabling: torque (TORQUE.Torque (frame 0x300" in trip.detail
+    assert "imu (IMU.YawRate (frame 0x310" in trip.detail and "0 of ~20 samples" in trip.detail
+    assert pair.drive.state != "operation enabled" and pair.drive.target == 0.0
 
 
 def test_frozen_frames_with_a_stuck_counter_are_stale():
@@ -361,7 +362,7 @@ def _refused(setup, words):
         setup(p)
         with pytest.raises(CanSetupError, match=words):
             p.rig.connect()
-        assert p.drive.state != "enabled" and p.rig.enabled is False
+        assert p.drive.state != "operation enabled" and p.rig.enabled is False
     finally:
         p.close()
 
@@ -461,7 +462,12 @@ def test_bus_load_estimate_and_refusal():
     from exotrial.device.can_rig import bus_load, frame_bits, interpolation_period
 
     assert frame_bits(8) == 135 and frame_bits(0) == 55  # 47 + 64 + 24 stuff bits; SYNC
-    load = bus_load(SETTINGS, 1e-3)
+    assert frame_bits(8, extended=True) == 160  # 67 + 64 + 29 stuff bits: a 29-bit id
+    p = Pair()
+    sensors = p.rig.plan.frames(1e-3, 5e-3)  # the torque frame every SYNC, the IMU's 200 Hz
+    p.close()
+    assert sorted(sensors) == [(2, 1000.0, False), (4, 200.0, False)]
+    load = bus_load(SETTINGS, 1e-3, sensors)
     assert 5000 < load["frames_per_s"] < 5400 and 0.40 < load["share"] < 0.50
     assert interpolation_period(1e-3) == (1, -3) and interpolation_period(2.5e-4) == (25, -5)
     slow = SETTINGS.model_copy(update={"bitrate": 500_000})

@@ -60,7 +60,7 @@ def test_a_vendor_drive_configures_enables_streams_and_stops(vendor):
         with pytest.raises(CanSetupError) as e:
             v.rig.connect()
         assert f"0x{missing[0]:04X}" in str(e.value) and str(eds) in str(e.value)
-        assert v.drive.state == "switch_on_disabled" and v.drive.target == 0.0
+        assert v.drive.state == "switch on disabled" and v.drive.target == 0.0
         print(f"\n{eds.name}: refused: {e.value}")
         return
     info = import_od(str(eds), 1).device_information  # before: once up, the host must
@@ -71,7 +71,7 @@ def test_a_vendor_drive_configures_enables_streams_and_stops(vendor):
     assert od[(0x6061, 0)] == b"\x0a"  # cyclic synchronous torque, confirmed
     assert od[(0x1800, 2)] == b"\x01" and od[(0x1400, 2)] == b"\x01"  # on every SYNC
     v.rig.start_trial(coupled=True, sprint=False)
-    assert v.rig.enabled and v.drive.state == "enabled", v.rig.fault
+    assert v.rig.enabled and v.drive.state == "operation enabled", v.rig.fault
     answered, torques = 0, []
     for k in range(500):
         v.rig.write(0.5 * math.sin(k / 50.0))

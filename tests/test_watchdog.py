@@ -73,7 +73,7 @@ def test_a_fault_reaction_that_does_not_read_back_is_refused():
              settings=LEAN)
     state = connect_refused(p, r"Fault reaction option code \(0x605E:00\) read back as 0x1, "
                             r"written 0x0; refusing to enable")
-    assert state == "switch_on_disabled"
+    assert state == "switch on disabled"
 
 
 def connect_refused(p: Pair, words: str) -> str:
@@ -120,7 +120,7 @@ def test_host_loss_is_measured_and_the_drive_comes_back(settings, state, how):
         assert p.drive.target == 0.0
         assert p.rig.fault is None and p.drive.nmt == "OPERATIONAL", p.rig.fault
         p.rig.start_trial(coupled=True, sprint=False)  # usable again
-        assert p.rig.enabled and p.drive.state == "enabled", p.rig.fault
+        assert p.rig.enabled and p.drive.state == "operation enabled", p.rig.fault
         for _ in range(50):
             p.rig.idle()
             time.sleep(0.001)

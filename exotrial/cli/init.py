@@ -28,7 +28,7 @@ def init_study(folder: Path) -> tuple[list[Path], list[Path]]:
         dest = folder / kind
         dest.mkdir(parents=True, exist_ok=True)
         for src in sorted(src_dir.iterdir()):
-            if src.suffix not in (".yaml", ".json", ".eds"):
+            if src.suffix not in (".yaml", ".json", ".eds", ".dbc"):
                 continue
             target = dest / src.name
             if target.exists():

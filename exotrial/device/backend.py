@@ -72,28 +72,32 @@ class RigBackend(Protocol):
 
 def open_backend(backend: str, truth: PlantTruth, subject: SubjectParams,
                  ctl: ControllerParams, seed: int, can: dict | None = None,
-                 realtime: bool = False, two_axis_imu: bool = False):
+                 realtime: bool = False, two_axis_imu: bool = False,
+                 sensors: dict | None = None, imu_rate_hz: float = 200.0):
     """Build the named backend (imported lazily: the CAN stack only when asked for).
 
     Returns (rig, extra) where extra is the simulated drive for ``can_sim`` (else None).
     In real time a CAN rig waits at most 0.8 periods for the SYNC's answer. ``two_axis_imu``:
-    the IMU frame carries two linear axes (CAN: int16 f_x, f_y in 0.002 m/s², gyro at byte 5)
-    and the rig offers ``imu_linear()``."""
+    the IMU delivers two linear axes and the rig offers ``imu_linear()``. ``sensors``: the rig
+    file's sensor sources (device/sensors/spec.py; what is not named: exotrial's frames)."""
     if backend == "sim":
         from ..sim.rig import SimRig
 
         return SimRig(truth, subject, ctl.dt, seed), None
     if backend not in BACKENDS:
         raise ValueError(f"unknown rig backend {backend!r}; known: {', '.join(BACKENDS)}")
-    from .can_rig import CanRig, CanSettings, can_sim_rig
+    from .can_rig import CanRig, CanSettings
+    from .can_sim import can_sim_rig
 
     settings = CanSettings(**(can or {}))
     if backend == "can_sim":
-        rig, drive = can_sim_rig(settings, truth, subject, ctl.dt, seed, two_axis_imu)
+        rig, drive = can_sim_rig(settings, truth, subject, ctl.dt, seed, two_axis_imu, sensors,
+                                 imu_rate_hz)
     else:
-        rig, drive = CanRig(settings, ctl.dt), None
-        rig.imu_two_axis = two_axis_imu
+        rig, drive = CanRig(settings, ctl.dt, sensors=sensors, two_axis=two_axis_imu,
+                            imu_rate_hz=imu_rate_hz), None
         rig.connect()
+    rig.simulated_time = not realtime
     if realtime:
         rig.reply_timeout_s = min(rig.reply_timeout_s, REPLY_FRACTION * ctl.dt)
     return rig, drive

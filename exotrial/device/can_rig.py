@@ -1,195 +1,108 @@
-"""The real rig over CAN: a CiA 402 drive (canopen) plus torque-sensor and IMU frames.
+"""The real rig over CAN: a CiA 402 drive (canopen) and the lab's own sensors.
 
 Same calls as the simulated rig (``start_trial``, ``read``, ``write``, ``advance``,
-``disable``), so :class:`~exotrial.device.trial.TrialLoop` and the safety run unchanged.
-
-Start-up (:meth:`CanRig.connect`), in the order CiA 301/402 drives require: the bus load
-estimated (refused above 70 %); NMT reset communication (pre-operational); the drive's
-identity (0x1018) read; 0x6502 must list cyclic synchronous torque; by SDO the heartbeat
-producer time, then the drive's reaction to a lost host (drive_watchdog.py: the consumer time
-for the host, and 0x6007 or, on a drive without it, its 0x605E fault reaction; 0x605A and
-0x1029:01 where present; each read back), the interpolation period (the control period);
-each PDO configured as CiA 301 says (COB-ID invalidated, mapping count 0, transmission type
-1 = every SYNC, entries, count, COB-ID valid again) and read back; 0x6060 = 10 and 0x6061
-polled until it shows 10; **refuse to enable** unless all is as written; NMT start; wait for
-the drive's heartbeat. Every SDO abort is reported with the
-object's name, its index and the abort code's meaning.
+``disable``), so :class:`~exotrial.device.trial.TrialLoop` and the safety run unchanged. The
+start-up over SDO is :class:`~exotrial.device.can_startup.CanStartup`; the sensors are what
+the rig file describes (device/sensors: DBC frames, drive objects in TPDO2, CANopen sensor
+nodes, a serial MTi), decoded by :class:`~exotrial.device.sensors.hub.SensorHub`.
 
 Every tick, from the control loop itself (never a background periodic sender that would keep
 the last torque going if the loop froze): RPDO1 (controlword, target torque), SYNC, the host's
-heartbeat; then the TPDO1 answer (statusword, position) and the sensor frames of that SYNC.
-Once the drive is up, the loop's own thread also reads the bus (canopen's receive thread, which
-serves the SDO start-up, is stopped): a frame wakes the loop directly instead of waking a
-receive thread that then wakes the loop, two thread hand-offs that cost more than half of a
-1 ms period on a 2-core machine (issue 12). Frames waiting at a tick are all read then.
+heartbeat; then the TPDO1 answer (statusword, position, torque actual) and the sensor frames of
+that SYNC. Once the drive is up, the loop's own thread also reads the bus (canopen's receive
+thread, which serves the SDO start-up, is stopped): a frame wakes the loop directly instead of
+waking a receive thread that then wakes the loop, two thread hand-offs that cost more than half
+of a 1 ms period on a 2-core machine (issue 12). Frames waiting at a tick are all read then,
+and a serial IMU's waiting bytes.
 
-Faults, each ending in the safe state (quick stop, torque 0) with a message: the drive's
-heartbeat lost, an EMCY, the statusword fault bit, error frames or bus-off, TPDOs lost several
-ticks in a row, the receive thread dead, a transmit that fails (queue full). ``fault`` holds the
-message; the trial loop trips on it the same tick.
+Faults, each ending in the safe state (quick stop, torque 0) with a message: the drive's or a
+sensor node's heartbeat lost, an EMCY (with canopen's description of its code), the statusword
+fault bit, error frames or bus-off, TPDOs lost several ticks in a row, the receive thread dead,
+a transmit that fails (queue full). ``fault`` holds the message; the trial loop trips on it the
+same tick.
 """
 
 from __future__ import annotations
 
-import contextlib
 import hashlib
 import math
 import struct
 import threading
 import time
 from pathlib import Path
-from typing import Literal
 
 import can
 import canopen
-from canopen.objectdictionary import ObjectDictionary, ODVariable, import_od
-from canopen.sdo.exceptions import SdoError
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from canopen.emcy import EmcyError
+from canopen.objectdictionary import ObjectDictionary, import_od
+from pydantic import TypeAdapter
 
 from . import drive_watchdog
+from .can_settings import (  # noqa: F401 - re-exported: the CAN rig's public names
+    OBJECT_NAMES,
+    OPTIONAL_OBJECTS,
+    PRESENCE_SHARE,
+    STATE_TIMEOUT_S,
+    TPDO2,
+    CanSettings,
+    CanSetupError,
+    bus_load,
+    frame_bits,
+    interpolation_period,
+)
+from .can_startup import CanStartup
+from .cia402 import (  # noqa: F401 - cia402_state re-exported
+    CW_ENABLE,
+    CW_FAULT_RESET,
+    CW_QUICK_STOP,
+    CW_SHUTDOWN,
+    CW_SWITCH_ON,
+    SW_FAULT,
+    cia402_state,
+)
+from .sensors.plan import EXTENDED, build_plan
+from .sensors.spec import SensorSource
 
-CW_SHUTDOWN, CW_SWITCH_ON, CW_ENABLE, CW_QUICK_STOP, CW_FAULT_RESET = 0x06, 0x07, 0x0F, 0x02, 0x80
-SW_FAULT = 0x0008
-CST_MODE = 10  # cyclic synchronous torque (CiA 402)
-CST_SUPPORTED = 1 << 9  # 0x6502 bit 9: cyclic synchronous torque mode supported
-MODE_TIMEOUT_S = 0.5  # 0x6061 must show the mode asked for by then
-MAX_BUS_LOAD = 0.70  # above this share of the bit rate the rig refuses (CiA 301 practice)
-PDO_INVALID = 0x80000000  # COB-ID bit 31: the PDO does not exist (configurable)
-RPDO1 = (0x1400, 0x1600, 0x200, (0x60400010, 0x60710010))  # controlword, target torque
-TPDO1 = (0x1800, 0x1A00, 0x180, (0x60410010, 0x60640020, 0x60770010))  # status, position, torque
-#: names of the objects the start-up touches (CiA 301, CiA 402), for messages
-OBJECT_NAMES = {0x1016: "Consumer heartbeat time", 0x1017: "Producer heartbeat time",
-                0x1018: "Identity object", 0x1029: "Error behaviour",
-                0x1400: "RPDO1 communication parameter",
-                0x1600: "RPDO1 mapping parameter", 0x1800: "TPDO1 communication parameter",
-                0x1A00: "TPDO1 mapping parameter", 0x6007: "Abort connection option code",
-                0x605A: "Quick stop option code", 0x605E: "Fault reaction option code",
-                0x6060: "Modes of operation",
-                0x6061: "Modes of operation display", 0x60C2: "Interpolation time period",
-                0x6502: "Supported drive modes"}
-#: what a drive may lack (CiA 301/402 make them optional): without 0x6007 its reaction to a
-#: lost host is its own fault reaction, configured by 0x605E where it has one and verified live
-#: at commissioning (device/drive_watchdog.py); 0x1016 is never optional here
-OPTIONAL_OBJECTS = (0x1029, 0x6007, 0x605A, 0x605E)
-STATE_TIMEOUT_S = 0.1  # a CiA 402 transition the drive has not shown by then is a fault
-AXIS_LSB = 0.002  # m/s² per count: the two-axis IMU frame (rig file imu: two_axis_linear)
-PRESENCE_SHARE = 0.8  # of the frames expected in the presence window, at least this many
-
-
-class CanSettings(BaseModel):
-    """The CAN part of a rig file."""
-
-    model_config = ConfigDict(extra="forbid", frozen=True)
-
-    interface: str = Field("socketcan", description="python-can interface name.")
-    channel: str = Field("can0", description="python-can channel.")
-    bitrate: int = Field(1_000_000, gt=0, description="Bit rate, bit/s.")
-    node_id: int = Field(1, ge=1, le=127, description="Drive node id.")
-    host_id: int = Field(100, ge=1, le=127, description="The host's node id (its heartbeat).")
-    rated_torque_Nm: float = Field(20.0, gt=0, description="Torque at 1000 per mille, at the arm.")
-    counts_per_rev: int = Field(131072, gt=0, description="Position units per revolution.")
-    drive_heartbeat_ms: int = Field(100, ge=10, description="Drive heartbeat producer time.")
-    host_heartbeat_timeout_ms: int = Field(
-        50, ge=5, description="Drive's consumer time for the host heartbeat: the drive stops "
-        "by itself this long after the host loop goes silent.")
-    abort_connection_option: int = Field(
-        3, ge=1, le=3, description="0x6007 on heartbeat loss: 2 disable voltage, 3 quick stop.")
-    torque_frame_id: int = Field(0x300, ge=1, le=0x7FF,
-                                 description="Torque sensor frame (int16, 0.01 N·m); 11-bit id.")
-    imu_frame_id: int = Field(0x310, ge=1, le=0x7FF, description="IMU frame: int16 0.01 rad/s², "
-                              "int16 0.001 rad/s; 11-bit id.")
-    lost_tpdo_limit: int = Field(5, ge=1, description="Consecutive ticks without TPDO -> fault.")
-    reply_timeout_ms: float = Field(0.8, gt=0, description="Wait for the SYNC answer, ms.")
-    imu_period_ms: float = Field(5.0, gt=0, description="The IMU frame's period, ms (MT9 at "
-                                 "200 Hz: 5); sets how many frames the presence check expects.")
-    sensor_counter: bool = Field(False, description="Sensor frames end in a rolling uint8 "
-                                 "counter (torque: byte 2, IMU: byte 4); a repeated or skipped "
-                                 "counter is stale data.")
-    presence_ms: float = Field(100.0, gt=0, description="Before enabling, every sensor the "
-                               "trial needs must deliver frames at its rate for this long.")
-    eds: str | None = Field(
-        None, description="The drive's EDS or DCF file (CiA 306), relative to the rig file. "
-        "Start-up checks it has every object the rig uses, that the drive's identity (0x1018) "
-        "is the EDS's, and names each SDO abort's object from it; its SHA-256 goes into the "
-        "session manifest. can_sim without it: the simulated drive's own EDS.")
-    quick_stop_option: int = Field(
-        2, ge=0, le=8, description="0x605A, what the drive does on a quick stop. Default 2: "
-        "stop on the quick-stop ramp, then switch on disabled (motor unpowered): the leg "
-        "strapped in is left free, never held. 6 would stay in quick stop active.")
-    fault_reaction_option: Literal[0, 2] = Field(
-        0, description="0x605E, for a drive without 0x6007 (its reaction to a lost host is "
-        "then a fault): 0 disable the drive function at once, the motor free (default: the "
-        "leg strapped in is left free, never held), or 2 slow down on the quick-stop ramp; "
-        "either ends in fault, unpowered (CiA 402).")
-    comm_error_behaviour: Literal[0, 2] = Field(
-        0, description="0x1029:01, where the drive has it: the NMT state a communication error "
-        "(the host's heartbeat lost) leads to: 0 pre-operational (default: its PDOs stop, SDO "
-        "stays for diagnosis), 2 stopped. 1 (no change) is not offered.")
-    host_loss_margin_ms: float = Field(
-        50.0, gt=0, description="The host-loss check (exotrial-rig check) passes when the "
-        "drive leaves operation enabled and sends its EMCY within the consumer time "
-        "(host_heartbeat_timeout_ms) + this margin.")
-    commissioned: str | None = Field(
-        None, description="The commissioning record (`exotrial-rig check --out DIR` writes "
-        "commissioning-<date-time>.json), relative to the rig file. Needed for a session on "
-        "a drive without 0x6007: its reaction to a lost host was measured there; the record "
-        "must be of the drive that answers (0x1018 with its serial, the EDS's SHA-256, the "
-        "watchdog as configured).")
-
-    @model_validator(mode="after")
-    def _ids_distinct(self) -> CanSettings:
-        """Sensor frames must not share an id with the drive's or the host's CANopen objects."""
-        if self.host_id == self.node_id:
-            raise ValueError(f"host_id and node_id are both {self.node_id}: the host's heartbeat "
-                             "would pass for the drive's")
-        n = self.node_id
-        taken = {0x000: "NMT", 0x080: "SYNC/EMCY", 0x080 + n: "the drive's EMCY",
-                 0x180 + n: "the drive's TPDO1", 0x200 + n: "the drive's RPDO1",
-                 0x580 + n: "the drive's SDO reply", 0x600 + n: "the drive's SDO request",
-                 0x700 + n: "the drive's heartbeat", 0x700 + self.host_id: "the host's heartbeat"}
-        for name in ("torque_frame_id", "imu_frame_id"):
-            cob = getattr(self, name)
-            if cob in taken:
-                raise ValueError(f"{name} 0x{cob:03x} is {taken[cob]}'s id: choose another")
-        if self.torque_frame_id == self.imu_frame_id:
-            raise ValueError("torque_frame_id and imu_frame_id are the same frame")
-        return self
+SOURCES = TypeAdapter(dict[str, SensorSource | None])
+SERIAL_WAIT_S = 0.005  # simulated time: the longest a tick waits for an overdue MTi packet
 
 
-def cia402_state(statusword: int) -> str:
-    """The CiA 402 state the statusword shows (CiA 402-2, table of statusword bits 0-3, 5, 6)."""
-    sw = statusword
-    for mask, value, name in ((0x4F, 0x00, "not ready to switch on"),
-                              (0x4F, 0x40, "switch on disabled"),
-                              (0x6F, 0x21, "ready to switch on"), (0x6F, 0x23, "switched on"),
-                              (0x6F, 0x27, "operation enabled"), (0x6F, 0x07, "quick stop active"),
-                              (0x4F, 0x0F, "fault reaction active"), (0x4F, 0x08, "fault")):
-        if sw & mask == value:
-            return name
-    return f"unknown (0x{sw:04x})"
-
-
-class CanSetupError(RuntimeError):
-    """The drive could not be brought up safely; the message says what and why."""
-
-
-class CanRig(can.Listener):
+class CanRig(CanStartup, can.Listener):
     name = "can"
 
-    def __init__(self, settings: CanSettings, dt: float, bus: can.BusABC | None = None):
-        self.cfg, self.dt = settings, dt
+    def __init__(self, settings: CanSettings, dt: float, bus: can.BusABC | None = None,
+                 sensors: dict | None = None, two_axis: bool = False,
+                 imu_rate_hz: float = 200.0, serial_ports: dict | None = None):
+        self.cfg, self.dt, self.imu_rate_hz = settings, dt, imu_rate_hz
         #: how long a tick waits for the SYNC's answer; the real-time worker caps it below the
         #: period, so a late answer costs a lost TPDO (counted), never an overrun period
         self.reply_timeout_s = settings.reply_timeout_ms / 1000.0
-        self.bus = bus or can.Bus(interface=settings.interface, channel=settings.channel,
-                                  bitrate=settings.bitrate)
-        self.network = canopen.Network(self.bus)
         #: the drive's object dictionary from its EDS (empty without one: nothing to check)
         self.od = (import_od(settings.eds, settings.node_id) if settings.eds
                    else ObjectDictionary())
+        #: the sensors as the rig file describes them (what is not named: exotrial's frames)
+        self.plan = build_plan(settings, SOURCES.validate_python(sensors or {}), two_axis,
+                               self.od)
+        self.imu_two_axis = two_axis
+        from .sensors.hub import SensorHub
+
+        self.hub = SensorHub(self.plan, dt)
+        self.serial_ports = serial_ports or {}  # port name -> an open port (can_sim's pty)
+        self.bus = bus or can.Bus(interface=settings.interface, channel=settings.channel,
+                                  bitrate=settings.bitrate, **settings.bus_options)
+        self.bus_config = _bus_config(self.bus, settings)
+        self.network = canopen.Network(self.bus)
         self.eds_info = ({"eds": settings.eds, "eds_sha256": hashlib.sha256(
             Path(settings.eds).read_bytes()).hexdigest()} if settings.eds else {})
         self.node = self.network.add_node(canopen.RemoteNode(settings.node_id, self.od))
+        self.sensor_nodes = {nid: self.network.add_node(canopen.RemoteNode(nid, n.od))
+                             for nid, n in self.plan.nodes.items()}
+        self.sensor_identity: dict[int, dict] = {}
+        self._node_hb = dict.fromkeys(self.plan.nodes, time.monotonic())
+        if self.plan.tpdo2:
+            self.hub.add_pdo(TPDO2[2] + settings.node_id, self.plan.tpdo2, "drive TPDO2")
+        for nid, n in self.plan.nodes.items():
+            self.hub.add_pdo(0x180 + nid, n.objects, f"node {nid} TPDO1")
         # its receive thread is stopped once the drive is up: a short cycle lets it finish
         # within 10 ms, well inside the drive's heartbeat consumer time
         self.network.NOTIFIER_CYCLE = 0.01
@@ -200,8 +113,7 @@ class CanRig(can.Listener):
         self.coupled = True
         self.tau = 0.0
         self.statusword = 0
-        self.theta = self.tau_s = self.acc = self.gyro = 0.0
-        self._waited = 0
+        self.theta = self.torque_actual = 0.0
         self._lost = 0
         self._drive_hb = time.monotonic()
         self._imu_theta = 0.0
@@ -211,36 +123,49 @@ class CanRig(can.Listener):
         self._sync_msg = can.Message(arbitration_id=0x080, is_extended_id=False, data=b"")
         self._beat_msg = can.Message(arbitration_id=0x700 + settings.host_id,
                                      is_extended_id=False, data=b"\x05")
-        # freshness: SYNCs sent, and the SYNC count at each sensor's newest good frame
-        self._cycle = self._torque_at = self._imu_at = self._pos_at = 0
+        # freshness: SYNCs sent, and the SYNC count at the drive's newest position
+        self._cycle = self._pos_at = 0
         #: SYNCs whose TPDO has not come yet: the drive answers them in order, so a TPDO is
         #: this tick's answer only once every older one has arrived (a late answer to the
         #: previous SYNC must never pass for this one's: the observer would see the arm stop)
         self._owed = 0
         self._owed_lock = threading.Lock()  # the loop adds, the receive thread takes away
-        self._want_torque = False  # this tick's wait also waits for the torque sensor's frame
-        self._counts = {"torque": 0, "imu": 0}  # good frames received, for the presence check
-        self._last_counter: dict[str, int | None] = {"torque": None, "imu": None}
         self._resetting = False  # a fault reset is under way: the fault bit is expected
         self._reading = False  # the loop reads the bus (after connect), not canopen's thread
         self.simulation = None  # can_sim only: the simulated drive's rig (the subject's world)
+        self.simulated_time = True  # the worker's clock (backend.open_backend sets it)
         self.identity: dict = {}  # 0x1018, read at connect
         self.error_history: list[int] | None = None  # 0x1003, read at connect
-        self.imu_two_axis = False  # the IMU frame carries two linear axes (rig file imu:)
-        self.axes = (0.0, 0.0)
         self.bus_load: dict = {}  # the estimate made at connect
         self.watchdog: dict = {}  # how the drive stops when the host is lost (drive_watchdog)
         self.emcy_log: list[tuple[float, int]] = []  # (monotonic time, code) of each EMCY
         self.drive_nmt: int | None = None  # the NMT state its latest heartbeat reported
+        self._drive_keys = {0x180 + settings.node_id, 0x080 + settings.node_id,
+                            0x700 + settings.node_id}
+        self._node_keys = {0x700 + nid: nid for nid in self.plan.nodes}
+        self._node_keys.update({0x080 + nid: nid for nid in self.plan.nodes})
 
-    # ---- receive thread (python-can notifier) ---------------------------------------------
+    # ---- receive (canopen's thread during connect, the loop's after) ------------------------
     def on_message_received(self, msg: can.Message) -> None:
-        c, a, d = self.cfg, msg.arbitration_id, bytes(msg.data)
+        a, d = msg.arbitration_id, bytes(msg.data)
         if msg.is_error_frame:
             self._set_fault("CAN error frame on the bus")
-        elif a == 0x180 + c.node_id and len(d) >= 6:
+            return
+        key = a | EXTENDED if msg.is_extended_id else a
+        if key in self._drive_keys:
+            self._from_drive(a - self.cfg.node_id, d)
+        elif self.hub.on_frame(key, d):
+            self._answered()
+        elif key in self._node_keys:
+            self._from_sensor_node(a, self._node_keys[key], d)
+
+    def _from_drive(self, function: int, d: bytes) -> None:
+        if function == 0x180 and len(d) >= 6:
             sw, pos = struct.unpack_from("<Hi", d)
-            self.statusword, self.theta = sw, pos * 2 * math.pi / c.counts_per_rev
+            self.statusword, self.theta = sw, pos * 2 * math.pi / self.cfg.counts_per_rev
+            if len(d) >= 8:  # 0x6077, per mille of the rated torque
+                self.torque_actual = (struct.unpack_from("<h", d, 6)[0]
+                                      * self.cfg.rated_torque_Nm / 1000.0)
             with self._owed_lock:
                 self._owed = max(0, self._owed - 1)
                 if self._owed == 0:
@@ -248,61 +173,43 @@ class CanRig(can.Listener):
             self._answered()
             if sw & SW_FAULT and not self._resetting:
                 self._set_fault(f"drive statusword fault bit set (0x{sw:04x})")
-        elif a == c.torque_frame_id and len(d) >= 2 and self._good("torque", d, 2):
-            self.tau_s = struct.unpack_from("<h", d)[0] / 100.0
-            self._torque_at = self._cycle
-            self._answered()
-        elif a == c.imu_frame_id and self.imu_two_axis and len(d) >= 7 and self._good(
-                "imu", d, 4):  # f_x, f_y int16 0.002 m/s²; [counter]; gyro int16 at byte 5
-            f_x, f_y = struct.unpack_from("<hh", d)
-            self.axes = (f_x * AXIS_LSB, f_y * AXIS_LSB)
-            self.gyro = struct.unpack_from("<h", d, 5)[0] / 1000.0
-            self._imu_at = self._cycle
-        elif a == c.imu_frame_id and len(d) >= 4 and self._good("imu", d, 4):
-            acc, gyro = struct.unpack_from("<hh", d)
-            self.acc, self.gyro = acc / 100.0, gyro / 1000.0
-            self._imu_at = self._cycle
-        elif a == 0x080 + c.node_id and len(d) >= 2:
+        elif function == 0x080 and len(d) >= 2:
             code = struct.unpack_from("<H", d)[0]
             if code:
                 self.emcy_log.append((time.monotonic(), code))
                 del self.emcy_log[:-100]
-                self._set_fault(f"drive EMCY 0x{code:04x}")
-        elif a == 0x700 + c.node_id:
+                self._set_fault(f"drive EMCY 0x{code:04x} ({emcy_text(code)})")
+        elif function == 0x700:
             self._drive_hb = time.monotonic()
             self.drive_nmt = d[0] & 0x7F if d else None
             if self._reading and self.drive_nmt not in (5, None) and not self._resetting:
                 state = drive_watchdog.NMT_STATES.get(self.drive_nmt, self.drive_nmt)
                 self._set_fault(f"drive left NMT operational (its heartbeat says {state})")
 
+    def _from_sensor_node(self, a: int, nid: int, d: bytes) -> None:
+        if a & 0x780 == 0x700:
+            self._node_hb[nid] = time.monotonic()
+            state = d[0] & 0x7F if d else None
+            if self._reading and state not in (5, None) and not self._resetting:
+                name = drive_watchdog.NMT_STATES.get(state, state)
+                self._set_fault(f"sensor node {nid} left NMT operational ({name})")
+        elif len(d) >= 2 and struct.unpack_from("<H", d)[0]:
+            code = struct.unpack_from("<H", d)[0]
+            self._set_fault(f"sensor node {nid} EMCY 0x{code:04x} ({emcy_text(code)})")
+
     def _answered(self) -> None:
-        """Wake the tick once its SYNC is answered: the drive's TPDO and, when the torque
-        sensor delivered last tick, its frame too (which arrives first is the bus's choice)."""
-        if self._pos_at == self._cycle and (not self._want_torque
-                                            or self._torque_at == self._cycle):
+        """Wake the tick once its SYNC is answered: the drive's TPDO1 and every sensor frame
+        that answers each SYNC (which arrives first is the bus's choice)."""
+        if self._pos_at == self._cycle and self.hub.complete():
             self._replied = True
             if not self._reading:
                 self._reply.set()
 
-    def _good(self, sensor: str, d: bytes, at: int) -> bool:
-        """A frame is new data unless its rolling counter repeats or skips (when the rig file
-        says the frames carry one)."""
-        if self.cfg.sensor_counter:
-            if len(d) <= at:
-                return False
-            counter, last = d[at], self._last_counter[sensor]
-            self._last_counter[sensor] = counter
-            if last is not None and counter != (last + 1) % 256:
-                return False
-        self._counts[sensor] += 1
-        return True
-
     def sensor_ages(self) -> tuple[float, float, float]:
         """How old the torque sensor's, the IMU's and the drive's position's newest good values
         are, s: the SYNCs sent since each last delivered (0 when it answered the latest)."""
-        c = self._cycle
-        return ((c - self._torque_at) * self.dt, (c - self._imu_at) * self.dt,
-                (c - self._pos_at) * self.dt)
+        hub, dt = self.hub, self.dt
+        return (hub.age("torque") * dt, hub.age("imu") * dt, (self._cycle - self._pos_at) * dt)
 
     def on_error(self, exc: Exception) -> None:
         self._set_fault(f"CAN receive thread died: {exc}")
@@ -310,177 +217,6 @@ class CanRig(can.Listener):
     def _set_fault(self, text: str) -> None:
         if self.fault is None:
             self.fault = text
-
-    # ---- start-up -------------------------------------------------------------------------
-    def connect(self, timeout: float = 2.0) -> None:
-        """Bring the drive up (see the module docstring); CanSetupError says what failed."""
-        c = self.cfg
-        self.bus_load = bus_load(c, self.dt)
-        if self.bus_load["share"] > MAX_BUS_LOAD:
-            raise CanSetupError(f"bus load {self.bus_load['share']:.0%} at {c.bitrate} bit/s "
-                                f"(over {MAX_BUS_LOAD:.0%}): raise the bit rate or the period")
-        self._check_eds()
-        self.node.nmt.send_command(0x82)  # reset communication -> pre-operational
-        time.sleep(0.01)
-        self.identity = self._identity()
-        self._check_identity()
-        self.error_history = self._error_history()
-        supported = self._read(0x6502, 0, "<I")
-        if not supported & CST_SUPPORTED:
-            raise CanSetupError(f"drive {c.node_id}: 0x6502 (supported drive modes) reads "
-                                f"0x{supported:08x}, without cyclic synchronous torque (bit 9)")
-        self._write(0x1017, 0, "<H", c.drive_heartbeat_ms)
-        try:  # 0x1016 and the reaction to a lost host, each read back (drive_watchdog.py)
-            self.watchdog = drive_watchdog.configure(self)
-        except drive_watchdog.WatchdogRefused as e:
-            raise CanSetupError(str(e)) from None
-        value, exponent = interpolation_period(self.dt)
-        self._write(0x60C2, 1, "<B", value)
-        self._write(0x60C2, 2, "<b", exponent)
-        for comm, mapping, base, entries in (RPDO1, TPDO1):
-            self._configure_pdo(comm, mapping, base + c.node_id, entries)
-        self._write(0x6060, 0, "<b", CST_MODE)
-        self._await_mode(CST_MODE)
-        consumer = self._read(0x1016, 1, "<I")  # again, after the PDOs: still the host's
-        if consumer & 0xFFFF != c.host_heartbeat_timeout_ms or consumer >> 16 != c.host_id:
-            raise CanSetupError(f"drive {c.node_id}: heartbeat consumer read back as "
-                                f"0x{consumer:08x}; refusing to enable without it")
-        self.node.nmt.send_command(0x01)  # start
-        self._drive_hb = 0.0
-        deadline = time.monotonic() + timeout
-        while self._drive_hb == 0.0:
-            self._send_cyclic(CW_SHUTDOWN, 0)  # keep our heartbeat going meanwhile
-            if time.monotonic() > deadline:
-                raise CanSetupError(f"drive {c.node_id}: no heartbeat after NMT start")
-            time.sleep(0.005)
-        # from here the loop reads the bus itself (see the module docstring)
-        self.network.notifier.stop(timeout=0.1)
-        self._reading = True
-        self._send_cyclic(CW_SHUTDOWN, 0)
-        self._wait_reply()
-
-    def _configure_pdo(self, comm: int, mapping: int, cob_id: int, entries: tuple) -> None:
-        """CiA 301 order: invalidate, count 0, transmission type 1 (every SYNC), entries, count,
-        validate; then every value read back. By explicit sub-index: canopen's PdoMap.save()
-        (2.4) writes no entry at all into a mapping object of type ARRAY (ZeroErr's eDriver
-        EDS), as its SDO array's length is read from the drive after it has set it to 0."""
-        writes = [(comm, 1, cob_id | PDO_INVALID), (mapping, 0, 0), (comm, 2, 1)]
-        writes += [(mapping, i, e) for i, e in enumerate(entries, 1)]
-        writes += [(mapping, 0, len(entries)), (comm, 1, cob_id)]
-        fmt = {(comm, 1): "<I", (comm, 2): "<B", (mapping, 0): "<B"}
-        for index, sub, value in writes:
-            self._write(index, sub, fmt.get((index, sub), "<I"), value)
-        for index, sub, value in writes[2:]:  # the end state of each (COB-ID valid)
-            got = self._read(index, sub, fmt.get((index, sub), "<I"))
-            if got & (0xFFFFFFFF if (index, sub) != (comm, 1) else 0x800007FF) != value:
-                raise CanSetupError(
-                    f"drive {self.cfg.node_id}: 0x{index:04X}:{sub:02X} read back as "
-                    f"0x{got:x}, written 0x{value:x}: the PDO is not as configured; "
-                    "refusing to enable")
-
-    def _await_mode(self, mode: int) -> None:
-        """0x6061 must follow 0x6060 (canopen's own mode setter only logs on a timeout)."""
-        deadline = time.monotonic() + MODE_TIMEOUT_S
-        shown = self._read(0x6061, 0, "<b")
-        while shown != mode:
-            if time.monotonic() > deadline:
-                raise CanSetupError(f"drive {self.cfg.node_id}: 0x6061 (modes of operation "
-                                    f"display) shows {shown}, not {mode} (cyclic synchronous "
-                                    f"torque), {MODE_TIMEOUT_S * 1000:.0f} ms after 0x6060 "
-                                    f"was set")
-            time.sleep(0.01)
-            shown = self._read(0x6061, 0, "<b")
-
-    def _check_eds(self) -> None:
-        """The EDS must describe every object the start-up and the PDOs use (PDO-mappable
-        where mapped): a drive without them cannot run this rig, an EDS without them is
-        another drive's."""
-        if not len(self.od):
-            return
-        missing = [f"0x{i:04X} ({OBJECT_NAMES[i]})" for i in OBJECT_NAMES
-                   if i not in self.od and i not in OPTIONAL_OBJECTS]
-        if 0x1016 not in self.od:
-            missing[0] += ": nothing would stop the drive if the host died"
-        mapped = [e >> 16 for *_, entries in (RPDO1, TPDO1) for e in entries]
-        missing += [f"0x{i:04X} (PDO-mappable)" for i in mapped
-                    if i not in self.od or not self.od[i].pdo_mappable]
-        if missing:
-            raise CanSetupError(f"drive {self.cfg.node_id}: its EDS ({self.cfg.eds}) lacks "
-                                f"{', '.join(missing)}, which this rig needs: a drive "
-                                f"without them cannot run it (or the EDS is another drive's)")
-
-    def _check_identity(self) -> None:
-        """0x1018 vendor and product must be the EDS's (a wrong EDS, or a wrong drive)."""
-        info = self.od.device_information
-        want = {"vendor_id": info.vendor_number, "product_code": info.product_number}
-        for key, value in want.items():
-            if value is not None and self.identity.get(key, value) != value:
-                raise CanSetupError(
-                    f"drive {self.cfg.node_id}: 0x1018 reads {key.replace('_', ' ')} "
-                    f"0x{self.identity[key]:08X}, its EDS ({self.cfg.eds}) says 0x{value:08X}: "
-                    f"the wrong EDS in the rig file, or another drive at node {self.cfg.node_id}")
-
-    def _identity(self) -> dict:
-        """0x1018: vendor id, product code, revision, serial (for the session manifest and
-        the commissioning record); CiA 301 makes all but the vendor id optional, so those an
-        EDS leaves out (ZeroErr's eDriver has no serial) are not asked for."""
-        fields = ("vendor_id", "product_code", "revision", "serial")
-        ident = self.od.get(0x1018) if len(self.od) else None
-        return {name: self._read(0x1018, i, "<I") for i, name in enumerate(fields, 1)
-                if ident is None or i == 1 or i in ident}
-
-    def _error_history(self) -> list[int] | None:
-        """0x1003, the drive's error history, newest first (None: the drive has no 0x1003,
-        which CiA 301 leaves optional)."""
-        if len(self.od) and 0x1003 not in self.od:
-            return None
-        with self.receiving_sdo():
-            try:
-                n = struct.unpack("<B", self.node.sdo.upload(0x1003, 0)[:1])[0]
-            except SdoError:
-                return None
-            return [self._read(0x1003, i, "<I") for i in range(1, n + 1)]
-
-    @contextlib.contextmanager
-    def receiving_sdo(self):
-        """SDO transfers once the drive is up, between ticks: canopen's SDO client waits on its
-        receive thread, which the loop replaced (see the module docstring), so one runs for the
-        transfer. Keep it short: no host heartbeat goes out meanwhile (the drive's consumer
-        time, 50 ms by default)."""
-        if not self._reading:  # during connect canopen's own thread is running
-            yield
-            return
-        receive = can.Notifier(self.bus, [*self.network.listeners, self], 0.01)
-        self._reading = False
-        try:
-            yield
-        finally:
-            receive.stop(timeout=0.1)
-            self._reading = True
-
-    def _write(self, index: int, sub: int, fmt: str, value: int) -> None:
-        try:
-            self.node.sdo.download(index, sub, struct.pack(fmt, value))
-        except SdoError as e:
-            raise CanSetupError(self._sdo_failed("writing", index, sub, e)) from e
-
-    def _read(self, index: int, sub: int, fmt: str) -> int:
-        try:
-            raw = self.node.sdo.upload(index, sub)
-        except SdoError as e:
-            raise CanSetupError(self._sdo_failed("reading", index, sub, e)) from e
-        size = struct.calcsize(fmt)
-        return struct.unpack(fmt, raw[:size].ljust(size, b"\0"))[0]
-
-    def _sdo_failed(self, doing: str, index: int, sub: int, e: Exception) -> str:
-        name = OBJECT_NAMES.get(index, "object")
-        if index in self.od:  # the EDS's name, down to the sub-index
-            obj = self.od[index]
-            name = obj.name
-            if not isinstance(obj, ODVariable):
-                with contextlib.suppress(KeyError):
-                    name = f"{obj.name}: {obj[sub].name}"
-        return f"drive {self.cfg.node_id}: {doing} {name} (0x{index:04X}:{sub:02X}) failed: {e}"
 
     # ---- the rig interface ----------------------------------------------------------------
     def start_trial(self, coupled: bool, sprint: bool) -> None:
@@ -498,24 +234,29 @@ class CanRig(can.Listener):
         self.enabled = coupled
 
     def _sensors_present(self, coupled: bool) -> bool:
-        """Before a trial (drive still off): every sensor it needs delivers frames at its rate
-        for ``presence_ms``; otherwise a fault naming the missing ones (the trial refuses)."""
-        c = self.cfg
+        """Before a trial (drive still off): every sensor it needs delivers samples at its
+        rate for ``presence_ms``; otherwise a fault naming the missing ones (the trial
+        refuses)."""
+        c, hub = self.cfg, self.hub
         cycles = max(1, round(c.presence_ms / 1000.0 / self.dt))
-        before = dict(self._counts)
+        before = dict(hub.samples)
         for _ in range(cycles):
             self._send_cyclic(CW_SHUTDOWN, 0)
             self._wait_reply()
-        got = {k: self._counts[k] - before[k] for k in before}
-        want = {"torque": cycles, "imu": cycles * self.dt * 1000.0 / c.imu_period_ms}
+        got = {g: hub.samples[g] - before[g] for g in before}
+        want = {"torque": cycles, "imu": cycles * self.dt * self.imu_rate_hz}
         needed = ("torque", "imu") if coupled else ("imu",)
-        ids = {"torque": c.torque_frame_id, "imu": c.imu_frame_id}
-        missing = [f"{k} (frame 0x{ids[k]:03x}: {got[k]} of ~{want[k]:.0f} in {c.presence_ms:.0f}"
-                   f" ms)" for k in needed if got[k] < PRESENCE_SHARE * want[k]]
+        missing = [f"{g} ({self._feeds(g)}: {got[g]} of ~{want[g]:.0f} samples in "
+                   f"{c.presence_ms:.0f} ms)" for g in needed if got[g] < PRESENCE_SHARE * want[g]]
         if missing:
+            why = {k: v for k, v in hub.rejected.items()}
             self._set_fault("sensors missing before enabling: " + ", ".join(missing)
-                            + "; check their power, cables and frame ids in the rig file")
+                            + "; check their power, cables and the rig file's sensors"
+                            + (f" (rejected: {why})" if why else ""))
         return not missing
+
+    def _feeds(self, group: str) -> str:
+        return "; ".join(self.plan.channels[q].where for q in self.plan.groups[group])
 
     def _reach(self, controlword: int, state: str, timeout: float = STATE_TIMEOUT_S) -> bool:
         """Send ``controlword`` (zero torque) each cycle until the statusword shows ``state``;
@@ -533,10 +274,12 @@ class CanRig(can.Listener):
         return False
 
     def read(self) -> tuple[float, float, float, float]:
+        v = self.hub.value
+        gyro, acc = v["gyro"], v.get("acc", 0.0)
         if not self.coupled:  # the IMU on the ankle: angle by integrating its gyroscope
-            self._imu_theta += self.dt * (self.gyro - self._imu_theta / 20.0)
-            return self._imu_theta, 0.0, self.acc, self.gyro
-        return self.theta, self.tau_s, self.acc, self.gyro
+            self._imu_theta += self.dt * (gyro - self._imu_theta / 20.0)
+            return self._imu_theta, 0.0, acc, gyro
+        return self.theta, v["torque"], acc, gyro
 
     def host_loss(self) -> dict:
         """Commissioning: the drive's own reaction to a lost host, measured (drive_watchdog)."""
@@ -549,7 +292,8 @@ class CanRig(can.Listener):
 
     def imu_linear(self) -> tuple[float, float]:
         """The two-axis IMU's newest sample (f_x, f_y), m/s²."""
-        return self.axes
+        v = self.hub.value
+        return v["acc_t"], v["acc_r"]
 
     def write(self, tau: float) -> None:
         self.tau = tau if self.enabled and self.fault is None else 0.0
@@ -592,7 +336,9 @@ class CanRig(can.Listener):
         if self.simulation is not None:  # can_sim: the simulated world waits between trials
             self.simulation.idle()
         self.advance()
-        return {"theta": self.theta, "tau_s": self.tau_s, "acc": self.acc, "gyro": self.gyro,
+        v = self.hub.value
+        return {"theta": self.theta, "tau_s": v["torque"], "acc": v.get("acc", 0.0),
+                "gyro": v["gyro"], "torque_drive": self.torque_actual,
                 "drive": cia402_state(self.statusword), "statusword": self.statusword,
                 "heartbeat_age_ms": (time.monotonic() - self._drive_hb) * 1000.0,
                 "bus": self.bus.state.name}
@@ -606,10 +352,13 @@ class CanRig(can.Listener):
         with self._owed_lock:  # a fresh start: answers lost before the fault are not owed
             self._owed = 0
         self._drive_hb = time.monotonic()  # a fresh window to hear the drive's heartbeat
+        self._node_hb = dict.fromkeys(self._node_hb, self._drive_hb)
         try:
             # NMT start: a lost host may have left it pre-operational or stopped (0x1029);
             # to a drive already operational it changes nothing (CiA 301)
             self.node.nmt.send_command(0x01)
+            for node in self.sensor_nodes.values():
+                node.nmt.send_command(0x01)
             self.drive_nmt = None  # unknown until its next heartbeat
             self._send_cyclic(0x0000, 0)  # bit 7 low, then high: the rising edge
             self._wait_reply()
@@ -631,6 +380,8 @@ class CanRig(can.Listener):
 
     def close(self) -> None:
         self.disable()
+        for feed in self.hub.serial:
+            feed.close()
         self.network.disconnect()
 
 
@@ -639,7 +390,7 @@ class CanRig(can.Listener):
         c = self.cfg
         self._reply.clear()
         self._replied = False
-        self._want_torque = self._torque_at == self._cycle
+        self.hub.begin_cycle()
         with self._owed_lock:
             # that many owed: they are lost, not late. The loop has gone as many ticks without
             # a fresh angle and faults on the same tick (the lost-TPDO limit), so an old answer
@@ -668,6 +419,9 @@ class CanRig(can.Listener):
                 break
         while self._receive(0.0):  # whatever else has arrived (the IMU's frame, heartbeats)
             pass
+        # a serial IMU's bytes, if any wait (in simulated time, waited for once overdue)
+        self.hub.poll(SERIAL_WAIT_S if self.simulated_time and self.hub.serial
+                      and self.hub.age("imu") * self.dt * self.imu_rate_hz > 1.0 else 0.0)
         return self._pos_at == self._cycle
 
     def _receive(self, timeout: float) -> bool:
@@ -688,67 +442,27 @@ class CanRig(can.Listener):
         return True
 
     def _check_drive_heartbeat(self) -> None:
-        silent = time.monotonic() - self._drive_hb
+        now = time.monotonic()
+        silent = now - self._drive_hb
         if silent > 3 * self.cfg.drive_heartbeat_ms / 1000.0:
             self._set_fault(f"drive heartbeat lost ({silent * 1000:.0f} ms)")
+        for nid, seen in self._node_hb.items():
+            if now - seen > 3 * self.plan.nodes[nid].heartbeat_ms / 1000.0:
+                self._set_fault(f"sensor node {nid}'s heartbeat lost "
+                                f"({(now - seen) * 1000:.0f} ms)")
 
 
-def interpolation_period(dt: float) -> tuple[int, int]:
-    """0x60C2 for a period dt: (value, exponent) with dt = value · 10^exponent s (CiA 402)."""
-    for exponent in (-3, -4, -5, -6):
-        value = dt / 10.0**exponent
-        if abs(value - round(value)) < 1e-6 and 1 <= round(value) <= 255:
-            return round(value), exponent
-    raise CanSetupError(f"control period {dt} s cannot be written to 0x60C2")
+def emcy_text(code: int) -> str:
+    """canopen's description of an EMCY error code (CiA 301's table, by its error class)."""
+    return EmcyError(code, 0, b"", 0.0).get_desc() or "no description in CiA 301's table"
 
 
-def frame_bits(data_bytes: int) -> int:
-    """Bits on the wire of a standard (11-bit id) data frame, with worst-case bit stuffing:
-    47 bits of frame overhead and 8 per data byte, one stuff bit per 4 of the 34 + 8n that
-    can be stuffed (CAN 2.0A; the usual worst-case estimate)."""
-    return 47 + 8 * data_bytes + (34 + 8 * data_bytes - 1) // 4
-
-
-def bus_load(c: CanSettings, dt: float) -> dict:
-    """The rig's estimated bus traffic: frames and bits per second and their share of the
-    bit rate. Per period: RPDO1 (4 bytes), SYNC (0), host heartbeat (1), TPDO1 (8), the
-    torque-sensor frame (2, +1 with a counter); the IMU frame (4, +1) at its own rate and the
-    drive's heartbeat (1) at its producer time."""
-    extra = 1 if c.sensor_counter else 0
-    per_period = [4, 0, 1, 8, 2 + extra]
-    rate = 1.0 / dt
-    frames = len(per_period) * rate + 1000.0 / c.imu_period_ms + 1000.0 / c.drive_heartbeat_ms
-    bits = (sum(frame_bits(n) for n in per_period) * rate
-            + frame_bits(4 + extra) * 1000.0 / c.imu_period_ms
-            + frame_bits(1) * 1000.0 / c.drive_heartbeat_ms)
-    return {"frames_per_s": frames, "bits_per_s": bits, "share": bits / c.bitrate}
-
-
-def can_sim_rig(settings: CanSettings, truth, subject, dt: float, seed: int,
-                two_axis_imu: bool = False):
-    """The CAN rig code against a simulated CiA 402 drive on an in-process link (can_link).
-
-    A dry run of the whole CAN path (start-up, PDOs, SYNC, heartbeats) with nobody on the rig.
-    The simulated drive is built from the rig file's EDS (by default the project's own drive),
-    so a lab can dry-run its own drive's object dictionary; the host checks it against it.
-    Returns (rig, simulated drive).
-    """
-    from ..sim.can_drive import SimulatedDrive
-    from ..sim.can_link import link
-    from ..sim.drive_eds import EDS_PATH
-    from ..sim.rig import SimRig
-
-    if not settings.eds:
-        settings = settings.model_copy(update={"eds": str(EDS_PATH)})
-    host, peer = link(f"exotrial-can-sim-{id(settings)}")
-    sim = SimRig(truth, subject, dt, seed)
-    drive_sim = SimulatedDrive(peer, sim, settings.node_id,
-                               {"torque": settings.torque_frame_id, "imu": settings.imu_frame_id},
-                               settings.rated_torque_Nm, settings.counts_per_rev,
-                               counter=settings.sensor_counter, two_axis_imu=two_axis_imu,
-                               eds=Path(settings.eds))  # the rig file's drive, simulated
-    rig = CanRig(settings, dt, bus=host)
-    rig.imu_two_axis = two_axis_imu
-    rig.simulation = sim
-    rig.connect()
-    return rig, drive_sim
+def _bus_config(bus: can.BusABC, c: CanSettings) -> dict:
+    """The bus as python-can resolved it (for the manifest): interface, channel, bit rate and
+    the interface options passed through, plus what the bus reports of itself."""
+    info = {"interface": c.interface, "channel": c.channel, "bitrate": c.bitrate,
+            "options": dict(c.bus_options), "channel_info": getattr(bus, "channel_info", "")}
+    protocol = getattr(bus, "protocol", None)
+    if protocol is not None:
+        info["protocol"] = getattr(protocol, "name", str(protocol))
+    return info

@@ -36,5 +36,6 @@ def worker_config(rig: RigFile, ctl: ControllerParams, limits: SafetyLimits, see
                         rig.backend, can=rig.can.model_dump() if rig.can else None,
                         truth=rig.plant_truth().model_dump(), rig_file=rig_file,
                         nobody=nobody, imu=rig.imu.model_dump(),
+                        sensors=rig.sensors.sources() or None,
                         commissioning=read_record(record_file) if record_file else None,
                         commissioning_file=record_file or "", realtime_cpu=rig.realtime.cpu)

@@ -12,7 +12,9 @@ from ..control.params import DriveModel
 from ..protocol.bundled import resolve
 from ..protocol.loader import model_vocabulary, read_text, validate_text
 from ..sim.truth import PlantTruth
-from .can_rig import CanSettings
+from .can_settings import CanSettings
+from .sensors.dbc import SensorFileError
+from .sensors.spec import CanopenNode, SensorSource
 
 
 class SimSection(BaseModel):
@@ -35,10 +37,35 @@ class SimSection(BaseModel):
 
 
 class SensorLimits(BaseModel):
-    """How old a sensor's newest value may be before the loop trips SENSOR_STALE, and how far
-    the sensors may disagree with each other before it trips SENSOR_IMPLAUSIBLE."""
+    """Where each sensor quantity comes from (CAN rigs: device/sensors/spec.py), how old its
+    newest value may be before the loop trips SENSOR_STALE, and how far the sensors may
+    disagree with each other before it trips SENSOR_IMPLAUSIBLE."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)
+
+    torque: SensorSource | None = Field(
+        None, description="The torque sensor's source (CAN rigs): {source: can, signal: "
+        "MSG.SIG} (a DBC signal), {source: drive, object: '0x3160:01', scale: ...} (a drive "
+        "object in TPDO2), {source: canopen, node_id: ..., eds: ..., object: ..., scale: ...} "
+        "(a CANopen sensor node). None: exotrial's torque frame (can.torque_frame_id).")
+    gyro: SensorSource | None = Field(
+        None, description="The IMU's rate of turn about the knee axis (rad/s after "
+        "conversion): any source form, or {source: serial, port: ..., data: rate_of_turn, "
+        "axis: z} (an Xsens MTi). None: exotrial's IMU frame.")
+    acc: SensorSource | None = Field(
+        None, description="imu mode angular: the IMU's angular acceleration (rad/s²). None: "
+        "exotrial's IMU frame.")
+    acc_t: SensorSource | None = Field(
+        None, description="imu mode two_axis_linear: the sensor's x axis (tangential at "
+        "imu.mount_deg 0), m/s². None: exotrial's two-axis IMU frame.")
+    acc_r: SensorSource | None = Field(
+        None, description="imu mode two_axis_linear: the sensor's y axis (radial, outward, "
+        "at imu.mount_deg 0), m/s². None: exotrial's two-axis IMU frame.")
+
+    def sources(self) -> dict:
+        """The named sources, as plain data (for the worker and the manifest)."""
+        return {q: getattr(self, q).model_dump() for q in ("torque", "gyro", "acc", "acc_t",
+                                                          "acc_r") if getattr(self, q)}
 
     torque_max_age_periods: float = Field(
         3.0, gt=0, description="Torque sensor, control periods. One lost frame is tolerated; "
@@ -170,11 +197,22 @@ def load_rig(path: str | Path) -> RigFile:
     text = read_text(path, "rig file")
     base = path.resolve().parent
     rig = validate_text(text, str(path), RigFile, model_vocabulary(RigFile),
-                        semantic=lambda r: _eds_problems(r, base))
-    if rig.can is not None:  # relative paths: from the rig file's folder
+                        semantic=lambda r: _eds_problems(r, base) or _sensor_problems(r, base))
+    return _absolute(rig, base)
+
+
+def _absolute(rig: RigFile, base: Path) -> RigFile:
+    """Relative paths (the drive's EDS, the DBC, the commissioning record, a sensor node's
+    EDS) from the rig file's folder."""
+    if rig.can is not None:
         paths = {k: str((base / getattr(rig.can, k)).resolve())
-                 for k in ("eds", "commissioned") if getattr(rig.can, k)}
+                 for k in ("eds", "commissioned", "dbc") if getattr(rig.can, k)}
         rig = rig.model_copy(update={"can": rig.can.model_copy(update=paths)})
+    nodes = {q: src.model_copy(update={"eds": str((base / src.eds).resolve())})
+             for q in ("torque", "gyro", "acc", "acc_t", "acc_r")
+             if isinstance(src := getattr(rig.sensors, q), CanopenNode)}
+    if nodes:
+        rig = rig.model_copy(update={"sensors": rig.sensors.model_copy(update=nodes)})
     return rig
 
 
@@ -205,6 +243,35 @@ def _eds_problems(rig: RigFile, base: Path) -> list[tuple]:
     if not rig.can.eds:
         return problems
     return problems + _eds_problem(rig, base)
+
+
+def sensor_plan(rig: RigFile):
+    """The rig's sensor plan (device/sensors/plan.py) from a loaded rig file (paths absolute);
+    None for a simulated rig. SensorFileError says what to fix."""
+    if rig.backend == "sim":
+        if rig.sensors.sources():
+            raise SensorFileError("sensors: sources are for CAN rigs (backend can or can_sim); "
+                                  "the simulated rig has its own sensors", ("backend",))
+        return None
+    from ..sim.drive_eds import EDS_PATH
+    from .sensors.plan import build_plan
+
+    can = rig.can or CanSettings()
+    eds = can.eds or (str(EDS_PATH) if rig.backend == "can_sim" else None)
+    od = import_od(eds, can.node_id) if eds else None
+    named = {q: getattr(rig.sensors, q) for q in rig.sensors.sources()}
+    return build_plan(can, named, rig.imu.mode == "two_axis_linear", od)
+
+
+def _sensor_problems(rig: RigFile, base: Path) -> list[tuple]:
+    """Each sensor description must resolve: the DBC parses, its messages and signals exist,
+    units convert, objects are in their EDS and mappable, TPDOs within 64 bits."""
+    try:
+        sensor_plan(_absolute(rig, base))
+    except SensorFileError as e:
+        return [(e.loc or ("sensors",), str(e), "a sensor the rig can decode (README: "
+                 "'Connecting your sensors')", "")]
+    return []
 
 
 def _eds_problem(rig: RigFile, base: Path) -> list[tuple]:

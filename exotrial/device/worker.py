@@ -75,6 +75,7 @@ class WorkerConfig:
     rig_file: str = ""  # named in the message when the rig cannot be brought up
     nobody: bool = False  # commissioning: nobody on the rig (simulated: no subject, brace open)
     imu: dict | None = None  # ImuSettings: angular (default) or two_axis_linear
+    sensors: dict | None = None  # the rig file's sensor sources (CAN rigs: device/sensors)
     watchdog_s: float = WATCHDOG_S
     max_period_s: float = MAX_PERIOD_S  # one period longer than this trips DEADLINE
     max_late_per_1000: int = MAX_LATE_PER_1000
@@ -159,7 +160,8 @@ class Worker:
         self.rig, self._drive_sim = open_backend(cfg.backend, truth, subject,
                                                  self.params, cfg.seed, cfg.can,
                                                  realtime=cfg.clock == "realtime",
-                                                 two_axis_imu=two_axis)
+                                                 two_axis_imu=two_axis, sensors=cfg.sensors,
+                                                 imu_rate_hz=model.imu_rate_hz)
         if "sensor_drop" in cfg.inject:  # a sensor delivers nothing new from a trial time on
             self._drop_sensor(cfg.inject["sensor_drop"], cfg.inject["sensor_drop_at_s"])
         if "drive_errors" in cfg.inject and self._drive_sim is not None:
@@ -178,9 +180,13 @@ class Worker:
         #: the computer as the loop got it (host_timing): pinned, memory locked, gc frozen
         self.host = (host_timing.pin_and_lock(cfg.realtime_cpu) if cfg.clock == "realtime"
                      else {"cpu": None})
+        plan = getattr(self.rig, "plan", None)
         self.came_up = {"drive_identity": getattr(self.rig, "identity", {}),
                         "eds": getattr(self.rig, "eds_info", {}),
-                        "watchdog": getattr(self.rig, "watchdog", {})}
+                        "watchdog": getattr(self.rig, "watchdog", {}),
+                        "sensors": plan.manifest() if plan is not None else {},
+                        "sensor_nodes": getattr(self.rig, "sensor_identity", {}),
+                        "bus": getattr(self.rig, "bus_config", {})}
         #: a session (not commissioning) on a drive that needs a commissioning record and has
         #: no matching one: every trial is refused with this line
         self.refusal = "" if cfg.nobody else drive_watchdog.commissioning_problem(

@@ -173,12 +173,14 @@ class SessionRunner:
 
     def _record_rig(self, info: dict) -> None:
         """The rig as it came up (CAN: the drive's 0x1018 identity, its EDS and the EDS's
-        SHA-256, the bus load estimate, how it stops on host loss and, for a drive without
+        SHA-256, the bus load estimate, the resolved bus configuration, each sensor's source
+        and the DBC's path and SHA-256, how it stops on host loss and, for a drive without
         0x6007, the commissioning record that measured it; the loop's computer) goes into
         the manifest: which drive ran this session's trials, and why it was safe to."""
         store = self.s.store
         came_up = {k: info[k] for k in ("drive_identity", "eds", "bus_load", "watchdog",
-                                        "commissioning", "host") if info.get(k)}
+                                        "commissioning", "host", "sensors", "sensor_nodes",
+                                        "bus") if info.get(k)}
         if came_up and store.manifest.get("rig_came_up") != came_up:
             store.manifest["rig_came_up"] = came_up
             store.save_manifest()

@@ -10,8 +10,9 @@ a mode 0x6502 lists; follows NMT (reset communication restores the communication
 defaults); consumes the host's heartbeat (and faults, torque off, EMCY 0x8130, when it stops);
 produces its own heartbeat; runs the CiA 402 state machine in cyclic synchronous torque mode
 (quick stop as 0x605A says); takes RPDO1 (controlword, target torque) and answers each SYNC
-with TPDO1 (statusword, position, torque actual) plus the torque-sensor and IMU frames, with
-the physics of :class:`~exotrial.sim.rig.SimRig` (the same plant and simulated subject)
+with TPDO1 (statusword, position, torque actual), TPDO2 as the host mapped it (an analog
+input's live value) and the rig's sensors as the rig file describes them (sim/sensor_outputs.py:
+DBC frames, drive objects, CANopen sensor nodes, a serial MTi), with the physics of :class:`~exotrial.sim.rig.SimRig` (the same plant and simulated subject)
 advanced one period per SYNC. Faults can be injected: stop heartbeating, send an EMCY, raise
 the statusword fault bit, go silent, drop TPDOs, answer one SYNC late, never follow 0x6060.
 """
@@ -22,123 +23,36 @@ import math
 import struct
 import threading
 import time
-from collections import deque
 from pathlib import Path
 
 import can
 import canopen
 from canopen.objectdictionary import import_od
-from canopen.objectdictionary.datatypes import NUMBER_TYPES, VISIBLE_STRING
 from canopen.sdo.exceptions import SdoAbortedError
 
+from ..device.cia402 import MODE_BITS, STATUSWORD, SW_FAULT, transition
+from .canopen_slave import (  # noqa: F401 - device_values, DriveValues: the drive's own
+    ABORT,
+    NMT_CODE,
+    NMT_COMMAND,
+    DriveValues,
+    PdoRules,
+    _Replies,
+    device_values,
+)
 from .drive_eds import EDS_PATH
 from .rig import SimRig
+from .sensor_outputs import SensorOutputs, frame
 
-SW_FAULT = 0x0008
-#: 0x6502 bit of each mode of operation (CiA 402): PP, PV, TQ, HM, IP, CSP, CSV, CST
-MODE_BITS = {1: 0, 3: 2, 4: 3, 6: 5, 7: 6, 8: 7, 9: 8, 10: 9}
-PDO_OBJECTS = (0x1400, 0x1600, 0x1800, 0x1A00)
-ABORT = {"access": 0x06010000, "state": 0x08000022,  # the refusals canopen does not make
-         "not_mappable": 0x06040041, "too_long": 0x06040042}
-#: the NMT state a heartbeat reports (CiA 301)
-NMT_CODE = {"OPERATIONAL": 5, "STOPPED": 4, "PRE-OPERATIONAL": 127}
-# statusword per CiA 402 state (low bits)
-SW = {"switch_on_disabled": 0x0040, "ready": 0x0021, "switched_on": 0x0023,
-      "enabled": 0x0027, "quick_stop": 0x0007, "fault": 0x0008}
-
-
-def device_values(od) -> None:
-    """Give a value to every object whose EDS leaves it to the device (no DefaultValue):
-    a vendor's EDS describes a family of drives, so maxon's EPOS4 EDS, for one, has none for
-    0x1018 or 0x6502. The identity comes from the EDS's [DeviceInfo] (serial 1); 0x6502 lists
-    the one mode this drive runs, cyclic synchronous torque (bit 9); every other object reads
-    0 (a number) or empty (a string or domain) until written."""
-    info = od.device_information
-    identity = {1: info.vendor_number, 2: info.product_number, 3: info.revision_number, 4: 1}
-    for obj in od.values():
-        variables = obj.values() if hasattr(obj, "values") else [obj]
-        for var in variables:
-            if var.value is not None or var.default is not None:
-                continue
-            if (var.index, var.subindex) == (0x6502, 0):
-                var.default = 1 << MODE_BITS[10]
-            elif var.index == 0x1018 and var.subindex in identity:
-                var.default = identity[var.subindex] or 0
-            elif var.data_type in NUMBER_TYPES:
-                var.default = 0
-            else:
-                var.default = "" if var.data_type == VISIBLE_STRING else b""
-
-
-class DriveValues:
-    """The drive's object values as ``(index, sub) -> bytes``, held by its canopen LocalNode:
-    what an SDO wrote, else the EDS's default. Reset communication forgets what was written
-    to the communication objects (0x1000-0x1FFF): they are back at their EDS defaults."""
-
-    def __init__(self, node: canopen.LocalNode):
-        self.node = node
-        # every SYNC reads ten objects (PDO validity and mapping, 0x1800's type); canopen's
-        # lookup costs ~10 µs each, so values are kept until anything is written
-        self._cache: dict[tuple[int, int], bytes] = {}
-        self.version = 0  # counts the writes, for what the drive derives from the values
-        set_data = node.set_data
-
-        def stored(*args, **kwargs) -> None:  # an SDO download (after the drive's checks)
-            try:
-                set_data(*args, **kwargs)
-            finally:
-                self._written()
-
-        node.set_data = stored
-
-    def __getitem__(self, key: tuple[int, int]) -> bytes:
-        value = self._cache.get(key)
-        if value is None:
-            value = self._cache[key] = self.node.get_data(*key)
-        return value
-
-    def __setitem__(self, key: tuple[int, int], value: bytes) -> None:
-        self.node.data_store.setdefault(key[0], {})[key[1]] = bytes(value)
-        self._written()
-
-    def _written(self) -> None:
-        self._cache.clear()
-        self.version += 1
-
-    def reset_communication(self) -> None:
-        # the error history (0x1003) is kept, as drives keep it in non-volatile memory
-        for index in [i for i in self.node.data_store if 0x1000 <= i < 0x2000 and i != 0x1003]:
-            del self.node.data_store[index]
-        self._written()
-
-
-class _Replies:
-    """What canopen's SDO server and NMT slave send through: the drive's own ``send`` (so
-    an injected silence silences them too). Heartbeats come from the drive's own producer
-    on its own clock, so canopen's periodic heartbeat task is not started."""
-
-    def __init__(self, drive: SimulatedDrive):
-        self.drive = drive
-
-    def send_message(self, can_id: int, data, remote: bool = False) -> None:
-        self.drive.send(can_id, bytes(data))
-
-    def send_periodic(self, *args, **kwargs):
-        return _NoTask()
-
-
-class _NoTask:
-    def stop(self) -> None:
-        """Nothing runs."""
-
-
-class SimulatedDrive(can.Listener):
-    def __init__(self, bus: can.BusABC, rig: SimRig, node_id: int, sensor_ids: dict,
-                 rated_torque_Nm: float, counts_per_rev: int, counter: bool = False,
-                 two_axis_imu: bool = False,
-                 eds: Path | None = None):
+class SimulatedDrive(PdoRules, can.Listener):
+    def __init__(self, bus: can.BusABC, rig: SimRig, node_id: int, rated_torque_Nm: float,
+                 counts_per_rev: int, outputs: SensorOutputs, eds: Path | None = None):
         self.bus, self.rig, self.id = bus, rig, node_id
-        self.sensor_ids, self.rated, self.cpr = sensor_ids, rated_torque_Nm, counts_per_rev
+        self.rated, self.cpr = rated_torque_Nm, counts_per_rev
+        #: the rig's sensors as the rig file describes them (sim/sensor_outputs.py)
+        self.outputs = outputs
+        #: the live values of inputs mapped into TPDO2 (an analog input), by (index, sub)
+        self.inputs: dict[tuple[int, int], bytes] = {}
         #: canopen's LocalNode holds the object dictionary loaded from the drive's EDS and
         #: serves SDO (expedited and segmented) with canopen's own checks: unknown object
         #: 0x06020000, read-only 0x06010002, wrong length 0x06070010; this drive's rules are
@@ -151,21 +65,14 @@ class SimulatedDrive(can.Listener):
         self.od = DriveValues(self.node)
         self._mapped_at: dict[int, tuple[int, bool]] = {}  # (od.version, valid and mapped)
         self.nmt = "PRE-OPERATIONAL"
-        self.state = "switch_on_disabled"
+        self.state = "switch on disabled"
         self.target = 0.0
         self.host_seen = None  # time of the last host heartbeat (bus time)
         self.t = 0.0
         self.emcy: list[int] = []
         self.fault_reaction: int | None = None  # the 0x605E option of the latest fault
         self.inject: set[str] = set()
-        #: sensor frames: "stop" (none sent), "freeze" (the same bytes again, counter stuck) or
-        #: "delay:N" (N frames late) from trial time ``at`` s: {"torque": ("stop", 0.5)}
-        self.sensor_faults: dict[str, tuple[str, float]] = {}
-        self.counter = counter
-        self.two_axis_imu = two_axis_imu  # the IMU frame: two linear axes, gyro at byte 5
-        self._n = {"torque": 0, "imu": 0}
-        self._sent: dict[str, bytes] = {}
-        self._history: dict[str, deque] = {}  # recent values, for "delay:N"
+        self.two_axis_imu = "acc_t" in outputs.plan.channels
         self._syncs = 0
         self.lock = threading.Lock()
         self._alive = True
@@ -183,15 +90,16 @@ class SimulatedDrive(can.Listener):
         self._watch = threading.Thread(target=self._consumer, daemon=True)
         self._watch.start()
 
-    def _has(self, index: int) -> bool:
-        """The drive has this object (a vendor's EDS may leave out what CiA 301 makes
-        optional, the heartbeat objects included)."""
-        return index in self.node.object_dictionary
+    @property
+    def sensor_faults(self) -> dict[str, tuple[str, float]]:
+        """Sensor faults from trial time ``at`` s, e.g. {"torque": ("stop", 0.5)}: "stop",
+        "freeze", "delay:N", "counter", "invalid" (sim/sensor_outputs.py)."""
+        return self.outputs.faults
 
-    def _u(self, index: int, sub: int, fmt: str = "<I") -> int:
-        raw = self.od[(index, sub)]
-        size = struct.calcsize(fmt)
-        return struct.unpack(fmt, raw[:size].ljust(size, b"\0"))[0]
+    @sensor_faults.setter
+    def sensor_faults(self, faults: dict) -> None:
+        self.outputs.faults.clear()
+        self.outputs.faults.update(faults)
 
     def _consumer(self) -> None:
         """Heartbeat consumer on the drive's own clock: the host silent -> fault, torque off.
@@ -222,12 +130,17 @@ class SimulatedDrive(can.Listener):
 
     # ---- bus ------------------------------------------------------------------------------
     def send(self, arb: int, data: bytes) -> None:
+        self.send_frame(arb, data)
+
+    def send_frame(self, key: int, data: bytes) -> None:
+        """A frame (key: its id, | EXTENDED for a 29-bit one), unless the drive is silent;
+        held back, in order, while its transmit stalls."""
         if "silent" in self.inject:
             return
         if self._held is not None:
-            self._held.append((arb, data))
+            self._held.append((key, data))
             return
-        self.bus.send(can.Message(arbitration_id=arb, data=data, is_extended_id=False))
+        self.bus.send(frame(key, data))
 
     def on_message_received(self, msg: can.Message) -> None:
         t0 = time.perf_counter()
@@ -251,10 +164,9 @@ class SimulatedDrive(can.Listener):
             self.host_seen = time.monotonic()
 
     def _nmt(self, cmd: int) -> None:
-        self.nmt = {0x01: "OPERATIONAL", 0x02: "STOPPED", 0x80: "PRE-OPERATIONAL",
-                    0x81: "PRE-OPERATIONAL", 0x82: "PRE-OPERATIONAL"}.get(cmd, self.nmt)
+        self.nmt = NMT_COMMAND.get(cmd, self.nmt)
         if cmd in (0x81, 0x82):
-            self.state, self.target = "switch_on_disabled", 0.0
+            self.state, self.target = "switch on disabled", 0.0
             self.od.reset_communication()
             self.host_seen = None
         self.send(0x700 + self.id, bytes([NMT_CODE[self.nmt]]))
@@ -276,35 +188,7 @@ class SimulatedDrive(can.Listener):
         return None
 
     def statusword(self) -> int:
-        return SW[self.state] | (SW_FAULT if "fault_bit" in self.inject else 0)
-
-    def _refuse_write(self, index: int, sub: int) -> str:
-        """Why this drive refuses a write canopen's own checks let through ("" if none)."""
-        if index in PDO_OBJECTS:
-            if self.nmt != "PRE-OPERATIONAL":
-                return "state"
-            if index in (0x1600, 0x1A00):
-                valid = not self._u(index - 0x200, 1) & 0x80000000
-                if (sub == 0 and valid) or (sub > 0 and self._u(index, 0, "<B")):
-                    return "access"
-        return ""
-
-    def _refuse_mapping(self, index: int, sub: int, data: bytes) -> str:
-        """A mapping entry must name an object the EDS lets be mapped (0x06040041), the
-        count must keep the PDO within 64 bits (0x06040042), as CiA 301 drives check."""
-        if index not in (0x1600, 0x1A00) or len(data) < 1:
-            return ""
-        od = self.node.object_dictionary
-        if sub > 0:
-            entry = int.from_bytes(data[:4], "little")
-            target = entry >> 16, entry >> 8 & 0xFF
-            var = od.get_variable(*target)
-            if var is None or not var.pdo_mappable:
-                return "not_mappable"
-            return ""
-        n = min(data[0], len(od[index]) - 1)  # more than it has: canopen's range check
-        bits = sum(self._u(index, i) & 0xFF for i in range(1, n + 1))
-        return "too_long" if bits > 64 else ""
+        return STATUSWORD[self.state] | (SW_FAULT if "fault_bit" in self.inject else 0)
 
     def _mode_requested(self, mode: int) -> None:
         """0x6061 follows 0x6060 for a mode 0x6502 lists (unless injected: never)."""
@@ -316,22 +200,11 @@ class SimulatedDrive(can.Listener):
     def _rpdo(self, d: bytes) -> None:
         control, torque = struct.unpack_from("<Hh", d)
         self.target = torque * self.rated / 1000.0
-        if self.state == "fault":
-            if control & 0x80:  # fault reset
-                self.state = "switch_on_disabled"
-            return
-        if control & 0x02 == 0:  # disable voltage
-            self.state = "switch_on_disabled"
-        elif control & 0x06 == 0x02:  # quick stop
+        new = transition(self.state, control)  # the CiA 402 state machine (device/cia402.py)
+        if new == "quick stop active":
             self._quick_stop()
-        elif control & 0x07 == 0x06:  # shutdown (transitions 2, 6, 8)
-            self.state = "ready"
-        elif control & 0x0F == 0x07 and self.state in ("ready", "enabled"):  # 3, 5
-            self.state = "switched_on"
-        elif control & 0x0F == 0x0F and self.state in ("ready", "switched_on", "quick_stop"):
-            self.state = "enabled"  # 4 (3 + 4 from ready to switch on), 16
-        # anything else is no transition (CiA 402): e.g. 'enable operation' while switch on
-        # disabled leaves the drive off, however long the host sends it
+        else:
+            self.state = new
 
     def _connection_lost(self) -> None:
         """The host's heartbeat expired: EMCY 0x8130 (CiA 301), then what 0x6007 says (CiA
@@ -347,7 +220,7 @@ class SimulatedDrive(can.Listener):
             self.host_seen = None  # reported once; the consumer restarts with the next beat
             self.send(0x080 + self.id, struct.pack("<HB5x", 0x8130, 0x11))
             if option == 2:
-                self.state, self.target = "switch_on_disabled", 0.0
+                self.state, self.target = "switch on disabled", 0.0
             elif option == 3:
                 self._quick_stop()
         self._communication_error()
@@ -369,8 +242,9 @@ class SimulatedDrive(can.Listener):
         default."""
         option = self._u(0x605A, 0, "<h") if self._has(0x605A) else 2  # CiA 402's default
         stay = option in (5, 6, 7, 8)
-        self.state = ("quick_stop" if stay and self.state in ("enabled", "quick_stop")
-                      else "switch_on_disabled")
+        self.state = ("quick stop active" if stay and self.state in ("operation enabled",
+                                                                   "quick stop active")
+                      else "switch on disabled")
         self.target = 0.0
 
     def _fault(self, code: int) -> None:
@@ -396,7 +270,7 @@ class SimulatedDrive(can.Listener):
         if "emcy" in self.inject:
             self.inject.discard("emcy")
             self._fault(0x2310)  # over-current
-        enabled = self.state == "enabled"
+        enabled = self.state == "operation enabled"
         self.rig.enabled = enabled
         self.rig.write(self.target if enabled else 0.0)
         self.rig.advance()
@@ -409,19 +283,22 @@ class SimulatedDrive(can.Listener):
             pos = round(theta / (2 * math.pi) * self.cpr)
             self.send(0x180 + self.id, struct.pack("<Hih", sw, pos,
                                                    round(self.target * 1000 / self.rated)))
-        self._sensor("torque", struct.pack("<h", _clip16(tau_s * 100)))
-        self._syncs += 1
-        # the IMU's frame goes out when the simulated IMU takes a new sample (200 Hz): sent on
-        # another phase, its value reached the host up to 4 ms late, a lag in the compensator
-        # path that the sim rig does not have. Between trials the world waits: own clock.
+        # the IMU's samples go out when the simulated IMU takes one (200 Hz): sent on another
+        # phase, its value reached the host up to 4 ms late, a lag in the compensator path
+        # that the sim rig does not have. Between trials the world waits: its own clock.
         k = self._syncs if self.rig.waiting else self.rig._k
-        if k % self.rig.imu_every == 0 and self.two_axis_imu:
-            f_x, f_y = self.rig.imu_linear()
-            self._sensor("imu", struct.pack("<hh", _clip16(f_x / AXIS_LSB),
-                                            _clip16(f_y / AXIS_LSB)),
-                         tail=struct.pack("<h", _clip16(gyro * 1000)))
-        elif k % self.rig.imu_every == 0:
-            self._sensor("imu", struct.pack("<hh", _clip16(acc * 100), _clip16(gyro * 1000)))
+        imu_sample = k % self.rig.imu_every == 0
+        readings = {"torque": tau_s, "gyro": gyro, "acc": acc}
+        if self.two_axis_imu and imu_sample:
+            readings["acc_t"], readings["acc_r"] = self.rig.imu_linear()
+        t = self.rig._k * dt
+        self.outputs.emit(readings, imu_sample, t, self)
+        out = self.outputs
+        if (out.plan.tpdo2 and "drop_tpdo" not in self.inject
+                and not out.pdo_stopped(out.plan.tpdo2, t) and self.tpdo_valid(0x1801,
+                                                                               self._syncs)):
+            self.send(0x280 + self.id, self.tpdo_payload(0x1801, self.inputs))
+        self._syncs += 1
 
     def _tpdo_due(self) -> bool:
         """TPDO1 goes out on this SYNC only if valid, mapped as this drive sends it, and
@@ -443,33 +320,6 @@ class SimulatedDrive(can.Listener):
         self._mapped_at[comm] = (self.od.version, ok)
         return ok
 
-    def _sensor(self, name: str, payload: bytes, tail: bytes | None = None) -> None:
-        """One sensor frame (with its rolling counter if the rig has them), or the injected
-        fault: nothing ("stop"), the previous frame again ("freeze"), or the value of N frames
-        ago ("delay:N": frames at their rate, counters in order, old values: a sensor whose
-        data lag, which no freshness test can see)."""
-        kind, at = self.sensor_faults.get(name, ("", math.inf))
-        faulty = self.rig._k * self.rig.dt >= at
-        if faulty and kind in ("stop", "freeze"):
-            if kind == "stop" or name not in self._sent:
-                return
-            self.send(self.sensor_ids[name], self._sent[name])
-            return
-        if kind.startswith("delay:"):  # recent values kept only for a delay injected
-            history = self._history.setdefault(name, deque(maxlen=256))
-            history.append(payload)
-            if faulty:
-                payload = history[max(0, len(history) - 1 - int(kind.split(":")[1]))]
-        if self.counter:
-            payload += bytes([self._n[name] % 256])
-            self._n[name] += 1
-        elif tail is not None:  # the counter's byte, unused
-            payload += b"\0"
-        if tail is not None:
-            payload += tail
-        self._sent[name] = payload
-        self.send(self.sensor_ids[name], payload)
-
     def _stall_transmit(self, seconds: float) -> None:
         """The drive's transmit stalls: this and later frames go out, in order, ``seconds``
         later (as a busy drive's would; CAN frames from one node never overtake each other)."""
@@ -478,22 +328,20 @@ class SimulatedDrive(can.Listener):
         def release() -> None:
             with self.lock:
                 held, self._held = self._held, None
-                for arb, data in held:
-                    self.send(arb, data)
+                for key, data in held:
+                    self.send_frame(key, data)
 
         threading.Timer(seconds, release).start()
 
     def shutdown(self) -> None:
-        """Stop the drive (its receive thread and heartbeat consumer)."""
+        """Stop the drive (its receive thread and heartbeat consumer) and its sensors."""
         self._alive = False
+        for node in self.outputs.nodes.values():
+            node.shutdown()
+        for mti in self.outputs.mtis.values():
+            mti.shutdown()
         if self.notifier is not None:
             self.notifier.stop()
         else:
             self.bus.shutdown()
 
-
-AXIS_LSB = 0.002  # m/s² per count of the two-axis IMU's frame (±65 m/s²)
-
-
-def _clip16(x: float) -> int:
-    return max(-32768, min(32767, round(x)))

@@ -29,7 +29,8 @@ class LinkBus(can.BusABC):
     def __init__(self, channel: str = "exotrial-link", **kwargs):
         self.channel_info = f"in-process link {channel}"
         self._rx: queue.SimpleQueue = queue.SimpleQueue()
-        self._device: Callable[[can.Message], None] | None = None
+        #: the devices on the link (the drive, sensor nodes), each handed every host frame
+        self._devices: list[Callable[[can.Message], None]] = []
         self._open = True
         super().__init__(channel=channel, **kwargs)
 
@@ -37,8 +38,8 @@ class LinkBus(can.BusABC):
         if not self._open:
             raise can.CanOperationError("the link is shut down")
         msg.timestamp = time.time()
-        if self._device is not None:
-            self._device(msg)
+        for device in self._devices:
+            device(msg)
 
     def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
         try:
@@ -65,13 +66,13 @@ class DeviceEnd:
         self.host = host
 
     def attach(self, on_frame: Callable[[can.Message], None]) -> None:
-        self.host._device = on_frame
+        self.host._devices.append(on_frame)
 
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
         self.host.deliver(msg)
 
     def shutdown(self) -> None:
-        self.host._device = None
+        self.host._devices.clear()
 
 
 def link(channel: str = "exotrial-link") -> tuple[LinkBus, DeviceEnd]:

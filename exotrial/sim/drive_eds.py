@@ -57,6 +57,17 @@ OBJECTS: list[tuple[int, str, list]] = [
         (1, "Mapped object 1", U32, "rw", "0x60410010", 0),
         (2, "Mapped object 2", U32, "rw", "0x00000000", 0),
         (3, "Mapped object 3", U32, "rw", "0x00000000", 0)]),
+    (0x1801, "TPDO2 communication parameter", [
+        (0, "Highest sub-index supported", U8, "ro", "2", 0),
+        (1, "COB-ID used by TPDO", U32, "rw", "$NODEID+0x80000280", 0),
+        (2, "Transmission type", U8, "rw", "255", 0)]),
+    (0x1A01, "TPDO2 mapping parameter", [
+        (0, "Number of mapped objects", U8, "rw", "0", 0)]
+     + [(i, f"Mapped object {i}", U32, "rw", "0x00000000", 0) for i in range(1, 5)]),
+    (0x3160, "Analog inputs", [  # as maxon's EPOS4: the torque amplifier's output, mV
+        (0, "Highest sub-index supported", U8, "ro", "2", 0),
+        (1, "Analog input 1 voltage", I16, "ro", "0", 1),
+        (2, "Analog input 2 voltage", I16, "ro", "0", 1)]),
     (0x6007, "Abort connection option code", [(None, "", I16, "rw", "1", 0)]),
     (0x603F, "Error code", [(None, "", U16, "ro", "0", 1)]),
     (0x6040, "Controlword", [(None, "", U16, "rw", "0", 1)]),
@@ -83,29 +94,39 @@ def _entry(section: str, name: str, dtype: int, access: str, default: str, pdo: 
 
 def eds_text(path: Path = EDS_PATH) -> str:
     """The EDS written at ``path`` (one of ``WITHOUT``'s), as CiA 306 lays it out."""
-    ident = IDENTITY
     objects = [o for o in OBJECTS if o[0] not in WITHOUT[path]]
-    head = (f"[FileInfo]\nFileName={path.name}\nFileVersion=1\nFileRevision=0\n"
-            "EDSVersion=4.0\nDescription=exotrial's simulated CiA 402 knee-exoskeleton drive\n"
+    return render(path.name, objects, IDENTITY, "exotrial's simulated CiA 402 knee-exoskeleton "
+                  "drive", "Simulated CiA 402 drive", (1, 2))
+
+
+def render(name: str, objects: list, ident: dict, description: str, product: str,
+           pdos: tuple[int, int]) -> str:
+    """An EDS (CiA 306) of these objects: file and device information, object lists, one
+    section per object and sub-index."""
+    head = (f"[FileInfo]\nFileName={name}\nFileVersion=1\nFileRevision=0\n"
+            f"EDSVersion=4.0\nDescription={description}\n"
             "CreatedBy=exotrial\n\n[DeviceInfo]\nVendorName=exotrial (simulated)\n"
-            f"VendorNumber=0x{ident['vendor_id']:08X}\nProductName=Simulated CiA 402 drive\n"
+            f"VendorNumber=0x{ident['vendor_id']:08X}\nProductName={product}\n"
             f"ProductNumber=0x{ident['product_code']:08X}\n"
             f"RevisionNumber=0x{ident['revision']:08X}\nOrderCode=\n"
             + "".join(f"BaudRate_{b}={int(b == 1000)}\n"
                       for b in (10, 20, 50, 125, 250, 500, 800, 1000))
             + "SimpleBootUpMaster=0\nSimpleBootUpSlave=1\nGranularity=8\n"
-            "DynamicChannelsSupported=0\nGroupMessaging=0\nNrOfRXPDO=1\nNrOfTXPDO=1\n"
+            "DynamicChannelsSupported=0\nGroupMessaging=0\n"
+            f"NrOfRXPDO={pdos[0]}\nNrOfTXPDO={pdos[1]}\n"
             "LSS_Supported=0\n\n[DummyUsage]\n"
             + "".join(f"Dummy000{i}=0\n" for i in range(1, 8)) + "\n[Comments]\nLines=0\n\n")
     mandatory = [0x1000, 0x1001, 0x1018]
     optional = [i for i, _, _ in objects if i < 0x2000 and i not in mandatory]
     profile = [i for i, _, _ in objects if i >= 0x6000]
+    maker = [i for i, _, _ in objects if 0x2000 <= i < 0x6000]
     lists = ""
     for title, indices in (("MandatoryObjects", mandatory),
                            ("OptionalObjects", optional + profile)):
         lists += f"[{title}]\nSupportedObjects={len(indices)}\n"
         lists += "".join(f"{n}=0x{i:04X}\n" for n, i in enumerate(indices, 1)) + "\n"
-    lists += "[ManufacturerObjects]\nSupportedObjects=0\n\n"
+    lists += f"[ManufacturerObjects]\nSupportedObjects={len(maker)}\n"
+    lists += "".join(f"{n}=0x{i:04X}\n" for n, i in enumerate(maker, 1)) + "\n"
     body = ""
     for index, name, entries in objects:
         if entries[0][0] is None:

@@ -1,0 +1,271 @@
+"""Bringing the drive (and any CANopen sensor node) up over SDO, as its EDS describes it.
+
+The order CiA 301/402 drives require: the bus load estimated (refused above 70 %); NMT reset
+communication (pre-operational); the drive's identity (0x1018) read and matched with its EDS;
+0x6502 must list cyclic synchronous torque; by SDO the heartbeat producer time, then the drive's
+reaction to a lost host (drive_watchdog.py: the consumer time for the host, and 0x6007 or, on a
+drive without it, its 0x605E fault reaction; 0x605A and 0x1029:01 where present; each read
+back), the interpolation period (the control period); each PDO configured as CiA 301 says
+(COB-ID invalidated, mapping count 0, transmission type 1 = every SYNC, entries, count, COB-ID
+valid again) and read back: RPDO1, TPDO1 and, when the sensor plan reads drive objects, TPDO2;
+0x6060 = 10 and 0x6061 polled until it shows 10; **refuse to enable** unless all is as written;
+each CANopen sensor node configured the same way (identity, heartbeat producer, its TPDO1 on
+every SYNC), then NMT start for all and their heartbeats awaited. Every SDO abort is reported
+with the object's name (the EDS's), its index and the abort code's meaning.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import struct
+import time
+
+import can
+import canopen
+from canopen.objectdictionary import ODVariable
+from canopen.sdo.exceptions import SdoError
+
+from . import drive_watchdog
+from .can_settings import (
+    MAX_BUS_LOAD,
+    MODE_TIMEOUT_S,
+    OBJECT_NAMES,
+    OPTIONAL_OBJECTS,
+    PDO_INVALID,
+    RPDO1,
+    TPDO1,
+    TPDO2,
+    CanSetupError,
+    bus_load,
+    interpolation_period,
+)
+from .cia402 import CST_MODE, CST_SUPPORTED, CW_SHUTDOWN
+
+
+class CanStartup:
+    """The start-up half of :class:`~exotrial.device.can_rig.CanRig` (its SDO side)."""
+
+    def connect(self, timeout: float = 2.0) -> None:
+        """Bring the drive up (see the module docstring); CanSetupError says what failed."""
+        c = self.cfg
+        imu_period = 1.0 / self.imu_rate_hz
+        self.bus_load = bus_load(c, self.dt, self.plan.frames(self.dt, imu_period))
+        if self.bus_load["share"] > MAX_BUS_LOAD:
+            raise CanSetupError(f"bus load {self.bus_load['share']:.0%} at {c.bitrate} bit/s "
+                                f"(over {MAX_BUS_LOAD:.0%}): raise the bit rate or the period")
+        self._check_eds()
+        self.node.nmt.send_command(0x82)  # reset communication -> pre-operational
+        for n in self.sensor_nodes.values():
+            n.nmt.send_command(0x82)
+        time.sleep(0.01)
+        self.identity = self._identity(self.node, self.od)
+        self._check_identity(self.node, self.od, self.identity)
+        self.error_history = self._error_history()
+        supported = self._read(0x6502, 0, "<I")
+        if not supported & CST_SUPPORTED:
+            raise CanSetupError(f"drive {c.node_id}: 0x6502 (supported drive modes) reads "
+                                f"0x{supported:08x}, without cyclic synchronous torque (bit 9)")
+        self._write(0x1017, 0, "<H", c.drive_heartbeat_ms)
+        try:  # 0x1016 and the reaction to a lost host, each read back (drive_watchdog.py)
+            self.watchdog = drive_watchdog.configure(self)
+        except drive_watchdog.WatchdogRefused as e:
+            raise CanSetupError(str(e)) from None
+        value, exponent = interpolation_period(self.dt)
+        self._write(0x60C2, 1, "<B", value)
+        self._write(0x60C2, 2, "<b", exponent)
+        for comm, mapping, base, entries in (RPDO1, TPDO1):
+            self._configure_pdo(comm, mapping, base + c.node_id, entries)
+        if self.plan.tpdo2:  # the drive objects the sensors name (an analog input ...)
+            comm, mapping, base = TPDO2
+            self._configure_pdo(comm, mapping, base + c.node_id,
+                                tuple(o.entry for o in self.plan.tpdo2))
+        self._write(0x6060, 0, "<b", CST_MODE)
+        self._await_mode(CST_MODE)
+        consumer = self._read(0x1016, 1, "<I")  # again, after the PDOs: still the host's
+        if consumer & 0xFFFF != c.host_heartbeat_timeout_ms or consumer >> 16 != c.host_id:
+            raise CanSetupError(f"drive {c.node_id}: heartbeat consumer read back as "
+                                f"0x{consumer:08x}; refusing to enable without it")
+        for nid in self.sensor_nodes:
+            self._sensor_node_up(nid)
+        self._open_serial()
+        self.node.nmt.send_command(0x01)  # start
+        for n in self.sensor_nodes.values():
+            n.nmt.send_command(0x01)
+        self._await_heartbeats(timeout)
+        # from here the loop reads the bus itself (see the module docstring)
+        self.network.notifier.stop(timeout=0.1)
+        self._reading = True
+        self._send_cyclic(CW_SHUTDOWN, 0)
+        self._wait_reply()
+
+    def _await_heartbeats(self, timeout: float) -> None:
+        """After NMT start: the drive's heartbeat, and every sensor node's."""
+        c = self.cfg
+        self._drive_hb = 0.0
+        for nid in self.sensor_nodes:
+            self._node_hb[nid] = 0.0
+        deadline = time.monotonic() + timeout
+        while self._drive_hb == 0.0 or 0.0 in self._node_hb.values():
+            self._send_cyclic(CW_SHUTDOWN, 0)  # keep our heartbeat going meanwhile
+            if time.monotonic() > deadline:
+                silent = [f"drive {c.node_id}"] if self._drive_hb == 0.0 else []
+                silent += [f"sensor node {n}" for n, t in self._node_hb.items() if t == 0.0]
+                raise CanSetupError(f"{', '.join(silent)}: no heartbeat after NMT start")
+            time.sleep(0.005)
+
+    def _sensor_node_up(self, nid: int) -> None:
+        """A CANopen sensor node: identity as its EDS says, heartbeat producer, its TPDO1
+        carrying the plan's objects on every SYNC (read back)."""
+        plan = self.plan.nodes[nid]
+        node = self.sensor_nodes[nid]
+        ident = self._identity(node, plan.od)
+        self._check_identity(node, plan.od, ident)
+        self.sensor_identity[nid] = ident
+        self._write(0x1017, 0, "<H", plan.heartbeat_ms, node)
+        self._configure_pdo(0x1800, 0x1A00, 0x180 + nid, tuple(o.entry for o in plan.objects),
+                            node)
+
+    def _open_serial(self) -> None:
+        from .sensors.hub import SerialFeed
+
+        for port, plan in self.plan.serial.items():
+            try:
+                self.hub.serial.append(SerialFeed(plan, self.hub, self.serial_ports.get(port)))
+            except OSError as e:
+                raise CanSetupError(str(e)) from None
+
+    def _configure_pdo(self, comm: int, mapping: int, cob_id: int, entries: tuple,
+                       node: canopen.RemoteNode | None = None) -> None:
+        """CiA 301 order: invalidate, count 0, transmission type 1 (every SYNC), entries, count,
+        validate; then every value read back. By explicit sub-index: canopen's PdoMap.save()
+        (2.4) writes no entry at all into a mapping object of type ARRAY (ZeroErr's eDriver
+        EDS), as its SDO array's length is read from the drive after it has set it to 0."""
+        writes = [(comm, 1, cob_id | PDO_INVALID), (mapping, 0, 0), (comm, 2, 1)]
+        writes += [(mapping, i, e) for i, e in enumerate(entries, 1)]
+        writes += [(mapping, 0, len(entries)), (comm, 1, cob_id)]
+        fmt = {(comm, 1): "<I", (comm, 2): "<B", (mapping, 0): "<B"}
+        for index, sub, value in writes:
+            self._write(index, sub, fmt.get((index, sub), "<I"), value, node)
+        for index, sub, value in writes[2:]:  # the end state of each (COB-ID valid)
+            got = self._read(index, sub, fmt.get((index, sub), "<I"), node)
+            if got & (0xFFFFFFFF if (index, sub) != (comm, 1) else 0x800007FF) != value:
+                raise CanSetupError(
+                    f"{self._who(node)}: 0x{index:04X}:{sub:02X} read back as "
+                    f"0x{got:x}, written 0x{value:x}: the PDO is not as configured; "
+                    "refusing to enable")
+
+    def _await_mode(self, mode: int) -> None:
+        """0x6061 must follow 0x6060 (canopen's own mode setter only logs on a timeout)."""
+        deadline = time.monotonic() + MODE_TIMEOUT_S
+        shown = self._read(0x6061, 0, "<b")
+        while shown != mode:
+            if time.monotonic() > deadline:
+                raise CanSetupError(f"drive {self.cfg.node_id}: 0x6061 (modes of operation "
+                                    f"display) shows {shown}, not {mode} (cyclic synchronous "
+                                    f"torque), {MODE_TIMEOUT_S * 1000:.0f} ms after 0x6060 "
+                                    f"was set")
+            time.sleep(0.01)
+            shown = self._read(0x6061, 0, "<b")
+
+    def _check_eds(self) -> None:
+        """The EDS must describe every object the start-up and the PDOs use (PDO-mappable
+        where mapped): a drive without them cannot run this rig, an EDS without them is
+        another drive's."""
+        if not len(self.od):
+            return
+        missing = [f"0x{i:04X} ({OBJECT_NAMES[i]})" for i in OBJECT_NAMES
+                   if i not in self.od and i not in OPTIONAL_OBJECTS + TPDO2[:2]]
+        if 0x1016 not in self.od:
+            missing[0] += ": nothing would stop the drive if the host died"
+        mapped = [e >> 16 for *_, entries in (RPDO1, TPDO1) for e in entries]
+        if self.plan.tpdo2:
+            missing += [f"0x{i:04X} (TPDO2)" for i in (0x1801, 0x1A01) if i not in self.od]
+        missing += [f"0x{i:04X} (PDO-mappable)" for i in mapped
+                    if i not in self.od or not self.od[i].pdo_mappable]
+        if missing:
+            raise CanSetupError(f"drive {self.cfg.node_id}: its EDS ({self.cfg.eds}) lacks "
+                                f"{', '.join(missing)}, which this rig needs: a drive "
+                                f"without them cannot run it (or the EDS is another drive's)")
+
+    def _check_identity(self, node, od, identity: dict) -> None:
+        """0x1018 vendor and product must be the EDS's (a wrong EDS, or a wrong device)."""
+        if not len(od):
+            return
+        info = od.device_information
+        want = {"vendor_id": info.vendor_number, "product_code": info.product_number}
+        eds = self.cfg.eds if node is self.node else self.plan.nodes[node.id].eds
+        for key, value in want.items():
+            if value is not None and identity.get(key, value) != value:
+                raise CanSetupError(
+                    f"{self._who(node)}: 0x1018 reads {key.replace('_', ' ')} "
+                    f"0x{identity[key]:08X}, its EDS ({eds}) says 0x{value:08X}: the wrong EDS "
+                    f"in the rig file, or another device at node {node.id}")
+
+    def _identity(self, node, od) -> dict:
+        """0x1018: vendor id, product code, revision, serial (for the session manifest and
+        the commissioning record); CiA 301 makes all but the vendor id optional, so those an
+        EDS leaves out (ZeroErr's eDriver has no serial) are not asked for."""
+        fields = ("vendor_id", "product_code", "revision", "serial")
+        ident = od.get(0x1018) if len(od) else None
+        return {name: self._read(0x1018, i, "<I", node) for i, name in enumerate(fields, 1)
+                if ident is None or i == 1 or i in ident}
+
+    def _error_history(self) -> list[int] | None:
+        """0x1003, the drive's error history, newest first (None: the drive has no 0x1003,
+        which CiA 301 leaves optional)."""
+        if len(self.od) and 0x1003 not in self.od:
+            return None
+        with self.receiving_sdo():
+            try:
+                n = struct.unpack("<B", self.node.sdo.upload(0x1003, 0)[:1])[0]
+            except SdoError:
+                return None
+            return [self._read(0x1003, i, "<I") for i in range(1, n + 1)]
+
+    @contextlib.contextmanager
+    def receiving_sdo(self):
+        """SDO transfers once the drive is up, between ticks: canopen's SDO client waits on its
+        receive thread, which the loop replaced (see the module docstring), so one runs for the
+        transfer. Keep it short: no host heartbeat goes out meanwhile (the drive's consumer
+        time, 50 ms by default)."""
+        if not self._reading:  # during connect canopen's own thread is running
+            yield
+            return
+        receive = can.Notifier(self.bus, [*self.network.listeners, self], 0.01)
+        self._reading = False
+        try:
+            yield
+        finally:
+            receive.stop(timeout=0.1)
+            self._reading = True
+
+    def _who(self, node) -> str:
+        return f"drive {self.cfg.node_id}" if node is None or node is self.node else (
+            f"sensor node {node.id}")
+
+    def _write(self, index: int, sub: int, fmt: str, value: int, node=None) -> None:
+        node = node or self.node
+        try:
+            node.sdo.download(index, sub, struct.pack(fmt, value))
+        except SdoError as e:
+            raise CanSetupError(self._sdo_failed("writing", index, sub, e, node)) from e
+
+    def _read(self, index: int, sub: int, fmt: str, node=None) -> int:
+        node = node or self.node
+        try:
+            raw = node.sdo.upload(index, sub)
+        except SdoError as e:
+            raise CanSetupError(self._sdo_failed("reading", index, sub, e, node)) from e
+        size = struct.calcsize(fmt)
+        return struct.unpack(fmt, raw[:size].ljust(size, b"\0"))[0]
+
+    def _sdo_failed(self, doing: str, index: int, sub: int, e: Exception, node=None) -> str:
+        od = self.od if node is None or node is self.node else node.object_dictionary
+        name = OBJECT_NAMES.get(index, "object")
+        if index in od:  # the EDS's name, down to the sub-index
+            obj = od[index]
+            name = obj.name
+            if not isinstance(obj, ODVariable):
+                with contextlib.suppress(KeyError):
+                    name = f"{obj.name}: {obj[sub].name}"
+        return f"{self._who(node)}: {doing} {name} (0x{index:04X}:{sub:02X}) failed: {e}"

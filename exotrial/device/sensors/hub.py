@@ -1,0 +1,277 @@
+"""The loop's sensor values, decoded from the plan's frames, packets and PDOs, with their
+freshness: each quantity's newest good value and the SYNC it came in.
+
+What is not a measurement never updates a value (the loop then sees it age and trips
+SENSOR_STALE at the rig file's limit, as for a sensor that stopped): a frame of the wrong
+length; a status signal not in its valid values; a value at either end of its range (a
+saturated sensor); a repeated counter (a frozen sensor) or a skipped one; frames of one
+sample whose counters disagree; a drive or node object whose raw value has not changed for
+``stuck_ms``; an MTi packet with a bad checksum or its clipping flag set for the axis used.
+"""
+
+from __future__ import annotations
+
+import select
+import struct
+import time
+from collections import Counter
+
+from .plan import MessagePlan, ObjectPlan, SensorPlan, SerialPlan
+from .xbus import AXES, CLIP_BIT, PacketReader, parse_mtdata2
+
+
+class SensorHub:
+    def __init__(self, plan: SensorPlan, dt: float):
+        self.plan, self.dt = plan, dt
+        self.quantities = tuple(plan.channels)
+        self.value = dict.fromkeys(self.quantities, 0.0)
+        self.at = dict.fromkeys(self.quantities, 0)  # SYNC count at the newest good value
+        self.cycle = 0
+        self.sync_t = time.perf_counter()
+        self.samples = dict.fromkeys(plan.groups, 0)  # complete new samples, per group
+        self._group_at = dict.fromkeys(plan.groups, 0)
+        self._group_of = {q: g for g, qs in plan.groups.items() for q in qs}
+        self.rejected: Counter = Counter()  # why values were not taken, for the check
+        #: per feed (a frame, a PDO, a port): [frames, latency-to-SYNC sum, max] (the check)
+        self.stats: dict[str, list] = {}
+        self.handlers: dict[int, object] = {}
+        self._arrived: dict[int, int] = {}
+        self._streak: dict[int, int] = {}
+        self.awaited: tuple[int, ...] = ()
+        self._last_counter: dict[int, int] = {}
+        self._pending = {g: [None, {}] for g in plan.groups}
+        self._group_counter: dict[str, int | None] = dict.fromkeys(plan.groups)
+        self._counted = {g: sum(1 for m in plan.messages.values() if m.group == g and m.counter)
+                         for g in plan.groups}
+        for key, m in plan.messages.items():
+            self.handlers[key] = self._message(m)
+        self.serial: list[SerialFeed] = []
+
+    # ---- the tick's bookkeeping ------------------------------------------------------------
+    def begin_cycle(self) -> None:
+        """A SYNC goes out: frames from here are this cycle's. Awaited this cycle: the frames
+        that came in each of the last two (a sensor that answers every SYNC); a 200 Hz IMU's
+        never are, so no tick waits for a frame that is not due."""
+        c = self.cycle
+        self.awaited = tuple(k for k, at in self._arrived.items()
+                             if at == c and self._streak[k] >= 2)
+        self.cycle = c + 1
+        self.sync_t = time.perf_counter()
+
+    def complete(self) -> bool:
+        """Every awaited frame of this cycle has come."""
+        c, arrived = self.cycle, self._arrived
+        return all(arrived[k] == c for k in self.awaited)
+
+    def on_frame(self, key: int, data: bytes) -> bool:
+        """A CAN frame (key: id, | EXTENDED for 29-bit); False when it is no sensor's."""
+        handler = self.handlers.get(key)
+        if handler is None:
+            return False
+        c = self.cycle
+        last = self._arrived.get(key)
+        self._streak[key] = self._streak.get(key, 0) + 1 if last == c - 1 else (
+            self._streak.get(key, 1) if last == c else 1)
+        self._arrived[key] = c
+        handler(data)
+        return True
+
+    def poll(self, wait_s: float = 0.0) -> None:
+        """The serial ports' waiting bytes: non-blocking, or (simulated time only, when a
+        sample is overdue) waiting up to ``wait_s`` for them: a pseudo-terminal hands bytes
+        on through the kernel's work queue, later than the simulated clock would have it."""
+        for feed in self.serial:
+            feed.poll(wait_s)
+
+    def age(self, group: str) -> int:
+        """SYNCs since the group's oldest quantity last had a good value."""
+        return self.cycle - self._group_at[group]
+
+    def _note(self, label: str) -> None:
+        lat = time.perf_counter() - self.sync_t
+        s = self.stats.get(label)
+        if s is None:
+            s = self.stats[label] = [0, 0.0, 0.0]
+        s[0] += 1
+        s[1] += lat
+        if lat > s[2]:
+            s[2] = lat
+
+    def commit(self, items: list[tuple[str, float]]) -> None:
+        c = self.cycle
+        for q, v in items:
+            self.value[q] = v
+            self.at[q] = c
+        for g in {self._group_of[q] for q, _ in items}:
+            newest = min(self.at[q] for q in self.plan.groups[g])
+            if newest > self._group_at[g]:
+                self._group_at[g] = newest
+                self.samples[g] += 1
+
+    # ---- DBC frames ------------------------------------------------------------------------
+    def _message(self, m: MessagePlan):
+        signals, status, counter, length = m.signals, m.status, m.counter, m.length
+        label = m.name
+
+        def take(data: bytes) -> None:
+            self._note(label)
+            if len(data) != length:
+                self.rejected[f"{label}: length {len(data)}, not {length}"] += 1
+                return
+            ok = True
+            for raw, valid, name in status:
+                if raw(data) not in valid:
+                    self.rejected[f"{label}: {name} invalid"] += 1
+                    ok = False
+            values = []
+            for s in signals:
+                v = s.value(data)
+                if v is None:  # multiplexed: not this frame's signal
+                    continue
+                if v <= s.lo or v >= s.hi:
+                    self.rejected[f"{s.quantity}: at its range's end"] += 1
+                    ok = False
+                values.append((s.quantity, v * s.factor * s.scale + s.offset))
+            if counter is None:
+                if ok and values:
+                    self.commit(values)
+                return
+            self._assemble(m, counter[0](data), counter[1], values if ok else None)
+        return take
+
+    def _assemble(self, m: MessagePlan, c: int, modulus: int, values: list | None) -> None:
+        """Frames of one sample (one counter value) are committed together, once all have
+        come, their counters agreeing, the counter one on from the last sample's."""
+        last = self._last_counter.get(m.key)
+        self._last_counter[m.key] = c
+        if last == c:
+            self.rejected[f"{m.name}: counter repeated (frozen)"] += 1
+            return
+        pending = self._pending[m.group]
+        if pending[0] != c:
+            pending[0] = c
+            pending[1].clear()
+        pending[1][m.key] = values
+        if len(pending[1]) < self._counted[m.group]:
+            return
+        previous, self._group_counter[m.group] = self._group_counter[m.group], c
+        parts = list(pending[1].values())
+        pending[1].clear()
+        if any(p is None for p in parts):
+            return
+        if previous is not None and c != (previous + 1) % modulus:
+            self.rejected[f"{m.name}: counter skipped"] += 1
+            return
+        self.commit([item for p in parts for item in p])
+
+    # ---- PDOs (the drive's TPDO2, a sensor node's TPDO1) -----------------------------------
+    def add_pdo(self, key: int, objects: list[ObjectPlan], label: str) -> None:
+        fmt = "<" + "".join(o.fmt[1] for o in objects)
+        size = struct.calcsize(fmt)
+        unpack = struct.Struct(fmt).unpack_from
+        last: dict[int, float] = {}
+        changed: dict[int, int] = {}
+        stuck = [None if o.stuck_ms is None else max(1, round(o.stuck_ms / 1000 / self.dt))
+                 for o in objects]
+
+        def take(data: bytes) -> None:
+            self._note(label)
+            if len(data) < size:
+                self.rejected[f"{label}: {len(data)} bytes, not {size}"] += 1
+                return
+            values, c = [], self.cycle
+            for i, (o, raw) in enumerate(zip(objects, unpack(data), strict=True)):
+                if raw <= o.raw_lo or raw >= o.raw_hi:
+                    self.rejected[f"{o.quantity}: at its range's end"] += 1
+                    continue
+                if raw != last.get(i):
+                    last[i], changed[i] = raw, c
+                elif stuck[i] is not None and c - changed[i] >= stuck[i]:
+                    self.rejected[f"{o.quantity}: unchanged for {o.stuck_ms:.0f} ms"] += 1
+                    continue
+                values.append((o.quantity, raw * o.scale + o.offset))
+            if values:
+                self.commit(values)
+        self.handlers[key] = take
+
+    def summary(self) -> dict:
+        """Per feed: frames, rate, latency to the SYNC; what was rejected and why."""
+        feeds = {}
+        for label, (n, lat_sum, lat_max) in self.stats.items():
+            feeds[label] = {"frames": n, "latency_ms_mean": lat_sum / n * 1e3 if n else None,
+                            "latency_ms_max": lat_max * 1e3}
+        return {"feeds": feeds, "rejected": dict(self.rejected), "cycles": self.cycle,
+                "values": dict(self.value)}
+
+
+class SerialFeed:
+    """An MTi's serial port, read without blocking: whatever bytes wait at a tick are parsed;
+    a packet with the next counter commits its axes unless the MTi flags them clipped."""
+
+    def __init__(self, plan: SerialPlan, hub: SensorHub, port=None):
+        import serial
+
+        self.plan, self.hub = plan, hub
+        try:
+            self.port = port or serial.Serial(plan.port, plan.baudrate, timeout=0)
+        except (serial.SerialException, OSError) as e:
+            raise OSError(f"serial port {plan.port}: cannot open it ({e}); check the cable "
+                          "and the port named in the rig file's sensors") from None
+        self.reader = PacketReader()
+        self.error: str | None = None
+        self._last: int | None = None
+        self.label = f"{plan.port} (MTData2)"
+        self._take = [(q, data, AXES[axis], scale, 1 << CLIP_BIT[(data, axis)])
+                      for q, data, axis, scale in plan.channels]
+
+    def poll(self, wait_s: float = 0.0) -> None:
+        if self.error is not None:
+            return
+        try:
+            waiting = self.port.in_waiting
+            if not waiting and wait_s > 0:
+                select.select([self.port.fileno()], [], [], wait_s)
+                waiting = self.port.in_waiting
+            if not waiting:
+                return
+            chunk = self.port.read(waiting)
+        except (OSError, Exception) as e:  # noqa: BLE001 - pyserial raises SerialException
+            self.error = f"serial port {self.plan.port} failed: {e} (cable cut?)"
+            self.hub.rejected[self.error] += 1
+            return
+        for data in self.reader.feed(chunk):
+            self._packet(data)
+
+    def _packet(self, data: bytes) -> None:
+        hub = self.hub
+        hub._note(self.label)
+        try:
+            p = parse_mtdata2(data)
+        except ValueError:
+            hub.rejected[f"{self.label}: malformed"] += 1
+            return
+        c, last = p["counter"], self._last
+        self._last = c
+        if c is not None and last is not None and c != (last + 1) & 0xFFFF:
+            hub.rejected[f"{self.label}: packet counter " + ("repeated (frozen)" if c == last
+                                                             else "skipped")] += 1
+            return
+        status = p["status"] or 0
+        values = []
+        for q, item, axis, scale, clip in self._take:
+            vector = p.get(item)
+            if vector is None:
+                hub.rejected[f"{self.label}: no {item} in the packet"] += 1
+                continue
+            if status & clip:
+                hub.rejected[f"{q}: the MTi flags it clipped"] += 1
+                continue
+            values.append((q, vector[axis] * scale))
+        if values:
+            hub.commit(values)
+
+    def close(self) -> None:
+        try:
+            self.port.close()
+        except Exception:  # noqa: BLE001 - closing a cut line
+            pass

@@ -1,0 +1,60 @@
+"""A DBC signal's unit string, to SI: what the loop's quantity needs, or a clear refusal.
+
+DBC files spell units freely ("°/s", "deg/s", "dps", "m/s^2", "m/s²", "g", "Nm", "N.m", "mV");
+the spellings here are those in use (cantools' own test DBCs, vendors' files). A voltage is
+accepted for a torque only with a ``scale`` (N·m per V) in the rig file.
+"""
+
+from __future__ import annotations
+
+import math
+
+G = 9.80665  # standard gravity, m/s² (an accelerometer's "g")
+DEG = math.pi / 180.0
+
+#: the SI factor of each spelling, by what it measures
+UNITS: dict[str, dict[str, float]] = {
+    "angular_rate": {"rad/s": 1.0, "rad/sec": 1.0, "rps": 2 * math.pi, "deg/s": DEG,
+                     "°/s": DEG, "deg/sec": DEG, "dps": DEG, "degree/s": DEG,
+                     "degrees/s": DEG, "mrad/s": 1e-3, "rpm": 2 * math.pi / 60.0},
+    "angular_acceleration": {"rad/s^2": 1.0, "rad/s²": 1.0, "rad/s2": 1.0, "rad/s/s": 1.0,
+                             "deg/s^2": DEG, "deg/s²": DEG, "°/s^2": DEG, "°/s²": DEG,
+                             "deg/s2": DEG},
+    "linear_acceleration": {"m/s^2": 1.0, "m/s²": 1.0, "m/s2": 1.0, "m/s/s": 1.0,
+                            "mps2": 1.0, "g": G, "mg": G * 1e-3, "cm/s^2": 0.01,
+                            "cm/s²": 0.01},
+    "torque": {"n·m": 1.0, "nm": 1.0, "n.m": 1.0, "n*m": 1.0, "n m": 1.0, "mnm": 1e-3,
+               "mn·m": 1e-3, "mn.m": 1e-3},
+    "voltage": {"v": 1.0, "mv": 1e-3, "volt": 1.0, "uv": 1e-6, "µv": 1e-6},
+}
+SI_NAME = {"angular_rate": "rad/s", "angular_acceleration": "rad/s²",
+           "linear_acceleration": "m/s²", "torque": "N·m"}
+CASE_FREE = ("torque", "voltage")  # "Nm", "NM", "mV", "MV"? the case of these never matters
+
+
+class UnitError(ValueError):
+    """A unit the quantity cannot be given in."""
+
+
+def _normal(unit: str) -> str:
+    return unit.strip().replace("\u00b7", "·").replace("sec", "s") if unit else ""
+
+
+def si_factor(unit: str, kind: str, scaled: bool = False) -> tuple[float, str]:
+    """(factor to SI, the unit's kind) for a quantity of ``kind``; a voltage for a torque
+    when ``scaled`` (the rig file gives N·m per V)."""
+    u = _normal(unit)
+    table = UNITS[kind]
+    if u in table:
+        return table[u], kind
+    if kind in CASE_FREE and u.lower() in table:
+        return table[u.lower()], kind
+    if kind == "torque" and u.lower() in UNITS["voltage"]:
+        if not scaled:
+            raise UnitError(f"unit '{unit}' is a voltage: give the amplifier's N·m per V as "
+                            "`scale` in the rig file")
+        return UNITS["voltage"][u.lower()], "voltage"
+    known = ", ".join(sorted(table))
+    what = f"'{unit}'" if u else "no unit"
+    raise UnitError(f"{what} cannot be converted to {SI_NAME[kind]} (known: {known}); set "
+                    f"`unit:` in the rig file if the DBC's is wrong or missing")

@@ -1,0 +1,58 @@
+"""The simulated CANopen sensor node's EDS: a one-channel measuring amplifier after CiA 404
+(device type 0x194), written by the project as the drive's is (sim/drive_eds.py).
+
+Its process value is offered three ways, each PDO-mappable, as such devices do: CiA 404's
+0x7130 "AI input PV" (INTEGER16) and 0x6130 (REAL32), and CiA 401's 0x6401 "Read analogue
+input 16-bit". ``python -m exotrial.sim.sensor_eds`` rewrites the bundled file; tests check
+the committed file is what this module writes.
+"""
+
+from __future__ import annotations
+
+import sys
+
+from .drive_eds import EDS_DIR, I16, U8, U16, U32, render
+
+AMPLIFIER_EDS = EDS_DIR / "exotrial-sim-amplifier.eds"
+IDENTITY = {"vendor_id": 0x00EC0001, "product_code": 0x00000404, "revision": 0x00010000}
+REAL32 = 0x0008
+
+OBJECTS: list[tuple[int, str, list]] = [
+    (0x1000, "Device type", [(None, "", U32, "ro", "0x00010194", 0)]),
+    (0x1001, "Error register", [(None, "", U8, "ro", "0", 0)]),
+    (0x1017, "Producer heartbeat time", [(None, "", U16, "rw", "0", 0)]),
+    (0x1018, "Identity object", [
+        (0, "Highest sub-index supported", U8, "ro", "4", 0),
+        (1, "Vendor-ID", U32, "ro", f"0x{IDENTITY['vendor_id']:08X}", 0),
+        (2, "Product code", U32, "ro", f"0x{IDENTITY['product_code']:08X}", 0),
+        (3, "Revision number", U32, "ro", f"0x{IDENTITY['revision']:08X}", 0),
+        (4, "Serial number", U32, "ro", "0x00000001", 0)]),
+    (0x1800, "TPDO1 communication parameter", [
+        (0, "Highest sub-index supported", U8, "ro", "2", 0),
+        (1, "COB-ID used by TPDO", U32, "rw", "$NODEID+0x180", 0),
+        (2, "Transmission type", U8, "rw", "255", 0)]),
+    (0x1A00, "TPDO1 mapping parameter", [
+        (0, "Number of mapped objects", U8, "rw", "1", 0),
+        (1, "Mapped object 1", U32, "rw", "0x71300110", 0),
+        (2, "Mapped object 2", U32, "rw", "0x00000000", 0),
+        (3, "Mapped object 3", U32, "rw", "0x00000000", 0),
+        (4, "Mapped object 4", U32, "rw", "0x00000000", 0)]),
+    (0x6130, "AI input PV", [(0, "Highest sub-index supported", U8, "ro", "1", 0),
+                             (1, "AI input PV 1", REAL32, "ro", "0", 1)]),
+    (0x6401, "Read analogue input 16-bit", [(0, "Highest sub-index supported", U8, "ro",
+                                             "1", 0),
+                                            (1, "Analogue input 1", I16, "ro", "0", 1)]),
+    (0x7130, "AI input PV", [(0, "Highest sub-index supported", U8, "ro", "1", 0),
+                             (1, "AI input PV 1", I16, "ro", "0", 1)]),
+]
+
+
+def eds_text() -> str:
+    return render(AMPLIFIER_EDS.name, OBJECTS, IDENTITY, "exotrial's simulated measuring "
+                  "amplifier (CiA 404)", "Simulated measuring amplifier", (0, 1))
+
+
+if __name__ == "__main__":
+    AMPLIFIER_EDS.parent.mkdir(parents=True, exist_ok=True)
+    AMPLIFIER_EDS.write_text(eds_text(), encoding="utf-8")
+    print(f"wrote {AMPLIFIER_EDS}", file=sys.stderr)
