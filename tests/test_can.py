@@ -18,8 +18,8 @@ from exotrial.device.safety import Safety, SafetyLimits
 from exotrial.device.trial import CH, TrialLoop, TrialSpec
 from exotrial.sim.can_drive import SimulatedDrive
 from exotrial.sim.can_link import link
-from exotrial.sim.sensor_outputs import SensorOutputs
 from exotrial.sim.rig import SimRig
+from exotrial.sim.sensor_outputs import SensorOutputs
 from exotrial.sim.subject import SubjectParams
 from exotrial.sim.truth import PlantTruth
 

@@ -49,6 +49,18 @@ def _parser() -> argparse.ArgumentParser:
     return ap
 
 
+def _saturating(rig) -> list[str]:
+    """The rig file's sensors whose range is smaller than normal use needs (rig-file check)."""
+    from ..device.rigfile import sensor_plan
+    from ..device.safety import SafetyLimits
+    from ..device.sensors.plan import needs_of, saturation
+
+    plan = sensor_plan(rig)
+    needs = needs_of(rig.drive.torque_limit, SafetyLimits().velocity_limit, rig.drive.I_arm,
+                     rig.imu.radius_m)
+    return saturation(plan, needs) if plan is not None else []
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     args = _parser().parse_args(argv)
@@ -103,6 +115,9 @@ def check(args, inject: dict | None = None) -> int:
     rest_vals: dict = {}
     if len(data) > round(ck.REST_S / dt):
         rows += ck.sensor_rows(info.get("fresh", {}), len(data), dt, rs.rig.drive.imu_rate_hz)
+        if info.get("sensors"):
+            rows += ck.source_rows(info["sensors"], data, dt, rs.rig.drive.imu_rate_hz,
+                                   _saturating(rs.rig))
         rest, rest_vals = ck.rest_rows(data, dt)
         rows += rest
     if info["done"]:

@@ -46,6 +46,9 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
+from ..device.safety import SafetyLimits  # noqa: E402 - light (a dataclass)
+
+
 def check(files: list[str]) -> int:
     """Validate protocol and rig files (a rig file is told by its content); print a summary
     of each valid one and every problem, located."""
@@ -81,7 +84,22 @@ def rig_summary(f: str, r) -> str:
                      f"{c.node_id}, EDS {eds}")
         if c.commissioned:
             lines.append(f"  commissioning record {c.commissioned}")
+    if r.backend != "sim":
+        lines += sensor_lines(r)
     return "\n".join(lines)
+
+
+def sensor_lines(r) -> list[str]:
+    """Each sensor's source, and a warning for each that would saturate in normal use."""
+    from ..device.rigfile import sensor_plan
+    from ..device.sensors.plan import needs_of, saturation
+
+    plan = sensor_plan(r)
+    lines = [f"  sensor {q}: {c.source}, {c.where}" for q, c in plan.channels.items()]
+    needs = needs_of(r.drive.torque_limit, SafetyLimits().velocity_limit, r.drive.I_arm,
+                     r.imu.radius_m)
+    lines += [f"  WARNING: {w}" for w in saturation(plan, needs)]
+    return lines
 
 
 def summary(f: str, p) -> str:

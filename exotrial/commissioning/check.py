@@ -118,6 +118,39 @@ def sensor_rows(fresh: dict, ticks: int, dt: float, imu_rate_hz: float) -> list[
                 "" if ok_i else "the IMU's frames are missing or at the wrong rate")]
 
 
+def source_rows(sensors: dict, data: np.ndarray, dt: float, imu_rate_hz: float,
+                 saturating: list[str]) -> list[Row]:
+    """One row per sensor quantity (CAN rigs): its source and frame or object, the rate its
+    feed delivered at, the latency to the SYNC (mean, max), its value at rest (the first 2 s,
+    the arm hanging), and whether its range would saturate in normal use."""
+    rest = data[round(0.2 / dt):round(REST_S / dt)]
+    channel = {"torque": "tau_s", "gyro": "omega", "acc": "acc"}
+    rows = []
+    feeds = sensors.get("feeds", {})
+    for q, src in sensors.get("sources", {}).items():
+        feed = feeds.get(src["feed"], {})
+        rate = feed.get("rate_hz", 0.0)
+        want = 1.0 / dt if q == "torque" else imu_rate_hz
+        at_rest = (f", at rest {float(np.mean(rest[:, CH[channel[q]]])):+.3f}"
+                   if q in ("torque", "acc") and len(rest) else
+                   f", newest {sensors.get('values', {}).get(q, 0.0):+.3f}")
+        sat = [w for w in saturating if w.startswith(q + " ")]
+        ok = abs(rate / want - 1) <= 0.1 and not sat
+        lat = feed.get("latency_ms_mean")
+        value = (f"{rate:.0f} Hz, latency {lat:.2f} ms (max {feed.get('latency_ms_max', 0):.2f})"
+                 if lat is not None else "no frames") + at_rest
+        rows.append(Row("sensors", f"{q}: {src['source']}, {src['where']}", value,
+                        f"{want:.0f} Hz ± 10 %, range not saturating", ok,
+                        "" if ok else (sat[0] if sat else f"its feed ({src['feed']}) is missing "
+                                       "or at the wrong rate")))
+    rejected = sensors.get("rejected", {})
+    if rejected:
+        rows.append(Row("sensors", "values rejected", "; ".join(f"{k}: {v}" for k, v in
+                                                             list(rejected.items())[:4]),
+                        "none", False, "frames the loop could not use (see each reason)"))
+    return rows
+
+
 def rest_rows(data: np.ndarray, dt: float) -> tuple[list[Row], dict]:
     """Offsets and noise over the first 2 s (zero torque, the arm hanging)."""
     n = round(REST_S / dt)

@@ -326,6 +326,9 @@ class Worker:
 
     def run_trial(self, spec: TrialSpec) -> None:
         self.safety.reset()
+        hub = getattr(self.rig, "hub", None)  # a CAN rig's sensors: counted for this trial
+        if hub is not None:
+            hub.reset_stats()
         loop = TrialLoop(spec, self.rig, self.ctl, self.safety, self.params.dt)
         self.send("trial_started", n=loop.n)
         realtime = self.cfg.clock == "realtime"
@@ -479,6 +482,7 @@ class Worker:
                   difficulty=difficulty, t_end=loop.t,
                   fault=str(trip) if trip else "", fault_code=trip.code if trip else 0,
                   events=loop.events, fresh=dict(loop.fresh),
+                  sensors=hub.summary() if (hub := getattr(self.rig, "hub", None)) else {},
                   **timing.stats(periods, self.params.dt))
 
 

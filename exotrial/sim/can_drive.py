@@ -12,8 +12,9 @@ produces its own heartbeat; runs the CiA 402 state machine in cyclic synchronous
 (quick stop as 0x605A says); takes RPDO1 (controlword, target torque) and answers each SYNC
 with TPDO1 (statusword, position, torque actual), TPDO2 as the host mapped it (an analog
 input's live value) and the rig's sensors as the rig file describes them (sim/sensor_outputs.py:
-DBC frames, drive objects, CANopen sensor nodes, a serial MTi), with the physics of :class:`~exotrial.sim.rig.SimRig` (the same plant and simulated subject)
-advanced one period per SYNC. Faults can be injected: stop heartbeating, send an EMCY, raise
+DBC frames, drive objects, CANopen sensor nodes, a serial MTi), with the physics of
+:class:`~exotrial.sim.rig.SimRig` (the same plant and simulated subject) advanced one period
+per SYNC. Faults can be injected: stop heartbeating, send an EMCY, raise
 the statusword fault bit, go silent, drop TPDOs, answer one SYNC late, never follow 0x6060.
 """
 
@@ -31,7 +32,7 @@ from canopen.objectdictionary import import_od
 from canopen.sdo.exceptions import SdoAbortedError
 
 from ..device.cia402 import MODE_BITS, STATUSWORD, SW_FAULT, transition
-from .canopen_slave import (  # noqa: F401 - device_values, DriveValues: the drive's own
+from .canopen_slave import (  # noqa: F401 - device_values, DriveValues re-exported
     ABORT,
     NMT_CODE,
     NMT_COMMAND,
@@ -43,6 +44,7 @@ from .canopen_slave import (  # noqa: F401 - device_values, DriveValues: the dri
 from .drive_eds import EDS_PATH
 from .rig import SimRig
 from .sensor_outputs import SensorOutputs, frame
+
 
 class SimulatedDrive(PdoRules, can.Listener):
     def __init__(self, bus: can.BusABC, rig: SimRig, node_id: int, rated_torque_Nm: float,

@@ -98,7 +98,7 @@ class _Replies:
     an injected silence silences them too). Heartbeats come from the drive's own producer
     on its own clock, so canopen's periodic heartbeat task is not started."""
 
-    def __init__(self, drive: SimulatedDrive):
+    def __init__(self, drive):
         self.drive = drive
 
     def send_message(self, can_id: int, data, remote: bool = False) -> None:

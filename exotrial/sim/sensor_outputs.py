@@ -64,7 +64,7 @@ class SensorOutputs:
             for m in self.plan.messages.values():
                 if m.group == group:
                     self._frame(m, values, n, kind, drive)
-            for port, mti in self.mtis.items():
+            for mti in self.mtis.values():
                 if group == "imu":
                     mti.emit(values, n, kind)
         for o in self.plan.tpdo2:  # every SYNC (the drive samples its analog input)

@@ -11,6 +11,7 @@ sample whose counters disagree; a drive or node object whose raw value has not c
 
 from __future__ import annotations
 
+import contextlib
 import select
 import struct
 import time
@@ -194,14 +195,40 @@ class SensorHub:
                 self.commit(values)
         self.handlers[key] = take
 
+    def reset_stats(self) -> None:
+        """Count afresh (a trial, the commissioning run)."""
+        self.stats.clear()
+        self.rejected.clear()
+        self._since = self.cycle
+
     def summary(self) -> dict:
-        """Per feed: frames, rate, latency to the SYNC; what was rejected and why."""
+        """Per feed: frames, rate (over the SYNCs since ``reset_stats``), latency to the SYNC
+        (mean, max); what was rejected and why; each quantity's source and newest value."""
+        cycles = self.cycle - getattr(self, "_since", 0)
         feeds = {}
         for label, (n, lat_sum, lat_max) in self.stats.items():
-            feeds[label] = {"frames": n, "latency_ms_mean": lat_sum / n * 1e3 if n else None,
+            feeds[label] = {"frames": n, "rate_hz": n / (cycles * self.dt) if cycles else 0.0,
+                            "latency_ms_mean": lat_sum / n * 1e3 if n else None,
                             "latency_ms_max": lat_max * 1e3}
-        return {"feeds": feeds, "rejected": dict(self.rejected), "cycles": self.cycle,
-                "values": dict(self.value)}
+        bad = sum(f.reader.bad for f in self.serial)
+        rejected = dict(self.rejected)
+        if bad:
+            rejected["serial packets with a bad checksum or length"] = bad
+        return {"feeds": feeds, "rejected": rejected, "cycles": cycles,
+                "values": dict(self.value),
+                "sources": {q: {"source": c.source, "where": c.where, "feed": _feed(c)}
+                            for q, c in self.plan.channels.items()}}
+
+
+def _feed(c) -> str:
+    """The stats label of a channel's feed (a message name, a PDO, a port)."""
+    if c.source == "drive":
+        return "drive TPDO2"
+    if c.source == "canopen":
+        return f"node {c.where.split()[1]} TPDO1"
+    if c.source == "serial":
+        return f"{c.where.split()[0]} (MTData2)"
+    return c.where.split(".")[0]
 
 
 class SerialFeed:
@@ -271,7 +298,5 @@ class SerialFeed:
             hub.commit(values)
 
     def close(self) -> None:
-        try:
+        with contextlib.suppress(Exception):  # closing a cut line
             self.port.close()
-        except Exception:  # noqa: BLE001 - closing a cut line
-            pass

@@ -99,7 +99,8 @@ class NodePlan:
 class SerialPlan:
     port: str
     baudrate: int
-    channels: list[tuple[str, str, str, float]] = field(default_factory=list)  # q, data, axis, scale
+    #: (quantity, data, axis, scale) of each quantity the port delivers
+    channels: list[tuple[str, str, str, float]] = field(default_factory=list)
 
 
 @dataclass

@@ -1,0 +1,343 @@
+"""A lab's own sensors, described in the rig file: a DBC-described three-frame CAN IMU, the
+torque from a drive object in TPDO2, a CANopen sensor node, a serial Xsens MTi on a pty.
+
+Each runs a trial over can_sim (the host's code against the simulated rig that encodes the
+same description) in simulated time and, through the worker, in real time; each source's
+stop, freeze, counter fault and invalid status trips SENSOR_STALE; bad sensor files are one
+clear error each. The compiled DBC decoders are checked against cantools' own decode on
+random frames of every DBC in cantools' test suite (its sdist, named in
+``EXOTRIAL_CANTOOLS_DBC``: .ci/run downloads it) and of the project's files.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import os
+import random
+import textwrap
+import time
+from pathlib import Path
+
+import cantools
+import pytest
+
+from exotrial.control.controller import Controller
+from exotrial.control.params import ControllerParams
+from exotrial.device import safety as sf
+from exotrial.device.can_sim import can_sim_rig
+from exotrial.device.imu import TwoAxisImu
+from exotrial.device.rigfile import load_rig
+from exotrial.device.safety import Safety, SafetyLimits
+from exotrial.device.sensors import dbc as dbcs
+from exotrial.device.sensors.plan import BUNDLED_DBC
+from exotrial.device.trial import TrialLoop, TrialSpec
+from exotrial.protocol.errors import ProtocolError
+from exotrial.sim.subject import SubjectParams
+from tests.conftest import ROOT
+
+RIGS = ROOT / "rigs"
+FORMS = {"dbc": "can-sim-dbc-imu", "drive": "can-sim-drive-analog",
+         "canopen": "can-sim-canopen-amplifier", "serial": "can-sim-serial-mti"}
+GROUP = {"dbc": "imu", "drive": "torque", "canopen": "torque", "serial": "imu"}
+_channels = itertools.count()
+
+
+class Rig:
+    """A rig file's CAN rig over can_sim, in-process, with its loop's limits."""
+
+    def __init__(self, name: str):
+        self.file = load_rig(name)
+        r = self.file
+        self.ctl = Controller(r.drive, ControllerParams())  # designed before the bus is up
+        can = r.can.model_copy(update={"channel": f"sensors-{next(_channels)}"})
+        two = r.imu.mode == "two_axis_linear"
+        self.rig, self.drive = can_sim_rig(can, r.plant_truth(), SubjectParams.draw(1), 1e-3,
+                                           1, two, r.sensors.sources(), r.drive.imu_rate_hz)
+        self.loop_rig = TwoAxisImu(self.rig, r.imu.radius_m) if two else self.rig
+        self.limits = SafetyLimits(imu_max_age_s=r.sensors.imu_max_age_periods
+                                   / r.drive.imu_rate_hz)
+
+    def trial(self, seconds: float = 1.0):
+        spec = TrialSpec(seconds, True, False, ((0.0, -0.1),), 0.0, 1.0)
+        loop = TrialLoop(spec, self.loop_rig, self.ctl, Safety(self.limits, 1e-3), 1e-3)
+        while not loop.done and loop.safety.tripped is None:
+            loop.tick()
+        self.rig.disable()
+        return loop
+
+    def close(self):
+        self.drive.shutdown()
+        self.rig.close()
+
+
+@pytest.fixture(params=list(FORMS))
+def form(request):
+    r = Rig(FORMS[request.param])
+    yield request.param, r
+    r.close()
+
+
+def test_each_form_runs_a_trial_in_simulated_time(form):
+    name, r = form
+    loop = r.trial(1.0)
+    assert loop.safety.tripped is None and loop.k == 1000, loop.safety.tripped
+    summary = r.rig.hub.summary()
+    assert summary["sources"]["torque"]["source"] == {"dbc": "exotrial frames", "drive": "drive",
+                                                      "canopen": "canopen",
+                                                      "serial": "exotrial frames"}[name]
+    assert not summary["rejected"], summary["rejected"]
+    fresh = loop.fresh
+    assert fresh["torque_new"] == 1000  # a new torque value every period
+    rate = r.file.drive.imu_rate_hz
+    assert abs(fresh["imu_new"] - rate) <= 2, fresh  # the IMU's samples at its rate
+
+
+def _fault(r: Rig, group: str, kind: str, at: float = 0.3):
+    """The fault from ``at`` s of the trial on; returns the loop and how long after the fault
+    (on the simulated world's clock, which the loop's trial time follows tick by tick) the
+    loop tripped."""
+    spec = TrialSpec(1.0, True, False, ((0.0, -0.1),), 0.0, 1.0)
+    loop = TrialLoop(spec, r.loop_rig, r.ctl, Safety(r.limits, 1e-3), 1e-3)
+    world = r.drive.rig
+    r.drive.sensor_faults[group] = (kind, world._k * 1e-3 + at)
+    start = world._k
+    while not loop.done and loop.safety.tripped is None:
+        loop.tick()
+    r.rig.disable()
+    return loop, (world._k - start) * 1e-3 - at
+
+
+@pytest.mark.parametrize("kind", ["stop", "freeze", "counter", "invalid"])
+def test_each_source_fault_trips_sensor_stale(form, kind):
+    name, r = form
+    if kind == "counter" and name in ("drive", "canopen"):
+        kind = "stop"  # a PDO carries no counter: its loss is the stop, tested as such
+    loop, after = _fault(r, GROUP[name], kind)
+    trip = loop.safety.tripped
+    assert trip is not None and trip.code == sf.SENSOR_STALE, (name, kind, trip)
+    label = "torque sensor" if GROUP[name] == "torque" else "IMU"
+    assert trip.detail.startswith(label), trip.detail
+    # within the rig file's limit (a frozen analog input: its stuck_ms, 50 ms) of the fault
+    limit = 0.003 if GROUP[name] == "torque" else r.limits.imu_max_age_s
+    if kind == "freeze" and name in ("drive", "canopen"):
+        limit = 0.05 + 0.003
+    assert 0.0 < after <= limit + 1.0 / r.file.drive.imu_rate_hz + 0.003, after
+    assert r.rig.tau == 0.0
+
+
+def test_a_damaged_serial_line_and_a_cut_cable_are_stale():
+    r = Rig(FORMS["serial"])
+    try:
+        loop, after = _fault(r, "imu", "checksum")
+        assert loop.safety.tripped.code == sf.SENSOR_STALE and after > 0
+        assert r.rig.hub.serial[0].reader.bad > 0  # damaged packets counted, never taken
+    finally:
+        r.close()
+    r = Rig(FORMS["serial"])
+    try:
+        mti = next(iter(r.drive.outputs.mtis.values()))
+        spec = TrialSpec(1.0, True, False, ((0.0, -0.1),), 0.0, 1.0)
+        loop = TrialLoop(spec, r.loop_rig, r.ctl, Safety(r.limits, 1e-3), 1e-3)
+        for _ in range(300):
+            loop.tick()
+        mti.cut()
+        while not loop.done and loop.safety.tripped is None:
+            loop.tick()
+        assert loop.safety.tripped.code == sf.SENSOR_STALE
+        assert loop.safety.tripped.t <= 0.3 + r.limits.imu_max_age_s + 0.0065
+    finally:
+        r.rig.disable()
+        r.close()
+
+
+def test_a_sensor_node_that_goes_silent_is_a_fault_within_three_heartbeats():
+    r = Rig(FORMS["canopen"])
+    try:
+        node = r.drive.outputs.nodes[5]
+        spec = TrialSpec(30.0, True, False, ((0.0, -0.1),), 0.0, 1.0)
+        loop = TrialLoop(spec, r.loop_rig, r.ctl, Safety(r.limits, 1e-3), 1e-3)
+        node.inject.add("no_heartbeat")
+        silent = time.monotonic()  # heartbeats are on the wall clock: 3 x 100 ms
+        while not loop.done and loop.safety.tripped is None and time.monotonic() - silent < 2:
+            loop.tick()
+        assert time.monotonic() - silent < 0.3 + 0.15
+        assert loop.safety.tripped.code == sf.RIG
+        assert "sensor node 5's heartbeat lost" in loop.safety.tripped.detail
+    finally:
+        r.rig.disable()
+        r.close()
+
+
+def test_the_start_up_configured_tpdo2_and_the_sensor_node_as_cia301_says():
+    r = Rig(FORMS["drive"])
+    try:
+        od = r.drive.od
+        assert od[(0x1A01, 0)] == b"\x01" and od[(0x1A01, 1)] == (0x31600110).to_bytes(4, "little")
+        assert int.from_bytes(od[(0x1801, 1)], "little") == 0x281 and od[(0x1801, 2)] == b"\x01"
+    finally:
+        r.close()
+    r = Rig(FORMS["canopen"])
+    try:
+        node = r.drive.outputs.nodes[5]
+        entry = (0x71300110).to_bytes(4, "little")
+        assert node.nmt == "OPERATIONAL" and node.od[(0x1A00, 1)] == entry
+        assert int.from_bytes(node.od[(0x1017, 0)], "little") == 100
+        assert r.rig.sensor_identity[5]["product_code"] == 0x404
+    finally:
+        r.close()
+
+
+# ---- real time, through the worker -------------------------------------------------------
+@pytest.mark.parametrize("name", list(FORMS))
+def test_each_form_runs_a_real_time_trial_through_the_worker(name):
+    from exotrial.device.config import safety_limits, worker_config
+    from tests.test_worker import run_trial_rt
+
+    rig = load_rig(FORMS[name])
+    ctl = ControllerParams()
+    cfg = worker_config(rig, ctl, safety_limits(rig, ctl, 20.0, -1.0, 1.4, 12.0), 1,
+                        "realtime")
+    cfg.can = {**cfg.can, "channel": f"rt-{name}"}
+    data, info = run_trial_rt(cfg, TrialSpec(1.5, True, False, ((0.0, -0.12),), 0.0, 1.0))
+    assert info["done"] and info["fault"] == "", info["fault"]
+    assert data.shape[0] == 1500 and info["fresh"]["torque_new"] >= 1450
+    feeds = info["sensors"]["feeds"]
+    rate = rig.drive.imu_rate_hz
+    imu_feed = info["sensors"]["sources"]["gyro"]["feed"]
+    assert abs(feeds[imu_feed]["rate_hz"] / rate - 1) < 0.1, feeds
+
+
+# ---- the descriptions: one clear error each -------------------------------------------------
+def _rig(tmp_path: Path, sensors: str, extra: str = "", dbc: str | None = None) -> Path:
+    if dbc is not None:
+        (tmp_path / "lab.dbc").write_text(dbc)
+    text = "name: lab\nbackend: can_sim\ncan:\n  interface: virtual\n"
+    text += "  dbc: lab.dbc\n" if dbc is not None else ""
+    text += extra + "sensors:\n" + textwrap.indent(textwrap.dedent(sensors), "  ")
+    (tmp_path / "rig.yaml").write_text(text)
+    return tmp_path / "rig.yaml"
+
+
+GOOD_DBC = (RIGS / "imu-3frame.dbc").read_text()
+BAD = {
+    "dbc_syntax": ("gyro: {source: can, signal: IMU_TX1.YawRate}\n",
+                   GOOD_DBC.replace("BO_ 380 IMU_TX3: 8 IMU", "BO_ 380 IMU_TX3 8 IMU"),
+                   ["lab.dbc:", "not a DBC file cantools can read"]),
+    "message": ("gyro: {source: can, signal: IMU_TX9.YawRate}\n", GOOD_DBC,
+                ["no message IMU_TX9", "did you mean", "IMU_TX1"]),
+    "signal": ("gyro: {source: can, signal: IMU_TX1.YawRat}\n", GOOD_DBC,
+               ["has no signal YawRat", "YawRate", "lab.dbc:16"]),
+    "unit": ("gyro: {source: can, signal: IMU_TX1.AY}\n", GOOD_DBC,
+             ["'g' cannot be converted to rad/s"]),
+    "object": ("torque: {source: drive, object: '0x3161:01', scale: 0.005}\n", None,
+               ["has no object 0x3161:01"]),
+    "mappable": ("torque: {source: drive, object: '0x6060', scale: 0.005}\n", None,
+                 ["0x6060 (Modes of operation)", "is not PDO-mappable"]),
+    "too_long": ("torque: {source: canopen, node_id: 5, eds: %s, object: '0x6130:01', "
+                 "scale: 1}\n", None, None),
+    "no_dbc": ("gyro: {source: can, signal: IMU_TX1.YawRate}\n", None,
+               ["source can needs the bus's DBC"]),
+}
+
+
+@pytest.mark.parametrize("case", list(BAD))
+def test_a_bad_sensor_file_is_one_clear_error(tmp_path, case, capsys):
+    from exotrial.cli.run import main
+
+    sensors, dbc, words = BAD[case]
+    if case == "too_long":  # 32 + 32 bits from the node, then 16 more: over 64
+        eds = ROOT / "exotrial" / "bundled" / "eds" / "exotrial-sim-amplifier.eds"
+        sensors = (f"torque: {{source: canopen, node_id: 5, eds: {eds}, object: '0x6130:01', "
+                   "scale: 1}\n")
+        extra = ""
+        path = _rig(tmp_path, sensors, extra)
+        # the torque's node also carries the gyro (REAL32) and the acceleration (INTEGER16)
+        text = path.read_text() + (f"  gyro: {{source: canopen, node_id: 5, eds: {eds}, "
+                                   "object: '0x6130:01', scale: 1}\n"
+                                   f"  acc: {{source: canopen, node_id: 5, eds: {eds}, "
+                                   "object: '0x7130:01', scale: 1}\n")
+        path.write_text(text)
+        words = ["TPDO1 of node 5 would carry 80 bits", "over CiA 301's 64"]
+    else:
+        path = _rig(tmp_path, sensors, "", dbc)
+    with pytest.raises(ProtocolError) as e:
+        load_rig(path)
+    text = str(e.value)
+    assert f"{path}:" in text, text  # the rig file and its line
+    for w in words:
+        assert w in text, text
+    assert main(["--check", str(path)]) != 0
+    out = capsys.readouterr().out
+    assert "INVALID" in out and "Traceback" not in out
+
+
+def test_a_sensor_that_would_saturate_is_reported(tmp_path, capsys):
+    from exotrial.cli.run import main
+
+    narrow = GOOD_DBC.replace("(0.04,-1310.72) [-1310.72|1310.68]",
+                              "(0.005,-163.84) [-163.84|163.83]")  # MM5.10-like: ±163 °/s
+    path = _rig(tmp_path, "gyro: {source: can, signal: IMU_TX1.YawRate}\n", "", narrow)
+    assert main(["--check", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert "WARNING: gyro (IMU_TX1.YawRate" in out and "the velocity limit is ±12" in out
+
+
+def test_a_value_at_its_range_end_is_not_a_measurement():
+    r = Rig(FORMS["dbc"])
+    try:
+        m = next(m for m in r.rig.plan.messages.values() if m.name == "IMU_TX1")
+        values = dict(m.defaults, YawRate=1310.68, MsgCounter=1)
+        data = m.message.encode(values, scaling=True)
+        at = r.rig.hub.at["gyro"]
+        r.rig.hub.on_frame(m.key, data)
+        assert r.rig.hub.at["gyro"] == at  # not taken
+        assert any("range's end" in k for k in r.rig.hub.rejected)
+    finally:
+        r.close()
+
+
+# ---- the compiled decoders against cantools' own decode ---------------------------------------
+def _dbc_files() -> list[Path]:
+    files = [BUNDLED_DBC, RIGS / "imu-3frame.dbc"]
+    corpus = os.environ.get("EXOTRIAL_CANTOOLS_DBC")
+    if corpus:
+        files += sorted(Path(corpus).glob("*.dbc"))
+    return files
+
+
+def test_the_cantools_corpus_is_checked_in_ci():
+    if os.environ.get("CI_CANTOOLS_REQUIRED"):
+        assert len(_dbc_files()) > 50, "EXOTRIAL_CANTOOLS_DBC names no corpus"
+
+
+@pytest.mark.parametrize("path", _dbc_files(), ids=lambda p: p.name)
+def test_compiled_decoders_agree_with_cantools(path):
+    try:
+        db = cantools.database.load_file(str(path), database_format="dbc", strict=False)
+    except Exception:  # noqa: BLE001 - files cantools itself rejects (its own error tests)
+        pytest.skip("cantools does not load it")
+    rng = random.Random(path.name)
+    checked = 0
+    for msg in db.messages:
+        if msg.length == 0 or msg.length > 64:
+            continue
+        decoders = {s.name: dbcs.compile_signal(msg, s) for s in msg.signals}
+        for _ in range(20):
+            data = bytes(rng.getrandbits(8) for _ in range(msg.length))
+            try:
+                ref = msg.decode(data, decode_choices=False, scaling=True, allow_truncated=False,
+                                 allow_excess=True)
+            except Exception:  # noqa: BLE001 - a multiplexer value the DBC does not list
+                continue
+            for name, value in ref.items():
+                got = decoders[name](data)
+                assert got is not None, (path.name, msg.name, name)
+                if math.isnan(value):
+                    assert math.isnan(got), (msg.name, name)
+                else:
+                    assert got == pytest.approx(value, rel=1e-9, abs=1e-9), (msg.name, name)
+                checked += 1
+    if not checked:
+        pytest.skip("no signal cantools decodes from random frames (empty or multiplexed "
+                    "on values the file does not list)")
