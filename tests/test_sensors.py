@@ -22,6 +22,8 @@ from pathlib import Path
 import cantools
 import pytest
 
+from exotrial.bus.sensors import dbc as dbcs
+from exotrial.bus.sensors.plan import BUNDLED_DBC
 from exotrial.control.controller import Controller
 from exotrial.control.params import ControllerParams
 from exotrial.device import safety as sf
@@ -29,8 +31,6 @@ from exotrial.device.can_sim import can_sim_rig
 from exotrial.device.imu import TwoAxisImu
 from exotrial.device.rigfile import load_rig
 from exotrial.device.safety import Safety, SafetyLimits
-from exotrial.device.sensors import dbc as dbcs
-from exotrial.device.sensors.plan import BUNDLED_DBC
 from exotrial.device.trial import TrialLoop, TrialSpec
 from exotrial.protocol.errors import ProtocolError
 from exotrial.sim.subject import SubjectParams

@@ -91,8 +91,8 @@ def rig_summary(f: str, r) -> str:
 
 def sensor_lines(r) -> list[str]:
     """Each sensor's source, and a warning for each that would saturate in normal use."""
+    from ..bus.sensors.plan import needs_of, saturation
     from ..device.rigfile import sensor_plan
-    from ..device.sensors.plan import needs_of, saturation
 
     plan = sensor_plan(r)
     lines = [f"  sensor {q}: {c.source}, {c.where}" for q, c in plan.channels.items()]

@@ -37,8 +37,7 @@ from canopen.emcy import EmcyError
 from canopen.objectdictionary import ObjectDictionary, import_od
 from pydantic import TypeAdapter
 
-from . import drive_watchdog
-from .can_settings import (  # noqa: F401 - re-exported: the CAN rig's public names
+from ..bus.can_settings import (  # noqa: F401 - re-exported: the CAN rig's public names
     OBJECT_NAMES,
     OPTIONAL_OBJECTS,
     PRESENCE_SHARE,
@@ -50,8 +49,7 @@ from .can_settings import (  # noqa: F401 - re-exported: the CAN rig's public na
     frame_bits,
     interpolation_period,
 )
-from .can_startup import CanStartup
-from .cia402 import (  # noqa: F401 - cia402_state re-exported
+from ..bus.cia402 import (  # noqa: F401 - cia402_state re-exported
     CW_ENABLE,
     CW_FAULT_RESET,
     CW_QUICK_STOP,
@@ -60,8 +58,10 @@ from .cia402 import (  # noqa: F401 - cia402_state re-exported
     SW_FAULT,
     cia402_state,
 )
-from .sensors.plan import EXTENDED, build_plan
-from .sensors.spec import SensorSource
+from ..bus.sensors.plan import EXTENDED, build_plan
+from ..bus.sensors.spec import SensorSource
+from . import drive_watchdog
+from .can_startup import CanStartup
 
 SOURCES = TypeAdapter(dict[str, SensorSource | None])
 SERIAL_WAIT_S = 0.005  # simulated time: the longest a tick waits for an overdue MTi packet

@@ -10,8 +10,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from ..bus.can_settings import CanSettings
 from .can_rig import CanRig
-from .can_settings import CanSettings
 
 
 def can_sim_rig(settings: CanSettings, truth, subject, dt: float, seed: int,

@@ -25,8 +25,7 @@ import canopen
 from canopen.objectdictionary import ODVariable
 from canopen.sdo.exceptions import SdoError
 
-from . import drive_watchdog
-from .can_settings import (
+from ..bus.can_settings import (
     MAX_BUS_LOAD,
     MODE_TIMEOUT_S,
     OBJECT_NAMES,
@@ -39,7 +38,8 @@ from .can_settings import (
     bus_load,
     interpolation_period,
 )
-from .cia402 import CST_MODE, CST_SUPPORTED, CW_SHUTDOWN
+from ..bus.cia402 import CST_MODE, CST_SUPPORTED, CW_SHUTDOWN
+from . import drive_watchdog
 
 
 class CanStartup:

@@ -8,13 +8,13 @@ from typing import Literal
 from canopen.objectdictionary import import_od
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
+from ..bus.can_settings import CanSettings
+from ..bus.sensors.dbc import SensorFileError
+from ..bus.sensors.spec import CanopenNode, SensorSource
 from ..control.params import DriveModel
 from ..protocol.bundled import resolve
 from ..protocol.loader import model_vocabulary, read_text, validate_text
 from ..sim.truth import PlantTruth
-from .can_settings import CanSettings
-from .sensors.dbc import SensorFileError
-from .sensors.spec import CanopenNode, SensorSource
 
 
 class SimSection(BaseModel):
@@ -253,8 +253,8 @@ def sensor_plan(rig: RigFile):
             raise SensorFileError("sensors: sources are for CAN rigs (backend can or can_sim); "
                                   "the simulated rig has its own sensors", ("backend",))
         return None
+    from ..bus.sensors.plan import build_plan
     from ..sim.drive_eds import EDS_PATH
-    from .sensors.plan import build_plan
 
     can = rig.can or CanSettings()
     eds = can.eds or (str(EDS_PATH) if rig.backend == "can_sim" else None)

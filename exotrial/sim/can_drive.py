@@ -31,7 +31,7 @@ import canopen
 from canopen.objectdictionary import import_od
 from canopen.sdo.exceptions import SdoAbortedError
 
-from ..device.cia402 import MODE_BITS, STATUSWORD, SW_FAULT, transition
+from ..bus.cia402 import MODE_BITS, STATUSWORD, SW_FAULT, transition
 from .canopen_slave import (  # noqa: F401 - device_values, DriveValues re-exported
     ABORT,
     NMT_CODE,

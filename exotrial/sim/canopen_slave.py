@@ -17,7 +17,7 @@ import struct
 import canopen
 from canopen.objectdictionary.datatypes import NUMBER_TYPES, VISIBLE_STRING
 
-from ..device.cia402 import CST_MODE, MODE_BITS
+from ..bus.cia402 import CST_MODE, MODE_BITS
 
 ABORT = {"access": 0x06010000, "state": 0x08000022,  # the refusals canopen does not make
          "not_mappable": 0x06040041, "too_long": 0x06040042}

@@ -16,8 +16,8 @@ import fcntl
 import os
 import tty
 
-from ..device.sensors.plan import SerialPlan
-from ..device.sensors.xbus import AXES, CLIP_BIT, mtdata2
+from ..bus.sensors.plan import SerialPlan
+from ..bus.sensors.xbus import AXES, CLIP_BIT, mtdata2
 
 
 class SimulatedMti:

@@ -19,7 +19,7 @@ from collections import deque
 
 import can
 
-from ..device.sensors.plan import EXTENDED, MessagePlan, ObjectPlan, SensorPlan
+from ..bus.sensors.plan import EXTENDED, MessagePlan, ObjectPlan, SensorPlan
 
 
 class SensorOutputs:

@@ -17,8 +17,8 @@ import struct
 import time
 from collections import Counter
 
-from .plan import MessagePlan, ObjectPlan, SensorPlan, SerialPlan
-from .xbus import AXES, CLIP_BIT, PacketReader, parse_mtdata2
+from ...bus.sensors.plan import MessagePlan, ObjectPlan, SensorPlan, SerialPlan
+from ...bus.sensors.xbus import AXES, CLIP_BIT, PacketReader, parse_mtdata2
 
 
 class SensorHub:
