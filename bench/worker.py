@@ -9,8 +9,11 @@ wait for the SYNC's answer. Targets (issue 4): period error p99 <= 100 us; worke
 the platform's; stream latency p99 <= 2 ms; stop latency p99 <= 2 ms; (issue 12) can_sim
 compute p99 <= 300 us; (issue 16) the first real-time trial starts <= 2 s after the worker
 does, and the compiled controller's period error p99 is no worse than the plain one's (today's
-before issue 16), both measured here, same run.
-Run: python bench/worker.py [seconds, default 30]
+before issue 16), both measured here, same run. (issue 27) The sensor step, for each of the rig files' sensor
+forms: the host's decoding of one tick's frames and packets (SensorHub.on_frame for the
+torque frame or PDO of every SYNC and the IMU's frames when due, the serial poll) p99 <= 20 us,
+beside cantools' own per-frame decode that the compiled decoders replace.
+Run: python bench/worker.py [seconds, default 30]  |  python bench/worker.py --sensors
 """
 
 from __future__ import annotations
@@ -125,6 +128,61 @@ def startup_and_plain(seconds: float, lim: dict) -> None:
                  data[1:, CH["period"]])
 
 
+def sensor_step(ticks: int = 20000) -> None:
+    """The host's per-tick sensor work over can_sim, timed around the hub's calls only (the
+    simulated drive's encoding is the drive's work, not the host's)."""
+    from exotrial.control.controller import Controller
+    from exotrial.device.can_sim import can_sim_rig
+    from exotrial.device.rigfile import load_rig
+    from exotrial.sim.subject import SubjectParams
+
+    for name in ("can-sim", "can-sim-dbc-imu", "can-sim-drive-analog",
+                 "can-sim-canopen-amplifier", "can-sim-serial-mti"):
+        r = load_rig(name)
+        Controller(r.drive, ControllerParams())
+        can = r.can.model_copy(update={"channel": f"bench-{name}"})
+        rig, drive = can_sim_rig(can, r.plant_truth(), SubjectParams.draw(1), 1e-3, 1,
+                                 r.imu.mode == "two_axis_linear", r.sensors.sources(),
+                                 r.drive.imu_rate_hz)
+        hub = rig.hub
+        spent = [0.0]
+        on_frame, poll = hub.on_frame, hub.poll
+
+        def timed_frame(key, data, f=on_frame):
+            t0 = time.perf_counter_ns()
+            try:
+                return f(key, data)
+            finally:
+                spent[0] += time.perf_counter_ns() - t0
+
+        def timed_poll(wait_s=0.0, f=poll):
+            t0 = time.perf_counter_ns()
+            f(0.0)  # the real-time path: never waits
+            spent[0] += time.perf_counter_ns() - t0
+
+        hub.on_frame, hub.poll = timed_frame, timed_poll
+        per_tick = []
+        for _ in range(ticks):
+            spent[0] = 0.0
+            rig.idle()
+            per_tick.append(spent[0] / 1e3)
+        per_tick = np.array(per_tick[100:])
+        frames = [m.message for m in rig.plan.messages.values()]
+        cost = []
+        for m in frames:
+            data = m.encode({s.name: 0 for s in m.signals}, strict=False)
+            t0 = time.perf_counter_ns()
+            for _ in range(2000):
+                m.decode(data)
+            cost.append((time.perf_counter_ns() - t0) / 2000 / 1e3)
+        print(f"sensor step {name:28s} median {np.median(per_tick):5.1f} us  p99 "
+              f"{np.percentile(per_tick, 99):5.1f} us  max {per_tick.max():6.1f} us "
+              f"(target p99 <= 20); cantools decode per frame "
+              f"{max(cost) if cost else 0:.1f} us")
+        drive.shutdown()
+        rig.close()
+
+
 def main(seconds: float) -> None:
     lim = asdict(SafetyLimits(energy_budget_J=1e9))  # measure timing, not the subject
     startup_and_plain(seconds, lim)
@@ -160,9 +218,13 @@ def main(seconds: float) -> None:
           f"{stop_ms.max():.1f} ms (ticks after the command)")
     c.close()
     can_sim(spec, lim)
+    sensor_step()
     p99 = describe("platform (C clock_nanosleep)", platform(seconds))
     print(f"worker p99.9 / platform p99.9 = {w99 / max(p99, 1e-9):.2f} (target <= 2)")
 
 
 if __name__ == "__main__":
-    main(float(sys.argv[1]) if len(sys.argv) > 1 else 30.0)
+    if sys.argv[1:] == ["--sensors"]:
+        sensor_step()
+    else:
+        main(float(sys.argv[1]) if len(sys.argv) > 1 else 30.0)

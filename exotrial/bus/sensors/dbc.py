@@ -1,11 +1,13 @@
 """DBC files through cantools: loaded once, each signal the loop needs compiled to a decoder.
 
 cantools reads the file (every layout it supports: 11/29-bit ids, little/big endian, signed,
-unsigned, float, factor/offset, multiplexed); its per-frame ``decode`` builds a dict of every
-signal of the message, ~10-30 µs, too slow for a 1 kHz tick that may take several frames. So
-each signal's bit position, as cantools parsed it, is turned once into shifts and masks on an
-integer (:func:`compile_signal`); tests/test_sensors.py checks these decoders against cantools'
-own decode on random frames of every DBC in cantools' test suite.
+unsigned, float, factor/offset, multiplexed). Its per-frame ``decode`` builds a dict of every
+signal of the message (3-6 µs a frame here, bench/worker.py --sensors); the loop needs one or
+two signals of a frame plus its raw counter and status values, so each signal's bit position,
+as cantools parsed it, is turned once into a shift and a mask on an integer
+(:func:`compile_signal`, ~0.5 µs a signal) and the raw values come without scaling.
+tests/test_sensors.py checks these decoders against cantools' own decode on random frames of
+every DBC in cantools' test suite.
 """
 
 from __future__ import annotations

@@ -99,12 +99,19 @@ class SensorHub:
             s[2] = lat
 
     def commit(self, items: list[tuple[str, float]]) -> None:
-        c = self.cycle
+        c, value, at, group_of = self.cycle, self.value, self.at, self._group_of
+        touched = []
         for q, v in items:
-            self.value[q] = v
-            self.at[q] = c
-        for g in {self._group_of[q] for q, _ in items}:
-            newest = min(self.at[q] for q in self.plan.groups[g])
+            value[q] = v
+            at[q] = c
+            g = group_of[q]
+            if g not in touched:
+                touched.append(g)
+        for g in touched:
+            newest = c
+            for q in self.plan.groups[g]:
+                if at[q] < newest:
+                    newest = at[q]
             if newest > self._group_at[g]:
                 self._group_at[g] = newest
                 self.samples[g] += 1
