@@ -39,7 +39,8 @@ def lacks(eds: Path) -> list[int]:
     independent reading of it): 0x6007, 0x605A, 0x605E and 0x1029 are optional, the drive's
     fault reaction standing in for 0x6007 once verified at commissioning."""
     od = import_od(str(eds), 1)
-    needed = [i for i in OBJECT_NAMES if i not in OPTIONAL_OBJECTS]
+    needed = [i for i in OBJECT_NAMES if i not in OPTIONAL_OBJECTS + (0x1801, 0x1A01)]  # TPDO2:
+    # only a rig whose sensors read drive objects needs it
     needed += [0x6040, 0x6041, 0x6064, 0x6071, 0x6077]
     return [i for i in needed if i not in od]
 

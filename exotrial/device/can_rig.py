@@ -61,13 +61,14 @@ from ..bus.cia402 import (  # noqa: F401 - cia402_state re-exported
 from ..bus.sensors.plan import EXTENDED, build_plan
 from ..bus.sensors.spec import SensorSource
 from . import drive_watchdog
+from .can_enable import CanEnable
 from .can_startup import CanStartup
 
 SOURCES = TypeAdapter(dict[str, SensorSource | None])
 SERIAL_WAIT_S = 0.005  # simulated time: the longest a tick waits for an overdue MTi packet
 
 
-class CanRig(CanStartup, can.Listener):
+class CanRig(CanStartup, CanEnable, can.Listener):
     name = "can"
 
     def __init__(self, settings: CanSettings, dt: float, bus: can.BusABC | None = None,
@@ -219,60 +220,6 @@ class CanRig(CanStartup, can.Listener):
             self.fault = text
 
     # ---- the rig interface ----------------------------------------------------------------
-    def start_trial(self, coupled: bool, sprint: bool) -> None:
-        """Coupled: shutdown -> switch on -> enable. UNCOUPLED: the drive stays disabled."""
-        self.coupled, self.tau, self._imu_theta = coupled, 0.0, 0.0
-        if self.simulation is not None:
-            self.simulation.start_trial(coupled, sprint)
-        if self.fault or not self._sensors_present(coupled):
-            return
-        steps = ((CW_SHUTDOWN, "ready to switch on"), (CW_SWITCH_ON, "switched on"),
-                 (CW_ENABLE, "operation enabled"))
-        for cw, state in steps if coupled else steps[:1]:
-            if not self._reach(cw, state):
-                return
-        self.enabled = coupled
-
-    def _sensors_present(self, coupled: bool) -> bool:
-        """Before a trial (drive still off): every sensor it needs delivers samples at its
-        rate for ``presence_ms``; otherwise a fault naming the missing ones (the trial
-        refuses)."""
-        c, hub = self.cfg, self.hub
-        cycles = max(1, round(c.presence_ms / 1000.0 / self.dt))
-        before = dict(hub.samples)
-        for _ in range(cycles):
-            self._send_cyclic(CW_SHUTDOWN, 0)
-            self._wait_reply()
-        got = {g: hub.samples[g] - before[g] for g in before}
-        want = {"torque": cycles, "imu": cycles * self.dt * self.imu_rate_hz}
-        needed = ("torque", "imu") if coupled else ("imu",)
-        missing = [f"{g} ({self._feeds(g)}: {got[g]} of ~{want[g]:.0f} samples in "
-                   f"{c.presence_ms:.0f} ms)" for g in needed if got[g] < PRESENCE_SHARE * want[g]]
-        if missing:
-            why = {k: v for k, v in hub.rejected.items()}
-            self._set_fault("sensors missing before enabling: " + ", ".join(missing)
-                            + "; check their power, cables and the rig file's sensors"
-                            + (f" (rejected: {why})" if why else ""))
-        return not missing
-
-    def _feeds(self, group: str) -> str:
-        return "; ".join(self.plan.channels[q].where for q in self.plan.groups[group])
-
-    def _reach(self, controlword: int, state: str, timeout: float = STATE_TIMEOUT_S) -> bool:
-        """Send ``controlword`` (zero torque) each cycle until the statusword shows ``state``;
-        a timeout is a fault naming the state the drive is in instead."""
-        deadline = time.monotonic() + timeout
-        while self.fault is None:
-            self._send_cyclic(controlword, 0)
-            self._wait_reply()
-            if cia402_state(self.statusword) == state:
-                return True
-            if time.monotonic() > deadline:
-                self._set_fault(f"drive did not reach '{state}' within {timeout * 1000:.0f} ms "
-                                f"(it shows '{cia402_state(self.statusword)}', statusword "
-                                f"0x{self.statusword:04x})")
-        return False
-
     def read(self) -> tuple[float, float, float, float]:
         v = self.hub.value
         gyro, acc = v["gyro"], v.get("acc", 0.0)
@@ -342,36 +289,6 @@ class CanRig(CanStartup, can.Listener):
                 "drive": cia402_state(self.statusword), "statusword": self.statusword,
                 "heartbeat_age_ms": (time.monotonic() - self._drive_hb) * 1000.0,
                 "bus": self.bus.state.name}
-
-    def reset_fault(self, timeout: float = 0.5) -> None:
-        """CiA 402 fault reset (a rising edge of controlword bit 7), then wait for the fault
-        bit to clear; ``fault`` stays set, with the statusword, if it does not."""
-        if self.fault is None:
-            return
-        self.fault, self._lost, self._resetting = None, 0, True
-        with self._owed_lock:  # a fresh start: answers lost before the fault are not owed
-            self._owed = 0
-        self._drive_hb = time.monotonic()  # a fresh window to hear the drive's heartbeat
-        self._node_hb = dict.fromkeys(self._node_hb, self._drive_hb)
-        try:
-            # NMT start: a lost host may have left it pre-operational or stopped (0x1029);
-            # to a drive already operational it changes nothing (CiA 301)
-            self.node.nmt.send_command(0x01)
-            for node in self.sensor_nodes.values():
-                node.nmt.send_command(0x01)
-            self.drive_nmt = None  # unknown until its next heartbeat
-            self._send_cyclic(0x0000, 0)  # bit 7 low, then high: the rising edge
-            self._wait_reply()
-            deadline = time.monotonic() + timeout
-            while time.monotonic() < deadline:
-                self._send_cyclic(CW_FAULT_RESET, 0)
-                fresh = self._wait_reply()  # this SYNC's statusword, not an older one
-                if fresh and not self.statusword & SW_FAULT and self.fault is None:
-                    return
-        finally:
-            self._resetting = False
-        self._set_fault(f"drive still in fault after a fault reset "
-                        f"(statusword 0x{self.statusword:04x})")
 
     @property
     def difficulty(self) -> bool:
