@@ -23,6 +23,32 @@ WITHOUT = {EDS_PATH: (), FAULT_REACTION_EDS_PATH: (0x6007, 0x605A)}
 IDENTITY = {"vendor_id": 0x00EC0001, "product_code": 0x00000402, "revision": 0x00010000}
 U8, U16, U32, I8, I16, I32 = 0x0005, 0x0006, 0x0007, 0x0002, 0x0003, 0x0004
 
+
+def pdo_objects(kind: str, n: int, cob_id: str, mapped: list[str], slots: int) -> list:
+    """A PDO's communication and mapping objects (CiA 301): COB-ID and transmission type
+    (255, event-driven, until the host writes 1); ``slots`` mapping entries, ``mapped`` set."""
+    comm = (0x1400 if kind == "RPDO" else 0x1800) + n - 1
+    entries = [(i, f"Mapped object {i}", U32, "rw", (mapped[i - 1] if i <= len(mapped)
+                                                      else "0x00000000"), 0)
+               for i in range(1, slots + 1)]
+    return [(comm, f"{kind}{n} communication parameter", [
+                (0, "Highest sub-index supported", U8, "ro", "2", 0),
+                (1, f"COB-ID used by {kind}", U32, "rw", cob_id, 0),
+                (2, "Transmission type", U8, "rw", "255", 0)]),
+            (comm + 0x200, f"{kind}{n} mapping parameter",
+             [(0, "Number of mapped objects", U8, "rw", str(len(mapped)), 0)] + entries)]
+
+
+def identity_object(ident: dict) -> tuple[int, str, list]:
+    """0x1018 with the vendor id, product code, revision and serial 1."""
+    return (0x1018, "Identity object", [
+        (0, "Highest sub-index supported", U8, "ro", "4", 0),
+        (1, "Vendor-ID", U32, "ro", f"0x{ident['vendor_id']:08X}", 0),
+        (2, "Product code", U32, "ro", f"0x{ident['product_code']:08X}", 0),
+        (3, "Revision number", U32, "ro", f"0x{ident['revision']:08X}", 0),
+        (4, "Serial number", U32, "ro", "0x00000001", 0)])
+
+
 #: (index, name, [(sub, name, data type, access, default, PDO-mappable)]); sub None: a variable
 OBJECTS: list[tuple[int, str, list]] = [
     (0x1000, "Device type", [(None, "", U32, "ro", "0x00020192", 0)]),
@@ -32,38 +58,12 @@ OBJECTS: list[tuple[int, str, list]] = [
     (0x1016, "Consumer heartbeat time", [(0, "Highest sub-index supported", U8, "ro", "1", 0),
                                          (1, "Consumer heartbeat time 1", U32, "rw", "0", 0)]),
     (0x1017, "Producer heartbeat time", [(None, "", U16, "rw", "0", 0)]),
-    (0x1018, "Identity object", [
-        (0, "Highest sub-index supported", U8, "ro", "4", 0),
-        (1, "Vendor-ID", U32, "ro", f"0x{IDENTITY['vendor_id']:08X}", 0),
-        (2, "Product code", U32, "ro", f"0x{IDENTITY['product_code']:08X}", 0),
-        (3, "Revision number", U32, "ro", f"0x{IDENTITY['revision']:08X}", 0),
-        (4, "Serial number", U32, "ro", "0x00000001", 0)]),
+    identity_object(IDENTITY),
     (0x1029, "Error behaviour", [(0, "Highest sub-index supported", U8, "ro", "1", 0),
                                  (1, "Communication error", U8, "rw", "0", 0)]),
-    (0x1400, "RPDO1 communication parameter", [
-        (0, "Highest sub-index supported", U8, "ro", "2", 0),
-        (1, "COB-ID used by RPDO", U32, "rw", "$NODEID+0x200", 0),
-        (2, "Transmission type", U8, "rw", "255", 0)]),
-    (0x1600, "RPDO1 mapping parameter", [
-        (0, "Number of mapped objects", U8, "rw", "1", 0),
-        (1, "Mapped object 1", U32, "rw", "0x60400010", 0),
-        (2, "Mapped object 2", U32, "rw", "0x00000000", 0)]),
-    (0x1800, "TPDO1 communication parameter", [
-        (0, "Highest sub-index supported", U8, "ro", "2", 0),
-        (1, "COB-ID used by TPDO", U32, "rw", "$NODEID+0x180", 0),
-        (2, "Transmission type", U8, "rw", "255", 0)]),
-    (0x1A00, "TPDO1 mapping parameter", [
-        (0, "Number of mapped objects", U8, "rw", "1", 0),
-        (1, "Mapped object 1", U32, "rw", "0x60410010", 0),
-        (2, "Mapped object 2", U32, "rw", "0x00000000", 0),
-        (3, "Mapped object 3", U32, "rw", "0x00000000", 0)]),
-    (0x1801, "TPDO2 communication parameter", [
-        (0, "Highest sub-index supported", U8, "ro", "2", 0),
-        (1, "COB-ID used by TPDO", U32, "rw", "$NODEID+0x80000280", 0),
-        (2, "Transmission type", U8, "rw", "255", 0)]),
-    (0x1A01, "TPDO2 mapping parameter", [
-        (0, "Number of mapped objects", U8, "rw", "0", 0)]
-     + [(i, f"Mapped object {i}", U32, "rw", "0x00000000", 0) for i in range(1, 5)]),
+    *pdo_objects("RPDO", 1, "$NODEID+0x200", ["0x60400010"], 2),
+    *pdo_objects("TPDO", 1, "$NODEID+0x180", ["0x60410010"], 3),
+    *pdo_objects("TPDO", 2, "$NODEID+0x80000280", [], 4),
     (0x3160, "Analog inputs", [  # as maxon's EPOS4: the torque amplifier's output, mV
         (0, "Highest sub-index supported", U8, "ro", "2", 0),
         (1, "Analog input 1 voltage", I16, "ro", "0", 1),

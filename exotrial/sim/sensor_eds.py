@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import sys
 
-from .drive_eds import EDS_DIR, I16, U8, U16, U32, render
+from .drive_eds import EDS_DIR, I16, U8, U16, U32, identity_object, pdo_objects, render
 
 AMPLIFIER_EDS = EDS_DIR / "exotrial-sim-amplifier.eds"
 IDENTITY = {"vendor_id": 0x00EC0001, "product_code": 0x00000404, "revision": 0x00010000}
@@ -21,22 +21,8 @@ OBJECTS: list[tuple[int, str, list]] = [
     (0x1000, "Device type", [(None, "", U32, "ro", "0x00010194", 0)]),
     (0x1001, "Error register", [(None, "", U8, "ro", "0", 0)]),
     (0x1017, "Producer heartbeat time", [(None, "", U16, "rw", "0", 0)]),
-    (0x1018, "Identity object", [
-        (0, "Highest sub-index supported", U8, "ro", "4", 0),
-        (1, "Vendor-ID", U32, "ro", f"0x{IDENTITY['vendor_id']:08X}", 0),
-        (2, "Product code", U32, "ro", f"0x{IDENTITY['product_code']:08X}", 0),
-        (3, "Revision number", U32, "ro", f"0x{IDENTITY['revision']:08X}", 0),
-        (4, "Serial number", U32, "ro", "0x00000001", 0)]),
-    (0x1800, "TPDO1 communication parameter", [
-        (0, "Highest sub-index supported", U8, "ro", "2", 0),
-        (1, "COB-ID used by TPDO", U32, "rw", "$NODEID+0x180", 0),
-        (2, "Transmission type", U8, "rw", "255", 0)]),
-    (0x1A00, "TPDO1 mapping parameter", [
-        (0, "Number of mapped objects", U8, "rw", "1", 0),
-        (1, "Mapped object 1", U32, "rw", "0x71300110", 0),
-        (2, "Mapped object 2", U32, "rw", "0x00000000", 0),
-        (3, "Mapped object 3", U32, "rw", "0x00000000", 0),
-        (4, "Mapped object 4", U32, "rw", "0x00000000", 0)]),
+    identity_object(IDENTITY),
+    *pdo_objects("TPDO", 1, "$NODEID+0x180", ["0x71300110"], 4),
     (0x6130, "AI input PV", [(0, "Highest sub-index supported", U8, "ro", "1", 0),
                              (1, "AI input PV 1", REAL32, "ro", "0", 1)]),
     (0x6401, "Read analogue input 16-bit", [(0, "Highest sub-index supported", U8, "ro",
