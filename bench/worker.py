@@ -9,10 +9,10 @@ wait for the SYNC's answer. Targets (issue 4): period error p99 <= 100 us; worke
 the platform's; stream latency p99 <= 2 ms; stop latency p99 <= 2 ms; (issue 12) can_sim
 compute p99 <= 300 us; (issue 16) the first real-time trial starts <= 2 s after the worker
 does, and the compiled controller's period error p99 is no worse than the plain one's (today's
-before issue 16), both measured here, same run. (issue 27) The sensor step, for each of the rig files' sensor
-forms: the host's decoding of one tick's frames and packets (SensorHub.on_frame for the
-torque frame or PDO of every SYNC and the IMU's frames when due, the serial poll) p99 <= 20 us,
-beside cantools' own per-frame decode that the compiled decoders replace.
+before issue 16), both measured here, same run. (issue 27) The sensor step, for each of the rig
+files' sensor forms: the host's decoding of one tick's frames and packets
+(SensorHub.on_frame for the torque frame or PDO of every SYNC and the IMU's frames when
+due, the serial poll) p99 <= 20 us, beside cantools' own per-frame decode.
 Run: python bench/worker.py [seconds, default 30]  |  python bench/worker.py --sensors
 """
 
@@ -129,8 +129,11 @@ def startup_and_plain(seconds: float, lim: dict) -> None:
 
 
 def sensor_step(ticks: int = 20000) -> None:
-    """The host's per-tick sensor work over can_sim, timed around the hub's calls only (the
-    simulated drive's encoding is the drive's work, not the host's)."""
+    """The host's per-tick sensor work over can_sim (the hub's calls: the SYNC's bookkeeping,
+    every frame, the answer's completeness, the serial poll), timed around them only (the
+    simulated drive's encoding is the drive's work, not the host's). Wall time: it also holds
+    the waits for the GIL that the simulated drive's and nodes' own threads take while a read
+    has released it, which a real rig's worker does not have (the max shows them)."""
     from exotrial.control.controller import Controller
     from exotrial.device.can_sim import can_sim_rig
     from exotrial.device.rigfile import load_rig
@@ -145,25 +148,35 @@ def sensor_step(ticks: int = 20000) -> None:
                                  r.imu.mode == "two_axis_linear", r.sensors.sources(),
                                  r.drive.imu_rate_hz)
         hub = rig.hub
-        spent = [0.0]
-        on_frame, poll = hub.on_frame, hub.poll
+        spent = [0]  # ns in the hub's calls this tick
+        on_frame, poll, begin, complete = hub.on_frame, hub.poll, hub.begin_cycle, hub.complete
 
-        def timed_frame(key, data, f=on_frame):
-            t0 = time.perf_counter_ns()
+        def timed(f, spent=spent, clock=time.perf_counter_ns):
+            def call():
+                t0 = clock()
+                try:
+                    return f()
+                finally:
+                    spent[0] += clock() - t0
+            return call
+
+        def timed_frame(key, data, f=on_frame, spent=spent, clock=time.perf_counter_ns):
+            t0 = clock()
             try:
                 return f(key, data)
             finally:
-                spent[0] += time.perf_counter_ns() - t0
+                spent[0] += clock() - t0
 
-        def timed_poll(wait_s=0.0, f=poll):
-            t0 = time.perf_counter_ns()
+        def timed_poll(wait_s=0.0, f=poll, spent=spent, clock=time.perf_counter_ns):
+            t0 = clock()
             f(0.0)  # the real-time path: never waits
-            spent[0] += time.perf_counter_ns() - t0
+            spent[0] += clock() - t0
 
         hub.on_frame, hub.poll = timed_frame, timed_poll
+        hub.begin_cycle, hub.complete = timed(begin), timed(complete)
         per_tick = []
         for _ in range(ticks):
-            spent[0] = 0.0
+            spent[0] = 0
             rig.idle()
             per_tick.append(spent[0] / 1e3)
         per_tick = np.array(per_tick[100:])
@@ -175,12 +188,60 @@ def sensor_step(ticks: int = 20000) -> None:
             for _ in range(2000):
                 m.decode(data)
             cost.append((time.perf_counter_ns() - t0) / 2000 / 1e3)
-        print(f"sensor step {name:28s} median {np.median(per_tick):5.1f} us  p99 "
-              f"{np.percentile(per_tick, 99):5.1f} us  max {per_tick.max():6.1f} us "
-              f"(target p99 <= 20); cantools decode per frame "
+        print(f"sensor step {name:26s} median {np.median(per_tick):5.1f} us  p99 "
+              f"{np.percentile(per_tick, 99):5.1f} us (target p99 <= 20)  max "
+              f"{per_tick.max():6.1f} us; cantools decode per frame "
               f"{max(cost) if cost else 0:.1f} us")
         drive.shutdown()
         rig.close()
+
+
+def serial_alone(seconds: float = 5.0) -> None:
+    """The serial feed's cost with the MTi in another process (as on a real rig: no simulated
+    drive's threads in the loop's process to take the GIL while a read has released it): a
+    child writes MTData2 packets at 200 Hz into a pseudo-terminal; the loop polls at 1 kHz."""
+    import os
+    import tty
+
+    import serial
+
+    from exotrial.bus.sensors import xbus
+    from exotrial.bus.sensors.plan import build_plan
+    from exotrial.device.rigfile import load_rig
+    from exotrial.device.sensors.hub import SensorHub, SerialFeed
+
+    r = load_rig("can-sim-serial-mti")
+    plan = build_plan(r.can, {q: getattr(r.sensors, q) for q in r.sensors.sources()}, True)
+    master, slave = os.openpty()
+    tty.setraw(slave)
+    child = os.fork()
+    if child == 0:  # the MTi
+        n, next_t = 0, time.perf_counter()
+        while n < seconds * 200:
+            next_t += 0.005
+            os.write(master, xbus.mtdata2(n, (0.1, -9.8, 0.0), (0.0, 0.0, 0.5)))
+            n += 1
+            time.sleep(max(0.0, next_t - time.perf_counter()))
+        os._exit(0)
+    hub = SensorHub(plan, 1e-3)
+    feed = SerialFeed(plan.serial["/dev/ttyUSB0"], hub,
+                      serial.Serial(os.ttyname(slave), 921600, timeout=0))
+    feed.due = 5
+    hub.serial.append(feed)
+    costs, next_t = [], time.perf_counter()
+    for _ in range(int(seconds * 1000)):
+        next_t += 0.001
+        hub.begin_cycle()
+        t0 = time.perf_counter_ns()
+        hub.poll(0.0)
+        costs.append((time.perf_counter_ns() - t0) / 1e3)
+        while time.perf_counter() < next_t:
+            pass
+    os.waitpid(child, 0)
+    c = np.array(costs[100:])
+    print(f"serial feed alone (MTi in another process): median {np.median(c):.1f} us  p99 "
+          f"{np.percentile(c, 99):.1f} us  max {c.max():.1f} us (target p99 <= 20); "
+          f"{hub.samples['imu']} samples, rejected {dict(hub.rejected) or 'none'}")
 
 
 def main(seconds: float) -> None:
@@ -219,6 +280,7 @@ def main(seconds: float) -> None:
     c.close()
     can_sim(spec, lim)
     sensor_step()
+    serial_alone()
     p99 = describe("platform (C clock_nanosleep)", platform(seconds))
     print(f"worker p99.9 / platform p99.9 = {w99 / max(p99, 1e-9):.2f} (target <= 2)")
 
@@ -226,5 +288,6 @@ def main(seconds: float) -> None:
 if __name__ == "__main__":
     if sys.argv[1:] == ["--sensors"]:
         sensor_step()
+        serial_alone()
     else:
         main(float(sys.argv[1]) if len(sys.argv) > 1 else 30.0)

@@ -22,6 +22,7 @@ from pathlib import Path
 import cantools
 import pytest
 
+from exotrial.bus.can_settings import CanSettings
 from exotrial.bus.sensors import dbc as dbcs
 from exotrial.bus.sensors.plan import BUNDLED_DBC
 from exotrial.control.controller import Controller
@@ -213,6 +214,8 @@ def _rig(tmp_path: Path, sensors: str, extra: str = "", dbc: str | None = None) 
     if dbc is not None:
         (tmp_path / "lab.dbc").write_text(dbc)
     text = "name: lab\nbackend: can_sim\ncan:\n  interface: virtual\n"
+    if "imu_rate_hz" not in extra and dbc is not None and "drive:" not in extra:
+        extra = "drive: {imu_rate_hz: 100}\n" + extra
     text += "  dbc: lab.dbc\n" if dbc is not None else ""
     text += extra + "sensors:\n" + textwrap.indent(textwrap.dedent(sensors), "  ")
     (tmp_path / "rig.yaml").write_text(text)
@@ -270,6 +273,15 @@ def test_a_bad_sensor_file_is_one_clear_error(tmp_path, case, capsys):
     assert main(["--check", str(path)]) != 0
     out = capsys.readouterr().out
     assert "INVALID" in out and "Traceback" not in out
+
+
+def test_a_dbc_cycle_time_other_than_the_imu_rate_is_refused(tmp_path):
+    path = _rig(tmp_path, "gyro: {source: can, signal: IMU_TX1.YawRate}\n", "drive: {}\n",
+                GOOD_DBC)
+    with pytest.raises(ProtocolError) as e:  # the DBC's 10 ms, the default 200 Hz
+        load_rig(path)
+    assert "IMU_TX1 is sent every 10 ms (GenMsgCycleTime" in str(e.value)
+    assert "imu_rate_hz: 100" in str(e.value)
 
 
 def test_a_sensor_that_would_saturate_is_reported(tmp_path, capsys):
@@ -341,3 +353,120 @@ def test_compiled_decoders_agree_with_cantools(path):
     if not checked:
         pytest.skip("no signal cantools decodes from random frames (empty or multiplexed "
                     "on values the file does not list)")
+
+
+# ---- Xbus ---------------------------------------------------------------------------------------
+def test_xbus_packets_parse_resynchronise_and_read_every_number_format():
+    import struct
+
+    from exotrial.bus.sensors import xbus
+
+    pk = xbus.mtdata2(41, (0.5, -9.81, 0.25), (1.5, -2.0, 3.25), status=1 << 12)
+    damaged = pk[:-1] + bytes([(pk[-1] + 1) & 0xFF])
+    reader = xbus.PacketReader()
+    stream = b"\x00\xfa\x12" + damaged + pk[:7]
+    got = reader.feed(stream) + reader.feed(pk[7:])  # split across two reads
+    assert len(got) == 1 and reader.bad == 1
+    p = xbus.parse_mtdata2(got[0])
+    assert p["counter"] == 41 and p["status"] == 1 << 12
+    assert p["rate_of_turn"] == (1.5, -2.0, 3.25) and p["acceleration"][1] == pytest.approx(-9.81)
+    layout = xbus.layout_of(got[0])
+    assert xbus.parse_with(got[0], layout) == p  # the fixed-offset path reads the same
+    fixed = struct.pack(">3i", *(round(v * 2**20) for v in (1.5, -2.0, 0.125)))
+    assert xbus.parse_mtdata2(struct.pack(">HB", 0x8021, 12) + fixed)["rate_of_turn"] == (
+        1.5, -2.0, 0.125)
+    fp1632 = b"".join(struct.pack(">Ih", frac, whole) for frac, whole in
+                      ((1 << 31, 1), (0, -2), (1 << 30, 0)))  # 1.5, -2.0, 0.25
+    assert xbus.parse_mtdata2(struct.pack(">HB", 0x4022, 18) + fp1632)["acceleration"] == (
+        1.5, -2.0, 0.25)
+    dbl = struct.pack(">3d", 0.1, 0.2, 0.3)
+    assert xbus.parse_mtdata2(struct.pack(">HB", 0x8023, 24) + dbl)["rate_of_turn"] == (
+        0.1, 0.2, 0.3)
+    long = xbus.packet([(0x8020, b"\0" * 12)] * 30)  # over 254 bytes: the extended length
+    assert long[3] == 0xFF and len(xbus.PacketReader().feed(long)) == 1
+
+
+def test_bus_options_pass_through_and_the_bus_is_recorded():
+    from exotrial.bus.can_settings import CanSettings
+    from exotrial.device.can_rig import CanRig
+
+    s = CanSettings(interface="virtual", channel=f"opts-{next(_channels)}",
+                    bus_options={"receive_own_messages": False, "preserve_timestamps": True})
+    rig = CanRig(s, 1e-3)
+    try:
+        assert rig.bus_config["options"] == {"receive_own_messages": False,
+                                             "preserve_timestamps": True}
+        assert rig.bus_config["interface"] == "virtual" and rig.bus.preserve_timestamps
+    finally:
+        rig.network.disconnect()
+
+
+def test_a_session_on_a_lab_dbc_records_its_sensors_and_the_drive_torque(tmp_path):
+    """The README's headless session on the DBC rig: the manifest names each sensor's source
+    and the DBC's SHA-256; every trial file has the drive's 0x6077 as a channel."""
+    import hashlib
+    import json
+    import subprocess
+    import sys
+
+    import h5py
+
+    out = subprocess.run([sys.executable, "-m", "exotrial.cli.run", "--protocol", "demo",
+                          "--rig", "can-sim-dbc-imu", "--subject", "s1", "--out", "D"],
+                         cwd=tmp_path, capture_output=True, text=True, timeout=300,
+                         env={**os.environ, "QT_QPA_PLATFORM": "offscreen"})
+    assert out.returncode == 0, out.stderr[-2000:]
+    session = next((tmp_path / "D" / "s1").iterdir())
+    came_up = json.loads((session / "session.json").read_text())["rig_came_up"]
+    dbc = RIGS / "imu-3frame.dbc"
+    assert came_up["sensors"]["dbc"]["sha256"] == hashlib.sha256(dbc.read_bytes()).hexdigest()
+    assert came_up["sensors"]["sources"]["acc_t"]["where"].startswith("IMU_TX2.AX (frame "
+                                                                      "0x18FF2A01")
+    assert came_up["bus"]["interface"] == "virtual"
+    coupled = 0
+    for f in sorted(session.glob("trial-*.h5")):
+        with h5py.File(f) as h:
+            tau_drive, tau_cmd = h["channels/tau_drive"][:], h["channels/tau_cmd"][:]
+            assert h["channels/tau_drive"].attrs["unit"] == "N m"
+            if h.attrs["coupled"]:
+                coupled += 1
+                # 0x6077 answers the SYNC after this tick's RPDO: the command, in per mille
+                # of the rated 20 N·m (steps of 0.02)
+                assert abs(tau_drive - tau_cmd).max() <= 0.01 + 1e-6
+    assert coupled >= 3
+
+
+@pytest.mark.parametrize("name", ["can-sim", "can-sim-dbc-imu", "can-sim-drive-analog"])
+def test_generated_handlers_compute_what_the_field_loops_compute(name):
+    """device/sensors/codegen.py writes each frame's handler out; the plain loops over the
+    fields (SensorHub._message_loop, add_pdo(generated=False)) are their reference."""
+    from canopen.objectdictionary import import_od
+
+    from exotrial.bus.sensors.plan import build_plan
+    from exotrial.device.sensors.hub import SensorHub
+
+    r = load_rig(name)
+    od = import_od(str(ROOT / "exotrial/bundled/eds/exotrial-sim-drive.eds"), 1)
+    named = {q: getattr(r.sensors, q) for q in r.sensors.sources()}
+    plan = build_plan(r.can or CanSettings(), named, r.imu.mode == "two_axis_linear", od)
+    fast, ref = SensorHub(plan, 1e-3), SensorHub(plan, 1e-3)
+    for key, m in plan.messages.items():
+        ref.handlers[key] = ref._message_loop(m)
+    if plan.tpdo2:
+        fast.add_pdo(0x281, plan.tpdo2, "tpdo2")
+        ref.add_pdo(0x281, plan.tpdo2, "tpdo2", generated=False)
+    rng = random.Random(name)
+    keys = [*plan.messages, *([0x281] if plan.tpdo2 else [])]
+    for cycle in range(3000):
+        for hub in (fast, ref):
+            hub.cycle = cycle // 3
+        key = rng.choice(keys)
+        n = plan.messages[key].length if key in plan.messages else 2
+        data = bytes(rng.getrandbits(8) for _ in range(n))
+        if rng.random() < 0.02:
+            data = data[:-1]  # a frame of the wrong length
+        fast.on_frame(key, data)
+        ref.on_frame(key, data)
+        assert fast.value == ref.value and fast.at == ref.at
+        assert fast.rejected == ref.rejected and fast.samples == ref.samples
+    assert sum(fast.samples.values()) > 50 and fast.rejected  # both paths were exercised

@@ -126,13 +126,16 @@ class CanStartup:
                             node)
 
     def _open_serial(self) -> None:
+        """The serial IMUs' ports, each read at the IMU's rate (hub.SerialFeed)."""
         from .sensors.hub import SerialFeed
 
         for port, plan in self.plan.serial.items():
             try:
-                self.hub.serial.append(SerialFeed(plan, self.hub, self.serial_ports.get(port)))
+                feed = SerialFeed(plan, self.hub, self.serial_ports.get(port))
             except OSError as e:
                 raise CanSetupError(str(e)) from None
+            feed.due = max(1, round(1.0 / (self.imu_rate_hz * self.dt)))
+            self.hub.serial.append(feed)
 
     def _configure_pdo(self, comm: int, mapping: int, cob_id: int, entries: tuple,
                        node: canopen.RemoteNode | None = None) -> None:

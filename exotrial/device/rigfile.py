@@ -267,11 +267,32 @@ def _sensor_problems(rig: RigFile, base: Path) -> list[tuple]:
     """Each sensor description must resolve: the DBC parses, its messages and signals exist,
     units convert, objects are in their EDS and mappable, TPDOs within 64 bits."""
     try:
-        sensor_plan(_absolute(rig, base))
+        plan = sensor_plan(_absolute(rig, base))
     except SensorFileError as e:
         return [(e.loc or ("sensors",), str(e), "a sensor the rig can decode (README: "
                  "'Connecting your sensors')", "")]
-    return []
+    return _cycle_problems(rig, plan) if plan is not None else []
+
+
+def _cycle_problems(rig: RigFile, plan) -> list[tuple]:
+    """A DBC's cycle time (GenMsgCycleTime) must be the IMU's rate the loop expects
+    (drive.imu_rate_hz sets its freshness limit), and a torque frame's at most the period."""
+    out = []
+    imu_ms = 1000.0 / rig.drive.imu_rate_hz
+    for m in plan.messages.values():
+        cycle = getattr(m.message, "cycle_time", None)
+        if not cycle or not rig.can or not rig.can.dbc:
+            continue
+        if m.group == "imu" and abs(cycle / imu_ms - 1) > 0.1:
+            out.append((("drive", "imu_rate_hz"), f"{m.name} is sent every {cycle} ms "
+                        f"(GenMsgCycleTime in the DBC) but drive.imu_rate_hz is "
+                        f"{rig.drive.imu_rate_hz:g} ({imu_ms:g} ms)",
+                        f"imu_rate_hz: {1000.0 / cycle:g}", str(rig.drive.imu_rate_hz)))
+        elif m.group == "torque" and cycle > 1.0:
+            out.append((("sensors", "torque"), f"{m.name} is sent every {cycle} ms: the "
+                        "admittance model needs the torque every period (1 ms)",
+                        "a torque frame on every SYNC", f"{cycle} ms"))
+    return out
 
 
 def _eds_problem(rig: RigFile, base: Path) -> list[tuple]:

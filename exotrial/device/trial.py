@@ -21,7 +21,7 @@ CHANNELS: tuple[tuple[str, str], ...] = (
     ("t", "s"), ("theta", "rad"), ("omega", "rad/s"), ("acc", "rad/s^2"), ("tau_s", "N m"),
     ("tau_cmd", "N m"), ("tau_ic", "N m"), ("I_c", "kg m^2"), ("Omega_h", "rad/s"),
     ("x_ref", "rad"), ("x_h", "rad"), ("e_x", "rad"), ("theta_ref", "rad"), ("safety", "flags"),
-    ("period", "s"),
+    ("period", "s"), ("tau_drive", "N m"),
 )
 CH = {name: i for i, (name, _) in enumerate(CHANNELS)}
 
@@ -134,9 +134,12 @@ class TrialLoop:
         rig.advance()
         self.k += 1
         self.t = t
+        # the drive's own torque actual value (CAN: 0x6077 in TPDO1, of the latest SYNC); a
+        # simulated drive delivers what it is told
+        tau_drive = getattr(rig, "torque_actual", tau)
         return (t, theta, omega, acc, tau_s, tau, tau_ic,
                 self.I_c, Om, task.x_ref, task.x_h, task.e_x, ctl.adm.theta, self.safety.flags,
-                dt)
+                dt, tau_drive)
 
     @property
     def fresh(self) -> dict:

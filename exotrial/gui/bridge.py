@@ -20,6 +20,7 @@ import time
 import numpy as np
 from PySide6.QtCore import QObject, QTimer, Signal
 
+from ..device.trial import CHANNELS
 from ..session.runner import SessionRunner
 
 
@@ -27,7 +28,7 @@ class RunnerBridge(QObject):
     event = Signal(str, dict)
 
     def __init__(self, runner: SessionRunner, keep_s: float = 10.0, dt: float = 1e-3,
-                 width: int = 15):
+                 width: int = len(CHANNELS)):
         super().__init__()
         self.runner = runner
         runner.poll_s = 0.004  # read samples every 4 ms: plenty for 60 fps, fewer GIL hand-offs

@@ -49,7 +49,7 @@ TASK_SIZE = 13
 (L_DT, L_N, L_K, L_T, L_IC, L_THIMU, L_COUPLED, L_TAU_OFF, L_IMU_BIAS, L_TQ_NEW, L_IMU_NEW,
  L_TQ_AGE, L_IMU_AGE, L_SW) = range(14)
 LOOP_SIZE = 14
-N_CHANNELS = 15
+N_CHANNELS = 16
 
 
 @njit
@@ -273,6 +273,7 @@ def tick(L, sw, swk, c, lp, m, r, s, vis, g_buf, g_i, gs_buf, gs_i, f, ebuf, p, 
                                                               tau_ic)
     row[7], row[8], row[9], row[10], row[11] = L[L_IC], Om, ts[T_XREF], ts[T_XH], ts[T_EX]
     row[12], row[13], row[14] = c[kc.ADM_TH], f[FLAGS], dt
+    row[15] = tau  # tau_drive: the simulated drive delivers what it is told
 
 
 @njit

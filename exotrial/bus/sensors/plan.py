@@ -41,6 +41,7 @@ class Channel:
 class SignalPlan:
     quantity: str
     name: str
+    message_signal: object  # the cantools Signal
     value: object  # compiled decoder: payload -> DBC value or None (dbc.compile_signal)
     factor: float  # DBC unit -> SI
     scale: float
@@ -213,7 +214,7 @@ class _Builder:
             raise SensorFileError(f"sensors.{q}: signal {msg.name}.{sig.name} of {path}: {e}",
                                   loc + ("signal",)) from None
         lo, hi = dbcs.value_range(sig)
-        plan.signals.append(SignalPlan(q, sig.name, dbcs.compile_signal(msg, sig), factor,
+        plan.signals.append(SignalPlan(q, sig.name, sig, dbcs.compile_signal(msg, sig), factor,
                                        src.scale,
                                        src.offset, lo, hi))
         ends = sorted((lo * factor * src.scale + src.offset, hi * factor * src.scale

@@ -70,6 +70,46 @@ def parse_mtdata2(data: bytes) -> dict:
     return out
 
 
+_FIXED = {XDI_PACKET_COUNTER: ("counter", struct.Struct(">H"), 2),
+          XDI_STATUS: ("status", struct.Struct(">I"), 4)}
+_VECTOR_FMT = {0x0: (struct.Struct(">3f"), 12), 0x3: (struct.Struct(">3d"), 24)}
+
+
+def layout_of(data: bytes) -> tuple | None:
+    """Where an MTi's items sit in its MTData2 data (an MTi sends the same items in the same
+    order every sample, as configured): (length, ((offset, item header, key, unpacker),
+    ...)), so later packets are read at those offsets without walking the items. None when
+    an item the loop uses is in a fixed-point format (the general parser reads those)."""
+    items, i, n = [], 0, len(data)
+    while i + 3 <= n:
+        xdi, size = (data[i] << 8) | data[i + 1], data[i + 2]
+        group = xdi & 0xFFF0
+        if group in _FIXED and size == _FIXED[group][2]:
+            items.append((i, bytes(data[i:i + 3]), _FIXED[group][0], _FIXED[group][1]))
+        elif group in VECTOR:
+            fmt = _VECTOR_FMT.get(xdi & 0x3)
+            if fmt is None or size != fmt[1]:
+                return None
+            items.append((i, bytes(data[i:i + 3]), VECTOR[group], fmt[0]))
+        i += 3 + size
+    return (n, tuple(items)) if i == n else None
+
+
+def parse_with(data: bytes, layout: tuple) -> dict | None:
+    """parse_mtdata2's result, read at the layout's offsets; None if the packet's items are
+    not where the layout has them (the MTi was reconfigured: parse it in full)."""
+    n, items = layout
+    if len(data) != n:
+        return None
+    out: dict = {"counter": None, "status": None}
+    for offset, header, key, unpack in items:
+        if not data.startswith(header, offset):
+            return None
+        v = unpack.unpack_from(data, offset + 3)
+        out[key] = v if len(v) == 3 else v[0]
+    return out
+
+
 class PacketReader:
     """Bytes in, MTData2 data out: finds the preamble, checks length and checksum, and
     resynchronises after a damaged packet (counted in ``bad``)."""
@@ -80,6 +120,10 @@ class PacketReader:
 
     def feed(self, chunk: bytes) -> list[bytes]:
         """Every complete MTData2 message's data in the buffer after ``chunk``."""
+        if not self.buf and len(chunk) > 5 and chunk[0] == PREAMBLE and chunk[1] == BUS_ID:
+            end = chunk[3] + 5  # the usual read: exactly one whole packet, nothing before it
+            if chunk[3] != 0xFF and len(chunk) == end and not sum(chunk[1:]) & 0xFF:
+                return [chunk[4:end - 1]] if chunk[2] == MTDATA2 else []
         self.buf += chunk
         out = []
         buf = self.buf

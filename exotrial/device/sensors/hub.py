@@ -12,13 +12,16 @@ sample whose counters disagree; a drive or node object whose raw value has not c
 from __future__ import annotations
 
 import contextlib
+import os
 import select
 import struct
 import time
 from collections import Counter
 
+from ...bus.sensors import dbc as dbcs
 from ...bus.sensors.plan import MessagePlan, ObjectPlan, SensorPlan, SerialPlan
-from ...bus.sensors.xbus import AXES, CLIP_BIT, PacketReader, parse_mtdata2
+from ...bus.sensors.xbus import AXES, CLIP_BIT, PacketReader, layout_of, parse_mtdata2, parse_with
+from . import codegen
 
 
 class SensorHub:
@@ -38,7 +41,8 @@ class SensorHub:
         self.handlers: dict[int, object] = {}
         self._arrived: dict[int, int] = {}
         self._streak: dict[int, int] = {}
-        self.awaited: tuple[int, ...] = ()
+        self.awaited: list[int] = []
+        self._next: list[int] = []  # the frames the next cycle awaits
         self._last_counter: dict[int, int] = {}
         self._pending = {g: [None, {}] for g in plan.groups}
         self._group_counter: dict[str, int | None] = dict.fromkeys(plan.groups)
@@ -53,10 +57,8 @@ class SensorHub:
         """A SYNC goes out: frames from here are this cycle's. Awaited this cycle: the frames
         that came in each of the last two (a sensor that answers every SYNC); a 200 Hz IMU's
         never are, so no tick waits for a frame that is not due."""
-        c = self.cycle
-        self.awaited = tuple(k for k, at in self._arrived.items()
-                             if at == c and self._streak[k] >= 2)
-        self.cycle = c + 1
+        self.awaited, self._next = self._next, []
+        self.cycle += 1
         self.sync_t = time.perf_counter()
 
     def complete(self) -> bool:
@@ -69,11 +71,15 @@ class SensorHub:
         handler = self.handlers.get(key)
         if handler is None:
             return False
-        c = self.cycle
-        last = self._arrived.get(key)
-        self._streak[key] = self._streak.get(key, 0) + 1 if last == c - 1 else (
-            self._streak.get(key, 1) if last == c else 1)
-        self._arrived[key] = c
+        c, arrived = self.cycle, self._arrived
+        last = arrived.get(key)
+        if last == c - 1:
+            streak = self._streak[key] = self._streak[key] + 1
+            if streak >= 2:  # it came in each of the last two cycles: awaited in the next
+                self._next.append(key)
+        elif last != c:
+            self._streak[key] = 1
+        arrived[key] = c
         handler(data)
         return True
 
@@ -82,11 +88,19 @@ class SensorHub:
         sample is overdue) waiting up to ``wait_s`` for them: a pseudo-terminal hands bytes
         on through the kernel's work queue, later than the simulated clock would have it."""
         for feed in self.serial:
-            feed.poll(wait_s)
+            # a packet is due one IMU period after the last: until a tick before that, nothing
+            # is waiting and the port is not asked (an ioctl a tick saved)
+            if wait_s > 0 or self.cycle - feed.at >= feed.due - 1:
+                feed.poll(wait_s)
 
     def age(self, group: str) -> int:
         """SYNCs since the group's oldest quantity last had a good value."""
         return self.cycle - self._group_at[group]
+
+    def _stats_of(self, label: str) -> list:
+        """The feed's [frames, latency sum, latency max], kept in place (generated handlers
+        hold it)."""
+        return self.stats.setdefault(label, [0, 0.0, 0.0])
 
     def _note(self, label: str) -> None:
         lat = time.perf_counter() - self.sync_t
@@ -117,7 +131,82 @@ class SensorHub:
                 self.samples[g] += 1
 
     # ---- DBC frames ------------------------------------------------------------------------
+    def _advance(self, g: str) -> None:
+        """The group's oldest quantity moved on: a new complete sample (presence counting)."""
+        at, newest = self.at, self.cycle
+        for q in self.plan.groups[g]:
+            if at[q] < newest:
+                newest = at[q]
+        if newest > self._group_at[g]:
+            self._group_at[g] = newest
+            self.samples[g] += 1
+
     def _message(self, m: MessagePlan):
+        """The frame's handler. Integer signals (the usual) are cut from the payload read
+        once as an integer in each byte order (dbc.bit_field); a float or multiplexed signal
+        takes its compiled decoder."""
+        if any(s.message_signal.is_float or s.message_signal.multiplexer_ids
+               for s in m.signals):
+            return self._message_general(m)
+        return codegen.message_handler(self, m, self._stats_of(m.name))
+
+    def _message_loop(self, m: MessagePlan):
+        """The same handler as a loop over the fields (the generated one's reference)."""
+        fields = [(s.quantity, *dbcs.bit_field(s.message_signal, m.length),
+                   (1 << s.message_signal.length) - 1,
+                   (1 << (s.message_signal.length - 1)) if s.message_signal.is_signed else 0,
+                   1 << s.message_signal.length, float(s.message_signal.scale),
+                   float(s.message_signal.offset), s.lo, s.hi, s.factor * s.scale, s.offset)
+                  for s in m.signals]
+        status = [(*dbcs.bit_field(sig, m.length), (1 << sig.length) - 1, valid, name)
+                  for raw, valid, name in m.status
+                  for sig in [m.message.get_signal_by_name(name)]]
+        counter = None
+        if m.counter is not None:
+            sig = m.message.get_signal_by_name(m.counter[2])
+            counter = (*dbcs.bit_field(sig, m.length), (1 << sig.length) - 1, m.counter[1])
+        orders = {f[1] for f in fields} | {f[0] for f in status} | (
+            {counter[0]} if counter else set())
+        need_le, need_be = True in orders, False in orders
+        length, label, g, value, at = m.length, m.name, m.group, self.value, self.at
+        buf = [0.0] * len(fields)
+        from_bytes, note, rejected = int.from_bytes, self._note, self.rejected
+
+        def take(data: bytes) -> None:
+            note(label)
+            if len(data) != length:
+                rejected[f"{label}: length {len(data)}, not {length}"] += 1
+                return
+            le = from_bytes(data, "little") if need_le else 0
+            be = from_bytes(data, "big") if need_be else 0
+            for little, shift, mask, valid, name in status:
+                if ((le if little else be) >> shift) & mask not in valid:
+                    rejected[f"{label}: {name} invalid"] += 1
+                    return
+            for i, (q, little, shift, mask, top, span, sc, off, lo, hi, k, o2) in enumerate(
+                    fields):
+                r = ((le if little else be) >> shift) & mask
+                if r & top:
+                    r -= span
+                v = r * sc + off
+                if v <= lo or v >= hi:
+                    rejected[f"{q}: at its range's end"] += 1
+                    return
+                buf[i] = v * k + o2
+            if counter is not None:
+                little, shift, mask, modulus = counter
+                c = ((le if little else be) >> shift) & mask
+                self._assemble(m, c, modulus, [(f[0], v) for f, v in zip(fields, buf,
+                                                                          strict=True)])
+                return
+            cycle = self.cycle
+            for f, v in zip(fields, buf, strict=True):
+                value[f[0]] = v
+                at[f[0]] = cycle
+            self._advance(g)
+        return take
+
+    def _message_general(self, m: MessagePlan):
         signals, status, counter, length = m.signals, m.status, m.counter, m.length
         label = m.name
 
@@ -150,33 +239,45 @@ class SensorHub:
     def _assemble(self, m: MessagePlan, c: int, modulus: int, values: list | None) -> None:
         """Frames of one sample (one counter value) are committed together, once all have
         come, their counters agreeing, the counter one on from the last sample's."""
-        last = self._last_counter.get(m.key)
-        self._last_counter[m.key] = c
-        if last == c:
+        key, g, counters = m.key, m.group, self._last_counter
+        if counters.get(key) == c:
             self.rejected[f"{m.name}: counter repeated (frozen)"] += 1
             return
-        pending = self._pending[m.group]
+        counters[key] = c
+        pending = self._pending[g]
+        got = pending[1]
         if pending[0] != c:
             pending[0] = c
-            pending[1].clear()
-        pending[1][m.key] = values
-        if len(pending[1]) < self._counted[m.group]:
+            got.clear()
+        got[key] = values
+        if len(got) < self._counted[g]:
             return
-        previous, self._group_counter[m.group] = self._group_counter[m.group], c
-        parts = list(pending[1].values())
-        pending[1].clear()
-        if any(p is None for p in parts):
+        previous = self._group_counter[g]
+        self._group_counter[g] = c
+        parts = list(got.values())
+        got.clear()
+        if None in parts:
             return
         if previous is not None and c != (previous + 1) % modulus:
             self.rejected[f"{m.name}: counter skipped"] += 1
             return
-        self.commit([item for p in parts for item in p])
+        cycle, value, at = self.cycle, self.value, self.at
+        for part in parts:
+            for q, v in part:
+                value[q] = v
+                at[q] = cycle
+        self._advance(g)
 
     # ---- PDOs (the drive's TPDO2, a sensor node's TPDO1) -----------------------------------
-    def add_pdo(self, key: int, objects: list[ObjectPlan], label: str) -> None:
+    def add_pdo(self, key: int, objects: list[ObjectPlan], label: str,
+                generated: bool = True) -> None:
         fmt = "<" + "".join(o.fmt[1] for o in objects)
         size = struct.calcsize(fmt)
         unpack = struct.Struct(fmt).unpack_from
+        if generated:
+            self.handlers[key] = codegen.pdo_handler(self, objects, label,
+                                                     self._stats_of(label), unpack, size)
+            return
         last: dict[int, float] = {}
         changed: dict[int, int] = {}
         stuck = [None if o.stuck_ms is None else max(1, round(o.stuck_ms / 1000 / self.dt))
@@ -185,7 +286,7 @@ class SensorHub:
         def take(data: bytes) -> None:
             self._note(label)
             if len(data) < size:
-                self.rejected[f"{label}: {len(data)} bytes, not {size}"] += 1
+                self.rejected[f"{label}: fewer than {size} bytes"] += 1
                 return
             values, c = [], self.cycle
             for i, (o, raw) in enumerate(zip(objects, unpack(data), strict=True)):
@@ -204,7 +305,8 @@ class SensorHub:
 
     def reset_stats(self) -> None:
         """Count afresh (a trial, the commissioning run)."""
-        self.stats.clear()
+        for s in self.stats.values():
+            s[0], s[1], s[2] = 0, 0.0, 0.0
         self.rejected.clear()
         self._since = self.cycle
 
@@ -239,8 +341,9 @@ def _feed(c) -> str:
 
 
 class SerialFeed:
-    """An MTi's serial port, read without blocking: whatever bytes wait at a tick are parsed;
-    a packet with the next counter commits its axes unless the MTi flags them clipped."""
+    """An MTi's serial port, read without blocking from a tick before each packet is due:
+    whatever bytes wait are parsed; a packet with the next counter commits its axes unless the
+    MTi flags them clipped."""
 
     def __init__(self, plan: SerialPlan, hub: SensorHub, port=None):
         import serial
@@ -251,9 +354,16 @@ class SerialFeed:
         except (serial.SerialException, OSError) as e:
             raise OSError(f"serial port {plan.port}: cannot open it ({e}); check the cable "
                           "and the port named in the rig file's sensors") from None
+        # pyserial opened and configured the port (baud rate, raw mode); the tick reads its
+        # descriptor directly, non-blocking: pyserial's read() costs ~15 µs a call here
+        self.fd = self.port.fileno()
+        os.set_blocking(self.fd, False)
         self.reader = PacketReader()
         self.error: str | None = None
         self._last: int | None = None
+        self._layout: tuple | None = None  # where the MTi's items sit (xbus.layout_of)
+        self.at = 0  # the SYNC count at its latest packet
+        self.due = 1  # SYNCs between packets (the rig sets it from the IMU's rate)
         self.label = f"{plan.port} (MTData2)"
         self._take = [(q, data, AXES[axis], scale, 1 << CLIP_BIT[(data, axis)])
                       for q, data, axis, scale in plan.channels]
@@ -262,28 +372,32 @@ class SerialFeed:
         if self.error is not None:
             return
         try:
-            waiting = self.port.in_waiting
-            if not waiting and wait_s > 0:
-                select.select([self.port.fileno()], [], [], wait_s)
-                waiting = self.port.in_waiting
-            if not waiting:
-                return
-            chunk = self.port.read(waiting)
-        except (OSError, Exception) as e:  # noqa: BLE001 - pyserial raises SerialException
+            if wait_s > 0:
+                select.select([self.fd], [], [], wait_s)
+            chunk = os.read(self.fd, 4096)  # the port is non-blocking: what waits, or nothing
+        except BlockingIOError:
+            return
+        except OSError as e:
             self.error = f"serial port {self.plan.port} failed: {e} (cable cut?)"
             self.hub.rejected[self.error] += 1
             return
+        if not chunk:  # a tty in raw mode with VMIN 0 reads 0 bytes when none wait (a cut
+            return  # line, or an adapter pulled out, fails the read with EIO instead)
         for data in self.reader.feed(chunk):
             self._packet(data)
 
     def _packet(self, data: bytes) -> None:
         hub = self.hub
         hub._note(self.label)
-        try:
-            p = parse_mtdata2(data)
-        except ValueError:
-            hub.rejected[f"{self.label}: malformed"] += 1
-            return
+        self.at = hub.cycle
+        p = parse_with(data, self._layout) if self._layout is not None else None
+        if p is None:  # the first packet, or the MTi's items moved: parsed in full
+            try:
+                p = parse_mtdata2(data)
+            except ValueError:
+                hub.rejected[f"{self.label}: malformed"] += 1
+                return
+            self._layout = layout_of(data)
         c, last = p["counter"], self._last
         self._last = c
         if c is not None and last is not None and c != (last + 1) & 0xFFFF:
