@@ -1,6 +1,7 @@
 """The simulated subject: how it sprints and tracks, what it learns, how it stiffens and when it
 reports difficulty: all from what it feels and sees."""
 
+import math
 from dataclasses import replace
 
 import numpy as np
@@ -194,3 +195,39 @@ def test_the_drive_leads_the_leg_so_the_catch_up_swings_faster(monkeypatch):
     for (sprint, free), (sprint0, free0) in zip(led, unled, strict=True):
         assert sprint > 1.03 * sprint0
         assert free == pytest.approx(free0, rel=0.01)
+
+
+def test_a_weak_person_swings_comfortably_within_its_capacity():
+    """Issue 31: sim2204 (strength 1.6 N·m, a brisk 2.33 rad/s drawn as its comfortable speed)
+    could never sprint to the task's 1.2x of it. A comfortable speed is now at most
+    TOP_SHARE of the person's top speed; a person well within it keeps its draw."""
+    from exotrial.sim import population
+    from exotrial.sim.capacity import TOP_SHARE, top_speed
+
+    weak = population.draw(2204)
+    assert weak.Omega_comfort == pytest.approx(TOP_SHARE * top_speed(weak))
+    assert weak.Omega_comfort < 2.0 and 1.2 * weak.Omega_comfort < 0.75 * top_speed(weak)
+    strong = population.draw(2201)
+    assert strong.Omega_comfort == pytest.approx(1.95, abs=0.01)  # its uniform draw, kept
+    assert strong.Omega_comfort < TOP_SHARE * top_speed(strong)
+
+
+def test_the_weak_person_catches_the_target_in_its_sprints(tmp_path):
+    import glob
+    import subprocess
+    import sys
+
+    import h5py
+
+    out = subprocess.run([sys.executable, "-m", "exotrial.cli.run", "--protocol",
+                          "sprint-inertia-compensation", "--subject", "sim2204", "--seed",
+                          "2204", "--out", str(tmp_path)], capture_output=True, text=True,
+                         timeout=300)
+    assert out.returncode == 0, out.stderr[-1500:]
+    caught = total = 0
+    for f in glob.glob(str(tmp_path / "sim2204" / "*" / "trial-*.h5")):
+        with h5py.File(f) as h:
+            if h.attrs["task"] == "sprint":
+                total += 1
+                caught += not math.isnan(h.attrs["t_c"])
+    assert total == 21 and caught >= 17, (caught, total)  # 1 of 21 before the fix

@@ -149,7 +149,7 @@ def draw(seed: int) -> SubjectParams:
     mass, height = body(r)
     strength = (mass / MASS_KG) ** (2.0 / 3.0) * _lognormal(r, STRENGTH_CV)
     cc = r.uniform(*COCONTRACTION_SCALE)
-    return SubjectParams(
+    person = SubjectParams(
         leg=leg(r, mass, height),
         a_max=3.0 * strength, a_brake=3.0 * strength * _lognormal(r, 0.10),
         Omega_comfort=r.uniform(1.6, 2.4), K_e=r.uniform(0.6, 1.4),
@@ -160,6 +160,20 @@ def draw(seed: int) -> SubjectParams:
         learn_s=r.uniform(*LEARN_S),
         mass_kg=mass, height_m=height,
         tau_c=r.uniform(*TAU_C), lead_share=r.uniform(*LEAD_SHARE))
+    return within_capacity(person)
+
+
+def within_capacity(person: SubjectParams) -> SubjectParams:
+    """The comfortable speed a person's own strength allows: at most ``TOP_SHARE`` of its top
+    speed (sim/capacity.py). Strength and comfortable speed are drawn apart; a weak person
+    who drew a brisk comfortable speed would otherwise swing comfortably near its limit and
+    could never sprint to the task's 1.2x of it (issue 31: sim2204)."""
+    from .capacity import TOP_SHARE, top_speed
+
+    most = TOP_SHARE * top_speed(person)
+    if person.Omega_comfort <= most:
+        return person
+    return replace(person, Omega_comfort=most)
 
 
 def sprint(person: SubjectParams, r: random.Random) -> SubjectParams:
