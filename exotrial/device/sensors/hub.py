@@ -122,13 +122,7 @@ class SensorHub:
             if g not in touched:
                 touched.append(g)
         for g in touched:
-            newest = c
-            for q in self.plan.groups[g]:
-                if at[q] < newest:
-                    newest = at[q]
-            if newest > self._group_at[g]:
-                self._group_at[g] = newest
-                self.samples[g] += 1
+            self._advance(g)
 
     # ---- DBC frames ------------------------------------------------------------------------
     def _advance(self, g: str) -> None:
