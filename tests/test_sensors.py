@@ -439,7 +439,7 @@ def test_a_session_on_a_lab_dbc_records_its_sensors_and_the_drive_torque(tmp_pat
 @pytest.mark.parametrize("name", ["can-sim", "can-sim-dbc-imu", "can-sim-drive-analog"])
 def test_generated_handlers_compute_what_the_field_loops_compute(name):
     """device/sensors/codegen.py writes each frame's handler out; the plain loops over the
-    fields (SensorHub._message_loop, add_pdo(generated=False)) are their reference."""
+    decoders (SensorHub._message_general, add_pdo(generated=False)) are their reference."""
     from canopen.objectdictionary import import_od
 
     from exotrial.bus.sensors.plan import build_plan
@@ -451,7 +451,7 @@ def test_generated_handlers_compute_what_the_field_loops_compute(name):
     plan = build_plan(r.can or CanSettings(), named, r.imu.mode == "two_axis_linear", od)
     fast, ref = SensorHub(plan, 1e-3), SensorHub(plan, 1e-3)
     for key, m in plan.messages.items():
-        ref.handlers[key] = ref._message_loop(m)
+        ref.handlers[key] = ref._message_general(m)
     if plan.tpdo2:
         fast.add_pdo(0x281, plan.tpdo2, "tpdo2")
         ref.add_pdo(0x281, plan.tpdo2, "tpdo2", generated=False)

@@ -194,8 +194,7 @@ class CanRig(CanStartup, CanEnable, can.Listener):
             if self._reading and state not in (5, None) and not self._resetting:
                 name = drive_watchdog.NMT_STATES.get(state, state)
                 self._set_fault(f"sensor node {nid} left NMT operational ({name})")
-        elif len(d) >= 2 and struct.unpack_from("<H", d)[0]:
-            code = struct.unpack_from("<H", d)[0]
+        elif len(d) >= 2 and (code := struct.unpack_from("<H", d)[0]):
             self._set_fault(f"sensor node {nid} EMCY 0x{code:04x} ({emcy_text(code)})")
 
     def _answered(self) -> None:

@@ -32,7 +32,6 @@ class SensorOutputs:
         self._sent: dict[int, bytes] = {}
         self._history: dict[str, deque] = {}
         self._held: dict[tuple, bytes] = {}
-        self.stopped: set[str] = set()  # groups whose PDO objects are not sent this SYNC
 
     def _fault(self, group: str, t: float) -> str:
         kind, at = self.faults.get(group, ("", math.inf))
@@ -51,14 +50,12 @@ class SensorOutputs:
 
     def emit(self, readings: dict, imu_sample: bool, t: float, drive) -> None:
         """This SYNC's sensor outputs (the IMU's only when it takes a sample)."""
-        self.stopped.clear()
         for group in self.plan.groups:
             if group == "imu" and not imu_sample:
                 continue
             kind = self._fault(group, t)
             values = self._delayed(group, readings, kind)
             if kind == "stop":
-                self.stopped.add(group)
                 continue
             n = self._n[group] = self._n[group] + (2 if kind == "counter" else 1)
             for m in self.plan.messages.values():
@@ -72,8 +69,7 @@ class SensorOutputs:
         for nid, node in self.nodes.items():
             node.sample({(o.index, o.sub): self._raw(o, readings, t)
                          for o in self.plan.nodes[nid].objects},
-                        stopped=any(self._fault(_group(o), t) == "stop"
-                                    for o in self.plan.nodes[nid].objects))
+                        stopped=self.pdo_stopped(self.plan.nodes[nid].objects, t))
 
     def pdo_stopped(self, objects: list[ObjectPlan], t: float) -> bool:
         return any(self._fault(_group(o), t) == "stop" for o in objects)

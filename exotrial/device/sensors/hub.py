@@ -18,7 +18,6 @@ import struct
 import time
 from collections import Counter
 
-from ...bus.sensors import dbc as dbcs
 from ...bus.sensors.plan import MessagePlan, ObjectPlan, SensorPlan, SerialPlan
 from ...bus.sensors.xbus import AXES, CLIP_BIT, PacketReader, layout_of, parse_mtdata2, parse_with
 from . import codegen
@@ -144,63 +143,9 @@ class SensorHub:
             return self._message_general(m)
         return codegen.message_handler(self, m, self._stats_of(m.name))
 
-    def _message_loop(self, m: MessagePlan):
-        """The same handler as a loop over the fields (the generated one's reference)."""
-        fields = [(s.quantity, *dbcs.bit_field(s.message_signal, m.length),
-                   (1 << s.message_signal.length) - 1,
-                   (1 << (s.message_signal.length - 1)) if s.message_signal.is_signed else 0,
-                   1 << s.message_signal.length, float(s.message_signal.scale),
-                   float(s.message_signal.offset), s.lo, s.hi, s.factor * s.scale, s.offset)
-                  for s in m.signals]
-        status = [(*dbcs.bit_field(sig, m.length), (1 << sig.length) - 1, valid, name)
-                  for raw, valid, name in m.status
-                  for sig in [m.message.get_signal_by_name(name)]]
-        counter = None
-        if m.counter is not None:
-            sig = m.message.get_signal_by_name(m.counter[2])
-            counter = (*dbcs.bit_field(sig, m.length), (1 << sig.length) - 1, m.counter[1])
-        orders = {f[1] for f in fields} | {f[0] for f in status} | (
-            {counter[0]} if counter else set())
-        need_le, need_be = True in orders, False in orders
-        length, label, g, value, at = m.length, m.name, m.group, self.value, self.at
-        buf = [0.0] * len(fields)
-        from_bytes, note, rejected = int.from_bytes, self._note, self.rejected
-
-        def take(data: bytes) -> None:
-            note(label)
-            if len(data) != length:
-                rejected[f"{label}: length {len(data)}, not {length}"] += 1
-                return
-            le = from_bytes(data, "little") if need_le else 0
-            be = from_bytes(data, "big") if need_be else 0
-            for little, shift, mask, valid, name in status:
-                if ((le if little else be) >> shift) & mask not in valid:
-                    rejected[f"{label}: {name} invalid"] += 1
-                    return
-            for i, (q, little, shift, mask, top, span, sc, off, lo, hi, k, o2) in enumerate(
-                    fields):
-                r = ((le if little else be) >> shift) & mask
-                if r & top:
-                    r -= span
-                v = r * sc + off
-                if v <= lo or v >= hi:
-                    rejected[f"{q}: at its range's end"] += 1
-                    return
-                buf[i] = v * k + o2
-            if counter is not None:
-                little, shift, mask, modulus = counter
-                c = ((le if little else be) >> shift) & mask
-                self._assemble(m, c, modulus, [(f[0], v) for f, v in zip(fields, buf,
-                                                                          strict=True)])
-                return
-            cycle = self.cycle
-            for f, v in zip(fields, buf, strict=True):
-                value[f[0]] = v
-                at[f[0]] = cycle
-            self._advance(g)
-        return take
-
     def _message_general(self, m: MessagePlan):
+        """The handler as a loop over the compiled decoders: for float and multiplexed
+        signals, and the generated handlers' reference (tests hold the two equal)."""
         signals, status, counter, length = m.signals, m.status, m.counter, m.length
         label = m.name
 
@@ -209,11 +154,10 @@ class SensorHub:
             if len(data) != length:
                 self.rejected[f"{label}: length {len(data)}, not {length}"] += 1
                 return
-            ok = True
             for raw, valid, name in status:
                 if raw(data) not in valid:
                     self.rejected[f"{label}: {name} invalid"] += 1
-                    ok = False
+                    return
             values = []
             for s in signals:
                 v = s.value(data)
@@ -221,13 +165,12 @@ class SensorHub:
                     continue
                 if v <= s.lo or v >= s.hi:
                     self.rejected[f"{s.quantity}: at its range's end"] += 1
-                    ok = False
+                    return
                 values.append((s.quantity, v * s.factor * s.scale + s.offset))
-            if counter is None:
-                if ok and values:
-                    self.commit(values)
-                return
-            self._assemble(m, counter[0](data), counter[1], values if ok else None)
+            if counter is not None:
+                self._assemble(m, counter[0](data), counter[1], values)
+            elif values:
+                self.commit(values)
         return take
 
     def _assemble(self, m: MessagePlan, c: int, modulus: int, values: list | None) -> None:
