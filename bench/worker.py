@@ -128,94 +128,74 @@ def startup_and_plain(seconds: float, lim: dict) -> None:
                  data[1:, CH["period"]])
 
 
-def sensor_step(ticks: int = 20000) -> None:
-    """The host's per-tick sensor work over can_sim (the hub's calls: the SYNC's bookkeeping,
-    every frame, the answer's completeness, the serial poll), timed around them only (the
-    simulated drive's encoding is the drive's work, not the host's). Wall time: it also holds
-    the waits for the GIL that the simulated drive's and nodes' own threads take while a read
-    has released it, which a real rig's worker does not have (the max shows them)."""
+SENSOR_RIGS = ("can-sim", "can-sim-dbc-imu", "can-sim-drive-analog",
+               "can-sim-canopen-amplifier", "can-sim-serial-mti")
+
+
+def _record(name: str, ticks: int) -> tuple:
+    """One run over can_sim of the rig file's sensors: the hub's calls of every tick, in order
+    (SYNC bookkeeping, each frame, the completeness check, the serial poll), each call's wall
+    time summed per tick, and the plan. The wall time holds the waits for the GIL that the
+    simulated drive's and nodes' threads take (a real rig's worker has no such threads)."""
+    from exotrial.bus.can_settings import TPDO2
     from exotrial.control.controller import Controller
     from exotrial.device.can_sim import can_sim_rig
     from exotrial.device.rigfile import load_rig
     from exotrial.sim.subject import SubjectParams
 
-    for name in ("can-sim", "can-sim-dbc-imu", "can-sim-drive-analog",
-                 "can-sim-canopen-amplifier", "can-sim-serial-mti"):
-        r = load_rig(name)
-        Controller(r.drive, ControllerParams())
-        can = r.can.model_copy(update={"channel": f"bench-{name}"})
-        rig, drive = can_sim_rig(can, r.plant_truth(), SubjectParams.draw(1), 1e-3, 1,
-                                 r.imu.mode == "two_axis_linear", r.sensors.sources(),
-                                 r.drive.imu_rate_hz)
-        hub = rig.hub
-        spent = [0]  # ns in the hub's calls this tick
-        on_frame, poll, begin, complete = hub.on_frame, hub.poll, hub.begin_cycle, hub.complete
+    r = load_rig(name)
+    Controller(r.drive, ControllerParams())
+    can = r.can.model_copy(update={"channel": f"bench-{name}"})
+    rig, drive = can_sim_rig(can, r.plant_truth(), SubjectParams.draw(1), 1e-3, 1,
+                             r.imu.mode == "two_axis_linear", r.sensors.sources(),
+                             r.drive.imu_rate_hz)
+    hub, spent, ops = rig.hub, [0], []
+    clock = time.perf_counter_ns
+    calls = {"b": hub.begin_cycle, "c": hub.complete, "p": hub.poll}
 
-        def timed(f, spent=spent, clock=time.perf_counter_ns):
-            def call():
-                t0 = clock()
-                try:
-                    return f()
-                finally:
-                    spent[0] += clock() - t0
-            return call
+    def timed(op):
+        f = calls[op]
 
-        def timed_frame(key, data, f=on_frame, spent=spent, clock=time.perf_counter_ns):
+        def call(*_):
+            ops[-1].append((op,))
             t0 = clock()
             try:
-                return f(key, data)
+                return f(0.0) if op == "p" else f()  # the real-time path: the poll never waits
             finally:
                 spent[0] += clock() - t0
+        return call
 
-        def timed_poll(wait_s=0.0, f=poll, spent=spent, clock=time.perf_counter_ns):
-            t0 = clock()
-            f(0.0)  # the real-time path: never waits
+    def timed_frame(key, data, f=hub.on_frame):
+        ops[-1].append(("f", key, data))
+        t0 = clock()
+        try:
+            return f(key, data)
+        finally:
             spent[0] += clock() - t0
 
-        hub.on_frame, hub.poll = timed_frame, timed_poll
-        hub.begin_cycle, hub.complete = timed(begin), timed(complete)
-        per_tick = []
-        for _ in range(ticks):
-            spent[0] = 0
-            rig.idle()
-            per_tick.append(spent[0] / 1e3)
-        per_tick = np.array(per_tick[100:])
-        frames = [m.message for m in rig.plan.messages.values()]
-        cost = []
-        for m in frames:
-            data = m.encode({s.name: 0 for s in m.signals}, strict=False)
-            t0 = time.perf_counter_ns()
-            for _ in range(2000):
-                m.decode(data)
-            cost.append((time.perf_counter_ns() - t0) / 2000 / 1e3)
-        print(f"sensor step {name:26s} median {np.median(per_tick):5.1f} us  p99 "
-              f"{np.percentile(per_tick, 99):5.1f} us (target p99 <= 20)  max "
-              f"{per_tick.max():6.1f} us; cantools decode per frame "
-              f"{max(cost) if cost else 0:.1f} us")
-        drive.shutdown()
-        rig.close()
+    hub.begin_cycle, hub.complete, hub.poll = timed("b"), timed("c"), timed("p")
+    hub.on_frame = timed_frame
+    per_tick = []
+    for _ in range(ticks):
+        spent[0] = 0
+        ops.append([])
+        rig.idle()
+        per_tick.append(spent[0] / 1e3)
+    plan = rig.plan
+    pdos = ([(TPDO2[2] + rig.cfg.node_id, plan.tpdo2, "drive TPDO2")] if plan.tpdo2 else [])
+    pdos += [(0x180 + nid, n.objects, f"node {nid} TPDO1") for nid, n in plan.nodes.items()]
+    drive.shutdown()
+    rig.close()
+    return plan, pdos, ops[100:], np.array(per_tick[100:])
 
 
-def serial_alone(seconds: float = 5.0) -> None:
-    """The serial feed's cost with the MTi in another process (as on a real rig: no simulated
-    drive's threads in the loop's process to take the GIL while a read has released it): a
-    child writes MTData2 packets at 200 Hz into a pseudo-terminal; the loop polls at 1 kHz."""
+def _mti_child(master: int, seconds: float) -> int:
+    """A simulated MTi in another process (as on a real rig): MTData2 at 200 Hz into a pty."""
     import os
-    import tty
-
-    import serial
 
     from exotrial.bus.sensors import xbus
-    from exotrial.bus.sensors.plan import build_plan
-    from exotrial.device.rigfile import load_rig
-    from exotrial.device.sensors.hub import SensorHub, SerialFeed
-
-    r = load_rig("can-sim-serial-mti")
-    plan = build_plan(r.can, {q: getattr(r.sensors, q) for q in r.sensors.sources()}, True)
-    master, slave = os.openpty()
-    tty.setraw(slave)
     child = os.fork()
-    if child == 0:  # the MTi
+    if child == 0:
         n, next_t = 0, time.perf_counter()
         while n < seconds * 200:
             next_t += 0.005
@@ -223,25 +203,110 @@ def serial_alone(seconds: float = 5.0) -> None:
             n += 1
             time.sleep(max(0.0, next_t - time.perf_counter()))
         os._exit(0)
+    return child
+
+
+def _replay(plan, pdos: list, ops: list) -> tuple[np.ndarray, object]:
+    """The recorded ticks' calls on a fresh hub at the loop's 1 kHz cadence (sleep, then spin
+    the last 300 µs, as the worker's real-time clock), nothing else in the process: the host's
+    own cost of the sensor step. A serial IMU is a real port (a pty) fed by an MTi process."""
+    import os
+    import tty
+
+    import serial
+
+    from exotrial.device.sensors.hub import SensorHub
+    from exotrial.device.sensors.serial_feed import SerialFeed
+    from exotrial.device.worker import SPIN_S
+
     hub = SensorHub(plan, 1e-3)
-    feed = SerialFeed(plan.serial["/dev/ttyUSB0"], hub,
-                      serial.Serial(os.ttyname(slave), 921600, timeout=0))
-    feed.due = 5
-    hub.serial.append(feed)
+    for key, objects, label in pdos:
+        hub.add_pdo(key, objects, label)
+    child = None
+    for sp in plan.serial.values():
+        master, slave = os.openpty()
+        tty.setraw(slave)
+        child = _mti_child(master, len(ops) / 1000 + 0.5)
+        feed = SerialFeed(sp, hub, serial.Serial(os.ttyname(slave), sp.baudrate, timeout=0))
+        feed.due = 5
+        hub.serial.append(feed)
+    calls = {"b": hub.begin_cycle, "c": hub.complete}
+    on_frame, poll, clock = hub.on_frame, hub.poll, time.perf_counter_ns
     costs, next_t = [], time.perf_counter()
-    for _ in range(int(seconds * 1000)):
-        next_t += 0.001
-        hub.begin_cycle()
-        t0 = time.perf_counter_ns()
-        hub.poll(0.0)
-        costs.append((time.perf_counter_ns() - t0) / 1e3)
+    for tick in ops:
+        next_t += 1e-3
+        t0 = clock()
+        for op in tick:
+            if op[0] == "f":
+                on_frame(op[1], op[2])
+            elif op[0] == "p":
+                poll(0.0)
+            else:
+                calls[op[0]]()
+        costs.append((clock() - t0) / 1e3)
+        time.sleep(max(0.0, next_t - time.perf_counter() - SPIN_S))
         while time.perf_counter() < next_t:
             pass
-    os.waitpid(child, 0)
-    c = np.array(costs[100:])
-    print(f"serial feed alone (MTi in another process): median {np.median(c):.1f} us  p99 "
-          f"{np.percentile(c, 99):.1f} us  max {c.max():.1f} us (target p99 <= 20); "
-          f"{hub.samples['imu']} samples, rejected {dict(hub.rejected) or 'none'}")
+    for feed in hub.serial:
+        feed.close()
+    if child:
+        os.waitpid(child, 0)
+    return np.array(costs[100:]), hub
+
+
+def _cadence_penalty() -> str:
+    """What the 1 kHz cadence costs any Python code on this machine: a 20-step loop timed
+    back to back, then once per period after the worker's sleep and spin (caches and branch
+    predictors cooled by the wait: a VM's halted vCPU loses more)."""
+    from exotrial.device.worker import SPIN_S
+
+    d = {"a": 1}
+
+    def work():
+        x = 0
+        for i in range(20):
+            x += d["a"] * i
+        return x
+
+    clock, out = time.perf_counter_ns, []
+    for paced in (False, True):
+        costs, next_t = [], time.perf_counter()
+        for _ in range(3000):
+            next_t += 1e-3
+            t0 = clock()
+            work()
+            costs.append((clock() - t0) / 1e3)
+            if paced:
+                time.sleep(max(0.0, next_t - time.perf_counter() - SPIN_S))
+                while time.perf_counter() < next_t:
+                    pass
+        out.append(np.percentile(costs[100:], [50, 99]))
+    return (f"platform: the same Python code back to back median {out[0][0]:.1f} us p99 "
+            f"{out[0][1]:.1f} us; at the 1 kHz cadence median {out[1][0]:.1f} us p99 "
+            f"{out[1][1]:.1f} us ({out[1][0] / out[0][0]:.1f}x)")
+
+
+def sensor_step(ticks: int = 20000) -> None:
+    """The host's per-tick sensor work for each of the rig files' sensor forms. Target (issue
+    27): p99 <= 20 us on the replay, the host's own code at 1 kHz; in situ (the same calls
+    during the can_sim run) is printed beside it: it also holds the GIL waits of the simulated
+    drive's threads in the same process."""
+    print(_cadence_penalty())
+    for name in SENSOR_RIGS:
+        plan, pdos, ops, in_situ = _record(name, ticks)
+        replay, hub = _replay(plan, pdos, ops[:10000])
+        cost = []
+        for m in (m.message for m in plan.messages.values()):
+            data = m.encode({s.name: 0 for s in m.signals}, strict=False)
+            t0 = time.perf_counter_ns()
+            for _ in range(2000):
+                m.decode(data)
+            cost.append((time.perf_counter_ns() - t0) / 2000 / 1e3)
+        print(f"sensor step {name:26s} replay median {np.median(replay):5.1f} us  p99 "
+              f"{np.percentile(replay, 99):5.1f} us (target p99 <= 20)  max "
+              f"{replay.max():6.1f} us | in situ p99 {np.percentile(in_situ, 99):5.1f} us | "
+              f"cantools decode per frame {max(cost) if cost else 0:.1f} us | samples "
+              f"{dict(hub.samples)} rejected {dict(hub.rejected) or 'none'}")
 
 
 def main(seconds: float) -> None:
@@ -280,7 +345,6 @@ def main(seconds: float) -> None:
     c.close()
     can_sim(spec, lim)
     sensor_step()
-    serial_alone()
     p99 = describe("platform (C clock_nanosleep)", platform(seconds))
     print(f"worker p99.9 / platform p99.9 = {w99 / max(p99, 1e-9):.2f} (target <= 2)")
 
@@ -288,6 +352,5 @@ def main(seconds: float) -> None:
 if __name__ == "__main__":
     if sys.argv[1:] == ["--sensors"]:
         sensor_step()
-        serial_alone()
     else:
         main(float(sys.argv[1]) if len(sys.argv) > 1 else 30.0)

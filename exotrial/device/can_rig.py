@@ -335,9 +335,9 @@ class CanRig(CanStartup, CanEnable, can.Listener):
                 break
         while self._receive(0.0):  # whatever else has arrived (the IMU's frame, heartbeats)
             pass
-        # a serial IMU's bytes, if any wait (in simulated time, waited for once overdue)
+        # a serial IMU's packets, if any wait (in simulated time, waited for once due)
         self.hub.poll(SERIAL_WAIT_S if self.simulated_time and self.hub.serial
-                      and self.hub.age("imu") * self.dt * self.imu_rate_hz > 1.0 else 0.0)
+                      and self.hub.age("imu") * self.dt * self.imu_rate_hz > 1.0 - 1e-9 else 0.0)
         return self._pos_at == self._cycle
 
     def _receive(self, timeout: float) -> bool:

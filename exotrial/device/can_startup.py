@@ -127,7 +127,7 @@ class CanStartup:
 
     def _open_serial(self) -> None:
         """The serial IMUs' ports, each read at the IMU's rate (hub.SerialFeed)."""
-        from .sensors.hub import SerialFeed
+        from .sensors.serial_feed import SerialFeed
 
         for port, plan in self.plan.serial.items():
             try:

@@ -11,16 +11,16 @@ sample whose counters disagree; a drive or node object whose raw value has not c
 
 from __future__ import annotations
 
-import contextlib
-import os
-import select
 import struct
 import time
 from collections import Counter
+from typing import TYPE_CHECKING
 
-from ...bus.sensors.plan import MessagePlan, ObjectPlan, SensorPlan, SerialPlan
-from ...bus.sensors.xbus import AXES, CLIP_BIT, PacketReader, layout_of, parse_mtdata2, parse_with
+from ...bus.sensors.plan import MessagePlan, ObjectPlan, SensorPlan
 from . import codegen
+
+if TYPE_CHECKING:
+    from .serial_feed import SerialFeed
 
 
 class SensorHub:
@@ -275,86 +275,3 @@ def _feed(c) -> str:
     if c.source == "serial":
         return f"{c.where.split()[0]} (MTData2)"
     return c.where.split(".")[0]
-
-
-class SerialFeed:
-    """An MTi's serial port, read without blocking from a tick before each packet is due:
-    whatever bytes wait are parsed; a packet with the next counter commits its axes unless the
-    MTi flags them clipped."""
-
-    def __init__(self, plan: SerialPlan, hub: SensorHub, port=None):
-        import serial
-
-        self.plan, self.hub = plan, hub
-        try:
-            self.port = port or serial.Serial(plan.port, plan.baudrate, timeout=0)
-        except (serial.SerialException, OSError) as e:
-            raise OSError(f"serial port {plan.port}: cannot open it ({e}); check the cable "
-                          "and the port named in the rig file's sensors") from None
-        # pyserial opened and configured the port (baud rate, raw mode); the tick reads its
-        # descriptor directly, non-blocking: pyserial's read() costs ~15 µs a call here
-        self.fd = self.port.fileno()
-        os.set_blocking(self.fd, False)
-        self.reader = PacketReader()
-        self.error: str | None = None
-        self._last: int | None = None
-        self._layout: tuple | None = None  # where the MTi's items sit (xbus.layout_of)
-        self.at = 0  # the SYNC count at its latest packet
-        self.due = 1  # SYNCs between packets (the rig sets it from the IMU's rate)
-        self.label = f"{plan.port} (MTData2)"
-        self._take = [(q, data, AXES[axis], scale, 1 << CLIP_BIT[(data, axis)])
-                      for q, data, axis, scale in plan.channels]
-
-    def poll(self, wait_s: float = 0.0) -> None:
-        if self.error is not None:
-            return
-        try:
-            if wait_s > 0:
-                select.select([self.fd], [], [], wait_s)
-            chunk = os.read(self.fd, 4096)  # the port is non-blocking: what waits, or nothing
-        except BlockingIOError:
-            return
-        except OSError as e:
-            self.error = f"serial port {self.plan.port} failed: {e} (cable cut?)"
-            self.hub.rejected[self.error] += 1
-            return
-        if not chunk:  # a tty in raw mode with VMIN 0 reads 0 bytes when none wait (a cut
-            return  # line, or an adapter pulled out, fails the read with EIO instead)
-        for data in self.reader.feed(chunk):
-            self._packet(data)
-
-    def _packet(self, data: bytes) -> None:
-        hub = self.hub
-        hub._note(self.label)
-        self.at = hub.cycle
-        p = parse_with(data, self._layout) if self._layout is not None else None
-        if p is None:  # the first packet, or the MTi's items moved: parsed in full
-            try:
-                p = parse_mtdata2(data)
-            except ValueError:
-                hub.rejected[f"{self.label}: malformed"] += 1
-                return
-            self._layout = layout_of(data)
-        c, last = p["counter"], self._last
-        self._last = c
-        if c is not None and last is not None and c != (last + 1) & 0xFFFF:
-            hub.rejected[f"{self.label}: packet counter " + ("repeated (frozen)" if c == last
-                                                             else "skipped")] += 1
-            return
-        status = p["status"] or 0
-        values = []
-        for q, item, axis, scale, clip in self._take:
-            vector = p.get(item)
-            if vector is None:
-                hub.rejected[f"{self.label}: no {item} in the packet"] += 1
-                continue
-            if status & clip:
-                hub.rejected[f"{q}: the MTi flags it clipped"] += 1
-                continue
-            values.append((q, vector[axis] * scale))
-        if values:
-            hub.commit(values)
-
-    def close(self) -> None:
-        with contextlib.suppress(Exception):  # closing a cut line
-            self.port.close()
