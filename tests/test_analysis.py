@@ -351,4 +351,4 @@ def test_a_subject_who_never_catches_the_target_is_named_and_the_ns_say_so(tmp_p
     out = tmp_path / "A"
     out.mkdir()
     html = write_report(s, [], out).read_text()
-    assert "on 2 of 3 subjects" in html and lost["text"] in html and "(n=2)" in html
+    assert "on 2 of 3 subjects" in html and lost["text"] in html and "(n=2, p=" in html

@@ -58,8 +58,16 @@ def window_mean(t: np.ndarray, x: np.ndarray, t0: float, t1: float) -> float:
     return float(np.trapezoid(x[m], t[m]) / (t[m][-1] - t[m][0]))
 
 
-def measure(tr: Trial) -> dict:
-    """Every per-trial measure of the paper for one trial, as a row of :data:`COLUMNS`."""
+#: the measures that need the swing's EMD, and the second-order error fit (the costly ones)
+EMD_MEASURES = frozenset({"f_c_tr", "A_c_tr"})
+FIT_MEASURES = frozenset({"K_E", "zeta_E", "omega_nE", "alpha_E", "sigma_E"})
+
+
+def measure(tr: Trial, needs: frozenset[str] | None = None) -> dict:
+    """Every per-trial measure of the paper for one trial, as a row of :data:`COLUMNS`.
+
+    ``needs``: only these measures are computed (the others stay NaN, not reported missing):
+    a study planner that tests t_c skips the EMD and the error fit."""
     a, ch = tr.attrs, tr.ch
     t, dt = ch["t"], float(a.get("dt", 1e-3))
     missing: list[str] = []
@@ -78,7 +86,7 @@ def measure(tr: Trial) -> dict:
     row["Omega_h_max_all"] = float(np.max(Om)) if len(Om) else NAN
     sprint = a.get("task") == "sprint" and row["Omega_ref"] > 0
     if sprint:
-        _sprint_measures(row, t, Om, ch, missing)
+        _sprint_measures(row, t, Om, ch, missing, needs)
     if row["catch"] == "ic_off_window":
         row["Omega_h_ss"] = window_mean(t, Om, 7.5, 15.0)  # Table 1
         if math.isfinite(row["t_c"]) and row["t_c"] < 15.0:  # the steady state from t_c on
@@ -89,7 +97,7 @@ def measure(tr: Trial) -> dict:
 
 
 def _sprint_measures(row: dict, t: np.ndarray, Om: np.ndarray, ch: dict,
-                     missing: list[str]) -> None:
+                     missing: list[str], needs: frozenset[str] | None = None) -> None:
     dt = float(t[1] - t[0]) if len(t) > 1 else 1e-3
     _, _, _, e_x = cursors(Om, row["Omega_ref"], dt)
     t_c = time_to_zero_error(t, e_x)
@@ -100,15 +108,25 @@ def _sprint_measures(row: dict, t: np.ndarray, Om: np.ndarray, ch: dict,
         row["Omega_h_tr"] = transient_mean(t, Om, t_c)
         ss = t > t_c
         row["rms_e_x_ss"] = float(np.sqrt(np.mean(e_x[ss] ** 2))) if ss.any() else NAN
-        mode = swing_mode(t, ch["theta"], 1.0 / dt, window=(0.0, t_c))
-        if mode is None:
-            missing.append("no swing oscillation found by EMD: f_c, A_c undefined")
-        else:
-            row["f_c_tr"] = transient_mean(mode.t, mode.f_c, t_c)
-            row["A_c_tr"] = transient_mean(mode.t, mode.A_c, t_c)
+        if needs is None or needs & EMD_MEASURES:
+            _swing_measures(row, t, ch["theta"], t_c, missing)
+    if needs is not None and not needs & FIT_MEASURES:
+        return
     fit = fit_error_response(t, e_x, row["Omega_ref"])
     if fit is None:
         missing.append("second-order error fit failed")
     else:
         row.update(K_E=fit.K_E, zeta_E=fit.zeta_E, omega_nE=fit.omega_nE, alpha_E=fit.alpha_E,
                    sigma_E=fit.sigma_E)
+
+
+def _swing_measures(row: dict, t: np.ndarray, theta: np.ndarray, t_c: float,
+                    missing: list[str]) -> None:
+    """f_c and A_c over the transient, eq. (14), from the swing's EMD mode (§2.3.3)."""
+    dt = float(t[1] - t[0]) if len(t) > 1 else 1e-3
+    mode = swing_mode(t, theta, 1.0 / dt, window=(0.0, t_c))
+    if mode is None:
+        missing.append("no swing oscillation found by EMD: f_c, A_c undefined")
+    else:
+        row["f_c_tr"] = transient_mean(mode.t, mode.f_c, t_c)
+        row["A_c_tr"] = transient_mean(mode.t, mode.A_c, t_c)

@@ -21,7 +21,7 @@ def _variation_table(summary: dict) -> str:
         cells = []
         for k in PAIR_LABELS:
             ours = (f"{_f(pv[k]['mean'])} ± {_f(pv[k]['sem'], '{:.1f}')} "
-                    f"<small>(n={pv[k].get('n', 0)})</small>")
+                    f"<small>(n={pv[k].get('n', 0)}, p={_f(pv[k].get('p'), '{:.2g}')})</small>")
             ref = f"{paper[k][0]:+.1f} ± {paper[k][1]:.1f}" if k in paper else ""
             cells.append(f"<td>{ours}</td><td class=p>{ref}</td>")
         p = d["anova_p"]

@@ -5,7 +5,9 @@
   left out of the ASSIST means — they are not assisted; ``ic_off_window`` trials (#4, #8) stay in,
   their first 15 s being ordinary ASSIST (our reading, written down here).
 * eq. (12): ``R^{X,Y}_s = (mean_Y - mean_X)/mean_X × 100`` for (U,B), (B,A), (U,A).
-* eq. (13): the mean of R over subjects and its s.e.m. ``S/√N_s``.
+* eq. (13): the mean of R over subjects and its s.e.m. ``S/√N_s``; beside it (ours: the paper
+  gives p-values for the ANOVA only) a two-sided one-sample t-test of R against 0, the
+  pairwise test a study planner counts (exotrial-design).
 * alpha_E, which the paper shows as per-condition means (Figure 12(b)), is compared between
   conditions by per-subject differences (:func:`paired_differences`), not by eq. (12).
 * ANOVA: ``measure ~ C(condition) + C(subject) + C(trial)`` on the trials that enter eq. (11),
@@ -50,9 +52,21 @@ def mean_sem(values: pd.Series, per_subject: bool = False) -> dict:
 
 
 def _pair(means: pd.DataFrame, x: str, y: str, of) -> dict:
-    if x not in means or y not in means:
-        return mean_sem(pd.Series(dtype=float), per_subject=True)
-    return mean_sem(of(means[x], means[y]), per_subject=True)
+    values = (of(means[x], means[y]) if x in means and y in means
+              else pd.Series(dtype=float))
+    return mean_sem(values, per_subject=True) | {"p": t_test_p(values)}
+
+
+def t_test_p(values: pd.Series) -> float:
+    """Two-sided one-sample t-test of the per-subject values against 0 (for R of eq. (12):
+    no change between the two conditions); NaN with fewer than two subjects."""
+    from scipy import stats
+
+    v = values.dropna().to_numpy(dtype=float)
+    v = v[np.isfinite(v)]
+    if len(v) < 2 or not np.ptp(v) > 0:
+        return math.nan
+    return float(stats.ttest_1samp(v, 0.0).pvalue)
 
 
 def percentage_variations(trials: pd.DataFrame, measure: str) -> dict:

@@ -57,8 +57,11 @@ class SessionPart:
     skipped: list[dict]
 
 
-def measure_session(folder: Path, on_row=None) -> SessionPart:
-    """Every trial of one session folder measured (``on_row(row)`` after each)."""
+def measure_session(folder: Path, on_row=None,
+                    needs: frozenset[str] | None = None) -> SessionPart:
+    """Every trial of one session folder measured (``on_row(row)`` after each). With
+    ``needs`` (measures.measure) only those measures, and no time histories or example for
+    the figures."""
     try:
         rs = read_session(folder)
     except StorageError as e:  # named, left out, reported; the rest goes on
@@ -83,8 +86,12 @@ def measure_session(folder: Path, on_row=None) -> SessionPart:
                 on_row(None)
             continue
         tr = Trial(subject, sid, st.trial.attrs, st.trial.arrays, st.trial.path)
-        row = measure(tr)
+        row = measure(tr, needs)
         part.rows.append(row)
+        if needs is not None:
+            if on_row:
+                on_row(row)
+            continue
         _collect_series(part.series, tr, row)
         if part.example is None and row["condition"] == "ASSIST" and row["catch"] == \
                 "ic_off_window":

@@ -79,7 +79,8 @@ def main(argv: list[str] | None = None) -> int:
     print(f"{len(study.trials)} trials, {summary['n_subjects']} subjects in "
           f"{time.perf_counter() - t0:.1f} s -> {out}/trials.csv, summary.json, {report.name}")
     print("t_c variations: " + ", ".join(f"{k} {v['mean']:+.1f} ± {v['sem']:.1f} % (n = "
-                                         f"{v.get('n', 0)})" for k, v in tc.items()))
+                                         f"{v.get('n', 0)}, p = {v.get('p', float('nan')):.2g})"
+                                         for k, v in tc.items()))
     print(f"graded against the paper: {summary['grading']['score']} (report.html)")
     print(grading.table(summary["grading"]["rows"]))
     for lost in summary.get("left_out", []):

@@ -28,7 +28,8 @@ def safety_limits(rig: RigFile, ctl: ControllerParams, torque_limit: float, angl
 
 
 def worker_config(rig: RigFile, ctl: ControllerParams, limits: SafetyLimits, seed: int,
-                  clock: str, rig_file: str = "", nobody: bool = False) -> WorkerConfig:
+                  clock: str, rig_file: str = "", nobody: bool = False,
+                  spread: float = 1.0) -> WorkerConfig:
     """The worker's configuration; the commissioning record the rig file names is read here
     (the worker judges it against the drive that answers)."""
     record_file = rig.can.commissioned if rig.can else None
@@ -38,4 +39,5 @@ def worker_config(rig: RigFile, ctl: ControllerParams, limits: SafetyLimits, see
                         nobody=nobody, imu=rig.imu.model_dump(),
                         sensors=rig.sensors.sources() or None,
                         commissioning=read_record(record_file) if record_file else None,
-                        commissioning_file=record_file or "", realtime_cpu=rig.realtime.cpu)
+                        commissioning_file=record_file or "", realtime_cpu=rig.realtime.cpu,
+                        spread=spread)

@@ -94,6 +94,9 @@ class WorkerConfig:
     #: makes it when the config has none); None: the worker designs it (importing
     #: scipy.signal, ~0.8 s)
     design: dict | None = None
+    #: the simulated population's spread of personal factors (sim/population.draw); 1: as
+    #: calibrated against the paper
+    spread: float = 1.0
     #: the commissioning record the rig file names (can.commissioned), its content; a
     #: session on a drive without 0x6007 starts only with a matching one (drive_watchdog)
     commissioning: dict | None = None
@@ -154,7 +157,7 @@ class Worker:
         ctl_type = CompiledController if cfg.compiled else Controller
         self.ctl = ctl_type(model, self.params, self.limits.torque_limit, d)
         truth = PlantTruth(**cfg.truth) if cfg.truth else PlantTruth.from_model(model)
-        subject = None if cfg.nobody else SubjectParams.draw(cfg.seed)
+        subject = None if cfg.nobody else SubjectParams.draw(cfg.seed, cfg.spread)
         imu = cfg.imu or {}
         two_axis = imu.get("mode") == "two_axis_linear"
         self.rig, self._drive_sim = open_backend(cfg.backend, truth, subject,

@@ -87,6 +87,7 @@ class Session:
     rig: RigFile
     store: SessionStore
     seed: int = 1
+    spread: float = 1.0  # the simulated population's (sim/population.draw)
     plans: tuple[TrialPlan, ...] = field(init=False)
 
     def __post_init__(self) -> None:
@@ -140,7 +141,8 @@ class SessionRunner:
         self.clock = clock
         self.worker_config = worker_config(session.rig, self.ctl_params, self.limits,
                                            session.seed, clock,
-                                           session.store.manifest.get("rig_file", ""))
+                                           session.store.manifest.get("rig_file", ""),
+                                           spread=session.spread)
         self.device: DeviceClient | None = None
         self.poll_s = 0.0005  # session-side read interval (a GUI sets a few ms: fewer wake-ups)
         self.live: list[Callable[[np.ndarray], None]] = []  # sample taps (the GUI's plots)

@@ -32,7 +32,8 @@ def bring_up(runner: SessionRunner, new: bool = True) -> None:
 
 
 def new_session(protocol: str | Path, rig: str | Path, subject: str, out: str | Path,
-                seed: int = 1, operator: str = "", clock: str = "fast") -> SessionRunner:
+                seed: int = 1, operator: str = "", clock: str = "fast",
+                spread: float = 1.0) -> SessionRunner:
     """Validate the inputs, create the session folder and return a runner at the first trial.
 
     ``protocol`` and ``rig`` are paths or the names of bundled files (``demo``, ``sim``)."""
@@ -43,13 +44,14 @@ def new_session(protocol: str | Path, rig: str | Path, subject: str, out: str | 
     meta = {"operator": operator, "protocol_file": str(protocol.resolve()),
             "protocol_text": text, "protocol_sha256": hashlib.sha256(text.encode()).hexdigest(),
             "rig_file": str(rig.resolve()), "rig": r.model_dump(), "seed": seed,
+            "population_spread": spread,
             "software_commit": software()["commit"],
             "software": software(), "protocol": p.model_dump(mode="json"),
             # a person's trials are compressed (the write hides in the rest between trials); a
             # simulated session's, which its seed regenerates, are not: 5 ms a trial, not 35
             "compression": "gzip" if clock == "realtime" else "none"}
     store = SessionStore.create(Path(out), subject, meta)
-    return SessionRunner(Session(p, text, r, store, seed), clock)
+    return SessionRunner(Session(p, text, r, store, seed, spread), clock)
 
 
 class RigChanged(ValueError):  # noqa: N818 (reads as the event it is)
@@ -81,6 +83,7 @@ def resume_session(folder: str | Path, clock: str = "fast",
             notices.append(f"{m['rig_file']} has changed since this session started; going on "
                            "with the rig parameters the session recorded")
     runner = SessionRunner(Session(p, m["protocol_text"], recorded, store,
-                                   int(m.get("seed", 1))), clock)
+                                   int(m.get("seed", 1)),
+                                   float(m.get("population_spread", 1.0))), clock)
     runner.notices.extend(notices)
     return runner

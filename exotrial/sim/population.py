@@ -141,25 +141,47 @@ def leg(r: random.Random, mass: float, height: float) -> LegParams:
                      b_h=r.uniform(0.2, 0.32), k_h=r.uniform(0.3, 0.8))
 
 
-def draw(seed: int) -> SubjectParams:
-    """One simulated person (``SubjectParams``) from a seed; see the module docstring."""
+#: the personal factors ``spread`` widens (:func:`draw`): the person's control, which the
+#: paper measures none of (the model's choices above); the body (the paper's measured mass
+#: and height, Winter's proportions) and the perception (visual delay) are left as drawn
+WIDENED = ("a_max", "a_brake", "cc_share", "K_cc", "B_cc", "K_e", "tau_c", "lead_share",
+           "learn_s")
+
+
+def _widen(r: random.Random, lo: float, hi: float, spread: float) -> float:
+    """``r.uniform(lo, hi)`` with its deviation from the middle scaled by ``spread`` (the
+    same draw from the stream whatever the spread), kept above a tenth of the middle."""
+    x = r.uniform(lo, hi)
+    if spread == 1.0:  # the calibrated population, bit for bit
+        return x
+    mid = 0.5 * (lo + hi)
+    return max(0.1 * mid, mid + spread * (x - mid))
+
+
+def draw(seed: int, spread: float = 1.0) -> SubjectParams:
+    """One simulated person (``SubjectParams``) from a seed; see the module docstring.
+
+    ``spread`` widens the population's personal factors (:data:`WIDENED`) around their
+    centres: a log-normal factor's coefficient of variation and a uniform range's half-width
+    are multiplied by it. 1 is the population calibrated against the paper; a planner
+    (exotrial-design --spread-scale) asks how its answer moves if people vary more."""
     from .subject import SubjectParams
 
     r = random.Random(seed)
     mass, height = body(r)
-    strength = (mass / MASS_KG) ** (2.0 / 3.0) * _lognormal(r, STRENGTH_CV)
-    cc = r.uniform(*COCONTRACTION_SCALE)
+    strength = (mass / MASS_KG) ** (2.0 / 3.0) * _lognormal(r, STRENGTH_CV * spread)
+    cc = _widen(r, *COCONTRACTION_SCALE, spread)
     person = SubjectParams(
         leg=leg(r, mass, height),
-        a_max=3.0 * strength, a_brake=3.0 * strength * _lognormal(r, 0.10),
-        Omega_comfort=r.uniform(1.6, 2.4), K_e=r.uniform(0.6, 1.4),
+        a_max=3.0 * strength, a_brake=3.0 * strength * _lognormal(r, 0.10 * spread),
+        Omega_comfort=r.uniform(1.6, 2.4), K_e=_widen(r, 0.6, 1.4, spread),
         visual_delay_s=r.uniform(0.12, 0.20),
         brake_threshold=r.uniform(*BRAKE_THRESHOLD),
         A_comfort=r.uniform(0.7, 0.9),
-        K_cc=6.0 * cc, B_cc=0.8 * cc, cc_share=r.uniform(*CC_SHARE),
-        learn_s=r.uniform(*LEARN_S),
+        K_cc=6.0 * cc, B_cc=0.8 * cc, cc_share=_widen(r, *CC_SHARE, spread),
+        learn_s=_widen(r, *LEARN_S, spread),
         mass_kg=mass, height_m=height,
-        tau_c=r.uniform(*TAU_C), lead_share=r.uniform(*LEAD_SHARE))
+        tau_c=_widen(r, *TAU_C, spread), lead_share=_widen(r, *LEAD_SHARE, spread))
     return within_capacity(person)
 
 

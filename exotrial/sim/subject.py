@@ -140,9 +140,10 @@ class SubjectParams:
     height_m: float = 1.78
 
     @staticmethod
-    def draw(seed: int) -> SubjectParams:
-        """One person of the simulated population from a seed (:mod:`.population`)."""
-        return population.draw(seed)
+    def draw(seed: int, spread: float = 1.0) -> SubjectParams:
+        """One person of the simulated population from a seed (:mod:`.population`); ``spread``
+        widens its personal factors (population.WIDENED)."""
+        return population.draw(seed, spread)
 
 
 class Subject:

@@ -1,0 +1,175 @@
+"""A design's studies on Dask: every session a task, every study's reduction a task that
+depends on its sessions (so only measures and statistics travel), each finished study kept
+under ``OUT/studies`` as it arrives: an interrupted design resumes from what finished.
+
+The cluster: by default a ``LocalCluster`` of one single-threaded worker process per core,
+listening on 127.0.0.1 only, with no dashboard; or an existing scheduler (``tcp://`` on a
+trusted network only; ``tls://`` with certificates, :func:`security`)."""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import math
+import os
+from collections.abc import Callable, Iterator
+from pathlib import Path
+
+from .effects import study_statistics
+from .plan import DesignPlan, StudyPlan
+from .session_task import simulate_session
+from .study_task import reduce_study, trials_table
+
+
+class DesignError(RuntimeError):
+    """A design that cannot run as asked (a cluster that cannot be reached, a worker without
+    exotrial or with another version of it, results under --out from another design)."""
+
+
+def security(ca_file: str | None, cert: str | None, key: str | None):
+    """``distributed.security.Security`` for a ``tls://`` scheduler: the CA that signed the
+    cluster's certificates and this client's certificate and key, encryption required."""
+    from distributed.security import Security
+
+    if not (ca_file and cert):
+        raise DesignError("a tls:// scheduler needs --tls-ca-file and --tls-cert (and "
+                          "--tls-key unless the key is in the certificate file)")
+    for f in (ca_file, cert, key):
+        if f and not Path(f).is_file():
+            raise DesignError(f"no such file: {f}")
+    return Security(tls_ca_file=ca_file, tls_client_cert=cert, tls_client_key=key,
+                    require_encryption=True)
+
+
+@contextlib.contextmanager
+def cluster(scheduler: str | None, workers: int, sec=None) -> Iterator:
+    """A connected ``distributed.Client``: to ``scheduler``, or to a new local cluster."""
+    import dask
+    from distributed import Client, LocalCluster
+
+    if scheduler:
+        try:
+            client = Client(scheduler, security=sec, timeout="20s")
+        except (OSError, TimeoutError, ValueError, TypeError) as e:
+            raise DesignError(f"cannot reach the Dask scheduler at {scheduler}: {e}") from None
+        try:
+            yield client
+        finally:
+            client.close()
+        return
+    # a session starts its device worker process: the workers must not be daemonic
+    with dask.config.set({"distributed.worker.daemon": False}), \
+            LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                         host="127.0.0.1", dashboard_address=None,
+                         silence_logs=40) as local, Client(local) as client:
+        yield client
+
+
+def check_workers(client, commit: str) -> dict:
+    """Every worker has exotrial, of this client's commit (other code, other numbers)."""
+    info = client.run(_worker_software)
+    if not info:
+        raise DesignError("the Dask cluster has no workers")
+    other = {w: s for w, s in info.items() if s.get("commit") != commit}
+    if other:
+        w, s = next(iter(other.items()))
+        raise DesignError(f"worker {w} runs exotrial {s.get('commit') or s.get('error')}, "
+                          f"this client {commit}: install the same exotrial on every worker")
+    return info
+
+
+def _worker_software() -> dict:
+    try:
+        from exotrial.provenance import software
+    except ImportError as e:
+        return {"error": f"no exotrial ({e})"}
+    return {"commit": software()["commit"], "pid": os.getpid()}
+
+
+class Store:
+    """``OUT/studies/<key>.json``, one per finished study, written atomically."""
+
+    def __init__(self, out: Path, plan: DesignPlan):
+        self.dir = Path(out) / "studies"
+        self.dir.mkdir(parents=True, exist_ok=True)
+        self.plan = plan
+        self.fingerprint = plan.simulation_fingerprint()
+
+    def load(self, sp: StudyPlan) -> dict | None:
+        f = self.dir / f"{sp.key}.json"
+        try:
+            rec = json.loads(f.read_text())
+        except (OSError, ValueError):
+            return None  # not finished (or cut off mid-write: run again)
+        if rec.get("fingerprint") != self.fingerprint or rec.get("seeds") != list(sp.seeds):
+            raise DesignError(f"{f}: a study of another design (protocol, rig, spread or "
+                              "software differ): give a new --out, or remove that folder")
+        names = [e.name for e in self.plan.effects]
+        if sorted(rec["statistics"]) != sorted(names) or rec.get("alpha") != self.plan.alpha:
+            rec["statistics"] = study_statistics(trials_table(rec["sessions"]),
+                                                 self.plan.effects)
+        return rec
+
+    def save(self, rec: dict) -> None:
+        rec = rec | {"fingerprint": self.fingerprint, "alpha": self.plan.alpha}
+        f = self.dir / f"{rec['key']}.json"
+        tmp = f.with_suffix(".part")
+        tmp.write_text(json.dumps(_clean(rec)))
+        tmp.replace(f)
+
+
+def run(plan: DesignPlan, out: Path, client, on_session: Callable[[dict], None],
+        on_study: Callable[[dict], None] | None = None) -> list[dict]:
+    """Every study of the plan: those kept under ``out`` are read, the others simulated on
+    ``client``'s cluster. Returns the studies' records in plan order."""
+    from distributed import as_completed
+
+    store = Store(out, plan)
+    plans = plan.study_plans()
+    done = {sp.key: rec for sp in plans if (rec := store.load(sp)) is not None}
+    for sp in plans:
+        if sp.key in done:
+            for _ in sp.seeds:
+                on_session({"resumed": True})
+    todo = [sp for sp in plans if sp.key not in done]
+    tag = store.fingerprint
+    kind: dict = {}
+    futures = []
+    for sp in todo:
+        sessions = [client.submit(simulate_session, plan.protocol_text, plan.rig_text, seed,
+                                  plan.spread, plan.effects, key=f"session-{tag}-{seed}",
+                                  pure=False) for seed in sp.seeds]
+        study = client.submit(reduce_study, sp.key, sp.seeds, plan.effects, *sessions,
+                              key=f"study-{tag}-{sp.key}", pure=False)
+        kind.update({f.key: "session" for f in sessions})
+        kind[study.key] = "study"
+        futures += sessions + [study]
+    try:
+        for fut in as_completed(futures):
+            if fut.status == "error":
+                raise DesignError(f"{fut.key} failed: {fut.exception()}")
+            if kind[fut.key] == "session":
+                on_session({"resumed": False})
+                continue
+            rec = fut.result()
+            store.save(rec)
+            done[rec["key"]] = rec
+            if on_study:
+                on_study(rec)
+    finally:
+        unfinished = [f for f in futures if not f.done()]
+        if unfinished:
+            client.cancel(unfinished)
+    return [done[sp.key] for sp in plans]
+
+
+def _clean(x):
+    if isinstance(x, dict):
+        return {str(k): _clean(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [_clean(v) for v in x]
+    if hasattr(x, "item"):
+        x = x.item()
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    return x

@@ -1,0 +1,235 @@
+"""exotrial-design (issue 32): the plan's seeds, the statistics as exotrial-analyze computes
+them, the same power table on 1 and 2 Dask workers, resuming, and a real scheduler and worker
+started as separate processes (plain tcp and tls) on 127.0.0.1."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from exotrial.cli.design import main as design
+from exotrial.design.effects import DEFAULT, Effect, parse, study_statistics
+from exotrial.design.plan import DesignPlan
+from exotrial.sim import population
+
+SHORT = """\
+name: short-design
+version: "1.0"
+description: "Three trials of each condition, short (a design test's sessions)"
+task: {trial_duration_s: 10.0, countdown_s: 1.0, rest_s: 1.0}
+preferred_velocity: {duration_s: 8.0, discard_initial_s: 3.0}
+blocks:
+  - {kind: uncoupled, trials: 3}
+  - {kind: baseline, trials: 3}
+  - {kind: calibration, I_c_start_kgm2: -0.06, I_c_step_kgm2: -0.03, dwell_s: 2.0,
+     I_c_limit_kgm2: -0.18, trial_duration_s: 10.0}
+  - {kind: assist, trials: 3}
+"""
+DASK = Path(sys.executable).parent / "dask"
+
+
+@pytest.fixture(scope="module")
+def short(tmp_path_factory):
+    p = tmp_path_factory.mktemp("protocol") / "short-design.yaml"
+    p.write_text(SHORT)
+    return p
+
+
+def _plan(**kw) -> DesignPlan:
+    base = dict(protocol_name="p", protocol_text="x", rig_name="sim", rig_text="y",
+                subjects=(4, 6), studies=3, effects=parse(DEFAULT))
+    return DesignPlan(**(base | kw))
+
+
+def test_no_seed_is_used_twice_and_a_study_keeps_its_seeds_when_more_are_asked_for():
+    plans = _plan(studies=5).study_plans()
+    seeds = [s for p in plans for s in p.seeds]
+    assert len(seeds) == len(set(seeds)) == 5 * 10
+    assert [len(p.seeds) for p in plans[:2]] == [4, 6]
+    assert _plan(studies=3).study_plans() == plans[:6]  # the first three rounds unchanged
+    assert min(seeds) == 100_001  # off every seed set the population was tuned or held on
+
+
+def test_effects_parse_and_refuse_with_what_is_accepted():
+    assert parse("t_c:U,A t_c:condition") == (Effect("t_c", "U,A"), Effect("t_c", "condition"))
+    with pytest.raises(ValueError, match="unknown measure 'tc'"):
+        parse("tc:U,A")
+    with pytest.raises(ValueError, match="U,B, B,A, U,A or condition"):
+        parse("t_c:A,U")
+
+
+def test_spread_scale_one_is_the_calibrated_population_and_k_widens_it():
+    for seed in (1, 7, 2204):
+        assert population.draw(seed, 1.0) == population.draw(seed)
+    wide = [population.draw(s, 2.0) for s in range(1, 301)]
+    calm = [population.draw(s) for s in range(1, 301)]
+    for name in ("cc_share", "K_e", "lead_share"):
+        ratio = np.std([getattr(p, name) for p in wide]) / np.std([getattr(p, name)
+                                                                   for p in calm])
+        assert 1.7 < ratio < 2.1, (name, ratio)
+    assert [p.mass_kg for p in wide] == [p.mass_kg for p in calm]  # the body stays as drawn
+
+
+def test_a_designs_study_statistics_are_exotrial_analyzes(short, tmp_path):
+    """The same sessions: the design's per-study numbers equal summary.json's."""
+    from exotrial.cli.analyze import main as analyze
+    from exotrial.cli.run import main as run
+    from exotrial.design.session_task import simulate_session
+    from exotrial.design.study_task import trials_table
+
+    assert run(["--protocol", str(short), "--subjects", "3", "--seed", "41", "--jobs", "2",
+                "--out", str(tmp_path / "s")]) == 0
+    assert analyze([str(tmp_path / "s"), "--out", str(tmp_path / "a")]) == 0
+    summ = json.loads((tmp_path / "a" / "summary.json").read_text())["measures"]["t_c"]
+    rig = (Path(population.__file__).parents[1] / "bundled/rigs/sim.yaml").read_text()
+    effects = parse(DEFAULT)
+    sessions = [simulate_session(short.read_text(), rig, s, 1.0, effects) for s in (41, 42, 43)]
+    stats = study_statistics(trials_table(sessions), effects)
+    for pair, arrow in (("U,B", "U→B"), ("U,A", "U→A"), ("B,A", "B→A")):
+        ours, theirs = stats[f"t_c {arrow} (%)"], summ["percentage_variation"][pair]
+        assert ours["n"] == theirs["n"] == 3
+        assert ours["effect"] == pytest.approx(theirs["mean"], rel=1e-12)
+        assert ours["p"] == pytest.approx(theirs["p"], rel=1e-9)
+    assert stats["t_c condition (ANOVA)"]["p"] == pytest.approx(summ["anova_p"]["condition"],
+                                                                rel=1e-9)
+
+
+def _design(out: Path, short: Path, *extra: str) -> int:
+    return design(["--protocol", str(short), "--subjects", "2,3", "--studies", "1",
+                   "--out", str(out), *extra])
+
+
+def test_one_and_two_workers_give_the_same_table_and_a_design_resumes(short, tmp_path, capsys):
+    assert _design(tmp_path / "w1", short, "--workers", "1") == 0
+    assert _design(tmp_path / "w2", short, "--workers", "2") == 0
+    one, two = (pd.read_csv(tmp_path / w / "design.csv") for w in ("w1", "w2"))
+    assert one.equals(two) and len(one) == 8 and set(one["studies"]) == {1}
+    out = capsys.readouterr()
+    assert "caveat: The simulated population is calibrated against the paper's six" in out.out
+    assert "local cluster of 2 worker processes" in out.err
+    doc = json.loads((tmp_path / "w2" / "design.json").read_text())
+    assert doc["plan"]["sessions"] == 5 and doc["caveat"].startswith("The simulated")
+    html = (tmp_path / "w2" / "design.html").read_text()
+    assert html.index("Caveat") < html.index("power_curve.png")  # the caveat above the curve
+    assert (tmp_path / "w2" / "power_curve.png").stat().st_size > 10_000
+    # more studies into the same folder: the first round is kept, only the second simulated
+    assert design(["--protocol", str(short), "--subjects", "2,3", "--studies", "2",
+                   "--out", str(tmp_path / "w2"), "--workers", "2"]) == 0
+    assert json.loads((tmp_path / "w2" / "design.json").read_text())["run"][
+        "fresh_sessions"] == 5
+    table = pd.read_csv(tmp_path / "w2" / "design.csv")
+    assert set(table["studies"]) == {2}
+    # another population into the same folder is refused, not mixed in
+    assert _design(tmp_path / "w2", short, "--spread-scale", "2") == 3
+    assert "a study of another design" in capsys.readouterr().err
+
+
+def test_bad_input_is_refused_before_any_cluster_starts(short, tmp_path, capsys):
+    assert _design(tmp_path, short, "--effects", "t_c:X") == 2
+    assert design(["--subjects", "1,3", "--out", str(tmp_path)]) == 2
+    assert design(["--rig", "can-sim", "--out", str(tmp_path)]) == 2
+    assert design(["--scheduler", "tls://127.0.0.1:1", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "unknown test 'X'" in err and "distinct counts of 2 or more" in err
+    assert "backend 'can_sim'" in err and "needs --tls-ca-file" in err
+    assert not list(tmp_path.iterdir())
+
+
+def _cluster(tmp_path: Path, env: dict, *tls: str) -> tuple[list, str]:
+    """A scheduler and one worker, each its own process, on 127.0.0.1."""
+    sf = tmp_path / "scheduler.json"
+    procs = [subprocess.Popen([str(DASK), "scheduler", "--host", "127.0.0.1", "--port", "0",
+                               "--no-dashboard", "--scheduler-file", str(sf), *tls],
+                              env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]
+    for _ in range(300):
+        if sf.exists() and sf.stat().st_size:
+            break
+        time.sleep(0.1)
+    address = json.loads(sf.read_text())["address"]
+    procs.append(subprocess.Popen([str(DASK), "worker", address, "--nthreads", "1",
+                                   "--no-dashboard", "--host", "127.0.0.1", *tls], env=env,
+                                  stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+    return procs, address
+
+
+def _wait_for_worker(address: str, sec=None) -> None:
+    from distributed import Client
+
+    with Client(address, security=sec, timeout="30s") as c:
+        c.wait_for_workers(1, timeout=60)
+
+
+def _stop(procs: list) -> None:
+    for p in procs:
+        p.terminate()
+    for p in procs:
+        p.wait(10)
+
+
+def _design_on_cluster(tmp_path: Path, env: dict, short: Path, cluster_tls: tuple = (),
+                       client_tls: tuple = (), sec=None) -> tuple[int, str]:
+    """A two-subject design through --scheduler on a cluster started for it: exit code and
+    the scheduler's address."""
+    procs, address = _cluster(tmp_path, env, *cluster_tls)
+    try:
+        _wait_for_worker(address, sec)
+        code = design(["--protocol", str(short), "--subjects", "2", "--studies", "1",
+                       "--scheduler", address, *client_tls, "--out", str(tmp_path / "o")])
+    finally:
+        _stop(procs)
+    return code, address
+
+
+NOT_DAEMONIC = {"DASK_DISTRIBUTED__WORKER__DAEMON": "False"}
+
+
+def test_a_design_on_a_real_scheduler_and_worker_over_tcp(short, tmp_path, capsys):
+    code, address = _design_on_cluster(tmp_path, os.environ | NOT_DAEMONIC, short)
+    assert code == 0
+    t = pd.read_csv(tmp_path / "o" / "design.csv")
+    assert list(t["subjects"]) == [2] * 4 and (t["studies"] == 1).all()
+    assert f"on {address}" in capsys.readouterr().err
+
+
+def test_a_daemonic_worker_is_told_how_to_start(short, tmp_path, capsys):
+    assert _design_on_cluster(tmp_path, dict(os.environ), short)[0] == 3
+    assert "DASK_DISTRIBUTED__WORKER__DAEMON=False" in capsys.readouterr().err
+
+
+def _certificates(d: Path) -> dict:
+    """A CA and one certificate it signed for 127.0.0.1 (openssl), as a lab would make."""
+    def ssl(*a):
+        subprocess.run(["openssl", *a], check=True, capture_output=True, cwd=d)
+
+    ssl("req", "-x509", "-newkey", "rsa:2048", "-nodes", "-keyout", "ca.key", "-out", "ca.pem",
+        "-days", "2", "-subj", "/CN=exotrial test CA")
+    (d / "ext.cnf").write_text("subjectAltName=IP:127.0.0.1,DNS:localhost\n")
+    ssl("req", "-newkey", "rsa:2048", "-nodes", "-keyout", "node.key", "-out", "node.csr",
+        "-subj", "/CN=127.0.0.1")
+    ssl("x509", "-req", "-in", "node.csr", "-CA", "ca.pem", "-CAkey", "ca.key",
+        "-CAcreateserial", "-out", "node.pem", "-days", "2", "-extfile", "ext.cnf")
+    return {k: str(d / v) for k, v in (("ca", "ca.pem"), ("cert", "node.pem"),
+                                       ("key", "node.key"))}
+
+
+@pytest.mark.skipif(not any((Path(p) / "openssl").exists()
+                            for p in os.environ.get("PATH", "").split(":")),
+                    reason="openssl makes the test's certificates")
+def test_a_design_on_a_tls_cluster_with_certificates(short, tmp_path):
+    from exotrial.design.engine import security
+
+    c = _certificates(tmp_path)
+    certs = ("--tls-ca-file", c["ca"], "--tls-cert", c["cert"], "--tls-key", c["key"])
+    code, address = _design_on_cluster(tmp_path, os.environ | NOT_DAEMONIC, short,
+                                       (*certs, "--protocol", "tls"), certs,
+                                       security(c["ca"], c["cert"], c["key"]))
+    assert code == 0 and address.startswith("tls://")
+    assert (pd.read_csv(tmp_path / "o" / "design.csv")["studies"] == 1).all()
