@@ -233,3 +233,55 @@ def test_a_design_on_a_tls_cluster_with_certificates(short, tmp_path):
                                        security(c["ca"], c["cert"], c["key"]))
     assert code == 0 and address.startswith("tls://")
     assert (pd.read_csv(tmp_path / "o" / "design.csv")["studies"] == 1).all()
+
+
+def test_ctrl_c_keeps_the_finished_studies_and_the_same_command_goes_on(short, tmp_path):
+    """SIGINT once the first study is kept: exit 130, no worker left, and the rerun simulates
+    only the studies that had not finished."""
+    import signal
+
+    out = tmp_path / "o"
+    cmd = [sys.executable, "-m", "exotrial.cli.design", "--protocol", str(short),
+           "--subjects", "2", "--studies", "4", "--workers", "1", "--out", str(out)]
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 240
+    while time.monotonic() < deadline and not list((out / "studies").glob("*.json")):
+        time.sleep(0.2)
+    p.send_signal(signal.SIGINT)
+    _, err = p.communicate(timeout=60)
+    assert p.returncode == 130, err
+    assert "the finished studies are kept" in err
+    kept = len(list((out / "studies").glob("*.json")))
+    assert 1 <= kept < 4
+    assert design(cmd[3:]) == 0
+    doc = json.loads((out / "design.json").read_text())
+    assert doc["run"]["fresh_sessions"] == 2 * (4 - kept)
+    assert (pd.read_csv(out / "design.csv")["studies"] == 4).all()
+
+
+def test_a_lost_worker_costs_nothing_but_time(short, tmp_path):
+    """A worker process killed mid-design: Dask re-runs its sessions on the others (the nanny
+    restarts it) and the table is the one an undisturbed run gives."""
+    from exotrial.cli.design import build_parser, make_plan
+    from exotrial.design import engine, power
+
+    args = build_parser().parse_args(["--protocol", str(short), "--subjects", "2",
+                                      "--studies", "2", "--out", str(tmp_path)])
+    plan = make_plan(args)
+    killed = []
+    import signal
+
+    with engine.cluster(None, 2) as client:
+        pids = client.run(os.getpid)
+
+        def on_session(_info):
+            if not killed:  # one session done: kill a worker that is busy with the next
+                busy = [w for w, tasks in client.processing().items() if tasks]
+                killed.append(busy[0])
+                os.kill(pids[busy[0]], signal.SIGKILL)
+
+        lost = engine.run(plan, tmp_path / "lost", client, on_session)
+    with engine.cluster(None, 1) as client:  # a cluster of its own: nothing cached
+        calm = engine.run(plan, tmp_path / "calm", client, lambda _: None)
+    assert killed
+    assert power.power_table(plan, lost).equals(power.power_table(plan, calm))
