@@ -243,7 +243,10 @@ def test_ctrl_c_keeps_the_finished_studies_and_the_same_command_goes_on(short, t
     out = tmp_path / "o"
     cmd = [sys.executable, "-m", "exotrial.cli.design", "--protocol", str(short),
            "--subjects", "2", "--studies", "4", "--workers", "1", "--out", str(out)]
-    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                         # as in a terminal, even when the tests run in the background (a
+                         # background job's children inherit SIGINT ignored)
+                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     deadline = time.monotonic() + 240
     while time.monotonic() < deadline and not list((out / "studies").glob("*.json")):
         time.sleep(0.2)

@@ -79,7 +79,10 @@ def test_ctrl_c_stops_the_study_keeps_every_finished_trial_and_leaves_no_process
     proc = subprocess.Popen(
         [sys.executable, "-m", "exotrial.cli.run", "--subjects", "4", "--jobs", "2",
          "--protocol", str(DEMO_PROTOCOL), "--out", str(out)], stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE, text=True, start_new_session=True)
+        stderr=subprocess.PIPE, text=True, start_new_session=True,
+        # a terminal's Ctrl-C reaches it even when the tests run in the background (where
+        # the shell started everything with SIGINT ignored, which a child inherits)
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     seen = ""
     deadline = time.monotonic() + 60
     while "2/7" not in seen and time.monotonic() < deadline:  # a few trials finished
