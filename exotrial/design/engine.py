@@ -50,8 +50,10 @@ def cluster(scheduler: str | None, workers: int, sec=None) -> Iterator:
     if scheduler:
         try:
             client = Client(scheduler, security=sec, timeout="20s")
-        except (OSError, TimeoutError, ValueError, TypeError) as e:
-            raise DesignError(f"cannot reach the Dask scheduler at {scheduler}: {e}") from None
+        except Exception as e:  # noqa: BLE001 - refused, timed out, or something else answered
+            # (a proxy's reply read as a Dask message can even ask for exabytes)
+            raise DesignError(f"cannot reach a Dask scheduler at {scheduler}: "
+                              f"{type(e).__name__}: {str(e)[:200]}") from None
         try:
             yield client
         finally:
