@@ -206,7 +206,7 @@ def _mti_child(master: int, seconds: float) -> int:
     return child
 
 
-def _replay(plan, pdos: list, ops: list) -> tuple[np.ndarray, object]:
+def _replay(plan, pdos: list, ops: list, paced: bool = True) -> tuple[np.ndarray, object]:
     """The recorded ticks' calls on a fresh hub at the loop's 1 kHz cadence (sleep, then spin
     the last 300 µs, as the worker's real-time clock), nothing else in the process: the host's
     own cost of the sensor step. A serial IMU is a real port (a pty) fed by an MTi process."""
@@ -244,6 +244,8 @@ def _replay(plan, pdos: list, ops: list) -> tuple[np.ndarray, object]:
             else:
                 calls[op[0]]()
         costs.append((clock() - t0) / 1e3)
+        if not paced and not hub.serial:  # back to back (a serial feed needs its 200 Hz)
+            continue
         time.sleep(max(0.0, next_t - time.perf_counter() - SPIN_S))
         while time.perf_counter() < next_t:
             pass
@@ -295,6 +297,7 @@ def sensor_step(ticks: int = 20000) -> None:
     for name in SENSOR_RIGS:
         plan, pdos, ops, in_situ = _record(name, ticks)
         replay, hub = _replay(plan, pdos, ops[:10000])
+        warm = _replay(plan, pdos, ops[:10000], paced=False)[0]
         cost = []
         for m in (m.message for m in plan.messages.values()):
             data = m.encode({s.name: 0 for s in m.signals}, strict=False)
@@ -304,7 +307,8 @@ def sensor_step(ticks: int = 20000) -> None:
             cost.append((time.perf_counter_ns() - t0) / 2000 / 1e3)
         print(f"sensor step {name:26s} replay median {np.median(replay):5.1f} us  p99 "
               f"{np.percentile(replay, 99):5.1f} us (target p99 <= 20)  max "
-              f"{replay.max():6.1f} us | in situ p99 {np.percentile(in_situ, 99):5.1f} us | "
+              f"{replay.max():6.1f} us | back to back p99 {np.percentile(warm, 99):5.1f} us | "
+              f"in situ p99 {np.percentile(in_situ, 99):5.1f} us | "
               f"cantools decode per frame {max(cost) if cost else 0:.1f} us | samples "
               f"{dict(hub.samples)} rejected {dict(hub.rejected) or 'none'}")
 
