@@ -288,3 +288,16 @@ def test_a_lost_worker_costs_nothing_but_time(short, tmp_path):
         calm = engine.run(plan, tmp_path / "calm", client, lambda _: None)
     assert killed
     assert power.power_table(plan, lost).equals(power.power_table(plan, calm))
+
+
+def test_a_dead_workers_scratch_folder_is_swept_and_a_live_ones_kept(tmp_path):
+    from exotrial.design.session_task import PREFIX, sweep
+
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    (tmp_path / f"{PREFIX}{dead.pid}-abc" / "sessions").mkdir(parents=True)
+    (tmp_path / f"{PREFIX}{os.getpid()}-def").mkdir()
+    (tmp_path / f"{PREFIX}old").mkdir()  # not ours to judge: no pid in its name
+    assert sweep(str(tmp_path)) == [f"{PREFIX}{dead.pid}-abc"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(
+        [f"{PREFIX}{os.getpid()}-def", f"{PREFIX}old"])

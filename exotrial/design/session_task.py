@@ -6,6 +6,7 @@ no sample leaves the worker. The session folder is a temporary one, removed afte
 from __future__ import annotations
 
 import multiprocessing
+import os
 import shutil
 import tempfile
 import time
@@ -29,7 +30,9 @@ def simulate_session(protocol_text: str, rig_text: str, seed: int, spread: float
     from ..session.setup import bring_up, new_session
 
     t0 = time.perf_counter()
-    with tempfile.TemporaryDirectory(prefix="exotrial-design-", dir=scratch_dir()) as d:
+    scratch = scratch_dir()
+    sweep(scratch)
+    with tempfile.TemporaryDirectory(prefix=f"{PREFIX}{os.getpid()}-", dir=scratch) as d:
         protocol, rig = Path(d) / "protocol.yaml", Path(d) / "rig.yaml"
         protocol.write_text(protocol_text, encoding="utf-8")
         rig.write_text(rig_text, encoding="utf-8")
@@ -47,6 +50,37 @@ def simulate_session(protocol_text: str, rig_text: str, seed: int, spread: float
             *sorted(needs(effects)))
     return {"seed": seed, "rows": [{k: r[k] for k in keep} for r in part.rows],
             "wall_s": time.perf_counter() - t0}
+
+
+PREFIX = "exotrial-design-"
+
+
+def sweep(scratch: str | None) -> list[str]:
+    """Remove the scratch folders of processes that no longer run (a worker killed mid-session
+    never removed its own): on a RAM disk they would hold memory until the machine restarts."""
+    removed = []
+    base = scratch or tempfile.gettempdir()
+    try:
+        names = [n for n in os.listdir(base) if n.startswith(PREFIX)]
+    except OSError:
+        return removed
+    for name in names:
+        pid = name[len(PREFIX):].split("-", 1)[0]
+        if not pid.isdigit() or _alive(int(pid)):
+            continue
+        shutil.rmtree(os.path.join(base, name), ignore_errors=True)
+        removed.append(name)
+    return removed
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's process
+        return True
+    return True
 
 
 def scratch_dir() -> str | None:
