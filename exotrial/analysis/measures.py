@@ -109,7 +109,7 @@ def _sprint_measures(row: dict, t: np.ndarray, Om: np.ndarray, ch: dict,
         ss = t > t_c
         row["rms_e_x_ss"] = float(np.sqrt(np.mean(e_x[ss] ** 2))) if ss.any() else NAN
         if needs is None or needs & EMD_MEASURES:
-            _swing_measures(row, t, ch["theta"], t_c, missing)
+            _swing_measures(row, t, ch["theta"], dt, t_c, missing)
     if needs is not None and not needs & FIT_MEASURES:
         return
     fit = fit_error_response(t, e_x, row["Omega_ref"])
@@ -120,10 +120,9 @@ def _sprint_measures(row: dict, t: np.ndarray, Om: np.ndarray, ch: dict,
                    sigma_E=fit.sigma_E)
 
 
-def _swing_measures(row: dict, t: np.ndarray, theta: np.ndarray, t_c: float,
+def _swing_measures(row: dict, t: np.ndarray, theta: np.ndarray, dt: float, t_c: float,
                     missing: list[str]) -> None:
     """f_c and A_c over the transient, eq. (14), from the swing's EMD mode (§2.3.3)."""
-    dt = float(t[1] - t[0]) if len(t) > 1 else 1e-3
     mode = swing_mode(t, theta, 1.0 / dt, window=(0.0, t_c))
     if mode is None:
         missing.append("no swing oscillation found by EMD: f_c, A_c undefined")

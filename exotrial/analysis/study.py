@@ -88,14 +88,11 @@ def measure_session(folder: Path, on_row=None,
         tr = Trial(subject, sid, st.trial.attrs, st.trial.arrays, st.trial.path)
         row = measure(tr, needs)
         part.rows.append(row)
-        if needs is not None:
-            if on_row:
-                on_row(row)
-            continue
-        _collect_series(part.series, tr, row)
-        if part.example is None and row["condition"] == "ASSIST" and row["catch"] == \
-                "ic_off_window":
-            part.example = _example(tr)
+        if needs is None:  # the figures' time histories and example
+            _collect_series(part.series, tr, row)
+            if part.example is None and row["condition"] == "ASSIST" and row["catch"] == \
+                    "ic_off_window":
+                part.example = _example(tr)
         if on_row:
             on_row(row)
     return part
@@ -259,16 +256,16 @@ def write_tables(study: Study, out: Path) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     study.trials.to_csv(out / "trials.csv", index=False)
     summ = summary(study)
-    (out / "summary.json").write_text(json.dumps(_clean(summ), indent=2, allow_nan=False))
+    (out / "summary.json").write_text(json.dumps(json_safe(summ), indent=2, allow_nan=False))
     return summ
 
 
-def _clean(x):
+def json_safe(x):
     """JSON-safe: NaN/inf -> null (a missing value, never a made-up number)."""
     if isinstance(x, dict):
-        return {str(k): _clean(v) for k, v in x.items()}
+        return {str(k): json_safe(v) for k, v in x.items()}
     if isinstance(x, list | tuple):
-        return [_clean(v) for v in x]
+        return [json_safe(v) for v in x]
     if isinstance(x, np.generic):
         x = x.item()
     if isinstance(x, float) and not math.isfinite(x):

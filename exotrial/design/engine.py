@@ -10,11 +10,11 @@ from __future__ import annotations
 
 import contextlib
 import json
-import math
 import os
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
+from ..analysis.study import json_safe
 from .effects import study_statistics
 from .plan import DesignPlan, StudyPlan
 from .session_task import simulate_session
@@ -116,7 +116,7 @@ class Store:
         rec = rec | {"fingerprint": self.fingerprint, "alpha": self.plan.alpha}
         f = self.dir / f"{rec['key']}.json"
         tmp = f.with_suffix(".part")
-        tmp.write_text(json.dumps(_clean(rec)))
+        tmp.write_text(json.dumps(json_safe(rec)))
         tmp.replace(f)
 
 
@@ -164,14 +164,3 @@ def run(plan: DesignPlan, out: Path, client, on_session: Callable[[dict], None],
             client.cancel(unfinished)
     return [done[sp.key] for sp in plans]
 
-
-def _clean(x):
-    if isinstance(x, dict):
-        return {str(k): _clean(v) for k, v in x.items()}
-    if isinstance(x, list | tuple):
-        return [_clean(v) for v in x]
-    if hasattr(x, "item"):
-        x = x.item()
-    if isinstance(x, float) and not math.isfinite(x):
-        return None
-    return x

@@ -72,7 +72,7 @@ class DesignPlan:
 
     def describe(self) -> dict:
         d = asdict(self)
-        d.pop("protocol_text"), d.pop("rig_text")
+        del d["protocol_text"], d["rig_text"]  # the files' text: kept in the studies' inputs
         d["effects"] = [e.name for e in self.effects]
         d["sessions"] = self.sessions
         d["fingerprint"] = self.simulation_fingerprint()

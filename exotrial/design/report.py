@@ -10,8 +10,8 @@ from pathlib import Path
 
 import pandas as pd
 
-from ..analysis.study import PAPER
-from .engine import _clean
+from ..analysis.study import PAPER, json_safe
+from .effects import ARROW
 from .plan import DesignPlan
 from .power import subjects_for
 
@@ -25,8 +25,6 @@ def paper_spread() -> dict[str, float]:
 
 def caveat(plan: DesignPlan, table: pd.DataFrame) -> str:
     """What the answer rests on, printed above the curve."""
-    from .effects import ARROW
-
     parts = []
     for pair, sd in paper_spread().items():
         rows = table[(table["measure"] == "t_c") & (table["test"] == pair)]
@@ -53,7 +51,7 @@ def write(plan: DesignPlan, table: pd.DataFrame, out: Path, wall: dict) -> dict:
     doc = {"plan": plan.describe(), "caveat": text, "target_power": TARGET_POWER,
            "subjects_for_target": needed, "paper_between_subject_sd": paper_spread(),
            "table": table.to_dict(orient="records"), "run": wall}
-    (out / "design.json").write_text(json.dumps(_clean(doc), indent=2, allow_nan=False))
+    (out / "design.json").write_text(json.dumps(json_safe(doc), indent=2, allow_nan=False))
     figure(plan, table, out / "power_curve.png", text)
     (out / "design.html").write_text(_html(plan, table, text, needed), encoding="utf-8")
     return doc
