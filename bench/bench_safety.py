@@ -6,8 +6,8 @@ from exotrial.control.controller import Controller
 from exotrial.control.params import ControllerParams, DriveModel
 from exotrial.device.safety import Safety, SafetyLimits
 from exotrial.device.trial import TrialLoop, TrialSpec
+from exotrial.sim import population
 from exotrial.sim.rig import SimRig
-from exotrial.sim.subject import SubjectParams
 from exotrial.sim.truth import PlantTruth
 
 
@@ -18,7 +18,7 @@ def normal_minutes(subjects, ics=(0.0, -0.12, -0.15), with_peaks=False):
     trips, seconds = [], 0.0
     peaks = {"energy": 0.0, "osc": 0.0, "imu": 0.0, "torque": 0.0}
     for seed in subjects:
-        rig = SimRig(d, SubjectParams.draw(seed), 1e-3, seed)
+        rig = SimRig(d, population.draw(seed), 1e-3, seed)
         for ic in ics:
             for sprint in (True, False):
                 s = Safety(SafetyLimits(), 1e-3)

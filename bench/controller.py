@@ -17,14 +17,13 @@ import numpy as np
 
 from exotrial.control.controller import Controller
 from exotrial.control.params import ControllerParams, DriveModel
+from exotrial.device.fast_trial import FastTrial, warm
 from exotrial.device.safety import Safety, SafetyLimits
 from exotrial.device.trial import TrialLoop, TrialSpec
 from exotrial.kernel import controller as kc
-from exotrial.kernel import warm
 from exotrial.kernel.controller import CompiledController
-from exotrial.kernel.fast_trial import FastTrial
+from exotrial.sim import population
 from exotrial.sim.rig import SimRig
-from exotrial.sim.subject import SubjectParams
 from exotrial.sim.truth import PlantTruth
 
 ASSIST = TrialSpec(15.0, True, True, ((0.0, -0.14),), 2.4, 1.0)
@@ -74,7 +73,7 @@ def trial_times_s(repeats: int = 5) -> dict[str, float]:
         for _ in range(repeats):
             ctl = (CompiledController if compiled else Controller)(DriveModel(),
                                                                    ControllerParams())
-            rig = SimRig(PlantTruth(), SubjectParams.draw(1), 1e-3, 1)
+            rig = SimRig(PlantTruth(), population.draw(1), 1e-3, 1)
             loop = TrialLoop(ASSIST, rig, ctl, Safety(SafetyLimits(), 1e-3), 1e-3)
             t0 = time.perf_counter()
             if compiled:  # as the worker runs it: state in, chunks of 1000 ticks, state out

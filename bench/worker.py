@@ -141,12 +141,12 @@ def _record(name: str, ticks: int) -> tuple:
     from exotrial.control.controller import Controller
     from exotrial.device.can_sim import can_sim_rig
     from exotrial.device.rigfile import load_rig
-    from exotrial.sim.subject import SubjectParams
+    from exotrial.sim import population
 
     r = load_rig(name)
     Controller(r.drive, ControllerParams())
     can = r.can.model_copy(update={"channel": f"bench-{name}"})
-    rig, drive = can_sim_rig(can, r.plant_truth(), SubjectParams.draw(1), 1e-3, 1,
+    rig, drive = can_sim_rig(can, r.plant_truth(), population.draw(1), 1e-3, 1,
                              r.imu.mode == "two_axis_linear", r.sensors.sources(),
                              r.drive.imu_rate_hz)
     hub, spent, ops = rig.hub, [0], []

@@ -82,7 +82,7 @@ def _commit(installed: dict) -> dict:
 def software() -> dict:
     """The whole record, for the session manifest (computed once a process)."""
     installed = _installed_from()
-    libs = {}
+    libs: dict[str, str | None] = {}
     for name in LIBRARIES:
         try:
             libs[name] = metadata.version(name)

@@ -32,3 +32,13 @@ def _own_settings(tmp_path_factory, monkeypatch):
     out in folders of the test's own, never ~/.config or ~/.cache."""
     monkeypatch.setenv("XDG_CONFIG_HOME", str(tmp_path_factory.mktemp("config")))
     monkeypatch.setenv("EXOTRIAL_SPILL_DIR", str(tmp_path_factory.mktemp("spill")))
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _kernels_loaded():
+    """The compiled kernels loaded (or compiled) once, as a worker does before it says ready:
+    a test that drives a loop itself (a CAN rig against its simulated drive) would otherwise
+    spend its first tick loading them, and the drive's heartbeat consumer would time out."""
+    from exotrial.device.fast_trial import warm
+
+    warm()

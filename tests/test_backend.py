@@ -7,7 +7,7 @@ import pytest
 
 from exotrial.control.params import ControllerParams
 from exotrial.device.backend import RigBackend, open_backend
-from exotrial.sim.subject import SubjectParams
+from exotrial.sim import population
 from exotrial.sim.truth import PlantTruth
 
 CAN_SIM = {"interface": "virtual", "channel": "contract", "reply_timeout_ms": 20.0}
@@ -15,12 +15,12 @@ CAN_SIM = {"interface": "virtual", "channel": "contract", "reply_timeout_ms": 20
 
 @pytest.fixture(params=["sim", "can_sim"])
 def backend(request):
-    """(rig, the simulated world behind it)."""
+    """(rig, the simulated world behind it, can_sim's simulated drive or None)."""
     can = CAN_SIM if request.param == "can_sim" else None
-    rig, drive = open_backend(request.param, PlantTruth(), SubjectParams.draw(4),
+    rig, drive = open_backend(request.param, PlantTruth(), population.draw(4),
                               ControllerParams(), 4, can)
     world = rig if request.param == "sim" else rig.simulation
-    yield rig, world
+    yield rig, world, drive
     rig.disable()
     if drive is not None:
         rig.close()
@@ -28,13 +28,13 @@ def backend(request):
 
 
 def test_states_the_interface(backend):
-    rig, _ = backend
+    rig, _, _ = backend
     assert isinstance(rig, RigBackend)
     assert rig.name in ("sim", "can") and rig.dt == 1e-3 and rig.fault is None
 
 
 def test_one_advance_is_one_period_of_the_world(backend):
-    rig, world = backend
+    rig, world, _ = backend
     rig.start_trial(coupled=True, sprint=False)
     k0 = world._k
     for _ in range(50):
@@ -44,7 +44,7 @@ def test_one_advance_is_one_period_of_the_world(backend):
 
 
 def test_coupled_torque_moves_the_arm_its_way_and_sensors_are_finite(backend):
-    rig, world = backend
+    rig, world, _ = backend
     rig.start_trial(coupled=True, sprint=False)
     assert world.enabled
     th0 = rig.read()[0]
@@ -58,7 +58,7 @@ def test_coupled_torque_moves_the_arm_its_way_and_sensors_are_finite(backend):
 
 
 def test_disable_means_zero_torque_whatever_is_written(backend):
-    rig, world = backend
+    rig, world, _ = backend
     rig.start_trial(coupled=True, sprint=False)
     rig.write(5.0)
     rig.advance()
@@ -70,7 +70,7 @@ def test_disable_means_zero_torque_whatever_is_written(backend):
 
 
 def test_uncoupled_keeps_the_drive_off_and_reads_the_leg(backend):
-    rig, world = backend
+    rig, world, _ = backend
     rig.start_trial(coupled=False, sprint=False)
     for _ in range(300):
         rig.write(5.0)
@@ -79,3 +79,139 @@ def test_uncoupled_keeps_the_drive_off_and_reads_the_leg(backend):
     theta, tau_s, _acc, gyro = rig.read()
     assert tau_s == 0.0 and math.isfinite(theta) and math.isfinite(gyro)
     assert isinstance(rig.difficulty, bool)
+
+
+def _members() -> set[str]:
+    """Every member RigBackend states: its annotations and its methods and properties."""
+    own = {n for n in vars(RigBackend) if not n.startswith("_")}
+    return own | set(RigBackend.__annotations__)
+
+
+def test_every_stated_member_is_the_backends_own(backend):
+    """No member the loop or the worker uses is left to a getattr default: each is on the
+    backend's class (or set by its constructor), not reached through a fallback."""
+    rig, _, _ = backend
+    members = _members()
+    assert {"keep_still", "drive_torque", "came_up", "host_loss", "sensor_summary",
+            "reset_sensor_stats", "close", "bus_load", "error_history"} <= members
+    missing = [n for n in members if not hasattr(type(rig), n) and n not in vars(rig)]
+    assert not missing
+
+
+def test_sensor_ages_say_how_old_each_reading_is(backend):
+    rig, _, _ = backend
+    rig.start_trial(coupled=True, sprint=False)
+    for _ in range(30):
+        rig.read()
+        rig.write(0.0)
+        rig.advance()
+    rig.read()
+    ages = rig.sensor_ages()
+    assert len(ages) == 3 and all(0.0 <= a < 0.02 for a in ages)  # a few periods at most
+
+
+def test_idle_reports_the_rig_with_the_drive_off(backend):
+    rig, world, _ = backend
+    rig.start_trial(coupled=True, sprint=False)
+    rig.write(5.0)
+    rig.advance()
+    status = rig.idle()
+    assert {"theta", "tau_s", "acc", "gyro", "drive", "bus"} <= set(status)
+    assert all(math.isfinite(status[k]) for k in ("theta", "tau_s", "acc", "gyro"))
+    assert world.tau_cmd == 0.0 and "enabled" not in status["drive"].replace("disabled", "")
+
+
+def test_drive_torque_is_what_the_drive_applies(backend):
+    rig, _, _ = backend
+    rig.start_trial(coupled=True, sprint=False)
+    for _ in range(20):
+        rig.write(4.0)
+        rig.advance()
+    applied = rig.drive_torque(4.0)
+    assert applied == pytest.approx(4.0, abs=0.05)  # can_sim: 0x6077 of the latest SYNC
+    rig.disable()
+    for _ in range(5):
+        rig.write(4.0)
+        rig.advance()
+    assert rig.name == "sim" or rig.drive_torque(4.0) == pytest.approx(0.0, abs=0.05)
+
+
+def test_keep_still_stops_the_simulated_subject(backend):
+    rig, world, _ = backend
+    rig.start_trial(coupled=True, sprint=True)
+    rig.keep_still()
+    for _ in range(200):
+        rig.read()
+        rig.write(0.0)
+        rig.advance()
+    assert world.still and world.tau_mus == 0.0
+
+
+def test_came_up_names_every_part_and_the_bus_figures_are_typed(backend):
+    rig, _, _ = backend
+    came = rig.came_up()
+    assert set(came) == {"drive_identity", "eds", "watchdog", "sensors", "sensor_nodes", "bus"}
+    assert all(isinstance(v, dict) for v in came.values())
+    assert isinstance(rig.bus_load, dict)
+    assert rig.error_history is None or all(isinstance(c, int) for c in rig.error_history)
+    if rig.name == "can":  # what the start-up read from the simulated drive
+        assert came["drive_identity"] and came["bus"] and rig.bus_load["share"] > 0.0
+        assert came["sensors"]
+    else:
+        assert not any(came.values()) and rig.bus_load == {}
+
+
+def test_sensor_stats_count_one_trial(backend):
+    rig, _, _ = backend
+    rig.start_trial(coupled=True, sprint=False)
+    for _ in range(100):
+        rig.read()
+        rig.write(0.0)
+        rig.advance()
+    first = rig.sensor_summary()
+    rig.reset_sensor_stats()
+    rig.advance()
+    again = rig.sensor_summary()
+    if rig.name == "sim":
+        assert first == {} and again == {}
+    else:
+        frames = lambda s: sum(f["frames"] for f in s["feeds"].values())  # noqa: E731
+        assert frames(first) >= 100 and frames(again) < frames(first)
+
+
+def test_host_loss_is_measured_or_said_not_to_apply(backend):
+    rig, _, _ = backend
+    out = rig.host_loss()
+    assert "ok" in out
+    if rig.name == "sim":
+        assert out["ok"] and "no drive of its own" in out["not_applicable"]
+
+
+def test_a_fault_of_the_backends_own_lives_until_reset_once_its_cause_is_gone(backend):
+    """The fault life cycle: set by the backend, tripped on by the loop (tests/test_worker.py),
+    kept while its cause persists, cleared by reset_fault once it is gone. The simulated rig
+    has none of its own: its fault stays None through a reset."""
+    rig, _, drive = backend
+    if drive is None:
+        rig.reset_fault()
+        assert rig.fault is None
+        return
+    drive.inject.add("fault_bit")
+    rig.idle()
+    assert "fault bit" in rig.fault
+    rig.reset_fault(timeout=0.1)
+    assert rig.fault  # the cause persists: still a fault
+    drive.inject.discard("fault_bit")
+    rig.reset_fault()
+    assert rig.fault is None
+    rig.idle()
+    assert rig.fault is None
+
+
+def test_close_releases_the_rig(backend):
+    rig, world, _ = backend
+    rig.start_trial(coupled=True, sprint=False)
+    rig.write(3.0)
+    rig.advance()
+    rig.close()
+    assert world.tau_cmd == 0.0 or not world.enabled

@@ -16,11 +16,11 @@ from exotrial.device import safety as sf
 from exotrial.device.can_rig import CanRig, CanSettings, CanSetupError
 from exotrial.device.safety import Safety, SafetyLimits
 from exotrial.device.trial import CH, TrialLoop, TrialSpec
+from exotrial.sim import population
 from exotrial.sim.can_drive import SimulatedDrive
 from exotrial.sim.can_link import link
 from exotrial.sim.rig import SimRig
 from exotrial.sim.sensor_outputs import SensorOutputs
-from exotrial.sim.subject import SubjectParams
 from exotrial.sim.truth import PlantTruth
 
 _channels = itertools.count()
@@ -39,7 +39,7 @@ class Pair:
         else:
             self.bus_host = can.Bus(interface="virtual", channel=ch, receive_own_messages=False)
             self.bus_drive = can.Bus(interface="virtual", channel=ch, receive_own_messages=False)
-        sim = SimRig(PlantTruth(), SubjectParams.draw(1), 1e-3, 1)
+        sim = SimRig(PlantTruth(), population.draw(1), 1e-3, 1)
         self.rig = CanRig(settings, 1e-3, bus=self.bus_host, sensors=sensors,
                           two_axis=two_axis)
         self.drive = drive_cls(self.bus_drive, sim, settings.node_id, settings.rated_torque_Nm,
@@ -337,7 +337,7 @@ def test_observer_predicts_through_a_missing_angle():
     """A tick without a new angle: predicting only keeps the command smooth; the old angle
     fed again (the arm seemingly stopped) makes the LQ loop answer with a torque spike."""
     def run(missing):
-        sim = SimRig(PlantTruth(), SubjectParams.draw(2), 1e-3, 2)
+        sim = SimRig(PlantTruth(), population.draw(2), 1e-3, 2)
         ctl = Controller(DriveModel(), ControllerParams())
         taus, last = [], 0.0
         for k in range(1500):

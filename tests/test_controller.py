@@ -86,10 +86,10 @@ def _free_decay(ic: float, coupled_leg: bool, seconds: float = 4.0) -> float:
 def _alone_time_to(limit_rad: float, ic: float, seed: int, seconds: float) -> float | None:
     """Exoskeleton alone (strap off, real sensors: IMU bias and noise, torque noise): the time
     its arm takes to swing past ``limit_rad`` by itself, or None."""
+    from exotrial.sim import population
     from exotrial.sim.rig import SimRig
-    from exotrial.sim.subject import SubjectParams
 
-    rig = SimRig(PlantTruth(), SubjectParams.draw(seed), 1e-3, seed)
+    rig = SimRig(PlantTruth(), population.draw(seed), 1e-3, seed)
     rig.strap_off()
     ctl = Controller(DriveModel(), ControllerParams())
     ctl.I_c = ic
@@ -118,10 +118,10 @@ def test_exoskeleton_alone_unstable_with_a_subject_stable():
     # coupled to a simulated subject (passive leg + sensorimotor control) it stays bounded
     from exotrial.device.safety import Safety, SafetyLimits
     from exotrial.device.trial import CH, TrialLoop, TrialSpec
+    from exotrial.sim import population
     from exotrial.sim.rig import SimRig
-    from exotrial.sim.subject import SubjectParams
 
-    rig = SimRig(PlantTruth(), SubjectParams.draw(3), 1e-3, 3)
+    rig = SimRig(PlantTruth(), population.draw(3), 1e-3, 3)
     spec = TrialSpec(15.0, True, True, ((0.0, -0.14),), 2.2, 1.0)
     loop = TrialLoop(spec, rig, Controller(DriveModel(), ControllerParams()),
                      Safety(SafetyLimits(), 1e-3), 1e-3)

@@ -17,15 +17,14 @@ from exotrial.control.controller import Controller
 from exotrial.control.params import ControllerParams, DriveModel
 from exotrial.device import safety as sf
 from exotrial.device.client import DeviceClient
+from exotrial.device.fast_trial import FastTrial, eligible, warm
 from exotrial.device.safety import Safety, SafetyLimits
 from exotrial.device.trial import CH, TrialLoop, TrialSpec
 from exotrial.device.worker import WorkerConfig
 from exotrial.kernel import loop as kl
-from exotrial.kernel import warm
 from exotrial.kernel.controller import CompiledController
-from exotrial.kernel.fast_trial import FastTrial, eligible
+from exotrial.sim import population
 from exotrial.sim.rig import SimRig
-from exotrial.sim.subject import SubjectParams
 from exotrial.sim.truth import PlantTruth
 
 ASSIST_CATCH = TrialSpec(15.0, True, True, ((0.0, -0.14), (6.0, 0.0), (9.0, -0.14)), 2.4, 1.0)
@@ -40,7 +39,7 @@ def _pair(seed: int = 4, limits: SafetyLimits | None = None, spec: TrialSpec = A
     """Two identical simulated worlds: one for the plain loop, one for the compiled one."""
     worlds = []
     for ctl_type in (Controller, CompiledController):
-        rig = SimRig(PlantTruth(), SubjectParams.draw(seed), 1e-3, seed)
+        rig = SimRig(PlantTruth(), population.draw(seed), 1e-3, seed)
         ctl = ctl_type(DriveModel(), ControllerParams())
         worlds.append((rig, ctl, Safety(limits or SafetyLimits(), 1e-3)))
     return worlds
@@ -67,15 +66,17 @@ def _same_state(a: TrialLoop, b: TrialLoop) -> None:
     assert (ta.t_c, ta.x_h, ta.e_x, ta._buf, ta._sumsq) == (tb.t_c, tb.x_h, tb.e_x, tb._buf,
                                                             tb._sumsq)
     sa, sb = a.safety, b.safety
-    assert (sa.flags, sa.peak_energy_J, sa.peak_osc_Nm, sa._e_buf) == (
-        sb.flags, sb.peak_energy_J, sb.peak_osc_Nm, sb._e_buf)
+    assert (sa.flags, sa.peak_energy_J, sa.peak_osc_Nm) == (
+        sb.flags, sb.peak_energy_J, sb.peak_osc_Nm)
+    assert np.array_equal(sa.f, sb.f, equal_nan=True) and np.array_equal(sa.ebuf, sb.ebuf)
     assert (sa.tripped is None) == (sb.tripped is None)
     if sa.tripped is not None:
         assert (sa.tripped.code, sa.tripped.t, sa.tripped.values, sa.tripped.detail) == (
             sb.tripped.code, sb.tripped.t, sb.tripped.values, sb.tripped.detail)
         assert str(sa.tripped) == str(sb.tripped)
     pa, pb = a.plausibility, b.plausibility
-    assert (pa.peak_imu, pa.peak_torque, pa._over) == (pb.peak_imu, pb.peak_torque, pb._over)
+    assert (pa.peak_imu, pa.peak_torque, pa.over) == (pb.peak_imu, pb.peak_torque, pb.over)
+    assert np.array_equal(pa.p, pb.p) and np.array_equal(pa.plp, pb.plp)
     ra, rb = a.rig, b.rig
     assert [getattr(ra.mech, n) for n in ("th", "om", "th_h", "om_h", "tau_s")] == [
         getattr(rb.mech, n) for n in ("th", "om", "th_h", "om_h", "tau_s")]
@@ -199,7 +200,7 @@ def test_difficulty_stops_where_the_plain_worker_looks():
 
 
 def test_only_the_plain_simulated_rig_runs_compiled():
-    rig = SimRig(PlantTruth(), SubjectParams.draw(1), 1e-3, 1)
+    rig = SimRig(PlantTruth(), population.draw(1), 1e-3, 1)
     ctl = CompiledController(DriveModel(), ControllerParams())
     assert eligible(TrialLoop(BASELINE, rig, ctl, Safety(SafetyLimits(), 1e-3), 1e-3))
     rig.drop_imu_at = 2.0  # an injected fault: the plain loop models it
@@ -310,3 +311,57 @@ def test_an_edit_to_a_constant_the_kernels_compile_in_changes_their_folder(monke
     before = cache.cache_dir.__wrapped__()
     consts.write_text("LEARN_FROM = 0.02\n")
     assert cache.cache_dir.__wrapped__() != before
+
+
+_INTERPRETED = """
+import sys
+import numpy as np
+from exotrial.control.controller import Controller
+from exotrial.control.params import ControllerParams, DriveModel
+from exotrial.device.safety import Safety, SafetyLimits
+from exotrial.device.trial import TrialLoop, TrialSpec
+from exotrial.kernel import loop as kl
+from exotrial.sim import population
+from exotrial.sim.rig import SimRig
+from exotrial.sim.truth import PlantTruth
+
+assert not hasattr(kl.safety_check, "py_func"), "numba is compiling: NUMBA_DISABLE_JIT unset"
+rows, trips = [], []
+for v_lim in (12.0, 2.0):  # the default limits, then a velocity limit a sprint crosses
+    spec = TrialSpec(4.0, True, True, ((0.0, -0.14),), 2.4, 1.0)
+    rig = SimRig(PlantTruth(), population.draw(4), 1e-3, 4)
+    loop = TrialLoop(spec, rig, Controller(DriveModel(), ControllerParams()),
+                     Safety(SafetyLimits(velocity_limit=v_lim), 1e-3), 1e-3)
+    while not loop.done and loop.safety.tripped is None:
+        rows.append(loop.tick())
+    trips.append(str(loop.safety.tripped))
+np.save(sys.argv[1], np.array(rows))
+print("|".join(trips))
+"""
+
+
+def test_the_real_rigs_checks_are_the_compiled_functions_and_equal_them_interpreted(tmp_path):
+    """One source: the plain loop (the real rig's path) calls the compiled safety and
+    plausibility; run with NUMBA_DISABLE_JIT=1 the same functions, interpreted, give the same
+    samples and the same trip, so the test checks numba's translation, not a transcription."""
+    import os
+    import subprocess
+    import sys
+
+    assert hasattr(kl.safety_check, "py_func") and hasattr(kl.cross_check, "py_func")
+    out = tmp_path / "rows.npy"
+    env = {**os.environ, "NUMBA_DISABLE_JIT": "1"}
+    run = subprocess.run([sys.executable, "-c", _INTERPRETED, str(out)], env=env,
+                         capture_output=True, text=True, timeout=300, check=True)
+    rows, trips = [], []
+    for v_lim in (12.0, 2.0):
+        spec = TrialSpec(4.0, True, True, ((0.0, -0.14),), 2.4, 1.0)
+        rig = SimRig(PlantTruth(), population.draw(4), 1e-3, 4)
+        loop = TrialLoop(spec, rig, Controller(DriveModel(), ControllerParams()),
+                         Safety(SafetyLimits(velocity_limit=v_lim), 1e-3), 1e-3)
+        while not loop.done and loop.safety.tripped is None:
+            rows.append(loop.tick())
+        trips.append(str(loop.safety.tripped))
+    assert "velocity limit" in trips[1] and trips[0] == "None"
+    assert run.stdout.strip() == "|".join(trips)
+    assert np.array_equal(np.load(out), np.array(rows), equal_nan=True)

@@ -34,7 +34,7 @@ from exotrial.device.rigfile import load_rig
 from exotrial.device.safety import Safety, SafetyLimits
 from exotrial.device.trial import TrialLoop, TrialSpec
 from exotrial.protocol.errors import ProtocolError
-from exotrial.sim.subject import SubjectParams
+from exotrial.sim import population
 from tests.conftest import ROOT
 
 RIGS = ROOT / "rigs"
@@ -53,7 +53,7 @@ class Rig:
         self.ctl = Controller(r.drive, ControllerParams())  # designed before the bus is up
         can = r.can.model_copy(update={"channel": f"sensors-{next(_channels)}"})
         two = r.imu.mode == "two_axis_linear"
-        self.rig, self.drive = can_sim_rig(can, r.plant_truth(), SubjectParams.draw(1), 1e-3,
+        self.rig, self.drive = can_sim_rig(can, r.plant_truth(), population.draw(1), 1e-3,
                                            1, two, r.sensors.sources(), r.drive.imu_rate_hz)
         self.loop_rig = TwoAxisImu(self.rig, r.imu.radius_m) if two else self.rig
         self.limits = SafetyLimits(imu_max_age_s=r.sensors.imu_max_age_periods

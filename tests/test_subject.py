@@ -9,12 +9,13 @@ import pytest
 
 from exotrial.control.controller import Controller
 from exotrial.control.params import ControllerParams, DriveModel
+from exotrial.device.fast_trial import FastTrial
 from exotrial.device.safety import Safety, SafetyLimits
 from exotrial.device.trial import CH, TrialLoop, TrialSpec
-from exotrial.kernel.fast_trial import FastTrial
+from exotrial.sim import population
 from exotrial.sim import subject as subject_mod
 from exotrial.sim.rig import SimRig
-from exotrial.sim.subject import Subject, SubjectParams
+from exotrial.sim.subject import Subject
 from exotrial.sim.truth import PlantTruth
 
 
@@ -33,14 +34,14 @@ def _free_swing(rig: SimRig, profile: tuple, seconds: float) -> list[float]:
 
 
 def test_no_cocontraction_or_difficulty_in_baseline():
-    rig = SimRig(PlantTruth(), SubjectParams.draw(2), 1e-3, 2)
+    rig = SimRig(PlantTruth(), population.draw(2), 1e-3, 2)
     levels = _free_swing(rig, ((0.0, 0.0),), 15.0)
     assert max(levels) < 0.05
     assert not rig.difficulty
 
 
 def test_negative_damping_makes_the_subject_stiffen_and_relax_as_it_relearns():
-    rig = SimRig(PlantTruth(), SubjectParams.draw(2), 1e-3, 2)
+    rig = SimRig(PlantTruth(), population.draw(2), 1e-3, 2)
     # 15 s at a strong compensation, then I_c removed without the subject being told
     levels = _free_swing(rig, ((0.0, -0.18), (15.0, 0.0)), 25.0)
     at_switch, five_later = levels[14], levels[19]
@@ -58,7 +59,7 @@ def test_negative_damping_makes_the_subject_stiffen_and_relax_as_it_relearns():
 def test_the_internal_model_learns_the_felt_inertia_and_damping():
     """Feedback-free identification from the motion: alone, the leg's own values; coupled, the
     exoskeleton's inertia and (with I_c < 0) its negative damping added."""
-    p = SubjectParams.draw(2)
+    p = population.draw(2)
     rig = SimRig(PlantTruth(), p, 1e-3, 2)
     _free_swing(rig, ((0.0, 0.0),), 15.0)
     baseline = rig.subject.I_hat, rig.subject.b_hat
@@ -86,7 +87,7 @@ def _sprint(rig: SimRig, coupled: bool, I_c: float, Omega_ref: float) -> np.ndar
 
 
 def test_the_sprint_is_all_out_until_the_cursors_are_about_to_meet():
-    p = replace(SubjectParams.draw(3), tau_c=0.6)
+    p = replace(population.draw(3), tau_c=0.6)
     rig = SimRig(PlantTruth(), p, 1e-3, 3)
     sub = rig.subject
     rig.start_trial(False, True)
@@ -113,7 +114,7 @@ def test_the_sprint_is_all_out_until_the_cursors_are_about_to_meet():
 
 
 def test_each_sprint_varies_around_the_person_and_free_swing_is_the_person():
-    p = SubjectParams.draw(5)
+    p = population.draw(5)
     a, b = Subject(p, 1e-3, 5), Subject(p, 1e-3, 5)
     runs = []
     for _ in range(8):
@@ -132,7 +133,7 @@ def test_each_sprint_varies_around_the_person_and_free_swing_is_the_person():
 def test_cocontraction_follows_the_drive():
     """Co-activation scales with the agonists' drive: the learnt level is all there while
     sprinting, none of it when the subject is not pushing."""
-    p = SubjectParams.draw(2)
+    p = population.draw(2)
     sub = Subject(p, 1e-3, 2)
     sub.start_trial(sprint=True)
     sub.cocontraction = 0.5
@@ -147,7 +148,7 @@ def test_cocontraction_follows_the_drive():
 def test_in_assist_the_subject_overshoots_and_stays_ahead():
     """The paper's right-plane zero (§3.2.4, Figure 11(c)): with the exoskeleton's energy the
     drive falls to nothing and the subject stays ahead of the target; without it, level."""
-    p = SubjectParams.draw(101)
+    p = population.draw(101)
     rig = SimRig(PlantTruth(), p, 1e-3, 101)
     e_ss: dict[str, list[float]] = {"U": [], "B": [], "A": []}
     for name, coupled, I_c in [("U", False, 0.0)] * 3 + [("B", True, 0.0)] * 3 + \
@@ -164,7 +165,7 @@ def _swing_frequency(seed: int, sprint: bool) -> float:
     """Swing frequency (Hz, from the zero crossings of θ after the first 0.5 s) of the plain
     loop: the catch-up of an UNCOUPLED sprint to a fast target (until t_c, at most 6 s), or
     10 s of free swing."""
-    p = SubjectParams.draw(seed)
+    p = population.draw(seed)
     rig = SimRig(PlantTruth(), p, 1e-3, seed)
     rig.start_trial(False, sprint)
     spec = TrialSpec(6.0 if sprint else 10.0, False, sprint, ((0.0, 0.0),),
@@ -185,7 +186,7 @@ def test_the_drive_leads_the_leg_so_the_catch_up_swings_faster(monkeypatch):
     before it reverses): at full effort the drive turns before the leg does, an active
     stiffness that raises the catch-up's frequency; free swing, at little effort, barely
     changes. Without the lead the catch-up swung slower than free swing."""
-    sub = Subject(SubjectParams.draw(3), 1e-3, 3)
+    sub = Subject(population.draw(3), 1e-3, 3)
     sub.start_trial(sprint=True)
     assert sub.step(0.6, 0.5, 0.0) < 0.0  # still moving outward, already pushed back
     seeds = (2, 3)  # subjects whose catch-up lasts several swings

@@ -243,11 +243,11 @@ def test_strap_off_runaway_trips_and_ends_with_zero_torque():
     from exotrial.control.controller import Controller
     from exotrial.device.safety import Safety
     from exotrial.device.trial import TrialLoop
+    from exotrial.sim import population
     from exotrial.sim.rig import SimRig
-    from exotrial.sim.subject import SubjectParams
     from exotrial.sim.truth import PlantTruth
 
-    rig = SimRig(PlantTruth(), SubjectParams.draw(3), 1e-3, 3)
+    rig = SimRig(PlantTruth(), population.draw(3), 1e-3, 3)
     loop = TrialLoop(TrialSpec(20.0, True, True, ((0.0, -0.14),), 2.4, 1.0), rig,
                      Controller(DriveModel(), ControllerParams()), Safety(SafetyLimits(), 1e-3),
                      1e-3)

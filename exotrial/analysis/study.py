@@ -7,6 +7,7 @@ import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -21,7 +22,7 @@ SERIES_RATE_HZ = 20.0  # time histories for Figures 9 and 11, averaged on a comm
 MEASURES = ("t_c", "Omega_h_tr", "f_c_tr", "A_c_tr", "rms_e_x_ss", "sigma_E", "alpha_E")
 
 #: the paper's published values (§3), shown beside ours in the report
-PAPER = {
+PAPER: dict[str, Any] = {
     "t_c": {"U,B": (41.7, 21.2), "U,A": (19.0, 15.3), "p_condition": 0.007, "p_trial": 0.508},
     "sigma_E": {"p_condition": 0.582},
     "alpha_E": {"p_condition": 0.044},
@@ -172,7 +173,7 @@ def _measure_parallel(folders: list[Path], jobs: int, on_row) -> list[SessionPar
         except BaseException:
             ex.shutdown(wait=True, cancel_futures=True)
             raise
-    return parts
+    return [p for p in parts if p is not None]  # every future answered, or it raised
 
 
 def _collect_series(series: dict, tr, row: dict) -> None:

@@ -52,8 +52,8 @@ def _parser() -> argparse.ArgumentParser:
 def _saturating(rig) -> list[str]:
     """The rig file's sensors whose range is smaller than normal use needs (rig-file check)."""
     from ..bus.sensors.plan import needs_of, saturation
+    from ..device.limits import SafetyLimits
     from ..device.rigfile import sensor_plan
-    from ..device.safety import SafetyLimits
 
     plan = sensor_plan(rig)
     needs = needs_of(rig.drive.torque_limit, SafetyLimits().velocity_limit, rig.drive.I_arm,

@@ -46,7 +46,7 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
-from ..device.safety import SafetyLimits  # noqa: E402 - light (a dataclass)
+from ..device.limits import SafetyLimits  # noqa: E402 - light (a dataclass)
 
 
 def check(files: list[str]) -> int:
@@ -183,6 +183,7 @@ def run_one(args, seed: int, subject: str, out: str, study: Study | None = None)
         print(f"exotrial-run: {notice}", file=sys.stderr)
     _say_first_run()
     bring_up(runner, new=not args.resume)  # a rig that never came up: RigUnreachable
+    assert runner.device is not None  # bring_up started it
     if clock == "realtime":
         info = runner.device.ready_info
         print(f"exotrial-run: real-time loop: {info.get('policy')}, spinning the last "
@@ -259,8 +260,7 @@ class Study:
                 self.cancel()
                 wait(futures)
         self.bar.close()
-        codes = [f.result() if f.exception() is None else _code(f.exception())
-                 for f in futures]
+        codes = [f.result() if (e := f.exception()) is None else _code(e) for f in futures]
         done = codes.count(EXIT_OK)
         print(f"study: {done} of {len(self.seeds)} subjects complete, {self.jobs} at a time, "
               f"in {time.perf_counter() - t0:.1f} s wall -> {self.args.out}")

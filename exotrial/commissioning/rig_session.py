@@ -84,6 +84,7 @@ class RigSession:
         dt = self.ctl.dt
         spec = TrialSpec(len(torque) * dt, True, False, ((0.0, 0.0),), 0.0, 1.0,
                          tuple(map(float, torque)))
+        assert self.device is not None, "open() first"
         data, info = self.device.run_trial(spec)
         store = self._open_store()
         attrs = {"outcome": "complete" if info["done"] else "aborted",

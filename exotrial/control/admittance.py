@@ -31,7 +31,8 @@ from fractions import Fraction
 
 def _lagrange_integrals(nodes: tuple[int, ...]) -> tuple[list[Fraction], list[Fraction]]:
     """∫₀¹ (1-u) L_i(u) du and ∫₀¹ u L_i(u) du for the Lagrange basis on integer ``nodes``."""
-    w_pos, w_vel = [], []
+    w_pos: list[Fraction] = []
+    w_vel: list[Fraction] = []
     for i, ui in enumerate(nodes):
         poly = [Fraction(1)]  # coefficients, lowest power first
         for j, uj in enumerate(nodes):
@@ -40,8 +41,8 @@ def _lagrange_integrals(nodes: tuple[int, ...]) -> tuple[list[Fraction], list[Fr
             denom = Fraction(ui - uj)
             poly = [a / denom for a in _mul(poly, [Fraction(-uj), Fraction(1)])]
         moments = [Fraction(1, k + 1) for k in range(len(poly) + 1)]  # ∫₀¹ u^k du
-        int_p = sum(c * moments[k] for k, c in enumerate(poly))
-        int_up = sum(c * moments[k + 1] for k, c in enumerate(poly))
+        int_p = sum((c * moments[k] for k, c in enumerate(poly)), Fraction(0))
+        int_up = sum((c * moments[k + 1] for k, c in enumerate(poly)), Fraction(0))
         w_pos.append(int_p - int_up)
         w_vel.append(int_up)
     return w_pos, w_vel

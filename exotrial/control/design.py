@@ -92,7 +92,7 @@ def design(drive: DriveModel, ctl: ControllerParams) -> Design:
     sos = signal.butter(ctl.filter_order, ctl.cutoff_hz, btype="low", fs=1.0 / dt, output="sos")
     check = signal.butter(2, CHECK_CUTOFF_HZ, fs=1.0 / dt, output="sos")
     return Design(
-        K=tuple(float(k) for k in K[0]),
+        K=(float(K[0, 0]), float(K[0, 1]), float(K[0, 2])),
         A=(1.0, float(Ad[0, 1]), float(Ad[1, 1])),
         Bu=(float(Bd[0, 0]), float(Bd[1, 0])),
         M=(float(M[0, 0]), float(M[1, 0])),

@@ -58,7 +58,7 @@ PREFIX = "exotrial-design-"
 def sweep(scratch: str | None) -> list[str]:
     """Remove the scratch folders of processes that no longer run (a worker killed mid-session
     never removed its own): on a RAM disk they would hold memory until the machine restarts."""
-    removed = []
+    removed: list[str] = []
     base = scratch or tempfile.gettempdir()
     try:
         names = [n for n in os.listdir(base) if n.startswith(PREFIX)]

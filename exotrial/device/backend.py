@@ -8,15 +8,23 @@ torque command and lets one period pass.
 Backends: ``sim`` (:class:`exotrial.sim.rig.SimRig`, the simulated rig and subject), ``can``
 (:class:`exotrial.device.can_rig.CanRig`, the real rig) and ``can_sim`` (the CAN rig against a
 simulated CiA 402 drive on a virtual bus).
+
+Every member the loop or the worker uses is here, so none is reached by ``getattr``: a rig
+without a part (the simulated rig has no bus, no drive dictionary, no sensor hub) answers with
+its empty value. :class:`RigWrapper` is the base of the rigs that change one part of another
+(fault injection, the two-axis IMU's conversion): it forwards every member named here.
 """
 
 from __future__ import annotations
 
-from typing import Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
 from ..control.params import ControllerParams
 from ..sim.subject import SubjectParams
 from ..sim.truth import PlantTruth
+
+if TYPE_CHECKING:
+    from ..sim.can_drive import SimulatedDrive
 
 #: (encoder angle rad, sensor torque N·m, IMU angular acceleration rad/s², IMU gyro rad/s)
 Reading = tuple[float, float, float, float]
@@ -33,6 +41,10 @@ class RigBackend(Protocol):
     dt: float
     #: the backend's own fault (CAN: heartbeat lost, EMCY, ...), or None; the loop trips on it
     fault: str | None
+    #: the bus load estimated at start-up ({} where there is no bus)
+    bus_load: dict
+    #: the drive's error history (CiA 301 0x1003) read at start-up, newest first; None: none
+    error_history: list[int] | None
 
     def start_trial(self, coupled: bool, sprint: bool) -> None:
         """Get ready for a trial: the drive enabled only when coupled (UNCOUPLED: disabled)."""
@@ -69,11 +81,114 @@ class RigBackend(Protocol):
     def difficulty(self) -> bool:
         """A simulated subject's report of difficulty reversing the leg (a person: the GUI)."""
 
+    def keep_still(self) -> None:
+        """A rest trial (the sensor zero): the subject keeps the leg still (a person is asked
+        by the operator; a simulated one stops pushing)."""
 
-def open_backend(backend: str, truth: PlantTruth, subject: SubjectParams,
+    def drive_torque(self, commanded: float) -> float:
+        """The torque the drive reports applying this tick, N·m (CiA 402 0x6077); a rig whose
+        drive reports none returns ``commanded``."""
+
+    def came_up(self) -> dict:
+        """What start-up configured and read back, for the manifest and the commissioning
+        check: ``drive_identity``, ``eds``, ``watchdog``, ``sensors``, ``sensor_nodes``,
+        ``bus`` (each {} where the rig has no such part)."""
+
+    def host_loss(self) -> dict:
+        """Commissioning, nobody on the rig: the drive's own reaction to a lost host, measured
+        (``ok``, and what was timed; ``not_applicable`` where the rig has no drive of its own)."""
+
+    def reset_sensor_stats(self) -> None:
+        """Start counting the sensors' frames and rejections afresh (each trial)."""
+
+    def sensor_summary(self) -> dict:
+        """The sensors' frames, rates, latencies and rejections since the last reset ({}: the
+        rig's sensors are not frames on a bus)."""
+
+    def close(self) -> None:
+        """Release the bus and the ports (the drive disabled first)."""
+
+
+@runtime_checkable
+class TwoAxisRig(RigBackend, Protocol):
+    """A rig whose IMU delivers two linear axes (rig file ``imu: mode: two_axis_linear``)."""
+
+    def imu_linear(self) -> tuple[float, float]:
+        """The IMU's newest sample of its two axes (f_x, f_y), m/s²."""
+
+
+class RigWrapper:
+    """A rig that changes one part of another: every member of :class:`RigBackend` forwarded
+    to ``inner`` (a subclass overrides what it changes), a backend's own extras (``imu_linear``,
+    ``simulation``, ...) reached through it too."""
+
+    def __init__(self, inner: RigBackend):
+        self.inner = inner
+
+    def __getattr__(self, name: str):
+        return getattr(self.inner, name)
+
+    name = property(lambda self: self.inner.name)
+    dt = property(lambda self: self.inner.dt)
+    fault = property(lambda self: self.inner.fault)
+    bus_load = property(lambda self: self.inner.bus_load)
+    error_history = property(lambda self: self.inner.error_history)
+    difficulty = property(lambda self: self.inner.difficulty)
+
+    def start_trial(self, coupled: bool, sprint: bool) -> None:
+        self.inner.start_trial(coupled, sprint)
+
+    def read(self) -> Reading:
+        return self.inner.read()
+
+    def write(self, tau: float) -> None:
+        self.inner.write(tau)
+
+    def show(self, e_x: float, cursor_speed: float, target_speed: float) -> None:
+        self.inner.show(e_x, cursor_speed, target_speed)
+
+    def advance(self) -> None:
+        self.inner.advance()
+
+    def disable(self) -> None:
+        self.inner.disable()
+
+    def sensor_ages(self) -> tuple[float, float, float]:
+        return self.inner.sensor_ages()
+
+    def idle(self) -> dict:
+        return self.inner.idle()
+
+    def reset_fault(self) -> None:
+        self.inner.reset_fault()
+
+    def keep_still(self) -> None:
+        self.inner.keep_still()
+
+    def drive_torque(self, commanded: float) -> float:
+        return self.inner.drive_torque(commanded)
+
+    def came_up(self) -> dict:
+        return self.inner.came_up()
+
+    def host_loss(self) -> dict:
+        return self.inner.host_loss()
+
+    def reset_sensor_stats(self) -> None:
+        self.inner.reset_sensor_stats()
+
+    def sensor_summary(self) -> dict:
+        return self.inner.sensor_summary()
+
+    def close(self) -> None:
+        self.inner.close()
+
+
+def open_backend(backend: str, truth: PlantTruth, subject: SubjectParams | None,
                  ctl: ControllerParams, seed: int, can: dict | None = None,
                  realtime: bool = False, two_axis_imu: bool = False,
-                 sensors: dict | None = None, imu_rate_hz: float = 200.0):
+                 sensors: dict | None = None, imu_rate_hz: float = 200.0
+                 ) -> tuple[RigBackend, SimulatedDrive | None]:
     """Build the named backend (imported lazily: the CAN stack only when asked for).
 
     Returns (rig, extra) where extra is the simulated drive for ``can_sim`` (else None).

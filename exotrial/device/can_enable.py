@@ -15,9 +15,10 @@ from ..bus.cia402 import (
     SW_FAULT,
     cia402_state,
 )
+from .can_parts import CanParts
 
 
-class CanEnable:
+class CanEnable(CanParts):
     """Trials' start and fault reset (a mixin of CanRig: its bus cycle and its hub)."""
 
     def start_trial(self, coupled: bool, sprint: bool) -> None:

@@ -108,6 +108,7 @@ class CanRig(CanStartup, CanEnable, can.Listener):
         # within 10 ms, well inside the drive's heartbeat consumer time
         self.network.NOTIFIER_CYCLE = 0.01
         self.network.connect()
+        assert self.network.notifier is not None  # connect() starts it
         self.network.notifier.add_listener(self)
         self.fault: str | None = None
         self.enabled = False
@@ -230,6 +231,21 @@ class CanRig(CanStartup, CanEnable, can.Listener):
     def host_loss(self) -> dict:
         """Commissioning: the drive's own reaction to a lost host, measured (drive_watchdog)."""
         return drive_watchdog.host_loss(self)
+
+    def drive_torque(self, commanded: float) -> float:
+        """The drive's torque actual value (0x6077 in TPDO1, of the latest SYNC)."""
+        return self.torque_actual
+
+    def came_up(self) -> dict:
+        return {"drive_identity": self.identity, "eds": self.eds_info,
+                "watchdog": self.watchdog, "sensors": self.plan.manifest(),
+                "sensor_nodes": self.sensor_identity, "bus": self.bus_config}
+
+    def reset_sensor_stats(self) -> None:
+        self.hub.reset_stats()
+
+    def sensor_summary(self) -> dict:
+        return self.hub.summary()
 
     def keep_still(self) -> None:
         """A person is asked by the operator; can_sim's simulated subject here."""

@@ -36,7 +36,7 @@ def can_sim_rig(settings: CanSettings, truth, subject, dt: float, seed: int,
                  imu_rate_hz=imu_rate_hz)
     outputs = SensorOutputs(rig.plan)
     drive = SimulatedDrive(peer, sim, settings.node_id, settings.rated_torque_Nm,
-                           settings.counts_per_rev, outputs, eds=Path(settings.eds))
+                           settings.counts_per_rev, outputs, eds=Path(settings.eds or EDS_PATH))
     for nid, n in rig.plan.nodes.items():
         outputs.nodes[nid] = SimulatedSensorNode(peer, nid, n.eds)
     for port, p in rig.plan.serial.items():

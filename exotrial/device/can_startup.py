@@ -40,9 +40,10 @@ from ..bus.can_settings import (
 )
 from ..bus.cia402 import CST_MODE, CST_SUPPORTED, CW_SHUTDOWN
 from . import drive_watchdog
+from .can_parts import CanParts
 
 
-class CanStartup:
+class CanStartup(CanParts):
     """The start-up half of :class:`~exotrial.device.can_rig.CanRig` (its SDO side)."""
 
     def connect(self, timeout: float = 2.0) -> None:
@@ -93,6 +94,7 @@ class CanStartup:
             n.nmt.send_command(0x01)
         self._await_heartbeats(timeout)
         # from here the loop reads the bus itself (see the module docstring)
+        assert self.network.notifier is not None  # connect() started it
         self.network.notifier.stop(timeout=0.1)
         self._reading = True
         self._send_cyclic(CW_SHUTDOWN, 0)
@@ -184,7 +186,7 @@ class CanStartup:
         if self.plan.tpdo2:
             missing += [f"0x{i:04X} (TPDO2)" for i in (0x1801, 0x1A01) if i not in self.od]
         missing += [f"0x{i:04X} (PDO-mappable)" for i in mapped
-                    if i not in self.od or not self.od[i].pdo_mappable]
+                    if i not in self.od or not getattr(self.od[i], "pdo_mappable", False)]
         if missing:
             raise CanSetupError(f"drive {self.cfg.node_id}: its EDS ({self.cfg.eds}) lacks "
                                 f"{', '.join(missing)}, which this rig needs: a drive "

@@ -49,8 +49,10 @@ class DeviceClient:
         self.cfg = cfg
         self.ring = SampleRing(len(CHANNELS))
         self.conn, child = ctx.Pipe()
-        self.proc = ctx.Process(target=worker_main, args=(cfg, child, self.ring.name),
-                                daemon=True, name="exotrial-worker")
+        # multiprocessing's contexts are typed as BaseContext, which names no Process
+        self.proc = ctx.Process(  # type: ignore[attr-defined]
+            target=worker_main, args=(cfg, child, self.ring.name), daemon=True,
+            name="exotrial-worker")
         self.proc.start()
         child.close()
         self.events: deque = deque()

@@ -6,8 +6,8 @@ from __future__ import annotations
 from dataclasses import asdict
 
 from ..control.params import ControllerParams
+from .limits import SafetyLimits
 from .rigfile import RigFile, read_record
-from .safety import SafetyLimits
 from .worker import WorkerConfig
 
 

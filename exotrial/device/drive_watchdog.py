@@ -22,6 +22,9 @@ from __future__ import annotations
 import struct
 import time
 
+from ..bus.can_settings import OBJECT_NAMES, CanSetupError
+from ..bus.cia402 import cia402_state
+
 #: the watchdog paths (the record keeps which one a drive is on)
 ABORT_OPTION, FAULT_REACTION = "0x6007", "fault reaction"
 EMCY_HEARTBEAT = 0x8130  # CiA 301: life guard or heartbeat error
@@ -58,7 +61,6 @@ def configure(rig) -> dict:
     for index, sub, fmt, value in writes:
         got = rig._read(index, sub, fmt)
         if got != value:
-            from .can_rig import OBJECT_NAMES, CanSetupError
 
             raise CanSetupError(f"drive {c.node_id}: {OBJECT_NAMES.get(index, 'object')} "
                                 f"(0x{index:04X}:{sub:02X}) read back as 0x{got:x}, written "
@@ -112,7 +114,6 @@ def host_loss(rig, settle_s: float = 0.05) -> dict:
     out["nmt"] = NMT_STATES.get(rig.drive_nmt, str(rig.drive_nmt))
     sw = _statusword_by_sdo(rig)
     if sw is not None:
-        from .can_rig import cia402_state
 
         out["state"], out["statusword"] = cia402_state(sw), sw
     left = out["state"] not in ("", "operation enabled")

@@ -17,9 +17,10 @@ The sensor's own axes (x, y) are (t, r) turned by its mounting angle φ. With th
 from __future__ import annotations
 
 from ..control.imu_geometry import angular_from_axes, radial_residual
+from .backend import RigWrapper, TwoAxisRig
 
 
-class TwoAxisImu:
+class TwoAxisImu(RigWrapper):
     """A rig whose IMU delivers two linear axes (``imu_linear()``), seen by the loop as one
     that delivers angular acceleration: ``read()`` converts, everything else is the rig's.
 
@@ -27,28 +28,27 @@ class TwoAxisImu:
     the encoder's angle alone; θ̇ (the encoder's, smoothed tick differences) serves the radial
     check (``radial``, the last sample's residual)."""
 
-    def __init__(self, rig, radius_m: float, mount_deg: float = 0.0):
-        self.rig, self.radius_m, self.mount_deg = rig, radius_m, mount_deg
+    def __init__(self, rig: TwoAxisRig, radius_m: float, mount_deg: float = 0.0):
+        super().__init__(rig)
+        self.inner: TwoAxisRig = rig
+        self.radius_m, self.mount_deg = radius_m, mount_deg
         self._theta_prev = 0.0
         self._omega = 0.0
         self._acc = 0.0
         self._axes_prev: tuple[float, float] | None = None
         self.radial = 0.0
 
-    def __getattr__(self, name):
-        return getattr(self.rig, name)
-
     def start_trial(self, coupled: bool, sprint: bool) -> None:
-        self.rig.start_trial(coupled, sprint)
+        self.inner.start_trial(coupled, sprint)
         self._axes_prev = None
         self._theta_prev, self._omega, self._acc = 0.0, 0.0, 0.0
 
     def read(self) -> tuple[float, float, float, float]:
-        theta, tau_s, _acc, gyro = self.rig.read()
-        dt = self.rig.dt
+        theta, tau_s, _acc, gyro = self.inner.read()
+        dt = self.inner.dt
         self._omega = 0.8 * self._omega + 0.2 * (theta - self._theta_prev) / dt
         self._theta_prev = theta
-        axes = self.rig.imu_linear()
+        axes = self.inner.imu_linear()
         if axes != self._axes_prev:  # a new IMU sample: convert it (held until the next)
             self._axes_prev = axes
             self._acc = angular_from_axes(*axes, theta, self._omega, self.radius_m,

@@ -14,58 +14,63 @@ dominates):
   never applied.
 
 A disagreement beyond its bound that persists for ``plausible_for_s`` trips
-``SENSOR_IMPLAUSIBLE``. The bounds and their reasoning are in :class:`SafetyLimits`.
+``SENSOR_IMPLAUSIBLE``. The bounds and their reasoning are in :class:`SafetyLimits`; they sit
+in the safety's state (:mod:`.safety`), and the check is the compiled ``cross_check`` of
+:mod:`exotrial.kernel.loop`, the same on the real rig and in every simulation.
 """
 
 from __future__ import annotations
 
+import numpy as np
+
 from ..control.controller import LowPass
-from .safety import SafetyLimits
+from ..kernel import controller as kc
+from ..kernel import loop as kl
 
 
 class Plausibility:
-    """The two cross-checks of one trial; :meth:`step` once per tick, in tick order."""
+    """The two cross-checks of one trial, a named view over their compiled state (``p`` in
+    kernel/loop.py's layout, the four low-passes ``plp``): IMU, encoder, sensor, model."""
 
-    __slots__ = ("lim", "dt", "J_d", "b_m", "_lp", "_th", "_prev", "_over", "peak_imu",
-                 "peak_torque", "imu_err", "torque_err")
+    __slots__ = ("p", "plp")
 
-    def __init__(self, limits: SafetyLimits, J_d: float, b_m: float, dt: float, theta0: float,
+    def __init__(self, J_d: float, b_m: float, dt: float, theta0: float,
                  sos: tuple[tuple[float, ...], ...]):
         """``sos``: the low-pass of both sides, ``Design.check_sos`` (a 2nd-order Butterworth at
         ``CHECK_CUTOFF_HZ``, designed with the controller)."""
-        self.lim, self.dt = limits, dt
-        self.J_d, self.b_m = J_d, b_m
-        self._lp = [LowPass(sos) for _ in range(4)]  # IMU, encoder, sensor, model
-        self._th = [theta0, theta0]  # θ_{k-2}, θ_{k-1}
-        self._prev = (0.0, 0.0)  # last tick's sensor torque and command
-        self._over = [0, 0]  # consecutive ticks beyond the bound: IMU, torque
-        self.peak_imu = self.peak_torque = 0.0  # largest low-passed disagreements seen
-        self.imu_err = self.torque_err = 0.0
+        self.p = p = np.zeros(kl.PLAUS_SIZE)
+        p[kl.P_DT], p[kl.P_JD], p[kl.P_BM] = dt, J_d, b_m
+        p[kl.P_TH2] = p[kl.P_TH1] = theta0  # θ_{k-2}, θ_{k-1}
+        self.plp = np.array([kc.lowpass_array(LowPass(sos)) for _ in range(4)])
 
-    def step(self, theta: float, acc: float, tau_s: float, tau_cmd: float) -> str:
-        """This tick's readings and the command sent; a non-empty string names a persistent
-        disagreement (the caller trips)."""
-        dt, (th2, th1) = self.dt, self._th
-        self._th = [th1, theta]
-        d2 = (theta - 2.0 * th1 + th2) / (dt * dt)  # acceleration at the previous tick
-        d1 = (theta - th2) / (2.0 * dt)
-        tau_s_prev, tau_cmd_prev = self._prev
-        self._prev = (tau_s, tau_cmd)
-        lp_imu, lp_enc, lp_sen, lp_mod = self._lp
-        a_enc = lp_enc.step(d2)
-        self.imu_err = lp_imu.step(acc) - a_enc
-        self.torque_err = lp_sen.step(tau_s_prev) - lp_mod.step(
-            self.J_d * d2 + self.b_m * d1 - tau_cmd_prev)
-        self.peak_imu = max(self.peak_imu, abs(self.imu_err))
-        self.peak_torque = max(self.peak_torque, abs(self.torque_err))
-        lim, n = self.lim, self.lim.plausible_for_s / dt
-        self._over[0] = self._over[0] + 1 if abs(self.imu_err) > lim.imu_disagree_max else 0
-        self._over[1] = (self._over[1] + 1 if abs(self.torque_err) > lim.torque_disagree_max
-                         else 0)
-        if self._over[0] >= n:
-            return (f"IMU {self.imu_err + a_enc:+.1f} rad/s² against the encoder's "
-                    f"{a_enc:+.1f} for {self._over[0] * dt * 1e3:.0f} ms")
-        if self._over[1] >= n:
-            return (f"torque sensor {self.torque_err:+.2f} N·m off the drive model's prediction "
-                    f"for {self._over[1] * dt * 1e3:.0f} ms")
-        return ""
+    def step(self, safety_state: np.ndarray, t: float, theta: float, acc: float, tau_s: float,
+             tau_cmd: float) -> None:
+        """This tick's readings and the command sent; a persistent disagreement trips the
+        safety whose state is ``safety_state`` (:attr:`.Safety.f`, which holds the bounds)."""
+        kl.cross_check(safety_state, self.p, self.plp, float(t), float(theta), float(acc),
+                       float(tau_s), float(tau_cmd))
+
+    @property
+    def imu_err(self) -> float:
+        """This tick's low-passed IMU minus encoder acceleration, rad/s²."""
+        return float(self.p[kl.P_IMU_ERR])
+
+    @property
+    def torque_err(self) -> float:
+        """This tick's low-passed torque sensor minus drive model, N·m."""
+        return float(self.p[kl.P_TQ_ERR])
+
+    @property
+    def peak_imu(self) -> float:
+        """The largest low-passed IMU disagreement seen."""
+        return float(self.p[kl.P_PEAK_IMU])
+
+    @property
+    def peak_torque(self) -> float:
+        """The largest low-passed torque disagreement seen."""
+        return float(self.p[kl.P_PEAK_TQ])
+
+    @property
+    def over(self) -> tuple[int, int]:
+        """Consecutive ticks beyond the bound: IMU, torque."""
+        return int(self.p[kl.P_OVER_IMU]), int(self.p[kl.P_OVER_TQ])

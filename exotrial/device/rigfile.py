@@ -242,7 +242,7 @@ def _eds_problems(rig: RigFile, base: Path) -> list[tuple]:
             problems.append((("can", "commissioned"), why, expected, str(record)))
     if not rig.can.eds:
         return problems
-    return problems + _eds_problem(rig, base)
+    return problems + _eds_problem(rig.can.eds, rig.can.node_id, base)
 
 
 def sensor_plan(rig: RigFile):
@@ -295,13 +295,13 @@ def _cycle_problems(rig: RigFile, plan) -> list[tuple]:
     return out
 
 
-def _eds_problem(rig: RigFile, base: Path) -> list[tuple]:
-    eds = base / rig.can.eds
+def _eds_problem(eds_name: str, node_id: int, base: Path) -> list[tuple]:
+    eds = base / eds_name
     expected = "an EDS or DCF file (CiA 306), relative to the rig file"
     if not eds.is_file():
         return [(("can", "eds"), "no such EDS file", expected, str(eds))]
     try:
-        import_od(str(eds), rig.can.node_id)
+        import_od(str(eds), node_id)
     except Exception as e:  # noqa: BLE001 - any parse failure is the file's problem
         return [(("can", "eds"), f"not a readable EDS ({type(e).__name__}: {e})", expected,
                  str(eds))]

@@ -48,7 +48,8 @@ class SampleRing:
         self.head[0] = w + 1
         return True
 
-    def put_many(self, rows: list, block: bool = True, timeout: float = 5.0) -> bool:
+    def put_many(self, rows: list | np.ndarray, block: bool = True, timeout: float = 5.0
+                 ) -> bool:
         """Write several rows at once (simulated time: fewer crossings, same order)."""
         n = len(rows)
         if n == 0:

@@ -26,6 +26,13 @@ Applied to every torque command before it reaches the drive, every tick:
 * an operator stop (``OPERATOR``) latches like any trip until :meth:`reset`.
 
 Once tripped, the command is 0 until reset. Every trip records what, when and the values.
+
+**One source.** The checks are the compiled functions of :mod:`exotrial.kernel.loop`
+(``safety_check``, ``cross_check``, ``sensor_stale``): the real rig's loop, calling them from
+Python every tick, and every simulation, running them inside the compiled tick, are guarded by
+the same code. :class:`Safety` is a named view over their state (``f``, laid out by the
+kernel's names, and the energy window ``ebuf``), and the home of trips raised in Python (the
+operator, the watchdog, a backend's fault, deadline misses).
 """
 
 from __future__ import annotations
@@ -33,45 +40,28 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-NONFINITE, VELOCITY, ENERGY, OSCILLATION, OPERATOR, WATCHDOG, DEADLINE = (1, 2, 4, 8, 16, 32, 64)
-SENSOR, STALE, RIG, ANGLE_HARD, SENSOR_STALE = 1024, 2048, 4096, 8192, 16384
-SENSOR_IMPLAUSIBLE = 32768
-ANGLE_LIMIT, SATURATED = 256, 512
-TRIP_NAMES = {NONFINITE: "non-finite value", VELOCITY: "velocity limit", ENERGY: "energy budget "
-              "(passivity observer)", OSCILLATION: "oscillation above the voluntary band",
-              OPERATOR: "operator stop", WATCHDOG: "watchdog", DEADLINE: "deadline misses",
-              SENSOR: "sensor value out of range", STALE: "encoder frozen under torque",
-              RIG: "rig fault", ANGLE_HARD: "arm beyond the hard angle limit",
-              SENSOR_STALE: "sensor value stale",
-              SENSOR_IMPLAUSIBLE: "sensors disagree"}
+import numpy as np
 
-
-@dataclass
-class SafetyLimits:
-    torque_limit: float = 20.0  # N·m
-    angle_min: float = -1.0  # rad
-    angle_max: float = 1.4  # rad
-    velocity_limit: float = 12.0  # rad/s
-    energy_window_s: float = 2.0
-    energy_budget_J: float = 70.0
-    osc_cutoff_hz: float = 6.0
-    osc_window_s: float = 0.25
-    osc_rms_Nm: float = 2.5
-    stale_s: float = 0.1
-    stale_torque_Nm: float = 4.0
-    hard_margin_rad: float = 1.0  # beyond the knee's range: only a runaway gets there
-    # freshness (SENSOR_STALE): the newest value of each sensor may be this old, s. Defaults:
-    # 3 control periods for the torque sensor (one lost frame is tolerated, three are not: at
-    # 1 kHz the admittance model would integrate a frozen torque for 3 ms, under 0.1 mrad of
-    # reference motion), 2.5 IMU periods (200 Hz) for the IMU. The rig file sets them.
-    torque_max_age_s: float = 0.003
-    imu_max_age_s: float = 0.0125
-    # plausibility (SENSOR_IMPLAUSIBLE, device/plausibility.py): low-passed disagreements
-    # beyond these bounds for ``plausible_for_s`` trip. Reasoning with the rig file's fields
-    # (device/rigfile.py, SensorLimits), which set them.
-    imu_disagree_max: float = 4.0  # rad/s²: IMU against the encoder's second difference
-    torque_disagree_max: float = 1.5  # N·m: torque sensor against the drive model
-    plausible_for_s: float = 0.25
+from ..kernel import loop as kl
+from ..trips import (  # noqa: F401 - the trip codes, read as safety.X across the package
+    ANGLE_HARD,
+    ANGLE_LIMIT,
+    DEADLINE,
+    ENERGY,
+    NONFINITE,
+    OPERATOR,
+    OSCILLATION,
+    RIG,
+    SATURATED,
+    SENSOR,
+    SENSOR_IMPLAUSIBLE,
+    SENSOR_STALE,
+    STALE,
+    TRIP_NAMES,
+    VELOCITY,
+    WATCHDOG,
+)
+from .limits import SafetyLimits
 
 
 @dataclass
@@ -91,80 +81,117 @@ class Trip:
         return f"{self.reason}{detail} at t={self.t:.3f} s" + (f" ({vals})" if vals else "")
 
 
+#: the values each compiled trip keeps (kernel/loop.py's TV0...), by name
+TRIP_VALUES = {NONFINITE: ("tau", "theta", "omega", "tau_s"), VELOCITY: ("omega",),
+               SENSOR: ("tau_s", "theta"), ANGLE_HARD: ("theta",), STALE: ("tau", "unchanged_s"),
+               ENERGY: ("energy_J",), OSCILLATION: ("rms_Nm",),
+               SENSOR_IMPLAUSIBLE: ("imu_err", "torque_err"),
+               SENSOR_STALE: ("torque_age_ms", "imu_age_ms")}
+
+
+def _detail(code: int, f: np.ndarray, dt: float) -> str:
+    """The words for a compiled trip that has them: which sensor, how far off, for how long."""
+    which, a_enc = f[kl.TV2], f[kl.TV3]
+    if code == SENSOR_IMPLAUSIBLE and which == 1.0:
+        return (f"IMU {f[kl.TV0] + a_enc:+.1f} rad/s² against the encoder's "
+                f"{a_enc:+.1f} for {f[kl.TV4] * dt * 1e3:.0f} ms")
+    if code == SENSOR_IMPLAUSIBLE:
+        return (f"torque sensor {f[kl.TV1]:+.2f} N·m off the drive model's prediction "
+                f"for {f[kl.TV4] * dt * 1e3:.0f} ms")
+    if code == SENSOR_STALE:
+        name = "torque sensor" if which == 1.0 else "IMU"
+        return f"{name}: no new value for {a_enc * 1e3:.1f} ms"
+    return ""
+
+
+def limits_array(lim: SafetyLimits, dt: float) -> np.ndarray:
+    """The compiled safety's state, its limits filled in (kernel/loop.py's layout)."""
+    f = np.zeros(kl.SAFETY_SIZE)
+    f[kl.TORQUE_LIMIT], f[kl.ANGLE_MIN], f[kl.ANGLE_MAX] = (lim.torque_limit, lim.angle_min,
+                                                         lim.angle_max)
+    f[kl.VEL_LIMIT], f[kl.E_BUDGET], f[kl.OSC_RMS] = (lim.velocity_limit, lim.energy_budget_J,
+                                                    lim.osc_rms_Nm)
+    f[kl.STALE_S], f[kl.STALE_TORQUE], f[kl.HARD_MARGIN] = (lim.stale_s, lim.stale_torque_Nm,
+                                                          lim.hard_margin_rad)
+    f[kl.A_OSC] = 1.0 - math.exp(-2 * math.pi * lim.osc_cutoff_hz * dt)
+    f[kl.K_OSC] = dt / lim.osc_window_s
+    f[kl.TORQUE_MAX_AGE], f[kl.IMU_MAX_AGE] = lim.torque_max_age_s, lim.imu_max_age_s
+    f[kl.IMU_DISAGREE], f[kl.TORQUE_DISAGREE] = lim.imu_disagree_max, lim.torque_disagree_max
+    f[kl.PLAUS_FOR] = lim.plausible_for_s
+    return f
+
+
 class Safety:
-    __slots__ = ("lim", "dt", "tripped", "flags", "_e_buf", "_e_i", "_e_sum", "_lp", "_a",
-                 "_osc_ms", "_k_osc", "peak_energy_J", "peak_osc_Nm", "_last_theta", "_same_s",
-                 "hold_zero")
+    """The safety of one loop: limits, detectors, the latched trip (see the module docstring)."""
+
+    __slots__ = ("lim", "dt", "f", "ebuf", "_trip")
 
     def __init__(self, limits: SafetyLimits, dt: float):
         self.lim, self.dt = limits, dt
-        n = max(1, round(limits.energy_window_s / dt))
-        self._e_buf = [0.0] * n
-        self._a = 1.0 - math.exp(-2 * math.pi * limits.osc_cutoff_hz * dt)
-        self._k_osc = dt / limits.osc_window_s
+        self.f = limits_array(limits, dt)
+        self.ebuf = np.zeros(max(1, round(limits.energy_window_s / dt)))
         self.reset()
 
     def reset(self) -> None:
         """Clear a latched trip (explicit operator action) and the detectors' memory."""
-        self.tripped: Trip | None = None
-        self.hold_zero = False  # a controlled end without a fault (abort): torque 0 from now
-        self.flags = 0
-        self._e_buf = [0.0] * len(self._e_buf)
-        self._e_i = 0
-        self._e_sum = 0.0
-        self._lp = 0.0
-        self._osc_ms = 0.0
-        self.peak_energy_J = self.peak_osc_Nm = 0.0  # detector peaks, for setting budgets
-        self._last_theta, self._same_s = math.nan, 0.0
+        f = self.f
+        f[kl.TRIP_CODE:] = 0.0
+        f[kl.LAST_THETA] = math.nan
+        self.ebuf[:] = 0.0
+        self._trip: Trip | None = None
 
+    # ---- the state, by name --------------------------------------------------------------
+    @property
+    def tripped(self) -> Trip | None:
+        """The first trip since the last reset, with its values (None: none)."""
+        code = int(self.f[kl.TRIP_CODE])
+        if code == 0:
+            return None
+        if self._trip is None:  # tripped in compiled code: its record from the state
+            f = self.f
+            values = {n: float(f[kl.TV0 + i]) for i, n in enumerate(TRIP_VALUES.get(code, ()))}
+            self._trip = Trip(code, float(f[kl.TRIP_T]), values, _detail(code, f, self.dt))
+        return self._trip
+
+    @property
+    def flags(self) -> int:
+        """Every trip's bit since the last reset, and this tick's ANGLE_LIMIT / SATURATED."""
+        return int(self.f[kl.FLAGS])
+
+    @property
+    def hold_zero(self) -> bool:
+        """A controlled end without a fault (abort): torque 0 from now."""
+        return self.f[kl.HOLD_ZERO] != 0.0
+
+    @hold_zero.setter
+    def hold_zero(self, on: bool) -> None:
+        self.f[kl.HOLD_ZERO] = 1.0 if on else 0.0
+
+    @property
+    def peak_energy_J(self) -> float:
+        """The passivity observer's largest window energy (for setting budgets)."""
+        return float(self.f[kl.PEAK_E])
+
+    @property
+    def peak_osc_Nm(self) -> float:
+        """The oscillation detector's largest RMS."""
+        return float(self.f[kl.PEAK_OSC])
+
+    # ---- the checks ----------------------------------------------------------------------
     def trip(self, code: int, t: float, **values: float) -> None:
-        if self.tripped is None:
-            self.tripped = Trip(code, t, values)
-        self.flags |= code
+        """A trip raised in Python (operator, watchdog, deadline, a backend's fault): kept
+        with its values if it is the first; its bit set either way."""
+        first = self.f[kl.TRIP_CODE] == 0.0
+        kl.trip(self.f, code, float(t), 0.0, 0.0, 0.0, 0.0, 0.0)
+        if first:
+            self._trip = Trip(code, float(t), dict(values))
 
     def check(self, t: float, tau: float, theta: float, omega: float, tau_s: float,
               tau_ic: float, dt: float) -> float:
         """Return the torque that may be sent (0 once tripped). ``dt`` is the real elapsed time."""
-        lim = self.lim
-        self.flags &= ~(ANGLE_LIMIT | SATURATED)
-        if not math.isfinite(tau + theta + omega + tau_s):  # any NaN or ±inf makes the sum so
-            self.trip(NONFINITE, t, tau=tau, theta=theta, omega=omega, tau_s=tau_s)
-            return 0.0
-        if abs(omega) > lim.velocity_limit:
-            self.trip(VELOCITY, t, omega=omega)
-        if abs(tau_s) > 2 * lim.torque_limit or abs(theta) > math.pi:
-            self.trip(SENSOR, t, tau_s=tau_s, theta=theta)
-        if (theta > lim.angle_max + lim.hard_margin_rad
-                or theta < lim.angle_min - lim.hard_margin_rad):
-            self.trip(ANGLE_HARD, t, theta=theta)
-        self._same_s = self._same_s + dt if theta == self._last_theta else 0.0
-        self._last_theta = theta
-        if self._same_s >= lim.stale_s and abs(tau) > lim.stale_torque_Nm:
-            self.trip(STALE, t, tau=tau, unchanged_s=self._same_s)
-        # passivity observer over a sliding window (energy the exo delivers to the user)
-        e = tau_ic * omega * dt
-        i = self._e_i
-        self._e_sum += e - self._e_buf[i]
-        self._e_buf[i] = e
-        self._e_i = (i + 1) % len(self._e_buf)
-        if self._e_sum > self.peak_energy_J:
-            self.peak_energy_J = self._e_sum
-        if self._e_sum > lim.energy_budget_J:
-            self.trip(ENERGY, t, energy_J=self._e_sum)
-        # oscillation above the voluntary band
-        self._lp += self._a * (tau - self._lp)
-        hp = tau - self._lp
-        self._osc_ms += self._k_osc * (hp * hp - self._osc_ms)
-        if self._osc_ms > self.peak_osc_Nm**2:
-            self.peak_osc_Nm = math.sqrt(self._osc_ms)
-        if self._osc_ms > lim.osc_rms_Nm**2:
-            self.trip(OSCILLATION, t, rms_Nm=math.sqrt(self._osc_ms))
-        if self.tripped is not None or self.hold_zero:
-            return 0.0
-        if tau > lim.torque_limit:
-            tau, self.flags = lim.torque_limit, self.flags | SATURATED
-        elif tau < -lim.torque_limit:
-            tau, self.flags = -lim.torque_limit, self.flags | SATURATED
-        if (theta > lim.angle_max and tau > 0) or (theta < lim.angle_min and tau < 0):
-            tau, self.flags = 0.0, self.flags | ANGLE_LIMIT
-        return tau
+        return kl.safety_check(self.f, self.ebuf, float(t), float(tau), float(theta),
+                               float(omega), float(tau_s), float(tau_ic), float(dt))
+
+    def stale(self, t: float, coupled: bool, age_tau: float, age_imu: float) -> None:
+        """SENSOR_STALE: a sensor the trial needs has sent nothing new for too long."""
+        kl.sensor_stale(self.f, float(t), bool(coupled), float(age_tau), float(age_imu))

@@ -11,19 +11,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..channels import CH, CHANNELS  # noqa: F401 - read as trial.CHANNELS by the session
 from ..control.controller import Controller
+from ..kernel.controller import CompiledController
 from ..taskmath import SprintTask
+from .backend import RigBackend
 from .plausibility import Plausibility
-from .safety import RIG, SENSOR_IMPLAUSIBLE, SENSOR_STALE, Safety
-
-#: (name, unit) of every sampled channel, in row order.
-CHANNELS: tuple[tuple[str, str], ...] = (
-    ("t", "s"), ("theta", "rad"), ("omega", "rad/s"), ("acc", "rad/s^2"), ("tau_s", "N m"),
-    ("tau_cmd", "N m"), ("tau_ic", "N m"), ("I_c", "kg m^2"), ("Omega_h", "rad/s"),
-    ("x_ref", "rad"), ("x_h", "rad"), ("e_x", "rad"), ("theta_ref", "rad"), ("safety", "flags"),
-    ("period", "s"), ("tau_drive", "N m"),
-)
-CH = {name: i for i, (name, _) in enumerate(CHANNELS)}
+from .safety import RIG, Safety
 
 
 @dataclass(frozen=True)
@@ -50,7 +44,8 @@ class TrialSpec:
 class TrialLoop:
     """State of one running trial; ``tick()`` once per control period."""
 
-    def __init__(self, spec: TrialSpec, rig, controller: Controller, safety: Safety, dt: float):
+    def __init__(self, spec: TrialSpec, rig: RigBackend,
+                 controller: Controller | CompiledController, safety: Safety, dt: float):
         self.spec, self.rig, self.ctl, self.safety, self.dt = spec, rig, controller, safety, dt
         self.n = round(spec.duration_s / dt)
         self.k = 0
@@ -64,13 +59,13 @@ class TrialLoop:
         self._fresh = [0, 0, 0.0, 0.0]
         rig.start_trial(spec.coupled, spec.sprint)
         if spec.rest:
-            getattr(rig, "keep_still", lambda: None)()
+            rig.keep_still()
         th, tau_s, _acc, _gyro = rig.read()
         tau_s -= spec.tau_offset
         controller.reset(th, 0.0, tau_s)
         controller.I_c = self.I_c if spec.coupled else 0.0
         d = controller.d
-        self.plausibility = Plausibility(safety.lim, d.J_d, d.b_m, dt, th, d.check_sos)
+        self.plausibility = Plausibility(d.J_d, d.b_m, dt, th, d.check_sos)
 
     @property
     def done(self) -> bool:
@@ -89,7 +84,8 @@ class TrialLoop:
         fault = rig.fault  # a backend's own fault (CAN: heartbeat, EMCY ...)
         if fault and self.safety.tripped is None:
             self.safety.trip(RIG, t)
-            self.safety.tripped.detail = fault
+            if (trip := self.safety.tripped) is not None:
+                trip.detail = fault
         age_tau, age_imu, age_pos = rig.sensor_ages()
         f = self._fresh
         if age_tau == 0.0:
@@ -100,9 +96,7 @@ class TrialLoop:
             f[1] += 1
         elif age_imu > f[3]:
             f[3] = age_imu
-        lim = self.safety.lim
-        if (self.spec.coupled and age_tau > lim.torque_max_age_s) or age_imu > lim.imu_max_age_s:
-            self._stale(t, age_tau, age_imu)
+        self.safety.stale(t, self.spec.coupled, age_tau, age_imu)
         ex = self.spec.excitation
         if ex is not None:  # commissioning: open loop, the observer told what was sent
             ctl.correct(theta if age_pos == 0.0 else None)
@@ -126,7 +120,8 @@ class TrialLoop:
         tau = sent
         if self.spec.coupled and self.spec.excitation is None:
             # no new angle this tick: the observer's prediction stands in
-            self._cross_check(t, theta if age_pos == 0.0 else ctl.theta_hat, acc, tau_s, tau)
+            self.plausibility.step(self.safety.f, t, theta if age_pos == 0.0 else ctl.theta_hat,
+                                   acc, tau_s, tau)
         rig.write(tau)
         task = self.task
         Om = task.step(omega)
@@ -134,9 +129,7 @@ class TrialLoop:
         rig.advance()
         self.k += 1
         self.t = t
-        # the drive's own torque actual value (CAN: 0x6077 in TPDO1, of the latest SYNC); a
-        # simulated drive delivers what it is told
-        tau_drive = getattr(rig, "torque_actual", tau)
+        tau_drive = rig.drive_torque(tau)  # CAN: 0x6077 of the latest SYNC
         return (t, theta, omega, acc, tau_s, tau, tau_ic,
                 self.I_c, Om, task.x_ref, task.x_h, task.e_x, ctl.adm.theta, self.safety.flags,
                 dt, tau_drive)
@@ -147,24 +140,6 @@ class TrialLoop:
         f = self._fresh
         return {"torque_new": f[0], "imu_new": f[1], "torque_age_max_s": f[2],
                 "imu_age_max_s": f[3]}
-
-    def _cross_check(self, t: float, theta: float, acc: float, tau_s: float, tau: float) -> None:
-        """SENSOR_IMPLAUSIBLE: the sensors persistently disagree with each other."""
-        p = self.plausibility
-        why = p.step(theta, acc, tau_s, tau)
-        if why and self.safety.tripped is None:
-            self.safety.trip(SENSOR_IMPLAUSIBLE, t, imu_err=p.imu_err, torque_err=p.torque_err)
-            self.safety.tripped.detail = why
-
-    def _stale(self, t: float, age_tau: float, age_imu: float) -> None:
-        """SENSOR_STALE: a sensor the trial needs has sent nothing new for too long."""
-        if self.safety.tripped is not None:
-            return
-        lim = self.safety.lim
-        which = ("torque sensor", age_tau) if (self.spec.coupled and age_tau
-                                                > lim.torque_max_age_s) else ("IMU", age_imu)
-        self.safety.trip(SENSOR_STALE, t, torque_age_ms=age_tau * 1e3, imu_age_ms=age_imu * 1e3)
-        self.safety.tripped.detail = f"{which[0]}: no new value for {which[1] * 1e3:.1f} ms"
 
     def run_fast(self, stop_when=None) -> np.ndarray:
         """Run to the end (or until ``stop_when()`` is true) as fast as possible."""

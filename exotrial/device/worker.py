@@ -31,25 +31,29 @@ import time
 from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
 
 from ..control.controller import Controller
 from ..control.design import Design
 from ..control.params import ControllerParams, DriveModel
-from ..kernel import warm
 from ..kernel.controller import CompiledController
-from ..kernel.fast_trial import FastTrial
-from ..sim.subject import SubjectParams
+from ..sim import population
 from ..sim.truth import PlantTruth
 from . import drive_watchdog, host_timing
 from . import safety as sf
-from .backend import open_backend
+from .backend import RigBackend, RigWrapper, TwoAxisRig, open_backend
+from .fast_trial import FastTrial, warm
 from .imu import TwoAxisImu
 from .ring import SampleRing
 from .safety import Safety, SafetyLimits
 from .trial import CHANNELS, TrialLoop, TrialSpec
 from .unreachable import rig_error
+
+if TYPE_CHECKING:
+    from ..sim.rig import SimRig
+    from .can_rig import CanRig
 
 WATCHDOG_S = 0.5  # worker side: session silent this long -> safe stop
 CLIENT_TIMEOUT_S = 0.08  # session side: worker silent this long -> the operator is told (<100 ms)
@@ -157,9 +161,10 @@ class Worker:
         ctl_type = CompiledController if cfg.compiled else Controller
         self.ctl = ctl_type(model, self.params, self.limits.torque_limit, d)
         truth = PlantTruth(**cfg.truth) if cfg.truth else PlantTruth.from_model(model)
-        subject = None if cfg.nobody else SubjectParams.draw(cfg.seed, cfg.spread)
+        subject = None if cfg.nobody else population.draw(cfg.seed, cfg.spread)
         imu = cfg.imu or {}
         two_axis = imu.get("mode") == "two_axis_linear"
+        self.rig: RigBackend
         self.rig, self._drive_sim = open_backend(cfg.backend, truth, subject,
                                                  self.params, cfg.seed, cfg.can,
                                                  realtime=cfg.clock == "realtime",
@@ -170,12 +175,15 @@ class Worker:
         if "drive_errors" in cfg.inject and self._drive_sim is not None:
             for code in cfg.inject["drive_errors"]:  # the history a serviced drive may have
                 self._drive_sim.log_error(code)
-            self.rig.error_history = self.rig._error_history()  # as if read at this connect
+            can_rig = cast("CanRig", self.rig)  # a simulated drive: the CAN rig talks to it
+            can_rig.error_history = can_rig._error_history()  # as if read at this connect
         if "sensor_drift" in cfg.inject:  # a sensor's zero drifts from a trial time on
-            world = self._drive_sim.rig if self._drive_sim is not None else self.rig
+            world = (self._drive_sim.rig if self._drive_sim is not None
+                     else cast("SimRig", self.rig))
             world.drift[cfg.inject["sensor_drift"]] = (cfg.inject["sensor_drift_at_s"],
                                                        cfg.inject["sensor_drift_rate"])
         if two_axis:  # the loop sees angular acceleration, converted from the two axes
+            assert isinstance(self.rig, TwoAxisRig), "a two-axis IMU needs imu_linear()"
             self.rig = TwoAxisImu(self.rig, imu["radius_m"], imu.get("mount_deg", 0.0))
         if cfg.inject.get("sensor_fault"):
             self.rig = FaultyRig(self.rig, cfg.inject["sensor_fault"], cfg.inject["sensor_at_s"])
@@ -183,13 +191,7 @@ class Worker:
         #: the computer as the loop got it (host_timing): pinned, memory locked, gc frozen
         self.host = (host_timing.pin_and_lock(cfg.realtime_cpu) if cfg.clock == "realtime"
                      else {"cpu": None})
-        plan = getattr(self.rig, "plan", None)
-        self.came_up = {"drive_identity": getattr(self.rig, "identity", {}),
-                        "eds": getattr(self.rig, "eds_info", {}),
-                        "watchdog": getattr(self.rig, "watchdog", {}),
-                        "sensors": plan.manifest() if plan is not None else {},
-                        "sensor_nodes": getattr(self.rig, "sensor_identity", {}),
-                        "bus": getattr(self.rig, "bus_config", {})}
+        self.came_up = self.rig.came_up()
         #: a session (not commissioning) on a drive that needs a commissioning record and has
         #: no matching one: every trial is refused with this line
         self.refusal = "" if cfg.nobody else drive_watchdog.commissioning_problem(
@@ -217,8 +219,7 @@ class Worker:
                   kernel_warm_s=self.warm_s, **self.came_up, host=self.host,
                   commissioning_refusal=self.refusal,
                   commissioning=self.cfg.commissioning if not self.refusal else None,
-                  bus_load=getattr(self.rig, "bus_load", {}),
-                  error_history=getattr(self.rig, "error_history", None),
+                  bus_load=self.rig.bus_load, error_history=self.rig.error_history,
                   heartbeat=_heartbeat_settings(self.cfg.can) if self.cfg.can else {})
         dt, last_status = self.params.dt, 0.0
         next_tick = time.perf_counter()
@@ -243,7 +244,7 @@ class Worker:
         finally:
             self.rig.disable()
             with contextlib.suppress(Exception):  # the bus may be gone already
-                getattr(self.rig, "close", lambda: None)()
+                self.rig.close()
             self.ring.close()
 
     def _commands(self) -> bool:
@@ -307,12 +308,7 @@ class Worker:
         (drive_watchdog.host_loss); a latched fault or a session's worker refuses it."""
         if self.latched is not None or not self.cfg.nobody:
             return {"ok": False, "why": "only from `exotrial-rig check`, with no fault latched"}
-        check = getattr(self.rig, "host_loss", None)
-        if check is None:  # the simulated rig: no drive of its own outside the loop
-            return {"ok": True, "not_applicable": "the simulated rig has no drive of its own: "
-                    "its torque exists only while the loop ticks (check can_sim for the CAN "
-                    "path)"}
-        return check()
+        return self.rig.host_loss()
 
     def _host_probe(self, seconds: float) -> dict:
         """The platform's 1 kHz timing on the real-time schedule, the rig kept alive
@@ -329,9 +325,7 @@ class Worker:
 
     def run_trial(self, spec: TrialSpec) -> None:
         self.safety.reset()
-        hub = getattr(self.rig, "hub", None)  # a CAN rig's sensors: counted for this trial
-        if hub is not None:
-            hub.reset_stats()
+        self.rig.reset_sensor_stats()  # a CAN rig's sensors: counted for this trial
         loop = TrialLoop(spec, self.rig, self.ctl, self.safety, self.params.dt)
         self.send("trial_started", n=loop.n)
         realtime = self.cfg.clock == "realtime"
@@ -485,7 +479,7 @@ class Worker:
                   difficulty=difficulty, t_end=loop.t,
                   fault=str(trip) if trip else "", fault_code=trip.code if trip else 0,
                   events=loop.events, fresh=dict(loop.fresh),
-                  sensors=hub.summary() if (hub := getattr(self.rig, "hub", None)) else {},
+                  sensors=self.rig.sensor_summary(),
                   **timing.stats(periods, self.params.dt))
 
 
@@ -495,27 +489,25 @@ def _heartbeat_settings(can: dict) -> dict:
             "drive_consumer_of_host_ms": can.get("host_heartbeat_timeout_ms")}
 
 
-class FaultyRig:
+class FaultyRig(RigWrapper):
     """Fault injection for tests: a rig whose sensors go bad at ``at_s`` of each trial."""
 
-    def __init__(self, rig, kind: str, at_s: float):
-        self._rig, self._kind, self._at = rig, kind, at_s
+    def __init__(self, rig: RigBackend, kind: str, at_s: float):
+        super().__init__(rig)
+        self._kind, self._at = kind, at_s
         self._k, self._frozen = 0, None
-
-    def __getattr__(self, name):
-        return getattr(self._rig, name)
 
     def start_trial(self, coupled: bool, sprint: bool) -> None:
         self._k, self._frozen = 0, None
-        self._rig.start_trial(coupled, sprint)
+        self.inner.start_trial(coupled, sprint)
 
     def advance(self) -> None:
         self._k += 1
-        self._rig.advance()
+        self.inner.advance()
 
     def read(self):
-        values = self._rig.read()
-        if self._k * self._rig.dt < self._at:
+        values = self.inner.read()
+        if self._k * self.inner.dt < self._at:
             return values
         if self._kind == "nan":
             return (math.nan,) + values[1:]

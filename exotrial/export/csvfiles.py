@@ -37,8 +37,8 @@ def write(rs: RecordedSession, out: Path, on_trial=None, meta=None) -> Path:
         if p is None:
             continue
         events += trial_events(p)
-        df = pd.DataFrame({header(k, st.trial.units.get(k, "")): v
-                           for k, v in st.trial.arrays.items()})
+        df = pd.DataFrame({header(k, p.trial.units.get(k, "")): v
+                           for k, v in p.trial.arrays.items()})
         df.to_csv(tmp / (Path(st.file).stem + ".csv"), index=False)
     cols = ["start_time", "stop_time", *TRIAL_COLUMNS]
     pd.DataFrame(rows, columns=cols).to_csv(tmp / "trials.csv", index=False,

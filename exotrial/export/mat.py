@@ -48,7 +48,7 @@ def trials_struct(rs: RecordedSession) -> np.ndarray:
     placed = place(rs)
     elems = []
     for p in placed:
-        rec = p.st.trial
+        rec = p.trial
         e = {**trial_row(p.st, p), "start_time": p.start_time, "stop_time": p.stop_time}
         e.update({k: np.asarray(v, dtype=float).reshape(-1, 1) for k, v in rec.arrays.items()})
         e["units"] = dict(rec.units)

@@ -125,14 +125,14 @@ def _notes(rs: RecordedSession, placed: list[PlacedTrial]) -> str:
 
 
 def _axis(placed: list[PlacedTrial]) -> np.ndarray:
-    return np.concatenate([p.start_time + (p.st.trial.arrays["t"] - p.st.trial.arrays["t"][0])
+    return np.concatenate([p.start_time + (p.trial.arrays["t"] - p.trial.arrays["t"][0])
                            for p in placed]) if placed else np.empty(0)
 
 
 def _add_channels(nwb: NWBFile, placed: list[PlacedTrial]) -> None:
     if not placed:
         return
-    first = placed[0].st.trial
+    first = placed[0].trial
     t = _axis(placed)
     dt = float(first.attrs.get("dt", 1e-3))
     regular = len(t) > 1 and bool(np.allclose(np.diff(t), dt, rtol=0, atol=1e-9))
@@ -140,7 +140,7 @@ def _add_channels(nwb: NWBFile, placed: list[PlacedTrial]) -> None:
     for name, unit in first.units.items():
         if name == "t":
             continue
-        data = np.concatenate([p.st.trial.arrays[name] for p in placed])
+        data = np.concatenate([p.trial.arrays[name] for p in placed])
         kw = ({"rate": 1.0 / dt, "starting_time": float(t[0])} if regular else
               {"timestamps": shared if shared is not None else H5DataIO(t, compression="gzip")})
         ts = TimeSeries(name=name, data=H5DataIO(data, compression="gzip", compression_opts=1,

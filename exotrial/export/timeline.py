@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..storage import RecordedSession, SessionTrial
+from ..storage import RecordedSession, RecordedTrial, SessionTrial
 
 #: the trials table's columns, in order, with their descriptions (NWB column descriptions)
 TRIAL_COLUMNS: dict[str, str] = {
@@ -58,6 +58,12 @@ class PlacedTrial:
     start_time: float
     stop_time: float
     start_from: str
+
+    @property
+    def trial(self) -> RecordedTrial:
+        """Its recorded trial (a placed trial was readable: :func:`place` places no other)."""
+        assert self.st.trial is not None, "only readable trials are placed"
+        return self.st.trial
 
 
 def session_start(manifest: dict) -> _dt.datetime:
@@ -128,7 +134,8 @@ def trial_row(st: SessionTrial, placed: PlacedTrial | None = None) -> dict:
         "operator_notes": str(a.get("operator_notes", "") or ""),
     }
     if st.problem:
-        row["operator_notes"] = "; ".join(x for x in (row["operator_notes"], st.problem) if x)
+        row["operator_notes"] = "; ".join(str(x) for x in (row["operator_notes"], st.problem)
+                                           if x)
     return row
 
 
@@ -142,7 +149,8 @@ def _f(v) -> float:
 def trial_events(p: PlacedTrial) -> list[dict]:
     """The trial's events on the session's time axis: I_c switches and other worker events,
     then the fault, the difficulty report and the operator's notes at the trial's end."""
-    rec, seq = p.st.trial, int(p.st.trial.attrs.get("seq", -1))
+    rec = p.trial
+    seq = int(rec.attrs.get("seq", -1))
     dt = float(rec.attrs.get("dt", 1e-3))
     t0 = float(rec.arrays["t"][0]) if len(rec.arrays["t"]) else 0.0
     out = [{"time": p.start_time + float(r.t) - t0, "dt": dt, "seq": seq, "what": str(r.what),

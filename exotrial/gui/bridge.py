@@ -25,7 +25,9 @@ from ..session.runner import SessionRunner
 
 
 class RunnerBridge(QObject):
-    event = Signal(str, dict)
+    #: a runner event (what, info), in the GUI thread (not ``event``: QObject.event is Qt's
+    #: virtual event handler, which a signal of that name would shadow)
+    happened = Signal(str, dict)
 
     def __init__(self, runner: SessionRunner, keep_s: float = 10.0, dt: float = 1e-3,
                  width: int = len(CHANNELS)):
@@ -53,7 +55,7 @@ class RunnerBridge(QObject):
         Skip) are emitted at once, after anything queued before them; other threads queue."""
         if threading.current_thread() is self._gui_thread:
             self.pump()
-            self.event.emit(what, dict(info))
+            self.happened.emit(what, dict(info))
         else:
             self._events.put((what, dict(info)))
 
@@ -64,7 +66,7 @@ class RunnerBridge(QObject):
                 what, info = self._events.get_nowait()
             except queue.Empty:
                 return
-            self.event.emit(what, info)
+            self.happened.emit(what, info)
 
     def _on_rows(self, rows: np.ndarray) -> None:
         cap = len(self._buf)

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from PySide6.QtCore import QTimer
+from PySide6.QtCore import QCoreApplication, QTimer
 from PySide6.QtGui import QGuiApplication
-from PySide6.QtWidgets import QApplication, QMessageBox
+from PySide6.QtWidgets import QApplication, QDialog, QMessageBox
 
 from ..device.unreachable import RigUnreachable
 from ..kernel.cache import first_run_notice
@@ -58,7 +58,7 @@ class GuiController:
             if not a.auto:
                 dlg = SetupDialog(values["protocol"], values["rig"], values["subject"],
                                   values["out"], values["operator"])
-                if dlg.exec() != SetupDialog.Accepted:
+                if dlg.exec() != QDialog.DialogCode.Accepted:
                     return False
                 values = dlg.values()
             problem = self._open(values)
@@ -77,12 +77,12 @@ class GuiController:
             self.window.restoreGeometry(geometry)
         self.window.show()
         if not a.auto:  # where the operator leaves it, for the next launch
-            QApplication.instance().aboutToQuit.connect(self.remember_geometry)
+            _app().aboutToQuit.connect(self.remember_geometry)
         screen = a.fullscreen_screen
         if screen is None and not a.auto and settings().value("subject_screen") is not None:
             screen = int(settings().value("subject_screen"))  # --fullscreen-screen overrides
         self._place_subject(screen)
-        self.bridge.event.connect(self.on_event)
+        self.bridge.happened.connect(self.on_event)
         print(f"exotrial-gui: session {self.runner.s.store.folder}", flush=True)
         for notice in self.runner.notices:
             if notice != self.first_run:  # said already, before the wait
@@ -145,7 +145,8 @@ class GuiController:
                 if last is None or res.plan.seq != last.plan.seq or not res.fault:
                     break
                 tries += 1
-            if tries >= MAX_TRIES:  # as headless: stop, the session stays resumable
+            # as headless: stop, the session stays resumable
+            if last is not None and tries >= MAX_TRIES:
                 print(f"exotrial-gui: {last.plan.label} ended in a fault {tries} times in a "
                       f"row (last: {last.fault}); resume with --resume "
                       f"{r.s.store.folder}", flush=True)
@@ -189,4 +190,11 @@ class GuiController:
         n = len(self.runner.results)
         print(f"exotrial-gui: {n} trials recorded in {self.runner.s.store.folder}", flush=True)
         if self.looping:  # only an event loop of ours is ended: an exit() with none running
-            QApplication.instance().exit(code)  # (a test's) stops queued signals arriving
+            _app().exit(code)  # (a test's) stops queued signals arriving
+
+
+def _app() -> QCoreApplication:
+    """The running application (the GUI always makes one before any of this runs)."""
+    app = QApplication.instance()
+    assert app is not None, "no QApplication"
+    return app

@@ -16,6 +16,8 @@ refresh periods, ``refresh_hz``, ``frame_timing``), written for every trial.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import pyqtgraph as pg
 from PySide6.QtCore import Qt, QTimer
@@ -39,7 +41,7 @@ from ..device.trial import CH
 from ..session.runner import State
 from .bridge import RunnerBridge
 from .overview import SessionOverview
-from .subject_view import SubjectView
+from .subject_view import GLSubjectView, SubjectView
 
 PLOTS = (("theta", "θ (rad)", (-1.6, 1.6)), ("Omega_h", "Ω_h (rad/s)", (0, 6)),
          ("e_x", "e_x (rad)", (-4, 4)), ("I_c", "I_c (kg·m²)", (-0.25, 0.05)),
@@ -64,7 +66,7 @@ THEME = ("QWidget{background:#101010;color:#dddddd}QListWidget{background:#18181
 
 
 class OperatorWindow(QMainWindow):
-    def __init__(self, bridge: RunnerBridge, subject: SubjectView):
+    def __init__(self, bridge: RunnerBridge, subject: SubjectView | GLSubjectView):
         super().__init__()
         self.bridge, self.runner, self.subject = bridge, bridge.runner, subject
         self.setWindowTitle(f"exotrial — operator — {self.runner.s.store.manifest['subject']}")
@@ -72,7 +74,8 @@ class OperatorWindow(QMainWindow):
         self.trial_state: dict[int, str] = {}
         self._frame = 0
         self.t_c: dict[int, float | None] = {}
-        self.status = {"backend": self.runner.worker_config.backend, "clock": self.runner.clock}
+        self.status: dict[str, Any] = {"backend": self.runner.worker_config.backend,
+                                          "clock": self.runner.clock}
         self.summary: dict[int, str] = {}  # one line per ended trial: t_c, max Ω_h, fault
         self._was_busy = False
         self.runner.trial_extras.append(self.frame_stats)
@@ -91,7 +94,7 @@ class OperatorWindow(QMainWindow):
         body.addWidget(self.schedule)
         self.plots = self._make_plots()
         self.overview = SessionOverview(self.runner)
-        middle = QSplitter(Qt.Vertical)
+        middle = QSplitter(Qt.Orientation.Vertical)
         middle.addWidget(self.plots)
         middle.addWidget(self.overview)
         middle.setSizes([560, 240])
@@ -99,7 +102,7 @@ class OperatorWindow(QMainWindow):
         body.addLayout(self._make_side(), 1)
         self._fill_schedule()
         self._render_status()
-        bridge.event.connect(self.on_event)
+        bridge.happened.connect(self.on_event)
         self.timer = QTimer(self)
         self.timer.timeout.connect(self.refresh)
         self.timer.start(16)  # ~60 fps
@@ -136,13 +139,14 @@ class OperatorWindow(QMainWindow):
                                              skipFiniteCheck=True)
             if key == "Omega_h":
                 # Ω_ref in the target cursor's colour: visible on the dark plot background
-                self.ref_line = plot.addLine(y=0, pen=pg.mkPen("#e8b04a", style=Qt.DashLine))
+                dash = Qt.PenStyle.DashLine
+                self.ref_line = plot.addLine(y=0, pen=pg.mkPen("#e8b04a", style=dash))
         return glw
 
     def _make_side(self) -> QVBoxLayout:
         side = QVBoxLayout()
         self.status_label = QLabel()
-        self.status_label.setTextFormat(Qt.RichText)
+        self.status_label.setTextFormat(Qt.TextFormat.RichText)
         self.status_label.setWordWrap(True)
         side.addWidget(self.status_label)
         grid = QGridLayout()
@@ -161,7 +165,7 @@ class OperatorWindow(QMainWindow):
         side.addWidget(self.stop_button)
         for key in ("Escape", "Pause"):  # work whatever has focus in the application
             sc = QShortcut(QKeySequence(key), self)
-            sc.setContext(Qt.ApplicationShortcut)
+            sc.setContext(Qt.ShortcutContext.ApplicationShortcut)
             sc.activated.connect(lambda: self.act("stop"))
         self.note_edit = QLineEdit()
         self.note_edit.setPlaceholderText("note for the session record, Enter to add")

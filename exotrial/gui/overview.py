@@ -13,6 +13,7 @@ import pyqtgraph as pg
 from PySide6.QtWidgets import QHBoxLayout, QLabel, QVBoxLayout, QWidget
 
 from ..device.trial import CH
+from ..session.runner import SessionRunner
 
 #: one colour per condition (the live plots' palette)
 CONDITION_COLORS = {"PREFERRED": "#9467bd", "UNCOUPLED": "#7f7f7f", "BASELINE": "#1f77b4",
@@ -24,7 +25,7 @@ class SessionOverview(QWidget):
     """t_c against trial number (colour: condition; triangle: catch trial; hollow: dropped),
     the calibration ramp (I_c against time, the report marked), Ω_ref and I_c with provenance."""
 
-    def __init__(self, runner):
+    def __init__(self, runner: SessionRunner) -> None:
         super().__init__()
         self.runner = runner
         self.points: list[dict] = []  # one per trial that ended, for the plot and the tests

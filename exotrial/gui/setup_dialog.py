@@ -58,8 +58,9 @@ class SetupDialog(QDialog):
         self.problems.setWordWrap(True)
         self.problems.setStyleSheet("color:#b00020")
         form.addRow(self.problems)
-        self.buttons = QDialogButtonBox(QDialogButtonBox.Ok | QDialogButtonBox.Cancel)
-        self.buttons.button(QDialogButtonBox.Ok).setText("Start")
+        ok, cancel = QDialogButtonBox.StandardButton.Ok, QDialogButtonBox.StandardButton.Cancel
+        self.buttons = QDialogButtonBox(ok | cancel)
+        self.buttons.button(QDialogButtonBox.StandardButton.Ok).setText("Start")
         self.buttons.accepted.connect(self._remember)
         self.buttons.accepted.connect(self.accept)
         self.buttons.rejected.connect(self.reject)
@@ -92,7 +93,7 @@ class SetupDialog(QDialog):
         except (OSError, ValueError):
             full = edit.text()
         label = self.shown[kind]
-        label.setText(label.fontMetrics().elidedText(full, Qt.ElideMiddle, 560))
+        label.setText(label.fontMetrics().elidedText(full, Qt.TextElideMode.ElideMiddle, 560))
         label.setToolTip(full)
         edit.setToolTip(full)
 
@@ -142,7 +143,7 @@ class SetupDialog(QDialog):
         ok = not msgs
         self.problems.setStyleSheet("color:#b00020" if msgs else "color:#206020")
         self.problems.setText("\n".join(msgs) if msgs else summary)
-        self.buttons.button(QDialogButtonBox.Ok).setEnabled(ok)
+        self.buttons.button(QDialogButtonBox.StandardButton.Ok).setEnabled(ok)
         return ok
 
     def values(self) -> dict:

@@ -12,6 +12,7 @@ trial's attributes say which (``frame_timing``).
 from __future__ import annotations
 
 import time
+from typing import TYPE_CHECKING
 
 import numpy as np
 from PySide6.QtCore import QRectF, Qt
@@ -27,7 +28,7 @@ NO_GL_PLATFORMS = ("offscreen", "minimal", "vnc")
 class FrameClock:
     """The intervals between frames while a trial records them."""
 
-    def __init__(self):
+    def __init__(self) -> None:
         self.recording = False
         self._last = 0.0
         self._intervals: list[float] = []
@@ -61,7 +62,13 @@ class FrameClock:
         return np.array(self._all)
 
 
-class _Field:
+if TYPE_CHECKING:  # the widget it is mixed into, as the type checker should see it
+    _Widget = QWidget
+else:
+    _Widget = object
+
+
+class _Field(_Widget):
     """The display's state and painting, shared by the plain and the OpenGL widget."""
 
     timing_source = "timer"
@@ -104,7 +111,7 @@ class _Field:
         if not self.running:
             p.setPen(QColor("white"))
             p.setFont(QFont("Sans", max(18, h // 8)))
-            p.drawText(self.rect(), Qt.AlignCenter, self.message)
+            p.drawText(self.rect(), Qt.AlignmentFlag.AlignCenter, self.message)
             return
         left = max(0.0, max(self.x_ref, self.x_h) - 0.75 * FIELD_RAD)
         scale = w / FIELD_RAD
@@ -119,7 +126,7 @@ class _Field:
 
     @staticmethod
     def _cursor(p: QPainter, x: float, y: float, color: QColor) -> None:
-        p.setPen(Qt.NoPen)
+        p.setPen(Qt.PenStyle.NoPen)
         p.setBrush(color)
         p.drawEllipse(QRectF(x - 18, y - 18, 36, 36))
 

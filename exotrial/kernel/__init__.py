@@ -12,30 +12,14 @@ State lives in flat float64 arrays with named indices (``controller.py``, ``worl
 ``loop.py``); the plain classes (:class:`~exotrial.control.controller.Controller`,
 :class:`~exotrial.sim.rig.SimRig`, :class:`~exotrial.device.trial.TrialLoop` ...) stay the
 readable reference and the path for rigs the compiled loop does not cover (CAN, fault
-injection, commissioning). :mod:`.fast_trial` moves a trial's state between the two.
+injection, commissioning). :mod:`exotrial.device.fast_trial` moves a trial's state between
+the two; this package imports nothing above :mod:`exotrial.sim` (the import contracts in
+pyproject.toml say so).
 
 Compiled code is cached on disk (:mod:`.jit`), in a folder keyed by a digest of this package's
 source (numba itself only checks the stamp of the file a function is in, not of the functions
-it calls), and :func:`warm` loads it (~0.3 s; compiling it the first time on a machine takes
-~15-20 s on the 2-core VMs here) when a worker starts, so no trial ever compiles.
+it calls), and :func:`exotrial.device.fast_trial.warm` loads it (~0.3 s; compiling it the
+first time on a machine takes ~15-20 s on the 2-core VMs here) when a worker starts, so no
+trial ever compiles.
 """
 
-from __future__ import annotations
-
-from typing import TYPE_CHECKING
-
-if TYPE_CHECKING:
-    from ..control.design import Design
-
-
-def warm(d: Design | None = None) -> float:
-    """Load (or, the first time, compile) every kernel by running each once on a throwaway
-    trial; returns the seconds it took. Called when a worker starts, before it says ready.
-    ``d``: a controller design to use (without one, a placeholder)."""
-    import time
-
-    t0 = time.perf_counter()
-    from .fast_trial import warm_up
-
-    warm_up(d)
-    return time.perf_counter() - t0

@@ -209,12 +209,13 @@ class CompiledController:
     # floats, whatever a backend hands over: another argument type would compile mid-trial
     def step(self, theta_meas: float | None, tau_s: float, acc: float) -> float:
         has = theta_meas is not None
-        return step(self.c, self.lp, float(theta_meas) if has else 0.0, has, float(tau_s),
+        return step(self.c, self.lp, 0.0 if theta_meas is None else float(theta_meas), has,
+                    float(tau_s),
                     float(acc))
 
     def correct(self, theta_meas: float | None) -> tuple[float, float]:
         has = theta_meas is not None
-        correct(self.c, float(theta_meas) if has else 0.0, has)
+        correct(self.c, 0.0 if theta_meas is None else float(theta_meas), has)
         return self.theta_hat, self.omega_hat
 
     def predict(self, tau: float, tau_s: float) -> None:

@@ -18,10 +18,11 @@ def njit(fn=None, *, inline: bool = False):
     counting than the tick's arithmetic)."""
     if fn is None:
         return lambda f: njit(f, inline=inline)
-    prev = numba.config.CACHE_DIR
-    numba.config.CACHE_DIR = str(cache_dir())
+    config = numba.config  # its settings are set at import time, unseen by type checkers
+    prev = config.CACHE_DIR  # type: ignore[attr-defined]
+    config.CACHE_DIR = str(cache_dir())  # type: ignore[attr-defined]
     try:
         return numba.njit(cache=True, error_model="numpy",
                           inline="always" if inline else "never")(fn)
     finally:
-        numba.config.CACHE_DIR = prev
+        config.CACHE_DIR = prev  # type: ignore[attr-defined]

@@ -14,7 +14,8 @@ import math
 
 import numpy as np
 
-from ..device.safety import (
+from ..channels import CHANNELS
+from ..trips import (
     ANGLE_HARD,
     ANGLE_LIMIT,
     ENERGY,
@@ -49,7 +50,7 @@ TASK_SIZE = 13
 (L_DT, L_N, L_K, L_T, L_IC, L_THIMU, L_COUPLED, L_TAU_OFF, L_IMU_BIAS, L_TQ_NEW, L_IMU_NEW,
  L_TQ_AGE, L_IMU_AGE, L_SW) = range(14)
 LOOP_SIZE = 14
-N_CHANNELS = 16
+N_CHANNELS = len(CHANNELS)  # frozen by numba as a constant
 
 
 @njit
@@ -226,7 +227,14 @@ def fresh_and_stale(L, f, t, r):
         L[L_IMU_NEW] += 1.0
     elif age_imu > L[L_IMU_AGE]:
         L[L_IMU_AGE] = age_imu
-    tq_old = L[L_COUPLED] != 0.0 and age_tau > f[TORQUE_MAX_AGE]
+    sensor_stale(f, t, L[L_COUPLED] != 0.0, age_tau, age_imu)
+
+
+@njit(inline=True)
+def sensor_stale(f, t, coupled, age_tau, age_imu):
+    """SENSOR_STALE: a sensor the trial needs has sent nothing new for too long (values: both
+    ages in ms, which one, its age in s)."""
+    tq_old = coupled and age_tau > f[TORQUE_MAX_AGE]
     if (tq_old or age_imu > f[IMU_MAX_AGE]) and f[TRIP_CODE] == 0.0:
         which, age = (1.0, age_tau) if tq_old else (2.0, age_imu)
         trip(f, SENSOR_STALE, t, age_tau * 1e3, age_imu * 1e3, which, age, 0.0)

@@ -9,6 +9,7 @@ is refused before validation with a message that says what to change.
 from __future__ import annotations
 
 import difflib
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -205,7 +206,8 @@ def _where(loc: _Located, path: tuple, exists: bool, key: bool = False) -> tuple
     return loc.values.get(parent)
 
 
-def _problem(err: dict, data: Any, loc: _Located, vocabulary: set[str]) -> Problem:
+def _problem(err: Mapping[str, Any], data: Any, loc: _Located, vocabulary: set[str]
+             ) -> Problem:
     path, exists = _resolve(tuple(err["loc"]), data)
     kind = err["type"]
     found = "" if kind == "missing" else _short(err.get("input"))
@@ -247,7 +249,7 @@ def _semantic_problem(p: tuple, data: Any, loc: _Located) -> Problem:
     return Problem(loc.file, line, col, dotted(path), message, expected, found)
 
 
-def _expected(err: dict) -> str:
+def _expected(err: Mapping[str, Any]) -> str:
     ctx = err.get("ctx") or {}
     for key, sym in (("gt", ">"), ("ge", ">="), ("lt", "<"), ("le", "<=")):
         if key in ctx:

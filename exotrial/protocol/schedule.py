@@ -57,8 +57,9 @@ class TrialPlan:
         """Resolved I_c(t) as (t_start_s, I_c) pairs; raise if the calibrated value is needed."""
         if self.needs_calibrated_ic and I_c_calibrated is None:
             raise ValueError(f"trial {self.label} needs the calibrated I_c, which is not set yet")
+        calibrated = I_c_calibrated if I_c_calibrated is not None else 0.0  # unused if unset
         return tuple(
-            (s.t_start_s, {"zero": 0.0, "fixed": s.value_kgm2}.get(s.source, I_c_calibrated))
+            (s.t_start_s, {"zero": 0.0, "fixed": s.value_kgm2}.get(s.source, calibrated))
             for s in self.ic
         )
 

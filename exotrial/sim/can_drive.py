@@ -32,6 +32,7 @@ from canopen.objectdictionary import import_od
 from canopen.sdo.exceptions import SdoAbortedError
 
 from ..bus.cia402 import MODE_BITS, STATUSWORD, SW_FAULT, transition
+from .can_link import DeviceEnd
 from .canopen_slave import (  # noqa: F401 - device_values, DriveValues re-exported
     ABORT,
     NMT_CODE,
@@ -47,8 +48,9 @@ from .sensor_outputs import SensorOutputs, frame
 
 
 class SimulatedDrive(PdoRules, can.Listener):
-    def __init__(self, bus: can.BusABC, rig: SimRig, node_id: int, rated_torque_Nm: float,
-                 counts_per_rev: int, outputs: SensorOutputs, eds: Path | None = None):
+    def __init__(self, bus: can.BusABC | DeviceEnd, rig: SimRig, node_id: int,
+                 rated_torque_Nm: float, counts_per_rev: int, outputs: SensorOutputs,
+                 eds: Path | None = None):
         self.bus, self.rig, self.id = bus, rig, node_id
         self.rated, self.cpr = rated_torque_Nm, counts_per_rev
         #: the rig's sensors as the rig file describes them (sim/sensor_outputs.py)
@@ -61,7 +63,8 @@ class SimulatedDrive(PdoRules, can.Listener):
         #: a write callback (``_refuse_write``)
         self.node = canopen.LocalNode(node_id, import_od(str(eds or EDS_PATH), node_id))
         device_values(self.node.object_dictionary)
-        self.node.sdo.network = self.node.nmt.network = _Replies(self)
+        # replies go out through the drive's own bus, not a canopen Network
+        self.node.sdo.network = self.node.nmt.network = _Replies(self)  # type: ignore[assignment]
         self.node.add_write_callback(self._on_write)
         self.node.add_read_callback(self._on_read)
         self.od = DriveValues(self.node)
@@ -69,7 +72,7 @@ class SimulatedDrive(PdoRules, can.Listener):
         self.nmt = "PRE-OPERATIONAL"
         self.state = "switch on disabled"
         self.target = 0.0
-        self.host_seen = None  # time of the last host heartbeat (bus time)
+        self.host_seen: float | None = None  # time of the last host heartbeat (bus time)
         self.t = 0.0
         self.emcy: list[int] = []
         self.fault_reaction: int | None = None  # the 0x605E option of the latest fault
@@ -329,7 +332,7 @@ class SimulatedDrive(PdoRules, can.Listener):
 
         def release() -> None:
             with self.lock:
-                held, self._held = self._held, None
+                held, self._held = self._held or [], None
                 for key, data in held:
                     self.send_frame(key, data)
 

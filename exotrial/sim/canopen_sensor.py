@@ -16,6 +16,7 @@ import can
 import canopen
 from canopen.objectdictionary import import_od
 
+from .can_link import DeviceEnd
 from .canopen_slave import (
     ABORT,
     NMT_CODE,
@@ -28,13 +29,14 @@ from .canopen_slave import (
 
 
 class SimulatedSensorNode(PdoRules):
-    def __init__(self, bus: can.BusABC, node_id: int, eds: str | Path):
+    def __init__(self, bus: can.BusABC | DeviceEnd, node_id: int, eds: str | Path):
         from canopen.sdo.exceptions import SdoAbortedError
 
         self.bus, self.id = bus, node_id
         self.node = canopen.LocalNode(node_id, import_od(str(eds), node_id))
         device_values(self.node.object_dictionary)
-        self.node.sdo.network = self.node.nmt.network = _Replies(self)
+        # replies go out through this node's own bus, not a canopen Network
+        self.node.sdo.network = self.node.nmt.network = _Replies(self)  # type: ignore[assignment]
         self.od = DriveValues(self.node)
         self.nmt = "PRE-OPERATIONAL"
         self.inputs: dict[tuple[int, int], bytes] = {}

@@ -70,7 +70,7 @@ class DriveValues:
             finally:
                 self._written()
 
-        node.set_data = stored
+        node.set_data = stored  # type: ignore[method-assign]  # canopen has no write hook
 
     def __getitem__(self, key: tuple[int, int]) -> bytes:
         value = self._cache.get(key)
@@ -118,6 +118,9 @@ class PdoRules:
     LocalNode) and ``nmt`` (its NMT state)."""
 
     pdo_objects: tuple[int, ...] = (0x1400, 0x1600, 0x1800, 0x1A00, 0x1801, 0x1A01)
+    od: DriveValues
+    node: canopen.LocalNode
+    nmt: str
 
     def _u(self, index: int, sub: int, fmt: str = "<I") -> int:
         raw = self.od[(index, sub)]

@@ -16,6 +16,9 @@ from __future__ import annotations
 import functools
 import math
 
+from .rig import SimRig
+from .truth import PlantTruth
+
 #: a comfortable speed is at most this share of the person's top RMS speed (ours; the
 #: population's comfortable speeds sit at 0.28-0.45 of their top speeds but for the weakest,
 #: who reached 0.81; at 0.62 the task's 1.2x target is 0.75 of the top speed)
@@ -25,9 +28,6 @@ TOP_SHARE = 0.58
 @functools.lru_cache(maxsize=4096)
 def top_speed(params, seconds: float = 6.0, dt: float = 1e-3) -> float:
     """The person's top RMS knee speed, rad/s, sprinting all out with the leg alone."""
-    from .rig import SimRig
-    from .truth import PlantTruth
-
     rig = SimRig(PlantTruth(), params, dt, 1)
     rig.start_trial(coupled=False, sprint=True)
     rig.subject.p = rig.subject.base  # its own vigour, not one trial's

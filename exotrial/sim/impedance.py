@@ -36,7 +36,11 @@ def measure_impedance(freq_hz: float, I_c: float, model: DriveModel | None = Non
     w = 2 * math.pi * freq_hz
     n_settle = round(settle_cycles / freq_hz / dt)
     n = round(cycles / freq_hz / dt)
-    tau_p, vel, th, th_ref, ts = [], [], [], [], []
+    tau_p: list[float] = []
+    vel: list[float] = []
+    th_list: list[float] = []
+    ref_list: list[float] = []
+    ts: list[float] = []
     for k in range(n_settle + n):
         t = k * dt
         mech.th_h, mech.om_h = amplitude_rad * math.sin(w * t), amplitude_rad * w * math.cos(w * t)
@@ -46,11 +50,11 @@ def measure_impedance(freq_hz: float, I_c: float, model: DriveModel | None = Non
             ts.append(t)
             tau_p.append(mech.tau_b)
             vel.append(mech.om)
-            th.append(mech.th)
-            th_ref.append(ctl.adm.theta)
-    t = np.array(ts)
-    ref = np.exp(-1j * w * t)
+            th_list.append(mech.th)
+            ref_list.append(ctl.adm.theta)
+    t_arr = np.array(ts)
+    ref = np.exp(-1j * w * t_arr)
     Z = complex(np.dot(tau_p, ref) / np.dot(vel, ref))
-    th, th_ref = np.array(th), np.array(th_ref)
+    th, th_ref = np.array(th_list), np.array(ref_list)
     r2 = 1.0 - float(np.var(th - th_ref) / np.var(th))
     return Z, r2

@@ -86,12 +86,10 @@ from __future__ import annotations
 import math
 import random
 from dataclasses import replace
-from typing import TYPE_CHECKING
 
 from ..control.params import LegParams
-
-if TYPE_CHECKING:
-    from .subject import SubjectParams
+from .capacity import TOP_SHARE, top_speed
+from .person import SubjectParams, lognormal, truncated_normal
 
 G = 9.81
 #: the paper's subjects (§2.3): body mass and height, mean and s.d.
@@ -108,26 +106,11 @@ CC_SHARE = (0.5, 1.1)  # share of the damping lost to the exoskeleton that co-co
 LEARN_S = (2.0, 5.0)  # time constant of the internal model's learning, s of swinging
 TAU_C = (0.4, 0.9)  # time to contact at which the sprint gives way to tracking, s
 LEAD_SHARE = (0.15, 0.45)  # how much a lead over the target is corrected, share of a lag
-#: one sprint to the next (coefficients of variation): vigour, gap gain, when the sprint ends
-TRIAL_VIGOUR_CV, TRIAL_GAP_CV, TRIAL_TAU_C_CV = 0.16, 0.30, 0.50
-
-
-def _truncated_normal(r: random.Random, limit: float = 2.5) -> float:
-    while True:
-        z = r.gauss(0.0, 1.0)
-        if abs(z) <= limit:
-            return z
-
-
-def _lognormal(r: random.Random, cv: float) -> float:
-    """A factor of mean 1 and the given coefficient of variation."""
-    s = math.sqrt(math.log(1.0 + cv * cv))
-    return math.exp(s * _truncated_normal(r) - 0.5 * s * s)
 
 
 def body(r: random.Random) -> tuple[float, float]:
     """Body mass (kg) and height (m), jointly normal as the paper's subjects."""
-    z1, z2 = _truncated_normal(r), _truncated_normal(r)
+    z1, z2 = truncated_normal(r), truncated_normal(r)
     z_h = MASS_HEIGHT_R * z1 + math.sqrt(1.0 - MASS_HEIGHT_R**2) * z2
     return MASS_KG + MASS_SD * z1, HEIGHT_M + HEIGHT_SD * z_h
 
@@ -135,7 +118,7 @@ def body(r: random.Random) -> tuple[float, float]:
 def leg(r: random.Random, mass: float, height: float) -> LegParams:
     """Shank and foot about the knee from Winter's table, scaled by the person's own build."""
     m, length = LEG_MASS_SHARE * mass, LEG_LENGTH_SHARE * height
-    own = _lognormal(r, SEGMENT_CV)
+    own = lognormal(r, SEGMENT_CV)
     return LegParams(I_h=own * m * (LEG_GYRATION_KNEE * length) ** 2,
                      k_grav=own * m * G * LEG_COM * length,
                      b_h=r.uniform(0.2, 0.32), k_h=r.uniform(0.3, 0.8))
@@ -165,15 +148,13 @@ def draw(seed: int, spread: float = 1.0) -> SubjectParams:
     centres: a log-normal factor's coefficient of variation and a uniform range's half-width
     are multiplied by it. 1 is the population calibrated against the paper; a planner
     (exotrial-design --spread-scale) asks how its answer moves if people vary more."""
-    from .subject import SubjectParams
-
     r = random.Random(seed)
     mass, height = body(r)
-    strength = (mass / MASS_KG) ** (2.0 / 3.0) * _lognormal(r, STRENGTH_CV * spread)
+    strength = (mass / MASS_KG) ** (2.0 / 3.0) * lognormal(r, STRENGTH_CV * spread)
     cc = _widen(r, *COCONTRACTION_SCALE, spread)
     person = SubjectParams(
         leg=leg(r, mass, height),
-        a_max=3.0 * strength, a_brake=3.0 * strength * _lognormal(r, 0.10 * spread),
+        a_max=3.0 * strength, a_brake=3.0 * strength * lognormal(r, 0.10 * spread),
         Omega_comfort=r.uniform(1.6, 2.4), K_e=_widen(r, 0.6, 1.4, spread),
         visual_delay_s=r.uniform(0.12, 0.20),
         brake_threshold=r.uniform(*BRAKE_THRESHOLD),
@@ -190,19 +171,7 @@ def within_capacity(person: SubjectParams) -> SubjectParams:
     speed (sim/capacity.py). Strength and comfortable speed are drawn apart; a weak person
     who drew a brisk comfortable speed would otherwise swing comfortably near its limit and
     could never sprint to the task's 1.2x of it (issue 31: sim2204)."""
-    from .capacity import TOP_SHARE, top_speed
-
     most = TOP_SHARE * top_speed(person)
     if person.Omega_comfort <= most:
         return person
     return replace(person, Omega_comfort=most)
-
-
-def sprint(person: SubjectParams, r: random.Random) -> SubjectParams:
-    """The person as it runs one sprint trial: its vigour (``a_max``, ``a_brake``), how hard
-    it closes the gap (``K_e``) and when it eases off (``tau_c``) vary from one trial to the
-    next around its own (see the module docstring)."""
-    vigour = _lognormal(r, TRIAL_VIGOUR_CV)
-    return replace(person, a_max=person.a_max * vigour, a_brake=person.a_brake * vigour,
-                   K_e=person.K_e * _lognormal(r, TRIAL_GAP_CV),
-                   tau_c=person.tau_c * _lognormal(r, TRIAL_TAU_C_CV))

@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 
 from ..control.imu_geometry import axes_from_motion
+from ..control.params import LegParams
 from .noise import Gauss
 from .plant import Mechanics
 from .subject import Subject, SubjectParams
@@ -54,12 +55,14 @@ class SimRig:
     )
 
     name = "sim"
-    fault = None  # the simulated rig has no faults of its own (the CAN rig does)
+    fault: str | None = None  # the simulated rig has no faults of its own (the CAN rig does)
+    bus_load: dict = {}  # no bus
+    error_history: list[int] | None = None  # no drive dictionary
 
     def __init__(self, truth: PlantTruth, subject: SubjectParams | None, dt: float, seed: int):
         #: nobody on the rig (commissioning): the brace open, the arm free, no muscle torque
         self.nobody = subject is None
-        subject = subject or SubjectParams.draw(seed)
+        subject = subject or SubjectParams(leg=LegParams())  # nobody: never stepped
         self.truth, self.subject_params, self.dt, self.seed = truth, subject, dt, seed
         self.rng = Gauss(seed * 7919 + 1)
         # the simulated person acts at 250 Hz (a neural command every 4 ms, smoothed by 40 ms
@@ -161,6 +164,29 @@ class SimRig:
 
     def reset_fault(self) -> None:
         """The simulated rig has no faults of its own to clear."""
+
+    def drive_torque(self, commanded: float) -> float:
+        """A simulated drive delivers what it is told."""
+        return commanded
+
+    def came_up(self) -> dict:
+        """Nothing is configured at start-up: no drive, no dictionary, no bus."""
+        return {"drive_identity": {}, "eds": {}, "watchdog": {}, "sensors": {},
+                "sensor_nodes": {}, "bus": {}}
+
+    def host_loss(self) -> dict:
+        return {"ok": True, "not_applicable": "the simulated rig has no drive of its own: "
+                "its torque exists only while the loop ticks (check can_sim for the CAN path)"}
+
+    def reset_sensor_stats(self) -> None:
+        """Its sensors are not frames on a bus: nothing is counted."""
+
+    def sensor_summary(self) -> dict:
+        return {}
+
+    def close(self) -> None:
+        """No bus or port to release: the drive disabled."""
+        self.disable()
 
     def strap_off(self) -> None:
         """Fault injection: the ankle brace comes undone (nothing couples leg and arm)."""

@@ -50,7 +50,7 @@ Model (ours; the paper has none):
 
   A force-velocity factor, activation dynamics (40 ms) and signal-dependent motor noise act on
   the effort. Vigour, gap gain and ``tau_c`` vary from one sprint to the next
-  (:func:`.population.sprint`).
+  (:func:`.person.sprint`).
 * Amplitude: past a comfortable angle the subject stops pushing outward (people keep the foot
   clear of the chair and the knee short of full extension), so vigour must come partly from
   frequency, as in the paper (Figure 9).
@@ -99,11 +99,10 @@ from __future__ import annotations
 
 import math
 import random
-from dataclasses import dataclass
 
-from ..control.params import LegParams
-from . import population
+from . import person
 from .noise import Gauss
+from .person import SubjectParams  # noqa: F401 - read as subject.SubjectParams
 
 LEARN_FROM = 0.05  # (rad/s)²: the internal model learns once the leg swings
 I_HAT_MIN, I_HAT_MAX, B_HAT_MAX = 0.1, 3.0, 3.0  # bounds of the internal model
@@ -111,39 +110,6 @@ DRIVE_PER_DAMPING = math.pi / (2.0 * math.sqrt(2.0))  # RMS / mean |ω| of a sin
 CC_DRIVE_FULL = 0.5  # drive, as a share of a_max, at which the learnt co-contraction is all there
 DRIVE_LEAD = 0.5  # the drive's phase lead over the leg's velocity at full effort, rad
 PERCEIVE_EVERY = 10  # steps between updates of the slow percepts (braking shares, co-contraction)
-
-
-@dataclass(frozen=True)
-class SubjectParams:
-    leg: LegParams
-    a_max: float = 5.0  # largest swing effort, N·m
-    a_brake: float = 3.0  # largest braking effort, N·m
-    v_max: float = 14.0  # unloaded knee velocity, rad/s (force-velocity)
-    w: float = 0.3  # velocity scale of the rhythm generator, rad/s
-    Omega_comfort: float = 2.0  # preferred RMS velocity in free swing, rad/s
-    K_e: float = 1.0  # gap closing gain, 1/s: desired speed = Omega_ref + K_e e_x
-    K_p: float = 3.0  # effort per speed error, N·m per rad/s
-    K_i: float = 0.3  # integral effort gain, N·m per rad
-    visual_delay_s: float = 0.15
-    noise: float = 0.05  # relative motor noise
-    brake_threshold: float = 0.65  # braking share of muscle power that feels "hard to reverse"
-    A_comfort: float = 0.8  # beyond this angle (rad) the subject stops pushing outward
-    prop_tau_s: float = 0.5  # proprioceptive averaging of the felt RMS velocity, s
-    K_cc: float = 6.0  # knee stiffness added by full co-contraction, N·m/rad
-    B_cc: float = 0.8  # knee damping added by full co-contraction, N·m·s/rad
-    cc_share: float = 1.0  # share of the damping lost to the exoskeleton co-contraction restores
-    cc_s: float = 0.5  # time constant of co-contraction following its target, s
-    learn_s: float = 5.0  # time constant of the internal model's learning, s of swinging
-    tau_c: float = 0.6  # time to contact of the cursors at which the sprint gives way, s
-    lead_share: float = 1.0  # how much a lead over the target is corrected, share of a lag
-    mass_kg: float = 76.5  # the person's body mass and height (the leg was built from them)
-    height_m: float = 1.78
-
-    @staticmethod
-    def draw(seed: int, spread: float = 1.0) -> SubjectParams:
-        """One person of the simulated population from a seed (:mod:`.population`); ``spread``
-        widens its personal factors (population.WIDENED)."""
-        return population.draw(seed, spread)
 
 
 class Subject:
@@ -170,7 +136,7 @@ class Subject:
         """Begin a trial at rest: sprint (watch the cursors) or free swing (comfortable)."""
         self.sprint = sprint
         self.sprinting = sprint
-        self.p = population.sprint(self.base, self.trial_rng) if sprint else self.base
+        self.p = person.sprint(self.base, self.trial_rng) if sprint else self.base
         self.effort = self.integ = self.tau = self.noise_state = 0.0
         self.prop_ms = 0.0  # proprioceptive mean square velocity
         self.p_brake_all = self.p_total_all = 0.0

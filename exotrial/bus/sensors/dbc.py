@@ -18,6 +18,7 @@ import re
 import struct
 from collections.abc import Callable
 from pathlib import Path
+from typing import Literal
 
 import cantools
 from cantools.database import Database, Message, Signal
@@ -36,7 +37,9 @@ def load_dbc(path: Path, loc: tuple = ("can", "dbc")) -> Database:
     if not path.is_file():
         raise SensorFileError(f"{path}: no such DBC file", loc)
     try:
-        return cantools.database.load_file(str(path), database_format="dbc", strict=True)
+        db = cantools.database.load_file(str(path), database_format="dbc", strict=True)
+        assert isinstance(db, Database)  # database_format="dbc": a CAN database
+        return db
     except cantools.database.UnsupportedDatabaseFormatError as e:
         where = re.search(r"line (\d+), column (\d+)", str(e))
         at = f"{path}:{where.group(1)}:{where.group(2)}" if where else str(path)
@@ -106,7 +109,8 @@ def bit_field(sig: Signal, length_bytes: int) -> tuple[bool, int]:
 def compile_raw(sig: Signal, length_bytes: int) -> Callable[[bytes], int]:
     """The signal's raw integer from a payload of ``length_bytes``."""
     little, shift = bit_field(sig, length_bytes)
-    mask, n, order = (1 << sig.length) - 1, sig.length, "little" if little else "big"
+    mask, n = (1 << sig.length) - 1, sig.length
+    order: Literal["little", "big"] = "little" if little else "big"
     signed = sig.is_signed and not sig.is_float
     top, span = 1 << (n - 1), 1 << n
     from_bytes = int.from_bytes
@@ -138,9 +142,10 @@ def compile_signal(message: Message, sig: Signal) -> Callable[[bytes], float | N
             return raw(data) * scale + offset
     if not sig.multiplexer_ids:
         return value
-    mux = compile_raw(message.get_signal_by_name(sig.multiplexer_signal), message.length)
-    ids = frozenset(sig.multiplexer_ids)
+    assert sig.multiplexer_signal is not None  # cantools names the multiplexer of a muxed one
     parent = message.get_signal_by_name(sig.multiplexer_signal)
+    mux = compile_raw(parent, message.length)
+    ids = frozenset(sig.multiplexer_ids)
     outer = compile_signal(message, parent) if parent.multiplexer_ids else None
 
     def multiplexed(data: bytes) -> float | None:

@@ -7,10 +7,12 @@ its own sensor files before the hardware is wired.
 from __future__ import annotations
 
 import struct
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from canopen.objectdictionary import ObjectDictionary, ODVariable, import_od
+from cantools.database.can import Message, Signal
 
 from ..can_settings import PDO_MAX_BITS, CanSettings, canopen_ids
 from . import dbc as dbcs
@@ -41,8 +43,9 @@ class Channel:
 class SignalPlan:
     quantity: str
     name: str
-    message_signal: object  # the cantools Signal
-    value: object  # compiled decoder: payload -> DBC value or None (dbc.compile_signal)
+    message_signal: Signal
+    #: compiled decoder: payload -> DBC value or None (dbc.compile_signal)
+    value: Callable[[bytes], float | None]
     factor: float  # DBC unit -> SI
     scale: float
     offset: float
@@ -57,7 +60,7 @@ class MessagePlan:
     name: str
     key: int
     length: int
-    message: object  # cantools Message
+    message: Message
     group: str
     signals: list[SignalPlan] = field(default_factory=list)
     counter: tuple | None = None  # (raw decoder, modulus, signal name)
@@ -180,7 +183,7 @@ class _Builder:
         self.tpdo2: list[ObjectPlan] = []
         self.nodes: dict[int, NodePlan] = {}
         self.ports: dict[str, SerialPlan] = {}
-        self._dbs: dict[Path, object] = {}
+        self._dbs: dict[Path, dbcs.Database] = {}
         self.dbc_info: dict = {}
 
     # ---- CAN signals (DBC) -----------------------------------------------------------------

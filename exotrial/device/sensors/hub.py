@@ -14,13 +14,25 @@ from __future__ import annotations
 import struct
 import time
 from collections import Counter
-from typing import TYPE_CHECKING
+from collections.abc import Callable
+from typing import Protocol
 
 from ...bus.sensors.plan import MessagePlan, ObjectPlan, SensorPlan
+from ...bus.sensors.xbus import PacketReader
 from . import codegen
 
-if TYPE_CHECKING:
-    from .serial_feed import SerialFeed
+
+class SerialFeedLike(Protocol):
+    """What the hub asks of a serial feed (:class:`.serial_feed.SerialFeed`, which imports
+    the hub it commits to: the hub names only this)."""
+
+    at: int
+    due: int
+    reader: PacketReader
+
+    def poll(self, wait_s: float) -> None: ...
+
+    def close(self) -> None: ...
 
 
 class SensorHub:
@@ -37,19 +49,19 @@ class SensorHub:
         self.rejected: Counter = Counter()  # why values were not taken, for the check
         #: per feed (a frame, a PDO, a port): [frames, latency-to-SYNC sum, max] (the check)
         self.stats: dict[str, list] = {}
-        self.handlers: dict[int, object] = {}
+        self.handlers: dict[int, Callable[[bytes], None]] = {}
         self._arrived: dict[int, int] = {}
         self._streak: dict[int, int] = {}
         self.awaited: list[int] = []
         self._next: list[int] = []  # the frames the next cycle awaits
         self._last_counter: dict[int, int] = {}
-        self._pending = {g: [None, {}] for g in plan.groups}
+        self._pending: dict[str, list] = {g: [None, {}] for g in plan.groups}  # counter, got
         self._group_counter: dict[str, int | None] = dict.fromkeys(plan.groups)
         self._counted = {g: sum(1 for m in plan.messages.values() if m.group == g and m.counter)
                          for g in plan.groups}
         for key, m in plan.messages.items():
             self.handlers[key] = self._message(m)
-        self.serial: list[SerialFeed] = []
+        self.serial: list[SerialFeedLike] = []  # serial_feed.SerialFeed: each commits here
 
     # ---- the tick's bookkeeping ------------------------------------------------------------
     def begin_cycle(self) -> None:
@@ -232,7 +244,7 @@ class SensorHub:
                     continue
                 if raw != last.get(i):
                     last[i], changed[i] = raw, c
-                elif stuck[i] is not None and c - changed[i] >= stuck[i]:
+                elif (limit := stuck[i]) is not None and c - changed[i] >= limit:
                     self.rejected[f"{o.quantity}: unchanged for {o.stuck_ms:.0f} ms"] += 1
                     continue
                 values.append((o.quantity, raw * o.scale + o.offset))

@@ -88,10 +88,11 @@ class SerialFeed:
                         p = parse_mtdata2(data)
                         layout = layout_of(data)
                     except ValueError:
-                        p = MALFORMED
+                        self._put(MALFORMED)
+                        continue
                 self._put(p)
 
-    def _put(self, item) -> None:
+    def _put(self, item: dict | str | OSError) -> None:
         self._queue.append(item)
         self._arrived.set()
 

@@ -15,15 +15,15 @@ import math
 
 import numpy as np
 
+from ..channels import CHANNELS
 from ..control.controller import Controller
 from ..control.design import Design
-from ..device import safety as sf
-from ..device.trial import CHANNELS, TrialLoop
+from ..kernel import controller as kc
+from ..kernel import loop as kl
+from ..kernel import world as kw
+from ..kernel.controller import CompiledController
 from ..sim import rig as sim_rig
-from . import controller as kc
-from . import loop as kl
-from . import world as kw
-from .controller import CompiledController
+from .trial import TrialLoop
 
 _SUBJECT_PARAMS = ("a_max", "a_brake", "v_max", "w", "Omega_comfort", "K_e", "K_p", "K_i",
                    "noise", "brake_threshold", "A_comfort", "prop_tau_s", "K_cc", "B_cc",
@@ -33,11 +33,6 @@ _SUBJECT_STATE = ("effort", "integ", "tau", "noise_state", "prop_ms", "p_brake_a
                   "_tick", "cocontraction", "sprint", "I_hat", "b_hat", "omega_prev",
                   "total_prev", "sprinting")
 _MECH_STATE = ("th_m", "om_m", "th", "om", "th_h", "om_h", "acc", "acc_h", "tau_s", "tau_b")
-_TRIP_VALUES = {sf.NONFINITE: ("tau", "theta", "omega", "tau_s"), sf.VELOCITY: ("omega",),
-                sf.SENSOR: ("tau_s", "theta"), sf.ANGLE_HARD: ("theta",),
-                sf.STALE: ("tau", "unchanged_s"), sf.ENERGY: ("energy_J",),
-                sf.OSCILLATION: ("rms_Nm",), sf.SENSOR_IMPLAUSIBLE: ("imu_err", "torque_err"),
-                sf.SENSOR_STALE: ("torque_age_ms", "imu_age_ms")}
 #: noise values one tick may draw at most: the rig's (torque + IMU + gyro), the subject's (1)
 _DRAWS_PER_TICK = 3
 
@@ -55,7 +50,10 @@ class FastTrial:
     """One trial's state as arrays, and the compiled run of its ticks."""
 
     def __init__(self, loop: TrialLoop):
-        self.loop = loop
+        assert isinstance(loop.rig, sim_rig.SimRig), "the compiled loop runs the simulated rig"
+        self.loop, self.rig = loop, loop.rig
+        self.c: np.ndarray
+        self.lp: np.ndarray
         self.out = np.zeros((loop.n, len(CHANNELS)))
         self.sensed = np.zeros(4)
         self.push()
@@ -90,7 +88,7 @@ class FastTrial:
         (see :func:`~exotrial.kernel.loop.run`)."""
         k0, until = self.k, min(until, self.loop.n)  # never past the trial's rows
         n = max(0, until - k0)
-        rng, srng = self.loop.rig.rng, self.loop.rig.subject.rng
+        rng, srng = self.rig.rng, self.rig.subject.rng
         g_buf, g_i = rng.block(_DRAWS_PER_TICK * n + 3)
         gs_buf, gs_i = srng.block(n // sim_rig.SUBJECT_EVERY + 2)
         kl.run(until, stop_every, self.L, self.sw, self.swk, self.c, self.lp, self.m, self.r,
@@ -103,8 +101,8 @@ class FastTrial:
     # ---- objects -> arrays ---------------------------------------------------------------
     def push(self) -> None:
         """Copy every object's state into the arrays (at attach, after a command)."""
-        loop = self.loop
-        rig, ctl = loop.rig, loop.ctl
+        loop, rig = self.loop, self.rig
+        ctl = loop.ctl
         if isinstance(ctl, CompiledController):
             self.c, self.lp = ctl.c, ctl.lp  # its own state: shared, not copied
         else:
@@ -112,8 +110,9 @@ class FastTrial:
         self.m = _mech_array(rig.mech)
         self.r = _rig_array(rig)
         self.s, self.vis = _subject_arrays(rig.subject)
-        self.f, self.ebuf = _safety_arrays(loop.safety)
-        self.p, self.plp = _plausibility_arrays(loop.plausibility)
+        # the safety's and the plausibility's own state: shared, not copied (one source)
+        self.f, self.ebuf = loop.safety.f, loop.safety.ebuf
+        self.p, self.plp = loop.plausibility.p, loop.plausibility.plp
         self.ts, self.tbuf = _task_arrays(loop.task)
         self.L = np.array([loop.dt, loop.n, loop.k, loop.t, loop.I_c, loop.theta_imu,
                            loop.spec.coupled, loop.spec.tau_offset, loop.spec.imu_bias,
@@ -124,15 +123,12 @@ class FastTrial:
     # ---- arrays -> objects ---------------------------------------------------------------
     def pull(self) -> None:
         """Write the arrays' state back into the objects (before a command, at the end)."""
-        loop = self.loop
-        rig, L = loop.rig, self.L
+        loop, rig, L = self.loop, self.rig, self.L
         if not isinstance(loop.ctl, CompiledController):
             kc.unpack(self.c, self.lp, loop.ctl)
         _set(rig.mech, _MECH_STATE, self.m[kw.TH_M:kw.TAU_B + 1])
         _pull_rig(self.r, rig)
         _pull_subject(self.s, self.vis, rig.subject)
-        self._pull_safety(loop.safety)
-        _pull_plausibility(self.p, self.plp, loop.plausibility)
         _pull_task(self.ts, self.tbuf, loop.task)
         loop.k, loop.t, loop.I_c = int(L[kl.L_K]), float(L[kl.L_T]), float(L[kl.L_IC])
         loop.theta_imu = float(L[kl.L_THIMU])
@@ -145,52 +141,9 @@ class FastTrial:
         del loop._switch[:done]
         self.sw, self.swk, L[kl.L_SW] = self.sw[done:], self.swk[done:], 0.0
 
-    def _pull_safety(self, sa: sf.Safety) -> None:
-        f = self.f
-        sa.flags, sa.hold_zero = int(f[kl.FLAGS]), bool(f[kl.HOLD_ZERO])
-        sa._e_buf[:] = self.ebuf.tolist()
-        sa._e_i, sa._e_sum, sa._lp = int(f[kl.E_I]), float(f[kl.E_SUM]), float(f[kl.LP_S])
-        sa._osc_ms, sa.peak_energy_J = float(f[kl.OSC_MS]), float(f[kl.PEAK_E])
-        sa.peak_osc_Nm, sa._last_theta = float(f[kl.PEAK_OSC]), float(f[kl.LAST_THETA])
-        sa._same_s = float(f[kl.SAME_S])
-        code = int(f[kl.TRIP_CODE])
-        if code and sa.tripped is None:
-            names = _TRIP_VALUES.get(code, ())
-            sa.tripped = sf.Trip(code, float(f[kl.TRIP_T]),
-                                 {n: float(f[kl.TV0 + i]) for i, n in enumerate(names)})
-            sa.tripped.detail = _trip_detail(code, f, self.loop.dt)
-
     def hold_zero(self) -> None:
         """A controlled end: torque 0 from the next tick on (:attr:`Safety.hold_zero`)."""
         self.f[kl.HOLD_ZERO] = 1.0
-
-
-def _safety_arrays(sa: sf.Safety) -> tuple[np.ndarray, np.ndarray]:
-    lim, tr = sa.lim, sa.tripped
-    f = np.array([lim.torque_limit, lim.angle_min, lim.angle_max, lim.velocity_limit,
-                  lim.energy_budget_J, lim.osc_rms_Nm, lim.stale_s, lim.stale_torque_Nm,
-                  lim.hard_margin_rad, sa._a, sa._k_osc, lim.torque_max_age_s,
-                  lim.imu_max_age_s, lim.imu_disagree_max, lim.torque_disagree_max,
-                  lim.plausible_for_s, tr.code if tr else 0.0, tr.t if tr else 0.0,
-                  0.0, 0.0, 0.0, 0.0, 0.0, sa.flags, sa.hold_zero, sa._e_i, sa._e_sum,
-                  sa._lp, sa._osc_ms, sa.peak_energy_J, sa.peak_osc_Nm, sa._last_theta,
-                  sa._same_s])
-    return f, np.array(sa._e_buf)
-
-
-def _trip_detail(code: int, f: np.ndarray, dt: float) -> str:
-    """The words the plain loop gives these trips (device/trial.py, device/plausibility.py)."""
-    which, a_enc = f[kl.TV2], f[kl.TV3]
-    if code == sf.SENSOR_IMPLAUSIBLE and which == 1.0:
-        return (f"IMU {f[kl.TV0] + a_enc:+.1f} rad/s² against the encoder's "
-                f"{a_enc:+.1f} for {f[kl.TV4] * dt * 1e3:.0f} ms")
-    if code == sf.SENSOR_IMPLAUSIBLE:
-        return (f"torque sensor {f[kl.TV1]:+.2f} N·m off the drive model's prediction "
-                f"for {f[kl.TV4] * dt * 1e3:.0f} ms")
-    if code == sf.SENSOR_STALE:
-        name = "torque sensor" if which == 1.0 else "IMU"
-        return f"{name}: no new value for {a_enc * 1e3:.1f} ms"
-    return ""
 
 
 def _set(obj, names: tuple[str, ...], values: np.ndarray) -> None:
@@ -241,22 +194,6 @@ def _pull_subject(s: np.ndarray, vis: np.ndarray, subject) -> None:
     subject._vis = [tuple(x) for x in vis.tolist()]
 
 
-def _plausibility_arrays(pl) -> tuple[np.ndarray, np.ndarray]:
-    p = np.array([pl.dt, pl.J_d, pl.b_m, *pl._th, *pl._prev, *pl._over, pl.peak_imu,
-                  pl.peak_torque, pl.imu_err, pl.torque_err])
-    return p, np.array([kc.lowpass_array(lp) for lp in pl._lp])
-
-
-def _pull_plausibility(p: np.ndarray, plp: np.ndarray, pl) -> None:
-    pl._th = [float(p[kl.P_TH2]), float(p[kl.P_TH1])]
-    pl._prev = (float(p[kl.P_PREV_S]), float(p[kl.P_PREV_C]))
-    pl._over = [int(p[kl.P_OVER_IMU]), int(p[kl.P_OVER_TQ])]
-    pl.peak_imu, pl.peak_torque = float(p[kl.P_PEAK_IMU]), float(p[kl.P_PEAK_TQ])
-    pl.imu_err, pl.torque_err = float(p[kl.P_IMU_ERR]), float(p[kl.P_TQ_ERR])
-    for lp, a in zip(pl._lp, plp, strict=True):
-        kc.unpack_lowpass(a, lp)
-
-
 def _task_arrays(task) -> tuple[np.ndarray, np.ndarray]:
     ts = np.array([task.dt, task.Omega_ref, task._n, task._i, task._sumsq, task._k, task.t,
                    task.Omega_h, task.x_ref, task.x_h, task.e_x,
@@ -281,24 +218,40 @@ def warm_up(d: Design | None = None) -> None:
     the disk cache, or compiles them the first time); ``d``: the controller design to use
     (without one, a placeholder: no design libraries are imported)."""
     from ..control.params import ControllerParams, DriveModel
-    from ..device.safety import Safety, SafetyLimits
-    from ..device.trial import TrialSpec
-    from ..sim.subject import SubjectParams
+    from ..sim import population
     from ..sim.truth import PlantTruth
+    from ..trips import OPERATOR
+    from .safety import Safety, SafetyLimits
+    from .trial import TrialSpec
 
     if d is None:  # any numbers will do: only the types reach the compiled code
         one = ((1.0, 0.0, 0.0, 1.0, 0.0, 0.0),)
         d = Design(K=(0.0, 0.0, 0.0), A=(1.0, 1e-3, 1.0), Bu=(0.0, 0.0), M=(0.0, 0.0), sos=one,
                    J_d=1.0, b_m=0.0, closed_loop_poles_hz=(), check_sos=one)
     ctl = CompiledController(DriveModel(), ControllerParams(), d=d)
-    rig = sim_rig.SimRig(PlantTruth(), SubjectParams.draw(0), 1e-3, 0)
+    rig = sim_rig.SimRig(PlantTruth(), population.draw(0), 1e-3, 0)
     for coupled in (True, False):
         spec = TrialSpec(0.02, coupled, True, ((0.0, -0.1), (0.01, 0.0)), 2.0, 1.0)
         loop = TrialLoop(spec, rig, ctl, Safety(SafetyLimits(), 1e-3), 1e-3)
         fast = FastTrial(loop)
         fast.run(loop.n)
         fast.pull()
+        # the real rig's path: the same compiled checks, called from Python each tick
+        plain = TrialLoop(spec, rig, ctl, Safety(SafetyLimits(), 1e-3), 1e-3)
+        plain.tick()
+        plain.safety.trip(OPERATOR, plain.t)
     ctl.step(None, 0.0, 0.0)
     ctl.correct(0.0)
     ctl.predict(0.0, 0.0)
     ctl.resync()
+
+
+def warm(d: Design | None = None) -> float:
+    """Load (or, the first time, compile) every kernel by running each once on a throwaway
+    trial; returns the seconds it took. Called when a worker starts, before it says ready.
+    ``d``: a controller design to use (without one, a placeholder)."""
+    import time
+
+    t0 = time.perf_counter()
+    warm_up(d)
+    return time.perf_counter() - t0
