@@ -299,10 +299,11 @@ def test_an_edit_to_a_constant_the_kernels_compile_in_changes_their_folder(monke
 
     here = Path(cache.__file__).parent
     imported = {m.replace(".", "/") + ".py" for f in here.glob("*.py")
-                for m in re.findall(r"^from \.\.(\w+\.\w+) import", f.read_text(), re.M)}
+                for m in re.findall(r"^from \.\.([\w.]+) import", f.read_text(), re.M)}
     hashed = {str(p.relative_to(here.parent)) for p in cache._CONSTANTS_FROM}
-    assert imported - {"control/controller.py", "control/design.py", "control/params.py",
-                       "device/trial.py"} <= hashed  # classes, not compiled-in constants
+    assert imported - {"control/controller.py", "control/design.py",
+                       "control/params.py"} <= hashed  # classes, not compiled-in constants
+    assert {"trips.py", "channels.py"} <= imported  # the leaves the kernels compile in
     assert all(p.exists() for p in cache._CONSTANTS_FROM)
     consts = tmp_path / "subject.py"
     consts.write_text("LEARN_FROM = 0.05\n")

@@ -11,8 +11,9 @@ from pathlib import Path
 
 _HERE = Path(__file__).resolve().parent
 #: modules whose constants the kernels compile in: an edit there must not load a stale kernel
-_CONSTANTS_FROM = tuple(_HERE.parent / f for f in ("control/admittance.py", "device/safety.py",
-                                                   "sim/plant.py", "sim/subject.py"))
+_CONSTANTS_FROM = tuple(_HERE.parent / f for f in ("control/admittance.py", "trips.py",
+                                                   "channels.py", "sim/plant.py",
+                                                   "sim/subject.py"))
 FIRST_COMPILE_S = 20  # what compiling them takes, the first time on a machine (2-core VM: ~17 s)
 
 
