@@ -314,29 +314,38 @@ def test_an_edit_to_a_constant_the_kernels_compile_in_changes_their_folder(monke
     assert cache.cache_dir.__wrapped__() != before
 
 
-_INTERPRETED = """
-import sys
+#: the plain loop (the real rig's path) on two trials: the default limits, then a velocity limit
+#: a sprint crosses; run here compiled and in a subprocess with numba's JIT off
+_PLAIN_RUN = """
 import numpy as np
 from exotrial.control.controller import Controller
 from exotrial.control.params import ControllerParams, DriveModel
 from exotrial.device.safety import Safety, SafetyLimits
 from exotrial.device.trial import TrialLoop, TrialSpec
-from exotrial.kernel import loop as kl
 from exotrial.sim import population
 from exotrial.sim.rig import SimRig
 from exotrial.sim.truth import PlantTruth
 
+
+def plain_run():
+    rows, trips = [], []
+    for v_lim in (12.0, 2.0):
+        spec = TrialSpec(4.0, True, True, ((0.0, -0.14),), 2.4, 1.0)
+        rig = SimRig(PlantTruth(), population.draw(4), 1e-3, 4)
+        loop = TrialLoop(spec, rig, Controller(DriveModel(), ControllerParams()),
+                         Safety(SafetyLimits(velocity_limit=v_lim), 1e-3), 1e-3)
+        while not loop.done and loop.safety.tripped is None:
+            rows.append(loop.tick())
+        trips.append(str(loop.safety.tripped))
+    return np.array(rows), trips
+"""
+_INTERPRETED = _PLAIN_RUN + """
+import sys
+from exotrial.kernel import loop as kl
+
 assert not hasattr(kl.safety_check, "py_func"), "numba is compiling: NUMBA_DISABLE_JIT unset"
-rows, trips = [], []
-for v_lim in (12.0, 2.0):  # the default limits, then a velocity limit a sprint crosses
-    spec = TrialSpec(4.0, True, True, ((0.0, -0.14),), 2.4, 1.0)
-    rig = SimRig(PlantTruth(), population.draw(4), 1e-3, 4)
-    loop = TrialLoop(spec, rig, Controller(DriveModel(), ControllerParams()),
-                     Safety(SafetyLimits(velocity_limit=v_lim), 1e-3), 1e-3)
-    while not loop.done and loop.safety.tripped is None:
-        rows.append(loop.tick())
-    trips.append(str(loop.safety.tripped))
-np.save(sys.argv[1], np.array(rows))
+rows, trips = plain_run()
+np.save(sys.argv[1], rows)
 print("|".join(trips))
 """
 
@@ -354,15 +363,9 @@ def test_the_real_rigs_checks_are_the_compiled_functions_and_equal_them_interpre
     env = {**os.environ, "NUMBA_DISABLE_JIT": "1"}
     run = subprocess.run([sys.executable, "-c", _INTERPRETED, str(out)], env=env,
                          capture_output=True, text=True, timeout=300, check=True)
-    rows, trips = [], []
-    for v_lim in (12.0, 2.0):
-        spec = TrialSpec(4.0, True, True, ((0.0, -0.14),), 2.4, 1.0)
-        rig = SimRig(PlantTruth(), population.draw(4), 1e-3, 4)
-        loop = TrialLoop(spec, rig, Controller(DriveModel(), ControllerParams()),
-                         Safety(SafetyLimits(velocity_limit=v_lim), 1e-3), 1e-3)
-        while not loop.done and loop.safety.tripped is None:
-            rows.append(loop.tick())
-        trips.append(str(loop.safety.tripped))
+    ns: dict = {}
+    exec(_PLAIN_RUN, ns)  # the same code, here with numba compiling
+    rows, trips = ns["plain_run"]()
     assert "velocity limit" in trips[1] and trips[0] == "None"
     assert run.stdout.strip() == "|".join(trips)
-    assert np.array_equal(np.load(out), np.array(rows), equal_nan=True)
+    assert np.array_equal(np.load(out), rows, equal_nan=True)
