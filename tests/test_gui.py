@@ -364,8 +364,10 @@ def test_a_one_sample_torque_spike_is_a_pixel_columns_extreme_on_screen(fast, qt
     rows[7777, CH["tau_s"]] = 15.0
     bridge._on_rows(rows)
     win.resize(1280, 800)
-    win.refresh()
-    win.refresh()  # both plot groups (each is drawn on alternate frames)
+    from exotrial.gui.operator import PLOTS, PLOTS_PER_FRAME
+
+    for _ in range(-(-len(PLOTS) // PLOTS_PER_FRAME)):  # every plot (they take turns)
+        win.refresh()
     qtbot.wait(50)
     img = win.plots.grab().toImage()
     vb = win.plot_items[-1].vb  # τ_s, τ_cmd
@@ -404,3 +406,23 @@ def test_a_sprint_trial_without_t_c_says_target_not_caught(fast):
                                                     data)
     win.overview.trial_ended(res, data)
     assert f"target not caught:</b> trial {plan.seq + 1}" in win.overview.values.text()
+
+
+def test_the_subject_display_fits_a_long_instruction_on_a_wide_screen(qtbot):
+    """The longest instruction on a 16:9 display: whole, inside 90 % of the width (at an
+    eighth of the height it ran off both edges, "Swing" read as "g")."""
+    from exotrial.gui.subject_view import SubjectView
+
+    view = SubjectView()
+    qtbot.addWidget(view)
+    view.resize(960, 540)
+    view.show()
+    view.show_message("Swing at a comfortable rhythm")
+    qtbot.wait(20)
+    img = view.grab().toImage()
+
+    def lit(x: int) -> bool:  # any near-white pixel in the column
+        return any(img.pixelColor(x, y).lightness() > 200 for y in range(0, 540, 2))
+
+    assert any(lit(x) for x in range(430, 530))  # the text is there
+    assert not any(lit(x) for x in (*range(0, 40), *range(920, 960)))  # and inside the margins

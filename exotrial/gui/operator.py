@@ -47,11 +47,11 @@ PLOTS = (("theta", "θ (rad)", (-1.6, 1.6)), ("Omega_h", "Ω_h (rad/s)", (0, 6))
          ("e_x", "e_x (rad)", (-4, 4)), ("I_c", "I_c (kg·m²)", (-0.25, 0.05)),
          ("tau", "τ_s, τ_cmd (N·m)", (-20, 20)))  # fixed ranges: static axes redraw cheaply
 PLOT_RANGE_S = 15.0  # the plots' time axis until a trial sets its own
-#: the operator's plots are redrawn every other frame (30 fps: a person reading a trace needs
-#: no more), the subject display every frame: a frame that redraws the plots costs ~12 ms
-#: here offscreen (the whole plot view repaints, whichever curves changed: redrawing half of
-#: them each frame cost as much), one that does not ~2 ms
-PLOT_EVERY = 2
+#: the operator's plots take turns: each frame redraws one of them (each at 12 fps, as fast as
+#: a person reads a trace), the subject display every frame. Measured offscreen (bench/gui.py,
+#: 2026-12-17): redrawing all five in one frame cost 11 ms median, 22 ms p99 (the view
+#: repaints their union); one, ~1.5 ms, since only its own rectangle repaints
+PLOTS_PER_FRAME = 1
 #: action, button text with its Alt mnemonic (an operator's hands stay on the keyboard)
 CONTROLS = (("start_next", "&Start next"), ("pause", "&Pause"), ("resume", "Res&ume"),
             ("abort", "&Abort trial"), ("repeat", "Re&peat trial"), ("skip", "S&kip"),
@@ -283,18 +283,17 @@ class OperatorWindow(QMainWindow):
         if busy != self._was_busy:  # the trial thread ended after its last event: Start
             self._was_busy = busy   # next comes back now, not at the next event
             self.update_controls()
-        plot_frame = self._frame % PLOT_EVERY == 0
-        # the whole buffer only where plots are drawn; the cursors need the newest row alone
-        data = self.bridge.snapshot() if plot_frame else self.bridge.latest()
+        data = self.bridge.snapshot()
         if len(data):
-            if plot_frame:
-                self._plot(data)
+            first = self._frame * PLOTS_PER_FRAME % len(PLOTS)
+            self._plot(data, [(first + i) % len(PLOTS) for i in range(PLOTS_PER_FRAME)])
+            if first == 0:
                 p = data[-min(len(data), 1000):, CH["period"]]
                 self.status["period_ms"] = float(np.median(p) * 1e3)
                 self.status["jitter_us"] = float(np.std(p) * 1e6)
                 self.status["late"] = int(np.count_nonzero(p > 1.5e-3))
             last = data[-1]
-            if self.runner.Omega_ref:
+            if self.runner.Omega_ref and self.runner.Omega_ref != self.ref_line.value():
                 self.ref_line.setValue(self.runner.Omega_ref)
             if self.runner.state is State.RUNNING and self.bridge.busy:
                 plan = self.runner._running
@@ -306,13 +305,16 @@ class OperatorWindow(QMainWindow):
         if self._frame % 12 == 0:  # 5 Hz is as fast as anyone reads a status panel
             self._render_status()
 
-    def _plot(self, data: np.ndarray) -> None:
-        """Each pixel column's min and max of its samples: a 1 ms spike stays on screen (a
-        stride of every 16th sample could drop it), ~2 points a column to draw."""
+    def _plot(self, data: np.ndarray, which: list[int]) -> None:
+        """The plots ``which`` (indices into PLOTS): each pixel column's min and max of its
+        samples, so a 1 ms spike stays on screen (a stride of every 16th sample could drop
+        it), ~2 points a column to draw."""
         columns = max(50, int(self.plot_items[0].vb.width()))
         t, rows = peak_columns(data, columns, PLOT_RANGE_S)
-        for key in ("theta", "Omega_h", "e_x", "I_c", "tau_s", "tau_cmd"):
-            self.curves[key].setData(t, rows[:, CH[key]])
+        for i in which:
+            key = PLOTS[i][0]
+            for name in ("tau_s", "tau_cmd") if key == "tau" else (key,):
+                self.curves[name].setData(t, rows[:, CH[name]])
 
     def _render_status(self) -> None:
         s, r = self.status, self.runner

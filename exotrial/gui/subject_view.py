@@ -15,8 +15,17 @@ import time
 from typing import TYPE_CHECKING
 
 import numpy as np
-from PySide6.QtCore import QRectF, Qt
-from PySide6.QtGui import QColor, QFont, QGuiApplication, QOpenGLContext, QPainter, QPen
+from PySide6.QtCore import QPointF, QRectF, Qt
+from PySide6.QtGui import (
+    QColor,
+    QFont,
+    QFontMetricsF,
+    QGuiApplication,
+    QOpenGLContext,
+    QPainter,
+    QPen,
+    QStaticText,
+)
 from PySide6.QtOpenGLWidgets import QOpenGLWidget
 from PySide6.QtWidgets import QWidget
 
@@ -78,6 +87,8 @@ class _Field(_Widget):
         self.setMinimumSize(320, 180)  # beside the operator window on a small screen
         self.x_ref = self.x_h = 0.0
         self.message = "Please wait"
+        #: the message laid out once, drawn each frame: (text, (w, h), QStaticText, QFont)
+        self._text: tuple[str, tuple[int, int], QStaticText, QFont] | None = None
         self.running = False
         self.frame_clock = FrameClock()
 
@@ -110,8 +121,17 @@ class _Field(_Widget):
         w, h = self.width(), self.height()
         if not self.running:
             p.setPen(QColor("white"))
-            p.setFont(QFont("Sans", max(18, h // 8)))
-            p.drawText(self.rect(), Qt.AlignmentFlag.AlignCenter, self.message)
+            if self._text is None or self._text[:2] != (self.message, (w, h)):
+                # laid out once per message and size: drawText laid the glyphs out again
+                # every frame (1.2 ms of a 60 fps frame offscreen, bench/gui.py)
+                font = _fitting_font(self.message, w, h)
+                static = QStaticText(self.message)
+                static.prepare(p.transform(), font)
+                self._text = (self.message, (w, h), static, font)
+            static, font = self._text[2], self._text[3]
+            p.setFont(font)
+            box = static.size()
+            p.drawStaticText(QPointF((w - box.width()) / 2, (h - box.height()) / 2), static)
             return
         left = max(0.0, max(self.x_ref, self.x_h) - 0.75 * FIELD_RAD)
         scale = w / FIELD_RAD
@@ -129,6 +149,16 @@ class _Field(_Widget):
         p.setPen(Qt.PenStyle.NoPen)
         p.setBrush(color)
         p.drawEllipse(QRectF(x - 18, y - 18, 36, 36))
+
+
+def _fitting_font(text: str, w: int, h: int) -> QFont:
+    """An eighth of the display's height, smaller where the message would not fit 90 % of
+    its width (a long instruction on a 16:9 screen was cut at both ends)."""
+    font = QFont("Sans", max(12, h // 8))
+    wide = QFontMetricsF(font).horizontalAdvance(text)
+    if wide > 0.9 * w:
+        font.setPointSizeF(max(12.0, font.pointSizeF() * 0.9 * w / wide))
+    return font
 
 
 class SubjectView(_Field, QWidget):
