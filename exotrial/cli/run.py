@@ -47,6 +47,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 from ..device.limits import SafetyLimits  # noqa: E402 - light (a dataclass)
+from ..session.events import RunnerEvent  # noqa: E402 - light (an enum)
 
 
 def check(files: list[str]) -> int:
@@ -142,7 +143,7 @@ def progress(runner, label: str = "", bar: Progress | None = None) -> Progress:
     bar = bar or Progress(total - runner.next_index, "trial", label)
 
     def on(what: str, info: dict) -> None:
-        if what == "trial_ended":
+        if what == RunnerEvent.TRIAL_ENDED:
             t_c = "-" if info["t_c"] is None else f"{info['t_c']:.2f} s"
             bar.step(f"{label}{info['done']:>3}/{total} {info['plan']:<16} t_c={t_c:<8} "
                      f"{info['outcome']}")

@@ -19,6 +19,7 @@ from dataclasses import asdict, replace
 
 import numpy as np
 
+from .messages import Command, Event
 from .ring import SampleRing
 from .start import start_early, worker_context
 from .trial import CHANNELS, TrialSpec
@@ -68,7 +69,7 @@ class DeviceClient:
         self._reader.start()
         self._hb = threading.Thread(target=self._heartbeat, daemon=True)
         try:
-            what, info = self.wait_for("ready", timeout=60)
+            what, info = self.wait_for(Event.READY, timeout=60)
         except (WorkerDied, RigUnreachable):
             self._alive = False
             self.proc.join(timeout=1)
@@ -81,12 +82,12 @@ class DeviceClient:
     def _heartbeat(self) -> None:
         while self._alive:
             try:
-                self.send("heartbeat")
+                self.send(Command.HEARTBEAT)
             except WorkerDied:
                 return  # the session side finds out on its next read
             time.sleep(0.1)
 
-    def send(self, cmd: str, arg=None) -> None:
+    def send(self, cmd: Command, arg=None) -> None:
         with self._lock:
             try:
                 self.conn.send((cmd, arg))
@@ -101,15 +102,15 @@ class DeviceClient:
                 what, info = self.conn.recv()
             except (EOFError, OSError) as e:
                 self._closed = str(e) or type(e).__name__
-                self._inbox.put(("_closed", {}))
+                self._inbox.put((Event.CLOSED, {}))
                 return
-            if what == "idle":
+            if what == Event.IDLE:
                 self.idle_status = info
-            between_trials = what == "idle" or (what == "fault" and info.get("idle"))
+            between_trials = what == Event.IDLE or (what == Event.FAULT and info.get("idle"))
             callback = self.on_idle
             if between_trials and callback is not None:
                 callback(what, info)
-            elif what not in ("idle", "heartbeat"):
+            elif what not in (Event.IDLE, Event.HEARTBEAT):
                 self._inbox.put((what, info))
 
     def poll_events(self, timeout: float = 0.0) -> list[tuple[str, dict]]:
@@ -129,13 +130,13 @@ class DeviceClient:
             raise WorkerDied(f"device worker exited (code {self.proc.exitcode})")
         return out
 
-    def wait_for(self, what: str, timeout: float) -> tuple[str, dict]:
+    def wait_for(self, what: Event, timeout: float) -> tuple[str, dict]:
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
             for ev in self.poll_events(0.05):
                 if ev[0] == what:
                     return ev
-                if ev[0] == "failed":  # the worker could not bring the rig up
+                if ev[0] == Event.FAILED:  # the worker could not bring the rig up
                     raise RigUnreachable(ev[1]["reason"])
                 self.events.append(ev)
         raise WorkerDied(f"device worker did not answer '{what}' within {timeout} s")
@@ -144,8 +145,8 @@ class DeviceClient:
                   calibrating: bool = False) -> tuple[np.ndarray, dict]:
         """Run one trial; stream samples to ``on_samples``; return (all samples, end info)."""
         if calibrating:
-            self.send("calibrating", True)
-        self.send("start_trial", asdict(spec))
+            self.send(Command.CALIBRATING, True)
+        self.send(Command.START_TRIAL, asdict(spec))
         chunks, missed, warned = [], 0, False
         last_heard = time.monotonic()
         while True:
@@ -160,9 +161,9 @@ class DeviceClient:
                 last_heard, warned = time.monotonic(), False
                 if on_event:
                     on_event(what, info)
-                if what == "refused":
+                if what == Event.REFUSED:
                     raise TrialRefused(info["reason"])
-                if what == "trial_ended":
+                if what == Event.TRIAL_ENDED:
                     rows, m = self.ring.take()
                     missed += m
                     if len(rows):
@@ -175,24 +176,24 @@ class DeviceClient:
             silent = time.monotonic() - last_heard
             if silent > CLIENT_TIMEOUT_S and on_event and not warned:
                 warned = True
-                on_event("worker_silent", {"silent_s": silent})
+                on_event(Event.WORKER_SILENT, {"silent_s": silent})
             if silent > DEAD_AFTER_S:
                 raise WorkerDied(f"device worker silent for {silent:.1f} s mid-trial")
 
     def host_loss(self) -> dict:
         """Commissioning: the drive's reaction to a lost host, measured by the worker."""
-        self.send("host_loss")
-        return self.wait_for("host_loss", timeout=10)[1]
+        self.send(Command.HOST_LOSS)
+        return self.wait_for(Event.HOST_LOSS, timeout=10)[1]
 
     def host_probe(self, seconds: float) -> dict:
         """Commissioning: ``seconds`` of the platform's 1 kHz timing, measured by the worker."""
-        self.send("host_probe", seconds)
-        return self.wait_for("host_probe", timeout=seconds + 30)[1]
+        self.send(Command.HOST_PROBE, seconds)
+        return self.wait_for(Event.HOST_PROBE, timeout=seconds + 30)[1]
 
     def close(self) -> None:
         self._alive = False
         with contextlib.suppress(WorkerDied):
-            self.send("shutdown")
+            self.send(Command.SHUTDOWN)
         self.proc.join(timeout=5)
         if self.proc.is_alive():
             self.proc.kill()

@@ -46,6 +46,7 @@ from . import safety as sf
 from .backend import RigBackend, RigWrapper, TwoAxisRig, open_backend
 from .fast_trial import FastTrial, warm
 from .imu import TwoAxisImu
+from .messages import Command, Event
 from .ring import SampleRing
 from .safety import Safety, SafetyLimits
 from .trial import CHANNELS, TrialLoop, TrialSpec
@@ -209,13 +210,13 @@ class Worker:
         else:
             setattr(self.rig, f"drop_{sensor}_at", at_s)
 
-    def send(self, what: str, **info) -> None:
+    def send(self, what: Event, **info) -> None:
         with contextlib.suppress(BrokenPipeError, OSError):  # session gone: watchdog handles it
             self.conn.send((what, info))
 
     def serve(self) -> None:
         """Between trials: the idle loop at the bus cycle, commands, the watchdog."""
-        self.send("ready", policy=self.policy, pid=os.getpid(), spin_us=self.spin_s * 1e6,
+        self.send(Event.READY, policy=self.policy, pid=os.getpid(), spin_us=self.spin_s * 1e6,
                   kernel_warm_s=self.warm_s, **self.came_up, host=self.host,
                   commissioning_refusal=self.refusal,
                   commissioning=self.cfg.commissioning if not self.refusal else None,
@@ -235,12 +236,12 @@ class Worker:
                 now = time.monotonic()
                 if now - last_status > IDLE_STATUS_EVERY_S:
                     last_status = now
-                    self.send("idle", **self.idle_status)
+                    self.send(Event.IDLE, **self.idle_status)
                 if now - self.last_heard > self.cfg.watchdog_s:
                     self.rig.disable()
                     if self.latched is None:
                         self.latched = sf.Trip(sf.WATCHDOG, 0.0, {"silent_s": self.cfg.watchdog_s})
-                        self.send("fault", reason=str(self.latched), code=sf.WATCHDOG)
+                        self.send(Event.FAULT, reason=str(self.latched), code=sf.WATCHDOG)
         finally:
             self.rig.disable()
             with contextlib.suppress(Exception):  # the bus may be gone already
@@ -255,7 +256,7 @@ class Worker:
             except (EOFError, OSError):
                 return False  # session side gone: nothing is running here, stop
             self.last_heard = time.monotonic()
-            if cmd == "shutdown":
+            if cmd == Command.SHUTDOWN:
                 return False
             self.handle_idle(cmd, arg)
         return True
@@ -271,36 +272,36 @@ class Worker:
         fault = self.rig.fault
         if fault and self.latched is None:
             self.latched = sf.Trip(sf.RIG, 0.0, detail=fault)
-            self.send("fault", reason=f"rig fault between trials: {fault}", code=sf.RIG,
+            self.send(Event.FAULT, reason=f"rig fault between trials: {fault}", code=sf.RIG,
                       idle=True)
 
-    def handle_idle(self, cmd: str, arg) -> None:
-        if cmd == "heartbeat":
-            self.send("heartbeat", t=time.monotonic())
-        elif cmd == "start_trial":
+    def handle_idle(self, cmd: Command, arg) -> None:
+        if cmd == Command.HEARTBEAT:
+            self.send(Event.HEARTBEAT, t=time.monotonic())
+        elif cmd == Command.START_TRIAL:
             if self.refusal:
-                self.send("refused", reason=self.refusal)
+                self.send(Event.REFUSED, reason=self.refusal)
             elif self.latched is not None:
-                self.send("refused", reason=f"latched fault: {self.latched}; reset first")
+                self.send(Event.REFUSED, reason=f"latched fault: {self.latched}; reset first")
             else:
                 self.run_trial(TrialSpec(**arg))
-        elif cmd == "reset":
+        elif cmd == Command.RESET:
             self.rig.reset_fault()
             self.latched = None
             self.safety.reset()
             self.ctl.reset(0.0)
-            self.send("reset_done", fault=self.rig.fault or "")
-        elif cmd == "operator_stop":
+            self.send(Event.RESET_DONE, fault=self.rig.fault or "")
+        elif cmd == Command.OPERATOR_STOP:
             self.rig.disable()
             self.latched = sf.Trip(sf.OPERATOR, 0.0)
-            self.send("fault", reason="operator stop", code=sf.OPERATOR)
-        elif cmd == "calibrating":
+            self.send(Event.FAULT, reason="operator stop", code=sf.OPERATOR)
+        elif cmd == Command.CALIBRATING:
             self._calibrating = bool(arg)
-        elif cmd == "host_loss":
-            self.send("host_loss", **self._host_loss())
+        elif cmd == Command.HOST_LOSS:
+            self.send(Event.HOST_LOSS, **self._host_loss())
             self.last_heard = time.monotonic()  # the session's heartbeats waited meanwhile
-        elif cmd == "host_probe":
-            self.send("host_probe", **self._host_probe(float(arg)))
+        elif cmd == Command.HOST_PROBE:
+            self.send(Event.HOST_PROBE, **self._host_probe(float(arg)))
             self.last_heard = time.monotonic()
 
     def _host_loss(self) -> dict:
@@ -327,7 +328,7 @@ class Worker:
         self.safety.reset()
         self.rig.reset_sensor_stats()  # a CAN rig's sensors: counted for this trial
         loop = TrialLoop(spec, self.rig, self.ctl, self.safety, self.params.dt)
-        self.send("trial_started", n=loop.n)
+        self.send(Event.TRIAL_STARTED, n=loop.n)
         realtime = self.cfg.clock == "realtime"
         dt = self.params.dt
         timing, periods = TrialTiming(), []
@@ -378,7 +379,7 @@ class Worker:
                         break
                     if now - last_status > STATUS_EVERY_S:
                         last_status = now
-                        self.send("status", t=loop.t, I_c=loop.I_c, flags=loop.safety.flags)
+                        self.send(Event.STATUS, t=loop.t, I_c=loop.I_c, flags=loop.safety.flags)
                     if time.monotonic() - self.last_heard > self.cfg.watchdog_s:
                         loop.safety.trip(sf.WATCHDOG, loop.t, silent_s=self.cfg.watchdog_s)
             if not loop.done:  # stopped early: one more tick commands (and records) zero
@@ -424,7 +425,7 @@ class Worker:
                 now = time.perf_counter()
                 if now - last_status > STATUS_EVERY_S:
                     last_status = now
-                    self.send("status", **fast.status())
+                    self.send(Event.STATUS, **fast.status())
             if fast.k < loop.n:  # stopped early: one more tick commands (and records) zero
                 fast.hold_zero()
                 self.ring.put_many(fast.run(fast.k + 1))
@@ -457,16 +458,16 @@ class Worker:
                 loop.safety.trip(sf.WATCHDOG, loop.t, pipe_closed=1.0)
                 return "session side gone", difficulty
             self.last_heard = time.monotonic()
-            if cmd == "operator_stop":
+            if cmd == Command.OPERATOR_STOP:
                 loop.safety.trip(sf.OPERATOR, loop.t)
                 self.rig.disable()
                 self.latched = sf.Trip(sf.OPERATOR, loop.t)
-            elif cmd == "set_ic":
+            elif cmd == Command.SET_IC:
                 loop.I_c = float(arg)
                 loop.events.append((loop.k, "I_c", loop.I_c))
-            elif cmd == "abort":
+            elif cmd == Command.ABORT:
                 stop_reason = "aborted by the operator"
-            elif cmd == "difficulty":
+            elif cmd == Command.DIFFICULTY:
                 difficulty = True
         return stop_reason, difficulty
 
@@ -475,7 +476,7 @@ class Worker:
         if trip is not None and trip.code != sf.OPERATOR:
             self.latched = trip
         self._calibrating = False
-        self.send("trial_ended", n=loop.k, done=loop.done, stop_reason=stop_reason,
+        self.send(Event.TRIAL_ENDED, n=loop.k, done=loop.done, stop_reason=stop_reason,
                   difficulty=difficulty, t_end=loop.t,
                   fault=str(trip) if trip else "", fault_code=trip.code if trip else 0,
                   events=loop.events, fresh=dict(loop.fresh),
@@ -591,7 +592,7 @@ def worker_main(cfg: WorkerConfig, conn, ring_name: str) -> None:
         worker = Worker(cfg, conn, ring_name)
     except Exception as e:  # the rig never came up: one line for the operator, then exit
         with contextlib.suppress(BrokenPipeError, OSError):
-            conn.send(("failed", {"reason": rig_error(cfg.rig_file, cfg.can, e)}))
+            conn.send((Event.FAILED, {"reason": rig_error(cfg.rig_file, cfg.can, e)}))
         return
     worker.serve()
     # served to the end: drive disabled, bus and ring closed. Skip the interpreter's teardown

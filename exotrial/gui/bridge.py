@@ -21,6 +21,7 @@ import numpy as np
 from PySide6.QtCore import QObject, QTimer, Signal
 
 from ..device.trial import CHANNELS
+from ..session.events import RunnerEvent
 from ..session.runner import SessionRunner
 
 
@@ -114,16 +115,16 @@ class RunnerBridge(QObject):
             try:
                 self.runner.start_next()
             except Exception as e:  # noqa: BLE001 - shown to the operator, never swallowed
-                self._events.put(("error", {"reason": f"{type(e).__name__}: {e}"}))
+                self._events.put((RunnerEvent.ERROR, {"reason": f"{type(e).__name__}: {e}"}))
 
         self._thread = threading.Thread(target=work, daemon=True, name="exotrial-trial")
         self._thread.start()
 
 
 #: the session log's events the operator window lists (as the log words them)
-WINDOW_SHOWN = frozenset({"trial_started", "trial_ended", "fault", "error", "refused",
-                          "calibrated", "tare", "tared", "notice", "worker_silent", "note",
-                          "warning"})
+WINDOW_SHOWN = frozenset(RunnerEvent(e) for e in (
+    "trial_started", "trial_ended", "fault", "error", "refused", "calibrated", "tare", "tared",
+    "notice", "worker_silent", "note", "warning"))
 
 
 class _LogToWindow(logging.Handler):
@@ -137,5 +138,5 @@ class _LogToWindow(logging.Handler):
     def emit(self, record: logging.LogRecord) -> None:
         event = getattr(record, "event", "")
         if event in WINDOW_SHOWN:
-            self.bridge._on_event("log", {"event": event, "message": record.getMessage(),
+            self.bridge._on_event(RunnerEvent.LOG, {"event": event, "message": record.getMessage(),
                                           "level": record.levelname})

@@ -12,6 +12,7 @@ from ..device.unreachable import RigUnreachable
 from ..kernel.cache import first_run_notice
 from ..protocol import ProtocolError
 from ..protocol.bundled import bundled_dir
+from ..session.events import RunnerEvent
 from ..session.runner import MAX_TRIES, State
 from ..session.setup import RigChanged, bring_up, new_session, resume_session
 from ..storage import StorageError
@@ -173,7 +174,7 @@ class GuiController:
         print(f"exotrial-gui: screenshots in {folder}", flush=True)
 
     def on_event(self, what: str, info: dict) -> None:
-        if what == "error" and self.args.auto:
+        if what == RunnerEvent.ERROR and self.args.auto:
             print(f"exotrial-gui: {info['reason']}", flush=True)
             self.finish(1)
 

@@ -38,6 +38,7 @@ from PySide6.QtWidgets import (
 )
 
 from ..device.trial import CH
+from ..session.events import RunnerEvent
 from ..session.runner import State
 from .bridge import RunnerBridge
 from .overview import SessionOverview
@@ -227,17 +228,17 @@ class OperatorWindow(QMainWindow):
     # ---- events from the runner (queued from its thread) ----------------------------------
     def on_event(self, what: str, info: dict) -> None:
         r = self.runner
-        if what in ("status", "device"):  # 50 Hz from the worker: just remember it
+        if what in (RunnerEvent.STATUS, RunnerEvent.DEVICE):  # 50 Hz from the worker: kept
             self.status.update(info)
             return
-        if what == "log":  # the session log's own words (bridge.WINDOW_SHOWN)
+        if what == RunnerEvent.LOG:  # the session log's own words (bridge.WINDOW_SHOWN)
             self.log_line(info["message"])
             return
-        if what == "trial_started":
+        if what == RunnerEvent.TRIAL_STARTED:
             self.trial_state[info["seq"]] = "running"
             for plot in self.plot_items:  # the trial's whole time axis, fixed
                 plot.setXRange(0, r.s.plans[info["seq"]].duration_s, padding=0)
-        elif what == "trial_ended":
+        elif what == RunnerEvent.TRIAL_ENDED:
             res = r.results[-1] if r.results else None
             if res is not None:
                 self.trial_state[res.plan.seq] = res.outcome
@@ -246,18 +247,18 @@ class OperatorWindow(QMainWindow):
                 self.summary[res.plan.seq] = trial_summary(res, data)
                 self.overview.trial_ended(res, data)
             self.subject.show_message("Stopped" if r.state is State.FAULT else "Rest")
-        elif what == "skipped":
+        elif what == RunnerEvent.SKIPPED:
             self.trial_state[info["seq"]] = "skipped"
-        elif what in ("fault", "error"):
+        elif what in (RunnerEvent.FAULT, RunnerEvent.ERROR):
             self.banner.setText(f"FAULT: {info.get('reason')} — torque is off; data recorded so "
                                 "far is saved. Press 'Reset after fault' to continue.")
             self.banner.show()
             self.subject.show_message("Stopped")
-        elif what == "state" and info["new"] == "READY":
+        elif what == RunnerEvent.STATE and info["new"] == "READY":
             self.banner.hide()
-        elif what == "countdown":
+        elif what == RunnerEvent.COUNTDOWN:
             self.subject.show_message(f"{int(info['left_s']) + 1}")
-        elif what == "tare":
+        elif what == RunnerEvent.TARE:
             self.subject.show_message("Keep still")
         self._render_schedule()
         self.update_controls()

@@ -24,9 +24,10 @@ import time
 from pathlib import Path
 
 from ..storage.sessionlog import LOG_FILE
+from .events import RunnerEvent
 
 #: events too frequent to log (the worker's 50 Hz status, each second of a countdown or rest)
-QUIET = frozenset({"status", "countdown", "rest"})
+QUIET = frozenset({RunnerEvent.STATUS, RunnerEvent.COUNTDOWN, RunnerEvent.REST})
 WARNING_EVENTS = frozenset({"fault", "refused", "worker_silent", "error", "warning"})
 _ids = itertools.count()
 

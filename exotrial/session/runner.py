@@ -20,6 +20,7 @@ import numpy as np
 from ..control.params import ControllerParams
 from ..device.client import DeviceClient, TrialRefused, WorkerDied
 from ..device.config import safety_limits, worker_config
+from ..device.messages import Command, Event
 from ..device.rigfile import RigFile
 from ..device.trial import CH, CHANNELS, TrialSpec
 from ..kernel.cache import first_run_notice
@@ -27,6 +28,7 @@ from ..protocol import Condition, Protocol, TrialPlan, expand, ic_at
 from ..storage import SessionStore, StorageError
 from ..storage.store import TrialKept
 from ..taskmath import time_to_zero_error
+from .events import RunnerEvent
 from .log import QUIET, SessionLog
 from .provenance import loop_timing, plan_attrs
 
@@ -164,12 +166,12 @@ class SessionRunner:
             notice = first_run_notice()
             if notice:  # the worker will compile its loop: say so before the wait
                 self.notices.append(notice)
-                self.emit("notice", message=notice)
+                self.emit(RunnerEvent.NOTICE, message=notice)
             self.device = DeviceClient(self.worker_config)
             self._record_rig(self.device.ready_info)
             self.device.poll_s = self.poll_s
             self.device.on_idle = self._idle_event
-            self.emit("device", backend=self.worker_config.backend, clock=self.clock,
+            self.emit(RunnerEvent.DEVICE, backend=self.worker_config.backend, clock=self.clock,
                       policy=self.device.policy)
         return self.device
 
@@ -191,10 +193,10 @@ class SessionRunner:
         if self.device is not None:
             self.device.close()
             self.device = None
-            self.emit("worker_closed")
+            self.emit(RunnerEvent.WORKER_CLOSED)
 
     # ---- events and state ---------------------------------------------------------------
-    def emit(self, what: str, **info) -> None:
+    def emit(self, what: RunnerEvent, **info) -> None:
         if what not in QUIET:  # the log first: a listener that raises loses nothing
             plan = self._running or (self.s.plans[self.next_index]
                                      if self.next_index < len(self.s.plans) else None)
@@ -206,7 +208,7 @@ class SessionRunner:
         if new not in ALLOWED[self.state] and new != self.state:
             raise RuntimeError(f"internal: {self.state} -> {new} is not in the table")
         old, self.state = self.state, new
-        self.emit("state", old=old.value, new=new.value)
+        self.emit(RunnerEvent.STATE, old=old.value, new=new.value)
 
     def check(self, action: str) -> str | None:
         """None if the action is allowed now, else the reason it is not."""
@@ -242,7 +244,7 @@ class SessionRunner:
 
     def _require(self, action: str) -> None:
         """Every operator action passes here: logged with who pressed it, refused with why."""
-        self.emit("command", action=action)
+        self.emit(RunnerEvent.COMMAND, action=action)
         reason = self.check(action)
         if reason:
             self.log_refused(action, reason)
@@ -250,7 +252,7 @@ class SessionRunner:
 
     def log_refused(self, action: str, reason: str) -> None:
         """An action refused (here, or by a view that asked ``check`` first): logged."""
-        self.emit("refused", action=action, reason=reason)
+        self.emit(RunnerEvent.REFUSED, action=action, reason=reason)
 
     # ---- operator actions ---------------------------------------------------------------
     def pause(self) -> None:
@@ -269,7 +271,7 @@ class SessionRunner:
         self._require("skip")
         plan = self.s.plans[self.next_index]
         self.next_index += 1
-        self.emit("skipped", plan=plan.label, seq=plan.seq)
+        self.emit(RunnerEvent.SKIPPED, plan=plan.label, seq=plan.seq)
 
     def repeat(self) -> None:
         self._require("repeat")
@@ -279,18 +281,18 @@ class SessionRunner:
         """The subject reports difficulty reversing the leg: calibration ends now."""
         self._require("mark_difficulty")
         self._marked = True
-        self.open_device().send("difficulty")
+        self.open_device().send(Command.DIFFICULTY)
 
     def abort(self) -> None:
         """Abort the running trial: it is recorded as aborted; torque goes to zero."""
         self._require("abort")
-        self.open_device().send("abort")
+        self.open_device().send(Command.ABORT)
 
     def note(self, text: str) -> None:
         """An operator's note: into the log and the manifest with its time and trial, and
         into the next trial file written."""
         at = _dt.datetime.now().astimezone().isoformat(timespec="seconds")
-        self.emit("note", text=text)
+        self.emit(RunnerEvent.NOTE, text=text)
         self.notes.append(text)
         self._trial_notes.append(text)
         plan = self._running or (self.s.plans[self.next_index]
@@ -302,11 +304,11 @@ class SessionRunner:
     def stop(self) -> None:
         """Operator stop: torque to zero in the worker's next tick, latched until reset."""
         self._require("stop")
-        self.open_device().send("operator_stop")
+        self.open_device().send(Command.OPERATOR_STOP)
         self._stopped = True
         if self.state is not State.RUNNING:  # a running trial ends and reports the fault
             self._set_state(State.FAULT)
-            self.emit("fault", reason="operator stop")
+            self.emit(RunnerEvent.FAULT, reason="operator stop")
 
     def cancel(self, reason: str = "interrupted") -> None:
         """Headless (Ctrl-C, a study stopping): finish now and keep what is recorded. A running
@@ -315,7 +317,7 @@ class SessionRunner:
         self._cancelled = reason
         if self.state is State.RUNNING and self.device is not None:
             with contextlib.suppress(WorkerDied):
-                self.device.send("abort")
+                self.device.send(Command.ABORT)
 
     def reset(self) -> None:
         """Clear a latched fault in the worker (filters and reference restart from rest);
@@ -325,17 +327,18 @@ class SessionRunner:
             try:
                 path = self.s.store.write_kept(self._kept)
             except StorageError as e:
-                self.emit("fault", reason=f"reset: the kept trial still cannot be written: {e}")
+                self.emit(RunnerEvent.FAULT,
+                          reason=f"reset: the kept trial still cannot be written: {e}")
                 return
             self._kept = None
             self._restore_values()  # the values it sets, and the next trial, from the folder
             self.state = State.FAULT  # (_restore_values marks a finished schedule DONE)
-            self.emit("notice", message=f"the kept trial is written: {path.name}")
+            self.emit(RunnerEvent.NOTICE, message=f"the kept trial is written: {path.name}")
         dev = self.open_device()
-        dev.send("reset")
-        _, info = dev.wait_for("reset_done", timeout=5)
+        dev.send(Command.RESET)
+        _, info = dev.wait_for(Event.RESET_DONE, timeout=5)
         if info.get("fault"):  # the rig's own fault would not clear: stay in FAULT, say why
-            self.emit("fault", reason=f"reset failed: {info['fault']}")
+            self.emit(RunnerEvent.FAULT, reason=f"reset failed: {info['fault']}")
             return
         self._idle_fault = ""
         self._stopped = False
@@ -355,13 +358,13 @@ class SessionRunner:
             plan = self.s.plans[self.next_index]
             self._running = plan
             self._set_state(State.RUNNING)
-        self.emit("rig", at="trial start", **_rig_status(self.idle_status))
-        self.emit("trial_started", plan=plan.label, seq=plan.seq)
+        self.emit(RunnerEvent.RIG, at="trial start", **_rig_status(self.idle_status))
+        self.emit(RunnerEvent.TRIAL_STARTED, plan=plan.label, seq=plan.seq)
         result = self._run(plan)
         self._running = None
         self.results.append(result)
         self.next_index = self._after(plan, result)
-        self.emit("trial_ended", plan=plan.label, outcome=result.outcome, t_c=result.t_c,
+        self.emit(RunnerEvent.TRIAL_ENDED, plan=plan.label, outcome=result.outcome, t_c=result.t_c,
                   done=self.next_index, total=len(self.s.plans))
         self._check_target_reached(plan)
         if result.fault:
@@ -392,7 +395,7 @@ class SessionRunner:
         if done and caught < len(done) / 2:
             self._warned_target = True
             factor = self.s.protocol.task.target_speed_factor
-            self.emit("warning", message=(
+            self.emit(RunnerEvent.WARNING, message=(
                 f"the target was caught in {caught} of {len(done)} sprint trials of the first "
                 f"block: Omega_ref ({self.Omega_ref:.2f} rad/s, {factor} x the preferred "
                 "speed) may be too high for this subject"))
@@ -435,13 +438,13 @@ class SessionRunner:
         if plan.coupled and self.sensor_zero is None:
             why = self._tare(dev, plan)
             if why:
-                self.emit("fault", reason=why)
+                self.emit(RunnerEvent.FAULT, reason=why)
                 return TrialResult(plan, "refused", None, None, why)
         if self.sensor_zero is not None:
             spec = replace(spec, tau_offset=self.sensor_zero[0], imu_bias=self.sensor_zero[1])
         calib = plan.condition is Condition.CALIBRATION
         if self.clock == "realtime":
-            self._wait("countdown", self.s.protocol.task.countdown_s, plan)
+            self._wait(RunnerEvent.COUNTDOWN, self.s.protocol.task.countdown_s, plan)
         received: list[np.ndarray] = []
 
         def tap(rows: np.ndarray) -> None:
@@ -453,15 +456,15 @@ class SessionRunner:
         try:
             data, info = dev.run_trial(spec, tap, self._device_event, calibrating=calib)
         except TrialRefused as e:  # nothing ran (a fault latched, e.g. between trials)
-            self.emit("refused", action="start_next", reason=str(e))
-            self.emit("fault", reason=str(e))
+            self.emit(RunnerEvent.REFUSED, action="start_next", reason=str(e))
+            self.emit(RunnerEvent.FAULT, reason=str(e))
             return TrialResult(plan, "refused", None, None, str(e))
         except WorkerDied as e:  # keep what arrived, say what happened
             data = np.concatenate(received) if received else np.empty((0, len(CHANNELS)))
             info = {"done": False, "difficulty": False, "fault": str(e), "events": [],
                     "stop_reason": "", "missed_samples": 0}
             self.device = None
-        self.emit("rig", at="trial end", **_rig_status({
+        self.emit(RunnerEvent.RIG, at="trial end", **_rig_status({
             "samples": len(data), "done": info.get("done"), "stop_reason":
             info.get("stop_reason", ""), "fault": info.get("fault", ""),
             **({"theta": float(data[-1, CH["theta"]]), "tau_s": float(data[-1, CH["tau_s"]])}
@@ -495,10 +498,10 @@ class SessionRunner:
                                             info.get("events", []))
         except TrialKept as e:  # ran, not written: kept (memory, spill file) until it can be
             self._kept = e
-            self.emit("fault", reason=str(e))
+            self.emit(RunnerEvent.FAULT, reason=str(e))
             return TrialResult(plan, "kept", t_c, e.spilled, str(e))
         except StorageError as e:  # the trial failed to record: say so, stop, keep the rest
-            self.emit("fault", reason=str(e))
+            self.emit(RunnerEvent.FAULT, reason=str(e))
             return TrialResult(plan, "failed", t_c, None, str(e))
         if plan.condition is Condition.PREFERRED and outcome == "complete":
             self._set_omega_ref(plan, data)
@@ -509,9 +512,9 @@ class SessionRunner:
             self._set_ic(ic_at(spec.ic_profile, t), plan, t, who)
         self._marked = False
         if fault:
-            self.emit("fault", reason=fault)
+            self.emit(RunnerEvent.FAULT, reason=fault)
         if self.clock == "realtime" and not fault:
-            self._wait("rest", self.s.protocol.task.rest_s, plan)
+            self._wait(RunnerEvent.REST, self.s.protocol.task.rest_s, plan)
         return TrialResult(plan, outcome, t_c, path, fault)
 
     @property
@@ -523,19 +526,19 @@ class SessionRunner:
     def _idle_event(self, what: str, info: dict) -> None:
         """From the worker between trials (its event thread): a fault found while idle stops
         the session at once. The ~20 Hz status is kept by the client, not broadcast."""
-        if what != "fault":
+        if what != Event.FAULT:
             return
         with self._state_lock:
             self._idle_fault = info["reason"]
             if self.state in (State.READY, State.PAUSED):
                 self._set_state(State.FAULT)
-        self.emit(what, **info)
+        self.emit(RunnerEvent.FAULT, **info)
 
     def _device_event(self, what: str, info: dict) -> None:
-        if what in ("status", "worker_silent", "fault"):
-            self.emit(what, **info)
+        if what in (Event.STATUS, Event.WORKER_SILENT, Event.FAULT):
+            self.emit(RunnerEvent(what), **info)  # passed on under the same name
 
-    def _wait(self, what: str, seconds: float, plan: TrialPlan) -> None:
+    def _wait(self, what: RunnerEvent, seconds: float, plan: TrialPlan) -> None:
         """Countdown before / rest after a trial (real time only), announced each second."""
         import time
 
@@ -566,7 +569,7 @@ class SessionRunner:
         from every later reading. Returns why it failed ("" when done)."""
         dt = self.ctl_params.dt
         n = round(TARE_S / dt)
-        self.emit("tare", plan=plan.label, duration_s=TARE_S,
+        self.emit(RunnerEvent.TARE, plan=plan.label, duration_s=TARE_S,
                   message="sensor zero: the subject keeps the leg still")
         spec = TrialSpec(TARE_S, True, False, ((0.0, 0.0),), 0.0, 1.0, excitation=(0.0,) * n,
                          rest=True)
@@ -591,7 +594,7 @@ class SessionRunner:
         self.s.store.set_value("imu_bias", self.sensor_zero[1], {
             **how, "noise_rms": float(np.std(acc)), "unit": "rad/s^2",
             "standard_error": float(np.std(acc) / np.sqrt(imu_samples))})
-        self.emit("tared", tau_offset=self.sensor_zero[0], imu_bias=self.sensor_zero[1])
+        self.emit(RunnerEvent.TARED, tau_offset=self.sensor_zero[0], imu_bias=self.sensor_zero[1])
         return ""
 
     def _set_omega_ref(self, plan: TrialPlan, data: np.ndarray) -> None:
@@ -608,7 +611,7 @@ class SessionRunner:
         self.I_c_calibrated = float(value)
         self.s.store.set_value("I_c_calibrated", self.I_c_calibrated,
                                {"trial": plan.seq, "t_s": float(t), "set_by": why})
-        self.emit("calibrated", I_c=self.I_c_calibrated, why=why)
+        self.emit(RunnerEvent.CALIBRATED, I_c=self.I_c_calibrated, why=why)
 
     def _restore_values(self) -> None:
         """Resume: values and position from the manifest of an interrupted session."""
