@@ -92,11 +92,6 @@ class RunnerBridge(QObject):
         with self._lock:
             return self._buf[:self._n].copy()
 
-    def latest(self, n: int = 1) -> np.ndarray:
-        """The newest ``n`` rows (a copy): what a frame that draws no plot needs."""
-        with self._lock:
-            return self._buf[max(0, self._n - n):self._n].copy()
-
     def clear(self) -> None:
         with self._lock:
             self._n = 0
