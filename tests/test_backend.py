@@ -5,12 +5,13 @@ import math
 
 import pytest
 
+from exotrial.bus.can_settings import CanSettings
 from exotrial.control.params import ControllerParams
 from exotrial.device.backend import RigBackend, open_backend
 from exotrial.sim import population
 from exotrial.sim.truth import PlantTruth
 
-CAN_SIM = {"interface": "virtual", "channel": "contract", "reply_timeout_ms": 20.0}
+CAN_SIM = CanSettings(interface="virtual", channel="contract", reply_timeout_ms=20.0)
 
 
 @pytest.fixture(params=["sim", "can_sim"])

@@ -76,7 +76,7 @@ def test_resume_uses_the_recorded_rig(tmp_path):
     again = resume_session(folder)
     assert again.s.rig.drive.b_arm == 0.08  # the parameters in effect when it started
     assert any("has changed since this session started" in n for n in again.notices)
-    assert again.worker_config.drive["b_arm"] == 0.08
+    assert again.worker_config.drive.b_arm == 0.08
     with pytest.raises(RigChanged, match="a rig change is a new session"):
         resume_session(folder, rig=rig)
     same = tmp_path / "same.yaml"

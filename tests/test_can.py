@@ -1,6 +1,7 @@
 """The CAN rig against a simulated CiA 402 drive on a python-can virtual bus: start-up,
 streaming and every fault path, each ending in the safe state with no torque latched."""
 
+import gc
 import itertools
 import re
 import struct
@@ -61,10 +62,18 @@ class Pair:
 
 @pytest.fixture
 def pair():
+    # as the worker does (host_timing: gc frozen): a full collection of this long test
+    # process (~0.1 s after hundreds of tests) inside the drive's 50 ms heartbeat consumer
+    # time would read as a lost host
+    gc.collect()
+    gc.disable()
     p = Pair()
     p.rig.connect()
-    yield p
-    p.close()
+    try:
+        yield p
+    finally:
+        p.close()
+        gc.enable()
 
 
 def test_startup_configures_and_reads_back(pair):
@@ -489,7 +498,7 @@ def test_a_drive_that_does_not_answer_is_one_line_with_what_to_check(why):
             p.rig.connect()
     finally:
         p.close()
-    line = rig_error("rigs/lab.yaml", settings.model_dump(), e.value)  # (the exception itself)
+    line = rig_error("rigs/lab.yaml", settings, e.value)  # (the exception itself)
     node = settings.node_id
     assert line == (f"rig rigs/lab.yaml: drive {node}: reading Identity object (0x1018:01) "
                     f"failed: No SDO response received; the drive does not answer: check it "

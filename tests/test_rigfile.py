@@ -113,10 +113,10 @@ def test_the_rig_files_sensor_limits_reach_the_loop(write, tmp_path):
     r = new_session(DEMO_PROTOCOL, rig, "lim1", tmp_path / "out", 1)
     try:
         lim = r.worker_config.limits
-        assert lim["torque_max_age_s"] == pytest.approx(0.005)
-        assert lim["imu_max_age_s"] == pytest.approx(0.015)
-        assert (lim["imu_disagree_max"], lim["torque_disagree_max"]) == (6.5, 0.8)
-        assert lim["plausible_for_s"] == pytest.approx(0.4)
+        assert lim.torque_max_age_s == pytest.approx(0.005)
+        assert lim.imu_max_age_s == pytest.approx(0.015)
+        assert (lim.imu_disagree_max, lim.torque_disagree_max) == (6.5, 0.8)
+        assert lim.plausible_for_s == pytest.approx(0.4)
     finally:
         r.close()
 

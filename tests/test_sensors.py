@@ -199,7 +199,7 @@ def test_each_form_runs_a_real_time_trial_through_the_worker(name):
     ctl = ControllerParams()
     cfg = worker_config(rig, ctl, safety_limits(rig, ctl, 20.0, -1.0, 1.4, 12.0), 1,
                         "realtime")
-    cfg.can = {**cfg.can, "channel": f"rt-{name}"}
+    cfg.can = {**cfg.can.model_dump(), "channel": f"rt-{name}"}
     data, info = run_trial_rt(cfg, TrialSpec(1.5, True, False, ((0.0, -0.12),), 0.0, 1.0))
     assert info["done"] and info["fault"] == "", info["fault"]
     assert data.shape[0] == 1500 and info["fresh"]["torque_new"] >= 1450

@@ -6,7 +6,7 @@ import subprocess
 import sys
 import threading
 import time
-from dataclasses import asdict
+from dataclasses import asdict, replace
 
 import numpy as np
 import pytest
@@ -29,9 +29,9 @@ def can_sim_limits(cfg):
     periods, 5 lost TPDOs). Set when the simulated drive was a thread of its own that a loaded
     2-core VM sometimes ran 5-20 ms late; on the in-process link it answers within the host's
     send (rigs/can-sim.yaml now keeps the strict defaults), and these only widen margins."""
-    cfg.limits["torque_max_age_s"] = 0.025
-    cfg.limits["imu_max_age_s"] = 0.040
-    cfg.can = {**(cfg.can or {}), "lost_tpdo_limit": 20, "reply_timeout_ms": 20.0}
+    cfg.limits = replace(cfg.limits, torque_max_age_s=0.025, imu_max_age_s=0.040)
+    cfg.can = {**(cfg.can.model_dump() if cfg.can else {}), "lost_tpdo_limit": 20,
+               "reply_timeout_ms": 20.0}
     return cfg
 
 

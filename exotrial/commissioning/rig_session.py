@@ -18,6 +18,7 @@ from ..device.client import DeviceClient
 from ..device.config import safety_limits, worker_config
 from ..device.rigfile import RigFile, load_rig
 from ..device.trial import CHANNELS, TrialSpec
+from ..device.worker import FaultInjection
 from ..protocol.bundled import resolve
 from ..provenance import software
 from ..session.provenance import loop_timing
@@ -48,7 +49,7 @@ class RigSession:
                                     VELOCITY_LIMIT)
         cfg = worker_config(self.rig, self.ctl, self.limits, seed, self.clock,
                             str(self.rig_path), nobody=True)
-        cfg.inject = dict(inject or {})
+        cfg.inject = FaultInjection(**(inject or {}))  # tests: an unknown fault is an error
         self.cfg = cfg
         self.data_dir = Path(data_dir)
         self.store: SessionStore | None = None

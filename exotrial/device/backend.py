@@ -19,6 +19,7 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
+from ..bus.can_settings import CanSettings
 from ..control.params import ControllerParams
 from ..sim.subject import SubjectParams
 from ..sim.truth import PlantTruth
@@ -185,7 +186,7 @@ class RigWrapper:
 
 
 def open_backend(backend: str, truth: PlantTruth, subject: SubjectParams | None,
-                 ctl: ControllerParams, seed: int, can: dict | None = None,
+                 ctl: ControllerParams, seed: int, can: CanSettings | None = None,
                  realtime: bool = False, two_axis_imu: bool = False,
                  sensors: dict | None = None, imu_rate_hz: float = 200.0
                  ) -> tuple[RigBackend, SimulatedDrive | None]:
@@ -201,10 +202,10 @@ def open_backend(backend: str, truth: PlantTruth, subject: SubjectParams | None,
         return SimRig(truth, subject, ctl.dt, seed), None
     if backend not in BACKENDS:
         raise ValueError(f"unknown rig backend {backend!r}; known: {', '.join(BACKENDS)}")
-    from .can_rig import CanRig, CanSettings
+    from .can_rig import CanRig
     from .can_sim import can_sim_rig
 
-    settings = CanSettings(**(can or {}))
+    settings = can or CanSettings()
     if backend == "can_sim":
         rig, drive = can_sim_rig(settings, truth, subject, ctl.dt, seed, two_axis_imu, sensors,
                                  imu_rate_hz)

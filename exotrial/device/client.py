@@ -43,10 +43,8 @@ class DeviceClient:
         ctx = worker_context()
         if cfg.design is None:  # designed here, on the session side: the worker never imports
             from ..control.design import design  # the design libraries (~1 s of its start)
-            from ..control.params import ControllerParams, DriveModel
 
-            cfg = replace(cfg, design=asdict(design(DriveModel(**cfg.drive),
-                                                    ControllerParams(**cfg.controller))))
+            cfg = replace(cfg, design=design(cfg.drive, cfg.controller))
         self.cfg = cfg
         self.ring = SampleRing(len(CHANNELS))
         self.conn, child = ctx.Pipe()

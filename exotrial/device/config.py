@@ -3,8 +3,6 @@ worker's configuration. One mapping, used by the session runner and by commissio
 
 from __future__ import annotations
 
-from dataclasses import asdict
-
 from ..control.params import ControllerParams
 from .limits import SafetyLimits
 from .rigfile import RigFile, read_record
@@ -33,10 +31,8 @@ def worker_config(rig: RigFile, ctl: ControllerParams, limits: SafetyLimits, see
     """The worker's configuration; the commissioning record the rig file names is read here
     (the worker judges it against the drive that answers)."""
     record_file = rig.can.commissioned if rig.can else None
-    return WorkerConfig(rig.drive.model_dump(), ctl.model_dump(), asdict(limits), seed, clock,
-                        rig.backend, can=rig.can.model_dump() if rig.can else None,
-                        truth=rig.plant_truth().model_dump(), rig_file=rig_file,
-                        nobody=nobody, imu=rig.imu.model_dump(),
+    return WorkerConfig(rig.drive, ctl, limits, seed, clock, rig.backend, can=rig.can,
+                        truth=rig.plant_truth(), rig_file=rig_file, nobody=nobody, imu=rig.imu,
                         sensors=rig.sensors.sources() or None,
                         commissioning=read_record(record_file) if record_file else None,
                         commissioning_file=record_file or "", realtime_cpu=rig.realtime.cpu,

@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import errno
 
+from ..bus.can_settings import CanSettings
+
 #: errno of a CAN socket that cannot be opened, and what to check for it
 _OS_HINTS = {
     errno.ENODEV: "no such CAN interface: check the adapter is plugged in and named in "
@@ -26,16 +28,15 @@ class RigUnreachable(RuntimeError):  # noqa: N818 (reads as the event it is)
     """The rig could not be brought up; the message is one line for the operator."""
 
 
-def rig_error(rig_file: str, can: dict | None, exc: BaseException) -> str:
+def rig_error(rig_file: str, can: CanSettings | None, exc: BaseException) -> str:
     """One line for a failure to open the rig: which rig file, what failed, what to check."""
     where = f"rig {rig_file}" if rig_file else "rig"
-    can = can or {}
-    channel, bitrate = can.get("channel", "can0"), can.get("bitrate", 1_000_000)
-    node = can.get("node_id", 1)
+    can = can or CanSettings()
+    channel, bitrate, node = can.channel, can.bitrate, can.node_id
     text = " ".join(str(exc).split()) or type(exc).__name__
     if isinstance(exc, OSError) and exc.errno in _OS_HINTS:
         hint = _OS_HINTS[exc.errno].format(channel=channel, bitrate=bitrate)
-        return f"{where}: CAN interface {can.get('interface', 'socketcan')}:{channel} cannot " \
+        return f"{where}: CAN interface {can.interface}:{channel} cannot " \
                f"be opened ({exc.strerror}); {hint}"
     if "No SDO response" in text:
         return (f"{where}: {text}; the drive does not answer: check it is powered, its node "

@@ -35,6 +35,7 @@ from typing import TYPE_CHECKING, cast
 
 import numpy as np
 
+from ..bus.can_settings import CanSettings
 from ..control.controller import Controller
 from ..control.design import Design
 from ..control.params import ControllerParams, DriveModel
@@ -46,9 +47,11 @@ from . import safety as sf
 from .backend import RigBackend, RigWrapper, TwoAxisRig, open_backend
 from .fast_trial import FastTrial, warm
 from .imu import TwoAxisImu
+from .limits import SafetyLimits
 from .messages import Command, Event
+from .rigfile import ImuSettings
 from .ring import SampleRing
-from .safety import Safety, SafetyLimits
+from .safety import Safety
 from .trial import CHANNELS, TrialLoop, TrialSpec
 from .unreachable import rig_error
 
@@ -67,38 +70,51 @@ SPIN_S = 0.0003  # busy-wait at least the last 300 µs before a deadline (more: 
 IDLE_STATUS_EVERY_S = 0.05  # between trials: the rig's state to the operator window, ~20 Hz
 
 
+@dataclass(frozen=True)
+class FaultInjection:
+    """Faults a test injects into the worker (each off unless set)."""
+
+    stall_at_s: float | None = None  # real time: the process is late by stall_ms at this t
+    stall_ms: float = 0.0
+    sensor_fault: str = ""  # "nan" | "full_scale" | "frozen": every sensor from sensor_at_s
+    sensor_at_s: float = 0.0
+    idle_stall_after_s: float = 0.0  # the idle loop freezes idle_stall_ms once, after this
+    idle_stall_ms: float | None = None
+    sensor_drop: str = ""  # "torque" | "imu": its frames stop from sensor_drop_at_s
+    sensor_drop_at_s: float = 0.0
+    sensor_drop_kind: str = "stop"  # can_sim: "stop", "freeze" or "delay:N" frames
+    sensor_drift: str = ""  # "torque" | "imu": its zero ramps away from sensor_drift_at_s
+    sensor_drift_at_s: float = 0.0
+    sensor_drift_rate: float = 0.0  # per s
+    drive_errors: tuple[int, ...] = ()  # can_sim: the drive's error history (0x1003)
+
+
 @dataclass
 class WorkerConfig:
-    drive: dict  # the controller's model (DriveModel)
-    controller: dict
-    limits: dict
+    drive: DriveModel  # the controller's model
+    controller: ControllerParams
+    limits: SafetyLimits
     seed: int = 1
     clock: str = "fast"  # "fast" | "realtime"
     backend: str = "sim"
-    can: dict | None = None  # CanSettings for backend can / can_sim
-    truth: dict | None = None  # the simulated plant (PlantTruth); None: the model itself
+    can: CanSettings | None = None  # backend can / can_sim
+    truth: PlantTruth | None = None  # the simulated plant; None: the model itself
     rig_file: str = ""  # named in the message when the rig cannot be brought up
     nobody: bool = False  # commissioning: nobody on the rig (simulated: no subject, brace open)
-    imu: dict | None = None  # ImuSettings: angular (default) or two_axis_linear
+    imu: ImuSettings | None = None  # angular (the default) or two_axis_linear
     sensors: dict | None = None  # the rig file's sensor sources (CAN rigs: device/sensors)
     watchdog_s: float = WATCHDOG_S
     max_period_s: float = MAX_PERIOD_S  # one period longer than this trips DEADLINE
     max_late_per_1000: int = MAX_LATE_PER_1000
-    #: fault injection for tests: {"stall_at_s", "stall_ms"} (real time),
-    #: {"sensor_fault": "nan" | "full_scale" | "frozen", "sensor_at_s"} and
-    #: {"idle_stall_after_s", "idle_stall_ms"} (the idle loop freezes once) and
-    #: {"sensor_drop": "torque" | "imu", "sensor_drop_at_s"} (its frames stop; can_sim:
-    #: "sensor_drop_kind" "freeze" or "delay:N" frames instead) and
-    #: {"sensor_drift": "torque" | "imu", "sensor_drift_at_s", "sensor_drift_rate"} (its zero
-    #: ramps away, per s)
-    inject: dict = field(default_factory=dict)
+    #: fault injection for tests (a dict of its fields is taken too: an unknown one is an error)
+    inject: FaultInjection = field(default_factory=FaultInjection)
     #: the compiled controller and, in simulated time on the simulated rig, the compiled
     #: loop (False: the plain reference classes, tick by tick; tests and benches compare)
     compiled: bool = True
     #: the controller's Design (control/design.py) as made by the session side (DeviceClient
     #: makes it when the config has none); None: the worker designs it (importing
     #: scipy.signal, ~0.8 s)
-    design: dict | None = None
+    design: Design | None = None
     #: the simulated population's spread of personal factors (sim/population.draw); 1: as
     #: calibrated against the paper
     spread: float = 1.0
@@ -110,6 +126,20 @@ class WorkerConfig:
     #: simulated time paced to at most this many times real time (0: as fast as it goes): a
     #: dry run an operator can follow and press STOP in (exotrial-gui --pace)
     pace: float = 0.0
+
+    def __setattr__(self, name: str, value) -> None:
+        """A record given as a dict (a test's, a bench's; at construction or later) becomes
+        the record, validated: an unknown field is an error here, not a setting the worker
+        silently ignores."""
+        record = _RECORDS.get(name)
+        if record is not None and isinstance(value, dict):
+            value = record(**value)
+        object.__setattr__(self, name, value)
+
+
+_RECORDS: dict[str, type] = {"drive": DriveModel, "controller": ControllerParams,
+                             "can": CanSettings, "truth": PlantTruth, "imu": ImuSettings,
+                             "limits": SafetyLimits, "design": Design, "inject": FaultInjection}
 
 
 @dataclass
@@ -148,46 +178,46 @@ class Worker:
     def __init__(self, cfg: WorkerConfig, conn, ring_name: str):
         self.cfg, self.conn = cfg, conn
         self.ring = SampleRing(len(CHANNELS), name=ring_name)
-        model = DriveModel(**cfg.drive)
-        self.params = ControllerParams(**cfg.controller)
+        model = cfg.drive
+        self.params = cfg.controller
         # the clock first: from the rig's connect on, the idle loop must follow at once (a
         # CAN drive's heartbeat consumer expires 50 ms after the host goes quiet)
         self.policy, self.spin_s = (choose_clock(self.params.dt) if cfg.clock == "realtime"
                                     else ("fast", 0.0))
-        self.limits = SafetyLimits(**cfg.limits)
+        self.limits = cfg.limits
         # the compiled tick loaded (compiled, the first time on a machine) before the rig
         # comes up: no trial compiles, and a CAN drive's heartbeat never waits for it
-        d = Design(**cfg.design) if cfg.design else None
+        d = cfg.design
         self.warm_s = warm(d)
         ctl_type = CompiledController if cfg.compiled else Controller
         self.ctl = ctl_type(model, self.params, self.limits.torque_limit, d)
-        truth = PlantTruth(**cfg.truth) if cfg.truth else PlantTruth.from_model(model)
+        truth = cfg.truth or PlantTruth.from_model(model)
         subject = None if cfg.nobody else population.draw(cfg.seed, cfg.spread)
-        imu = cfg.imu or {}
-        two_axis = imu.get("mode") == "two_axis_linear"
+        two_axis = cfg.imu is not None and cfg.imu.mode == "two_axis_linear"
         self.rig: RigBackend
         self.rig, self._drive_sim = open_backend(cfg.backend, truth, subject,
                                                  self.params, cfg.seed, cfg.can,
                                                  realtime=cfg.clock == "realtime",
                                                  two_axis_imu=two_axis, sensors=cfg.sensors,
                                                  imu_rate_hz=model.imu_rate_hz)
-        if "sensor_drop" in cfg.inject:  # a sensor delivers nothing new from a trial time on
-            self._drop_sensor(cfg.inject["sensor_drop"], cfg.inject["sensor_drop_at_s"])
-        if "drive_errors" in cfg.inject and self._drive_sim is not None:
-            for code in cfg.inject["drive_errors"]:  # the history a serviced drive may have
+        inj = cfg.inject
+        if inj.sensor_drop:  # a sensor delivers nothing new from a trial time on
+            self._drop_sensor(inj.sensor_drop, inj.sensor_drop_at_s)
+        if inj.drive_errors and self._drive_sim is not None:
+            for code in inj.drive_errors:  # the history a serviced drive may have
                 self._drive_sim.log_error(code)
             can_rig = cast("CanRig", self.rig)  # a simulated drive: the CAN rig talks to it
             can_rig.error_history = can_rig._error_history()  # as if read at this connect
-        if "sensor_drift" in cfg.inject:  # a sensor's zero drifts from a trial time on
+        if inj.sensor_drift:  # a sensor's zero drifts from a trial time on
             world = (self._drive_sim.rig if self._drive_sim is not None
                      else cast("SimRig", self.rig))
-            world.drift[cfg.inject["sensor_drift"]] = (cfg.inject["sensor_drift_at_s"],
-                                                       cfg.inject["sensor_drift_rate"])
+            world.drift[inj.sensor_drift] = (inj.sensor_drift_at_s, inj.sensor_drift_rate)
         if two_axis:  # the loop sees angular acceleration, converted from the two axes
             assert isinstance(self.rig, TwoAxisRig), "a two-axis IMU needs imu_linear()"
-            self.rig = TwoAxisImu(self.rig, imu["radius_m"], imu.get("mount_deg", 0.0))
-        if cfg.inject.get("sensor_fault"):
-            self.rig = FaultyRig(self.rig, cfg.inject["sensor_fault"], cfg.inject["sensor_at_s"])
+            assert cfg.imu is not None and cfg.imu.radius_m is not None  # the rig file says
+            self.rig = TwoAxisImu(self.rig, cfg.imu.radius_m, cfg.imu.mount_deg)
+        if inj.sensor_fault:
+            self.rig = FaultyRig(self.rig, inj.sensor_fault, inj.sensor_at_s)
         self.safety = Safety(self.limits, self.params.dt)
         #: the computer as the loop got it (host_timing): pinned, memory locked, gc frozen
         self.host = (host_timing.pin_and_lock(cfg.realtime_cpu) if cfg.clock == "realtime"
@@ -202,10 +232,11 @@ class Worker:
         self.last_heard = time.monotonic()
         self.idle_status: dict = {}
         self._started = time.monotonic()
+        self._idle_stalled = False
 
     def _drop_sensor(self, sensor: str, at_s: float) -> None:
         if self._drive_sim is not None:  # can_sim: the simulated drive stops sending it
-            kind = self.cfg.inject.get("sensor_drop_kind", "stop")  # or "freeze", "delay:N"
+            kind = self.cfg.inject.sensor_drop_kind  # "stop", "freeze", "delay:N"
             self._drive_sim.sensor_faults[sensor] = (kind, at_s)
         else:
             setattr(self.rig, f"drop_{sensor}_at", at_s)
@@ -266,8 +297,10 @@ class Worker:
         the drive's answer), so the drive's heartbeat consumer never expires between trials; a
         fault found here latches and reaches the session at once."""
         inj = self.cfg.inject
-        if "idle_stall_ms" in inj and time.monotonic() - self._started > inj["idle_stall_after_s"]:
-            time.sleep(inj.pop("idle_stall_ms") / 1000.0)  # injected, once: the loop freezes
+        if (inj.idle_stall_ms is not None and not self._idle_stalled
+                and time.monotonic() - self._started > inj.idle_stall_after_s):
+            self._idle_stalled = True  # injected, once: the loop freezes
+            time.sleep(inj.idle_stall_ms / 1000.0)
         self.idle_status = self.rig.idle()
         fault = self.rig.fault
         if fault and self.latched is None:
@@ -436,8 +469,8 @@ class Worker:
 
     def _maybe_stall(self, loop) -> None:
         inj = self.cfg.inject
-        if "stall_ms" in inj and abs(loop.t - inj["stall_at_s"]) < 0.0005:
-            time.sleep(inj["stall_ms"] / 1000.0)  # injected: the process is late this tick
+        if inj.stall_at_s is not None and abs(loop.t - inj.stall_at_s) < 0.0005:
+            time.sleep(inj.stall_ms / 1000.0)  # injected: the process is late this tick
 
     def _deadline_check(self, loop, timing: TrialTiming, period: float, dt: float) -> None:
         late = period > LATE_FACTOR * dt
@@ -484,10 +517,10 @@ class Worker:
                   **timing.stats(periods, self.params.dt))
 
 
-def _heartbeat_settings(can: dict) -> dict:
+def _heartbeat_settings(can: CanSettings) -> dict:
     """The heartbeats both ways as configured (and read back at connect)."""
-    return {"drive_producer_ms": can.get("drive_heartbeat_ms"),
-            "drive_consumer_of_host_ms": can.get("host_heartbeat_timeout_ms")}
+    return {"drive_producer_ms": can.drive_heartbeat_ms,
+            "drive_consumer_of_host_ms": can.host_heartbeat_timeout_ms}
 
 
 class FaultyRig(RigWrapper):
