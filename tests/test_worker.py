@@ -431,3 +431,18 @@ def test_delayed_imu_frames_trip_implausible_over_can_sim(clock):
     assert info["fault_code"] == sf.SENSOR_IMPLAUSIBLE, info["fault"]
     assert "IMU" in info["fault"] and 0.9 < info["t_end"] < 8.0
     assert data[-1, CH["tau_cmd"]] == 0.0
+
+
+def test_a_misspelt_fault_or_setting_is_refused_not_ignored():
+    """The worker's configuration is typed records: a dict given for one is validated, so a
+    test's misspelt fault (or a bench's setting) is an error before any worker starts."""
+    from exotrial.device.worker import FaultInjection
+
+    cfg = config(inject={"sensor_fault": "nan", "sensor_at_s": 1.0})
+    assert cfg.inject == FaultInjection(sensor_fault="nan", sensor_at_s=1.0)
+    with pytest.raises(TypeError, match="sensor_faults"):
+        config(inject={"sensor_faults": "nan"})
+    with pytest.raises(TypeError, match="torque_limt"):
+        cfg.limits = {"torque_limt": 5.0}
+    with pytest.raises(ValueError, match="b_arm"):
+        cfg.drive = {"b_arm": "heavy"}
