@@ -158,7 +158,7 @@ def test_chunks_commands_and_a_mid_trial_change_equal_the_plain_loop():
     _same_state(a, b)
     # a controlled end after the trip: one more tick commanding zero
     a.safety.hold_zero = True
-    fast.hold_zero()
+    b.safety.hold_zero = True  # the compiled run shares b's safety state
     last_a = a.tick()
     last_b = fast.run(fast.k + 1)[0]
     assert last_a[CH["tau_cmd"]] == 0.0 and np.array_equal(np.array(last_a), last_b)

@@ -141,10 +141,6 @@ class FastTrial:
         del loop._switch[:done]
         self.sw, self.swk, L[kl.L_SW] = self.sw[done:], self.swk[done:], 0.0
 
-    def hold_zero(self) -> None:
-        """A controlled end: torque 0 from the next tick on (:attr:`Safety.hold_zero`)."""
-        self.f[kl.HOLD_ZERO] = 1.0
-
 
 def _set(obj, names: tuple[str, ...], values: np.ndarray) -> None:
     for n, v in zip(names, values.tolist(), strict=True):

@@ -460,7 +460,7 @@ class Worker:
                     last_status = now
                     self.send(Event.STATUS, **fast.status())
             if fast.k < loop.n:  # stopped early: one more tick commands (and records) zero
-                fast.hold_zero()
+                loop.safety.hold_zero = True  # the same state the compiled run reads
                 self.ring.put_many(fast.run(fast.k + 1))
         finally:
             fast.pull()
