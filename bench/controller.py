@@ -1,9 +1,9 @@
 """Controller speed: one step (median), and a 15 s ASSIST trial of controller + rig + subject +
-task + safety, the plain reference beside the compiled loop (exotrial.kernel), same run.
+task + safety, the real rig's loop (a Python tick calling the compiled steps) beside the
+compiled loop (exotrial.kernel), same run.
 
-Targets (issue 16): step median <= 0.5 us; a 15 s ASSIST trial <= 0.02 s (750x real time).
-The compiled step is timed where the fast simulation runs it (inside compiled code) and where
-the real-time worker does (one call from Python per tick).
+Targets (issues 16, 29): step median <= 0.5 us inside compiled code and <= 1.5 us called from
+Python (the real-time worker); a 15 s ASSIST trial <= 0.02 s (750x real time).
 Run: python bench/controller.py
 """
 
@@ -15,13 +15,12 @@ import time
 import numba
 import numpy as np
 
+from exotrial.control import controller as kc
 from exotrial.control.controller import Controller
 from exotrial.control.params import ControllerParams, DriveModel
 from exotrial.device.fast_trial import FastTrial, warm
 from exotrial.device.safety import Safety, SafetyLimits
 from exotrial.device.trial import TrialLoop, TrialSpec
-from exotrial.kernel import controller as kc
-from exotrial.kernel.controller import CompiledController
 from exotrial.sim import population
 from exotrial.sim.rig import SimRig
 from exotrial.sim.truth import PlantTruth
@@ -30,10 +29,10 @@ ASSIST = TrialSpec(15.0, True, True, ((0.0, -0.14),), 2.4, 1.0)
 
 
 @numba.njit
-def _compiled_steps(c, lp, n):
+def _compiled_steps(c, adm, lp, n):
     s = 0.0
     for k in range(n):
-        s += kc.step(c, lp, 0.001 * (k % 100), True, 0.1, 1.0)
+        s += kc.step(c, adm, lp, 0.001 * (k % 100), True, 0.1, 1.0)
     return s
 
 
@@ -47,32 +46,26 @@ def _median_us(run, n: int, repeats: int = 7) -> float:
 
 
 def step_times_us(n: int = 20000) -> dict[str, float]:
-    plain = Controller(DriveModel(), ControllerParams())
-    comp = CompiledController(DriveModel(), ControllerParams())
-    plain.I_c = comp.I_c = -0.14
-
-    def run_plain(n):
-        for k in range(n):
-            plain.step(0.001 * (k % 100), 0.1, 1.0)
+    comp = Controller(DriveModel(), ControllerParams())
+    comp.I_c = -0.14
 
     def run_call(n):
         for k in range(n):
             comp.step(0.001 * (k % 100), 0.1, 1.0)
 
-    _compiled_steps(comp.c, comp.lp, 10)
-    return {"plain": _median_us(run_plain, n),
-            "compiled, called from Python (real-time worker)": _median_us(run_call, n),
-            "compiled, inside the compiled loop": _median_us(
-                lambda m: _compiled_steps(comp.c, comp.lp, m), 50 * n)}
+    arrays = comp.c, comp.adm.a, comp.lp.a
+    _compiled_steps(*arrays, 10)
+    return {"called from Python (real-time worker, target <= 1.5 us)": _median_us(run_call, n),
+            "inside the compiled loop (target <= 0.5 us)": _median_us(
+                lambda m: _compiled_steps(*arrays, m), 50 * n)}
 
 
 def trial_times_s(repeats: int = 5) -> dict[str, float]:
     out = {}
-    for name, compiled in (("plain", False), ("compiled", True)):
+    for name, compiled in (("the real rig's Python tick", False), ("compiled", True)):
         times = []
         for _ in range(repeats):
-            ctl = (CompiledController if compiled else Controller)(DriveModel(),
-                                                                   ControllerParams())
+            ctl = Controller(DriveModel(), ControllerParams())
             rig = SimRig(PlantTruth(), population.draw(1), 1e-3, 1)
             loop = TrialLoop(ASSIST, rig, ctl, Safety(SafetyLimits(), 1e-3), 1e-3)
             t0 = time.perf_counter()
@@ -95,7 +88,7 @@ def trial_times_s(repeats: int = 5) -> dict[str, float]:
 if __name__ == "__main__":
     print(f"warm-up (load the compiled loop from its cache): {warm():.2f} s")
     for name, us in step_times_us().items():
-        print(f"controller step median, {name}: {us:.3f} us (target <= 0.5 us)")
+        print(f"controller step median, {name}: {us:.3f} us")
     for name, s in trial_times_s().items():
         print(f"15 s ASSIST trial, controller + sim rig + subject + task + safety, {name}: "
               f"{s:.4f} s = {15 / s:.0f}x real time (target <= 0.02 s)")

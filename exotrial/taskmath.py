@@ -18,8 +18,12 @@ Definitions (paper §2.3.1, §2.3.3):
 from __future__ import annotations
 
 import math
+from enum import auto
 
 import numpy as np
+
+from .jit.compiler import njit
+from .jit.layout import Layout, array, field
 
 
 def window_samples(window_s: float, dt: float) -> int:
@@ -27,50 +31,136 @@ def window_samples(window_s: float, dt: float) -> int:
     return max(1, round(window_s / dt))
 
 
-class SprintTask:
-    """Streaming sprint-task state, one :meth:`step` per sample (plain floats: 1 kHz loop)."""
+class Task(Layout):
+    """The streaming task's state (the RMS window's squares are a buffer beside it)."""
 
-    __slots__ = ("dt", "Omega_ref", "_buf", "_n", "_i", "_sumsq", "t", "Omega_h", "x_ref", "x_h",
-                 "e_x", "t_c", "_was_positive", "_k")
+    dt = auto()
+    Omega_ref = auto()
+    n = auto()  # samples in the RMS window
+    i = auto()  # the buffer's next slot
+    sumsq = auto()  # running sum of the buffer
+    k = auto()  # samples taken
+    t = auto()
+    Omega_h = auto()
+    x_ref = auto()
+    x_h = auto()
+    e_x = auto()
+    t_c = auto()  # NaN until the subject catches up
+    was_positive = auto()
+
+
+@njit(inline=True)
+def task_step(ts, buf, omega):
+    """Take the sample of angular velocity at the next time; return Omega_h (eqs. 8, 9)."""
+    w2 = omega * omega
+    n = buf.shape[0]
+    i = int(ts[Task.i])
+    old = buf[i]
+    buf[i] = w2
+    i = (i + 1) % n
+    ts[Task.i] = i
+    ts[Task.sumsq] += w2 - old
+    if i == 0:  # re-sum once per window: no drift of the running sum
+        ts[Task.sumsq] = fsum(buf, n)
+    prev_Omega, prev_e = ts[Task.Omega_h], ts[Task.e_x]
+    Omega = math.sqrt(max(ts[Task.sumsq], 0.0) / n)
+    ts[Task.Omega_h] = Omega
+    k = int(ts[Task.k])
+    if k > 0:
+        ts[Task.x_h] += 0.5 * ts[Task.dt] * (prev_Omega + Omega)
+    t = k * ts[Task.dt]
+    ts[Task.t] = t
+    ts[Task.k] = k + 1
+    ts[Task.x_ref] = ts[Task.Omega_ref] * t
+    e = ts[Task.x_ref] - ts[Task.x_h]
+    ts[Task.e_x] = e
+    if math.isnan(ts[Task.t_c]):
+        if e > 0.0:
+            ts[Task.was_positive] = 1.0
+        elif ts[Task.was_positive] != 0.0:
+            ts[Task.t_c] = t - ts[Task.dt] * e / (e - prev_e)  # e <= 0 < prev_e
+    return Omega
+
+
+class SprintTask:
+    """Streaming sprint-task state, one :meth:`step` per sample: a named view over the arrays
+    ``ts`` (:class:`Task`) and ``buf`` (the window's squared velocities) that
+    :func:`task_step` advances, in the worker's loop or called from here."""
+
+    __slots__ = ("_state", "buf")
 
     def __init__(self, Omega_ref: float, window_s: float, dt: float):
-        self.dt = dt
-        self.Omega_ref = Omega_ref
-        self._n = window_samples(window_s, dt)
-        self._buf = [0.0] * self._n
-        self._i = 0
-        self._sumsq = 0.0
-        self._k = 0
-        self.t = 0.0
-        self.Omega_h = self.x_ref = self.x_h = self.e_x = 0.0
-        self.t_c: float | None = None
-        self._was_positive = False
+        n = window_samples(window_s, dt)
+        self._state = array(Task, dt=dt, Omega_ref=Omega_ref, n=n, t_c=math.nan)
+        self.buf = np.zeros(n)
+
+    @property
+    def ts(self) -> np.ndarray:
+        """The state array (:class:`Task`) the compiled step advances in place."""
+        return self._state
+
+    dt = field(Task.dt, "Sample period, s.")
+    Omega_ref = field(Task.Omega_ref, "The target's speed, rad/s.")
+    sumsq = field(Task.sumsq, "Running sum of the window's squared velocities.")
+    t = field(Task.t, "Time of the last sample, s.")
+    Omega_h = field(Task.Omega_h, "RMS velocity over the window, rad/s.")
+    x_ref = field(Task.x_ref, "Target cursor, rad.")
+    x_h = field(Task.x_h, "Subject's cursor, rad.")
+    e_x = field(Task.e_x, "Cursor error x_ref - x_h, rad (eq. 8).")
+
+    @property
+    def t_c(self) -> float | None:
+        """Time to zero error, s (eq. 9); None until the subject catches up."""
+        tc = float(self._state[Task.t_c])
+        return None if math.isnan(tc) else tc
 
     def step(self, omega: float) -> float:
         """Take the sample of angular velocity at the next time; return Omega_h."""
-        w2 = omega * omega
-        old = self._buf[self._i]
-        self._buf[self._i] = w2
-        self._i = (self._i + 1) % self._n
-        self._sumsq += w2 - old
-        if self._i == 0:  # re-sum once per window: no drift of the running sum
-            self._sumsq = math.fsum(self._buf)
-        prev_Omega, prev_e = self.Omega_h, self.e_x
-        Omega = math.sqrt(max(self._sumsq, 0.0) / self._n)
-        self.Omega_h = Omega
-        if self._k > 0:
-            self.x_h += 0.5 * self.dt * (prev_Omega + Omega)
-        self.t = self._k * self.dt
-        self._k += 1
-        self.x_ref = self.Omega_ref * self.t
-        e = self.x_ref - self.x_h
-        self.e_x = e
-        if self.t_c is None:
-            if e > 0.0:
-                self._was_positive = True
-            elif self._was_positive:
-                self.t_c = self.t - self.dt * e / (e - prev_e)  # e <= 0 < prev_e
-        return Omega
+        return task_step(self._state, self.buf, float(omega))
+
+
+@njit
+def fsum(x, n):
+    """``math.fsum`` of x[:n] (CPython's algorithm: Shewchuk's exact partials, then half-even
+    rounding across them), which numba does not provide."""
+    p = np.empty(128)  # partials: at most ~40 for doubles
+    m = 0
+    for k in range(n):
+        v = x[k]
+        i = 0
+        for j in range(m):
+            y = p[j]
+            if abs(v) < abs(y):
+                v, y = y, v
+            hi = v + y
+            lo = y - (hi - v)
+            if lo != 0.0:
+                p[i] = lo
+                i += 1
+            v = hi
+        m = i
+        if v != 0.0:
+            p[m] = v
+            m += 1
+    hi, lo = 0.0, 0.0
+    if m > 0:
+        m -= 1
+        hi = p[m]
+        while m > 0:
+            v = hi
+            m -= 1
+            y = p[m]
+            hi = v + y
+            lo = y - (hi - v)
+            if lo != 0.0:
+                break
+        if m > 0 and ((lo < 0.0 and p[m - 1] < 0.0) or (lo > 0.0 and p[m - 1] > 0.0)):
+            y = lo * 2.0
+            v = hi + y
+            if y == v - hi:
+                hi = v
+    return hi
+
 
 
 def omega_h(omega: np.ndarray, dt: float, window_s: float) -> np.ndarray:

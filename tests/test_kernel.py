@@ -13,7 +13,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from exotrial.control.controller import Controller
+from exotrial import taskmath
+from exotrial.control.controller import Controller, Ctl
 from exotrial.control.params import ControllerParams, DriveModel
 from exotrial.device import safety as sf
 from exotrial.device.client import DeviceClient
@@ -22,7 +23,6 @@ from exotrial.device.safety import Safety, SafetyLimits
 from exotrial.device.trial import CH, TrialLoop, TrialSpec
 from exotrial.device.worker import WorkerConfig
 from exotrial.kernel import loop as kl
-from exotrial.kernel.controller import CompiledController
 from exotrial.sim import population
 from exotrial.sim.rig import SimRig
 from exotrial.sim.truth import PlantTruth
@@ -38,9 +38,9 @@ CALIBRATION = TrialSpec(30.0, True, True, tuple((2.0 * i, -0.02 * i) for i in ra
 def _pair(seed: int = 4, limits: SafetyLimits | None = None, spec: TrialSpec = ASSIST_CATCH):
     """Two identical simulated worlds: one for the plain loop, one for the compiled one."""
     worlds = []
-    for ctl_type in (Controller, CompiledController):
+    for _ in range(2):
         rig = SimRig(PlantTruth(), population.draw(seed), 1e-3, seed)
-        ctl = ctl_type(DriveModel(), ControllerParams())
+        ctl = Controller(DriveModel(), ControllerParams())
         worlds.append((rig, ctl, Safety(limits or SafetyLimits(), 1e-3)))
     return worlds
 
@@ -63,8 +63,7 @@ def _same_state(a: TrialLoop, b: TrialLoop) -> None:
     assert (a.k, a.t, a.I_c, a.theta_imu, a.events, a.fresh) == (b.k, b.t, b.I_c, b.theta_imu,
                                                                   b.events, b.fresh)
     ta, tb = a.task, b.task
-    assert (ta.t_c, ta.x_h, ta.e_x, ta._buf, ta._sumsq) == (tb.t_c, tb.x_h, tb.e_x, tb._buf,
-                                                            tb._sumsq)
+    assert np.array_equal(ta.ts, tb.ts, equal_nan=True) and np.array_equal(ta.buf, tb.buf)
     sa, sb = a.safety, b.safety
     assert (sa.flags, sa.peak_energy_J, sa.peak_osc_Nm) == (
         sb.flags, sb.peak_energy_J, sb.peak_osc_Nm)
@@ -87,27 +86,47 @@ def _same_state(a: TrialLoop, b: TrialLoop) -> None:
     assert a.ctl.theta_hat == b.ctl.theta_hat and a.ctl.adm.theta == b.ctl.adm.theta
 
 
-def test_controller_step_equals_the_reference():
+def test_the_controller_step_compiled_equals_it_interpreted(monkeypatch):
+    """One source: the controller's compiled step against the same functions run by the
+    interpreter (their ``py_func``, each calling the others' ``py_func``), over 20 000 ticks
+    with I_c switches, lost angles and saturation (the anti-windup path)."""
+    from exotrial.control import admittance, controller
+
     rng = np.random.default_rng(7)
-    plain = Controller(DriveModel(), ControllerParams(), tau_max=3.0)  # low: it saturates
-    comp = CompiledController(DriveModel(), ControllerParams(), tau_max=3.0)
+    comp = Controller(DriveModel(), ControllerParams(), tau_max=3.0)  # low: it saturates
+    ref = Controller(DriveModel(), ControllerParams(), tau_max=3.0)
+    comp.step(0.0, 0.0, 0.0)  # compiled before the interpreter's names are put in
+    comp.reset(0.0)
+    for mod, name in ((controller, "correct"), (controller, "predict"),
+                      (controller, "resync"), (controller, "lowpass_step"),
+                      (controller, "admittance_step"), (admittance, "admittance_step")):
+        monkeypatch.setattr(mod, name, getattr(mod, name).py_func)
+    interpreted = controller.step.py_func
     saturated = 0
     for k in range(20000):
         if k % 2500 == 0:
-            plain.I_c = comp.I_c = -0.2 * rng.random()
+            comp.I_c = ref.I_c = -0.2 * rng.random()
         th = None if k % 97 == 0 else float(0.6 * math.sin(k * 3e-3) + 1e-4 * rng.normal())
         tau_s, acc = float(2.0 * rng.normal()), float(8.0 * rng.normal())
-        a, b = plain.step(th, tau_s, acc), comp.step(th, tau_s, acc)
+        a = comp.step(th, tau_s, acc)
+        b = interpreted(ref.c, ref.adm.a, ref.lp.a, 0.0 if th is None else th, th is not None,
+                        tau_s, acc)
         assert a == b, k
         saturated += abs(a) == 3.0
-        assert (plain.theta_hat, plain.omega_hat, plain.xi_hat, plain.tau_ic, plain.adm.theta,
-                plain.adm.omega, plain.adm.xi) == (comp.theta_hat, comp.omega_hat, comp.xi_hat,
-                                                   comp.tau_ic, comp.adm.theta, comp.adm.omega,
-                                                   comp.adm.xi), k
     assert saturated > 100  # the anti-windup path was exercised
-    plain.reset(0.3, 0.1, 0.2)
-    comp.reset(0.3, 0.1, 0.2)
-    assert plain.step(0.3, 0.0, 0.0) == comp.step(0.3, 0.0, 0.0)
+    assert np.array_equal(comp.c, ref.c) and np.array_equal(comp.adm.a, ref.adm.a)
+    assert np.array_equal(comp.lp.a, ref.lp.a)
+
+
+def test_the_controllers_view_reads_and_writes_its_arrays():
+    ctl = Controller(DriveModel(), ControllerParams())
+    ctl.reset(0.3, 0.1, 0.2)
+    assert (ctl.theta_hat, ctl.omega_hat, ctl.adm.theta, ctl.adm.omega) == (0.3, 0.1, 0.3, 0.1)
+    ctl.I_c = -0.14
+    assert ctl.c[Ctl.I_c] == -0.14
+    tau = ctl.step(0.3, 0.0, 1.0)
+    assert tau == ctl.tau_cmd and ctl.tau_ic == pytest.approx(0.14 * ctl.a_f)
+    assert ctl.lp.a.shape[1] == 7 and ctl.c.shape == (len(Ctl),)
 
 
 @pytest.mark.parametrize("spec", [ASSIST_CATCH, BASELINE, UNCOUPLED, FREE_SWING],
@@ -201,7 +220,7 @@ def test_difficulty_stops_where_the_plain_worker_looks():
 
 def test_only_the_plain_simulated_rig_runs_compiled():
     rig = SimRig(PlantTruth(), population.draw(1), 1e-3, 1)
-    ctl = CompiledController(DriveModel(), ControllerParams())
+    ctl = Controller(DriveModel(), ControllerParams())
     assert eligible(TrialLoop(BASELINE, rig, ctl, Safety(SafetyLimits(), 1e-3), 1e-3))
     rig.drop_imu_at = 2.0  # an injected fault: the plain loop models it
     assert not eligible(TrialLoop(BASELINE, rig, ctl, Safety(SafetyLimits(), 1e-3), 1e-3))
@@ -216,16 +235,17 @@ def test_fsum_equals_math_fsum():
              np.array([1e-16, 1.0, 1e16] * 5), np.array([1e300, 1e300, -1e300, 3.0]),
              np.zeros(10), np.array([0.1] * 10), np.concatenate([[1e20], rng.random(999), [-1e20]])]
     for x in cases:
-        assert kl.fsum(x, len(x)) == math.fsum(x.tolist())
+        assert taskmath.fsum(x, len(x)) == math.fsum(x.tolist())
 
 
 def test_warm_leaves_nothing_to_compile():
     """After warm() (a worker's start), a trial and the real-time controller calls add no
     compiled signature: nothing compiles inside a trial."""
-    from exotrial.kernel import controller as kc
+    from exotrial.control import controller as kc
 
     warm()
-    dispatchers = (kl.run, kl.fsum, kc.step, kc.correct, kc.predict, kc.resync)
+    dispatchers = (kl.run, taskmath.fsum, taskmath.task_step, kc.step, kc.correct, kc.predict,
+                   kc.resync)
     before = [len(d.signatures) for d in dispatchers]
     assert all(before)
     a, b = _loops(_pair(), BASELINE)
@@ -263,7 +283,7 @@ def test_worker_compiled_equals_worker_plain():
 
 def test_the_compiled_loop_is_cached_in_its_folder_and_a_cold_one_is_announced(
         monkeypatch, tmp_path):
-    from exotrial.kernel import cache
+    from exotrial.jit import cache
 
     warm()
     assert cache.compiled_already() and cache.first_run_notice() == ""
@@ -279,7 +299,7 @@ def test_kernels_of_other_versions_unused_for_30_days_are_removed(tmp_path):
     import os
     import time
 
-    from exotrial.kernel import cache
+    from exotrial.jit import cache
 
     keep, recent, stale = (tmp_path / f"kernels-{n}" for n in ("now", "recent", "stale"))
     for d in (keep, recent, stale):
@@ -295,14 +315,25 @@ def test_an_edit_to_a_constant_the_kernels_compile_in_changes_their_folder(monke
     from (e.g. the subject's learning bounds) must not load a kernel built with the old ones."""
     import re
 
-    from exotrial.kernel import cache
+    from exotrial.jit import cache
 
-    here = Path(cache.__file__).parent
-    imported = {m.replace(".", "/") + ".py" for f in here.glob("*.py")
-                for m in re.findall(r"^from \.\.([\w.]+) import", f.read_text(), re.M)}
-    hashed = {str(p.relative_to(here.parent)) for p in cache._CONSTANTS_FROM}
-    assert imported - {"control/controller.py", "control/design.py",
-                       "control/params.py"} <= hashed  # classes, not compiled-in constants
+    pkg = Path(cache.__file__).parent.parent
+    kernels = {str(p.relative_to(pkg)) for p in cache.kernel_modules()}
+    assert {"control/controller.py", "control/admittance.py", "kernel/loop.py",
+            "kernel/world.py"} <= kernels
+    imported = set()
+    for f in cache.kernel_modules():
+        for dots, mod, names in re.findall(r"^from (\.+)([\w.]*) import \(?([\w, ]*)",
+                                           f.read_text(), re.M):
+            base = f.parents[len(dots) - 1] / mod.replace(".", "/")
+            if base.is_dir():  # modules of a package
+                imported |= {str((base / n.split()[0]).relative_to(pkg)) + ".py"
+                             for n in names.split(",") if n.strip()}
+            else:
+                imported.add(str(base.relative_to(pkg)) + ".py")
+    hashed = {str(p.relative_to(pkg)) for p in cache._CONSTANTS_FROM} | kernels
+    classes = {"control/design.py", "control/params.py", "jit/compiler.py"}  # no constants
+    assert imported - classes <= hashed, imported - classes - hashed
     assert {"trips.py", "channels.py"} <= imported  # the leaves the kernels compile in
     assert all(p.exists() for p in cache._CONSTANTS_FROM)
     consts = tmp_path / "subject.py"

@@ -158,7 +158,7 @@ _said_first_run = threading.Event()
 
 def _say_first_run() -> None:
     """Once: the first worker will compile its loop (a wait of ~20 s, said before it)."""
-    from ..kernel.cache import first_run_notice
+    from ..jit.cache import first_run_notice
 
     notice = first_run_notice()
     if notice and not _said_first_run.is_set():

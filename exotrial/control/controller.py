@@ -16,123 +16,205 @@ Per tick, in order:
    instability §2.1 warns of; the LQ loop rejects the user's torque on its own.
 5. Observer prediction with the torque actually commanded.
 
-Plain float arithmetic throughout: numpy's small-array overhead would be ~10x the work.
+Each step is a compiled function over the controller's state arrays (numba, one source: the
+real rig's loop calls them from Python, the simulated-time loop inlines them); the classes are
+named views over the same arrays.
 """
 
 from __future__ import annotations
 
-from .admittance import AdmittanceModel
+from enum import auto
+
+import numpy as np
+
+from ..jit.compiler import njit
+from ..jit.layout import Layout, array, field
+from .admittance import Adm, AdmittanceModel, admittance_step
 from .design import Design, design
 from .params import ControllerParams, DriveModel
 
+# a low-pass section's row: its coefficients (a0 = 1), then its state
+B0, B1, B2, A1, A2, Z1, Z2 = range(7)
+
+
+@njit(inline=True)
+def lowpass_step(lp, x):
+    """The cascade of second-order sections, direct form II transposed."""
+    for i in range(lp.shape[0]):
+        y = lp[i, B0] * x + lp[i, Z1]
+        lp[i, Z1] = lp[i, B1] * x - lp[i, A1] * y + lp[i, Z2]
+        lp[i, Z2] = lp[i, B2] * x - lp[i, A2] * y
+        x = y
+    return x
+
 
 class LowPass:
-    """Cascade of second-order sections (direct form II transposed), float arithmetic."""
+    """Cascade of second-order sections: a view over its rows ``a``
+    (b0, b1, b2, a1, a2, z1, z2), one per section, which :func:`lowpass_step` advances."""
 
-    __slots__ = ("_sos", "_z1", "_z2")
+    __slots__ = ("a",)
 
     def __init__(self, sos: tuple[tuple[float, ...], ...]):
-        self._sos = [tuple(s[i] / s[3] for i in (0, 1, 2, 4, 5)) for s in sos]
-        self._z1 = [0.0] * len(sos)
-        self._z2 = [0.0] * len(sos)
+        self.a = np.array([[s[i] / s[3] for i in (0, 1, 2, 4, 5)] + [0.0, 0.0] for s in sos])
 
     def reset(self, x: float = 0.0) -> None:
         """Set the state to the steady state for a constant input x (no transient)."""
-        for i, (b0, b1, b2, a1, a2) in enumerate(self._sos):
+        for row in self.a:
+            b0, b1, b2, a1, a2 = row[:Z1]
             y = x * (b0 + b1 + b2) / (1.0 + a1 + a2)
-            self._z2[i] = b2 * x - a2 * y
-            self._z1[i] = b1 * x - a1 * y + self._z2[i]
+            row[Z2] = b2 * x - a2 * y
+            row[Z1] = b1 * x - a1 * y + row[Z2]
             x = y
 
     def step(self, x: float) -> float:
-        z1, z2 = self._z1, self._z2
-        for i, (b0, b1, b2, a1, a2) in enumerate(self._sos):
-            y = b0 * x + z1[i]
-            z1[i] = b1 * x - a1 * y + z2[i]
-            z2[i] = b2 * x - a2 * y
-            x = y
-        return x
+        return lowpass_step(self.a, float(x))
+
+
+class Ctl(Layout):
+    """The controller's state: the design's gains (set once), then what changes per tick."""
+
+    T = auto()
+    K1 = auto()
+    K2 = auto()
+    K3 = auto()
+    a12 = auto()
+    a22 = auto()
+    bu1 = auto()
+    bu2 = auto()
+    M1 = auto()
+    M2 = auto()
+    J_d = auto()
+    b_m = auto()
+    tau_max = auto()
+    th_pred = auto()
+    om_pred = auto()
+    theta_hat = auto()
+    omega_hat = auto()
+    xi_hat = auto()
+    a_f = auto()
+    tau_ic = auto()
+    tau_cmd = auto()
+    I_c = auto()
+
+
+@njit(inline=True)
+def correct(c, theta_meas, has_theta):
+    """The Kalman observer's correction by this tick's angle (none without one)."""
+    innov = theta_meas - c[Ctl.th_pred] if has_theta else 0.0
+    th = c[Ctl.th_pred] + c[Ctl.M1] * innov
+    om = c[Ctl.om_pred] + c[Ctl.M2] * innov
+    c[Ctl.xi_hat] += 0.5 * c[Ctl.T] * (c[Ctl.theta_hat] + th)
+    c[Ctl.theta_hat], c[Ctl.omega_hat] = th, om
+
+
+@njit(inline=True)
+def predict(c, tau, tau_s):
+    """The observer's prediction for the next tick with the torque sent this tick."""
+    ua = tau + tau_s
+    th, om = c[Ctl.theta_hat], c[Ctl.omega_hat]
+    c[Ctl.th_pred] = th + c[Ctl.a12] * om + c[Ctl.bu1] * ua
+    c[Ctl.om_pred] = c[Ctl.a22] * om + c[Ctl.bu2] * ua
+
+
+@njit(inline=True)
+def resync(c, adm):
+    """Anti-windup: the admittance reference restarts from the estimated state."""
+    adm[Adm.theta], adm[Adm.omega] = c[Ctl.theta_hat], c[Ctl.omega_hat]
+    c[Ctl.xi_hat] = adm[Adm.xi]
+
+
+@njit(inline=True)
+def step(c, adm, lp, theta_meas, has_theta, tau_s, acc):
+    """One tick: observer, compensator (§2.2.2), admittance (eqs. 1-7), LQ; the torque."""
+    correct(c, theta_meas, has_theta)  # 1. observer correction
+    th, om = c[Ctl.theta_hat], c[Ctl.omega_hat]
+    a_f = lowpass_step(lp, acc)  # 2. inertia compensator, §2.2.2
+    c[Ctl.a_f] = a_f
+    tau_ic = -c[Ctl.I_c] * a_f
+    c[Ctl.tau_ic] = tau_ic
+    f_ref = admittance_step(adm, tau_s + tau_ic)  # 3. admittance model, eqs. (1)-(7)
+    # 4. LQ tracking with error integral
+    u = (c[Ctl.J_d] * f_ref + c[Ctl.b_m] * adm[Adm.omega]
+         - c[Ctl.K1] * (th - adm[Adm.theta]) - c[Ctl.K2] * (om - adm[Adm.omega])
+         - c[Ctl.K3] * (c[Ctl.xi_hat] - adm[Adm.xi]))
+    tau = u
+    lim = c[Ctl.tau_max]
+    if tau > lim or tau < -lim:
+        tau = lim if tau > 0 else -lim
+        resync(c, adm)
+    c[Ctl.tau_cmd] = tau
+    predict(c, tau, tau_s)  # 5. observer prediction with what was commanded
+    return tau
 
 
 class Controller:
-    """Admittance controller with emulated inertia compensation (paper §2.2, Figure 3)."""
+    """Admittance controller with emulated inertia compensation (paper §2.2, Figure 3): a
+    named view over its state ``c`` (:class:`Ctl`), its admittance model's ``adm.a`` and its
+    low-pass's ``lp.a``, the arrays the compiled functions advance."""
 
-    __slots__ = ("d", "T", "adm", "lp", "K1", "K2", "K3", "a12", "a22", "bu1", "bu2", "M1", "M2",
-                 "J_d", "b_m", "tau_max", "th_pred", "om_pred", "theta_hat", "omega_hat",
-                 "xi_hat", "a_f", "tau_ic", "tau_cmd", "I_c")
+    __slots__ = ("d", "adm", "lp", "_state")
 
     def __init__(self, drive: DriveModel, params: ControllerParams, tau_max: float | None = None,
                  d: Design | None = None):
         self.d: Design = design(drive, params) if d is None else d  # d: designed elsewhere
-        self.T = params.dt
+        d = self.d
         # virtual damping and stiffness cancel the arm's (§2.2.2): b̄ = -b_arm, k̄ = -k_arm
         self.adm = AdmittanceModel(params.dt, params.I_e_d, -drive.b_arm, -drive.k_arm)
-        self.lp = LowPass(self.d.sos)
-        self.K1, self.K2, self.K3 = self.d.K
-        _, self.a12, self.a22 = self.d.A
-        self.bu1, self.bu2 = self.d.Bu
-        self.M1, self.M2 = self.d.M
-        self.J_d, self.b_m = self.d.J_d, self.d.b_m
-        self.tau_max = drive.torque_limit if tau_max is None else min(tau_max, drive.torque_limit)
-        self.I_c = 0.0
+        self.lp = LowPass(d.sos)
+        lim = drive.torque_limit if tau_max is None else min(tau_max, drive.torque_limit)
+        (K1, K2, K3), (_, a12, a22), (bu1, bu2), (M1, M2) = d.K, d.A, d.Bu, d.M
+        self._state = array(Ctl, T=params.dt, K1=K1, K2=K2, K3=K3, a12=a12, a22=a22, bu1=bu1,
+                            bu2=bu2, M1=M1, M2=M2, J_d=d.J_d, b_m=d.b_m, tau_max=lim)
         self.reset(0.0)
+
+    @property
+    def c(self) -> np.ndarray:
+        """The state array (:class:`Ctl`) the compiled functions advance in place."""
+        return self._state
+
+    T = field(Ctl.T, "Control period, s.")
+    tau_max = field(Ctl.tau_max, "Command saturation, N·m.")
+    I_c = field(Ctl.I_c, "Inertia-compensation gain, kg·m² (negative: assistance).")
+    theta_hat = field(Ctl.theta_hat, "Observer's angle, rad.")
+    omega_hat = field(Ctl.omega_hat, "Observer's velocity, rad/s.")
+    xi_hat = field(Ctl.xi_hat, "Observer's angle integral, rad·s.")
+    a_f = field(Ctl.a_f, "Filtered IMU acceleration, rad/s².")
+    tau_ic = field(Ctl.tau_ic, "Compensator torque, N·m.")
+    tau_cmd = field(Ctl.tau_cmd, "Last torque command, N·m.")
 
     def reset(self, theta: float, omega: float = 0.0, tau_s: float = 0.0) -> None:
         """Start from the measured state: reference, observer and filter all consistent."""
         self.adm.reset(theta, omega, tau_s)
         self.lp.reset(0.0)
-        self.th_pred, self.om_pred = theta, omega
-        self.theta_hat, self.omega_hat, self.xi_hat = theta, omega, 0.0
-        self.a_f = self.tau_ic = self.tau_cmd = 0.0
+        c = self._state
+        c[Ctl.th_pred], c[Ctl.om_pred] = theta, omega
+        c[Ctl.theta_hat], c[Ctl.omega_hat], c[Ctl.xi_hat] = theta, omega, 0.0
+        c[Ctl.a_f] = c[Ctl.tau_ic] = c[Ctl.tau_cmd] = 0.0
 
     def resync(self) -> None:
         """Anti-windup: when the torque asked for cannot be given (saturation, a safety limit),
         restart the admittance reference from the estimated state so it cannot run away (the
         model is unstable on its own, §2.2.1) and nothing jumps when tracking resumes."""
-        adm = self.adm
-        adm.theta, adm.omega = self.theta_hat, self.omega_hat
-        self.xi_hat = adm.xi
+        resync(self._state, self.adm.a)
 
+    # floats, whatever a backend hands over: another argument type would compile mid-trial
     def step(self, theta_meas: float | None, tau_s: float, acc: float) -> float:
         """One tick: encoder angle (rad), sensor torque (N·m), IMU acceleration (rad/s²).
 
         ``theta_meas`` None: no new angle this tick (a CAN answer came late); the observer
         then predicts only. Fed the previous angle instead, it would see the arm stop for a
         tick and the LQ loop answer that phantom with a full-scale torque spike."""
-        th, om = self.correct(theta_meas)  # 1. observer correction
-        # 2. inertia compensator, §2.2.2
-        a_f = self.lp.step(acc)
-        self.a_f = a_f
-        tau_ic = -self.I_c * a_f
-        self.tau_ic = tau_ic
-        # 3. admittance model, eqs. (1)-(7)
-        adm = self.adm
-        f_ref = adm.step(tau_s + tau_ic)
-        # 4. LQ tracking with error integral
-        u = (self.J_d * f_ref + self.b_m * adm.omega
-             - self.K1 * (th - adm.theta) - self.K2 * (om - adm.omega)
-             - self.K3 * (self.xi_hat - adm.xi))
-        tau = u
-        lim = self.tau_max
-        if tau > lim or tau < -lim:
-            tau = lim if tau > 0 else -lim
-            self.resync()
-        self.tau_cmd = tau
-        self.predict(tau, tau_s)  # 5. observer prediction with what was commanded
-        return tau
+        has = theta_meas is not None
+        return step(self._state, self.adm.a, self.lp.a,
+                    0.0 if theta_meas is None else float(theta_meas), has, float(tau_s),
+                    float(acc))
 
     def correct(self, theta_meas: float | None) -> tuple[float, float]:
         """The Kalman observer's correction by this tick's angle (none without one)."""
-        innov = 0.0 if theta_meas is None else theta_meas - self.th_pred
-        th = self.th_pred + self.M1 * innov
-        om = self.om_pred + self.M2 * innov
-        self.xi_hat += 0.5 * self.T * (self.theta_hat + th)
-        self.theta_hat, self.omega_hat = th, om
-        return th, om
+        has = theta_meas is not None
+        correct(self._state, 0.0 if theta_meas is None else float(theta_meas), has)
+        return self.theta_hat, self.omega_hat
 
     def predict(self, tau: float, tau_s: float) -> None:
         """The observer's prediction for the next tick with the torque sent this tick."""
-        ua = tau + tau_s
-        th, om = self.theta_hat, self.omega_hat
-        self.th_pred = th + self.a12 * om + self.bu1 * ua
-        self.om_pred = self.a22 * om + self.bu2 * ua
+        predict(self._state, float(tau), float(tau_s))

@@ -18,10 +18,8 @@ import numpy as np
 from ..channels import CHANNELS
 from ..control.controller import Controller
 from ..control.design import Design
-from ..kernel import controller as kc
 from ..kernel import loop as kl
 from ..kernel import world as kw
-from ..kernel.controller import CompiledController
 from ..sim import rig as sim_rig
 from .trial import TrialLoop
 
@@ -43,7 +41,7 @@ def eligible(loop: TrialLoop) -> bool:
     return (type(rig) is sim_rig.SimRig and loop.spec.excitation is None
             and math.isinf(rig.drop_torque_at) and math.isinf(rig.drop_imu_at)
             and not rig.drift and not rig.mech.port_imposed and not rig.waiting
-            and isinstance(loop.ctl, (Controller, CompiledController)))
+            and isinstance(loop.ctl, Controller))
 
 
 class FastTrial:
@@ -52,8 +50,6 @@ class FastTrial:
     def __init__(self, loop: TrialLoop):
         assert isinstance(loop.rig, sim_rig.SimRig), "the compiled loop runs the simulated rig"
         self.loop, self.rig = loop, loop.rig
-        self.c: np.ndarray
-        self.lp: np.ndarray
         self.out = np.zeros((loop.n, len(CHANNELS)))
         self.sensed = np.zeros(4)
         self.push()
@@ -91,9 +87,9 @@ class FastTrial:
         rng, srng = self.rig.rng, self.rig.subject.rng
         g_buf, g_i = rng.block(_DRAWS_PER_TICK * n + 3)
         gs_buf, gs_i = srng.block(n // sim_rig.SUBJECT_EVERY + 2)
-        kl.run(until, stop_every, self.L, self.sw, self.swk, self.c, self.lp, self.m, self.r,
-               self.s, self.vis, g_buf, g_i, gs_buf, gs_i, self.f, self.ebuf, self.p, self.plp,
-               self.ts, self.tbuf, self.sensed, self.out)
+        kl.run(until, stop_every, self.L, self.sw, self.swk, self.c, self.adm, self.lp, self.m,
+               self.r, self.s, self.vis, g_buf, g_i, gs_buf, gs_i, self.f, self.ebuf, self.p,
+               self.plp, self.ts, self.tbuf, self.sensed, self.out)
         rng.consumed(g_i)
         srng.consumed(gs_i)
         return self.out[k0:self.k]
@@ -102,18 +98,15 @@ class FastTrial:
     def push(self) -> None:
         """Copy every object's state into the arrays (at attach, after a command)."""
         loop, rig = self.loop, self.rig
-        ctl = loop.ctl
-        if isinstance(ctl, CompiledController):
-            self.c, self.lp = ctl.c, ctl.lp  # its own state: shared, not copied
-        else:
-            self.c, self.lp = kc.pack(ctl)
+        ctl = loop.ctl  # its own state: shared, not copied
+        self.c, self.adm, self.lp = ctl.c, ctl.adm.a, ctl.lp.a
         self.m = _mech_array(rig.mech)
         self.r = _rig_array(rig)
         self.s, self.vis = _subject_arrays(rig.subject)
         # the safety's and the plausibility's own state: shared, not copied (one source)
         self.f, self.ebuf = loop.safety.f, loop.safety.ebuf
         self.p, self.plp = loop.plausibility.p, loop.plausibility.plp
-        self.ts, self.tbuf = _task_arrays(loop.task)
+        self.ts, self.tbuf = loop.task.ts, loop.task.buf
         self.L = np.array([loop.dt, loop.n, loop.k, loop.t, loop.I_c, loop.theta_imu,
                            loop.spec.coupled, loop.spec.tau_offset, loop.spec.imu_bias,
                            *loop._fresh, 0.0])
@@ -124,12 +117,9 @@ class FastTrial:
     def pull(self) -> None:
         """Write the arrays' state back into the objects (before a command, at the end)."""
         loop, rig, L = self.loop, self.rig, self.L
-        if not isinstance(loop.ctl, CompiledController):
-            kc.unpack(self.c, self.lp, loop.ctl)
         _set(rig.mech, _MECH_STATE, self.m[kw.TH_M:kw.TAU_B + 1])
         _pull_rig(self.r, rig)
         _pull_subject(self.s, self.vis, rig.subject)
-        _pull_task(self.ts, self.tbuf, loop.task)
         loop.k, loop.t, loop.I_c = int(L[kl.L_K]), float(L[kl.L_T]), float(L[kl.L_IC])
         loop.theta_imu = float(L[kl.L_THIMU])
         f = loop._fresh
@@ -190,25 +180,6 @@ def _pull_subject(s: np.ndarray, vis: np.ndarray, subject) -> None:
     subject._vis = [tuple(x) for x in vis.tolist()]
 
 
-def _task_arrays(task) -> tuple[np.ndarray, np.ndarray]:
-    ts = np.array([task.dt, task.Omega_ref, task._n, task._i, task._sumsq, task._k, task.t,
-                   task.Omega_h, task.x_ref, task.x_h, task.e_x,
-                   math.nan if task.t_c is None else task.t_c, task._was_positive])
-    return ts, np.array(task._buf, dtype=float)
-
-
-def _pull_task(ts: np.ndarray, buf: np.ndarray, task) -> None:
-    task._buf[:] = buf.tolist()
-    task._i, task._k = int(ts[kl.T_I]), int(ts[kl.T_K])
-    task._sumsq, task.t, task.Omega_h = float(ts[kl.T_SUMSQ]), float(ts[kl.T_T]), float(
-        ts[kl.T_OMEGA])
-    task.x_ref, task.x_h, task.e_x = (float(ts[kl.T_XREF]), float(ts[kl.T_XH]),
-                                      float(ts[kl.T_EX]))
-    tc = float(ts[kl.T_TC])
-    task.t_c = None if math.isnan(tc) else tc
-    task._was_positive = bool(ts[kl.T_WASPOS])
-
-
 def warm_up(d: Design | None = None) -> None:
     """Run every compiled entry point once on a throwaway simulated trial (loads them from
     the disk cache, or compiles them the first time); ``d``: the controller design to use
@@ -224,7 +195,7 @@ def warm_up(d: Design | None = None) -> None:
         one = ((1.0, 0.0, 0.0, 1.0, 0.0, 0.0),)
         d = Design(K=(0.0, 0.0, 0.0), A=(1.0, 1e-3, 1.0), Bu=(0.0, 0.0), M=(0.0, 0.0), sos=one,
                    J_d=1.0, b_m=0.0, closed_loop_poles_hz=(), check_sos=one)
-    ctl = CompiledController(DriveModel(), ControllerParams(), d=d)
+    ctl = Controller(DriveModel(), ControllerParams(), d=d)
     rig = sim_rig.SimRig(PlantTruth(), population.draw(0), 1e-3, 0)
     for coupled in (True, False):
         spec = TrialSpec(0.02, coupled, True, ((0.0, -0.1), (0.01, 0.0)), 2.0, 1.0)

@@ -24,7 +24,6 @@ from __future__ import annotations
 import numpy as np
 
 from ..control.controller import LowPass
-from ..kernel import controller as kc
 from ..kernel import loop as kl
 
 
@@ -41,7 +40,7 @@ class Plausibility:
         self.p = p = np.zeros(kl.PLAUS_SIZE)
         p[kl.P_DT], p[kl.P_JD], p[kl.P_BM] = dt, J_d, b_m
         p[kl.P_TH2] = p[kl.P_TH1] = theta0  # θ_{k-2}, θ_{k-1}
-        self.plp = np.array([kc.lowpass_array(LowPass(sos)) for _ in range(4)])
+        self.plp = np.array([LowPass(sos).a for _ in range(4)])
 
     def step(self, safety_state: np.ndarray, t: float, theta: float, acc: float, tau_s: float,
              tau_cmd: float) -> None:

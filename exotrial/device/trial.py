@@ -13,7 +13,6 @@ import numpy as np
 
 from ..channels import CH, CHANNELS  # noqa: F401 - read as trial.CHANNELS by the session
 from ..control.controller import Controller
-from ..kernel.controller import CompiledController
 from ..taskmath import SprintTask
 from .backend import RigBackend
 from .plausibility import Plausibility
@@ -45,7 +44,7 @@ class TrialLoop:
     """State of one running trial; ``tick()`` once per control period."""
 
     def __init__(self, spec: TrialSpec, rig: RigBackend,
-                 controller: Controller | CompiledController, safety: Safety, dt: float):
+                 controller: Controller, safety: Safety, dt: float):
         self.spec, self.rig, self.ctl, self.safety, self.dt = spec, rig, controller, safety, dt
         self.n = round(spec.duration_s / dt)
         self.k = 0

@@ -39,7 +39,6 @@ from ..bus.can_settings import CanSettings
 from ..control.controller import Controller
 from ..control.design import Design
 from ..control.params import ControllerParams, DriveModel
-from ..kernel.controller import CompiledController
 from ..sim import population
 from ..sim.truth import PlantTruth
 from . import drive_watchdog, host_timing
@@ -108,8 +107,8 @@ class WorkerConfig:
     max_late_per_1000: int = MAX_LATE_PER_1000
     #: fault injection for tests (a dict of its fields is taken too: an unknown one is an error)
     inject: FaultInjection = field(default_factory=FaultInjection)
-    #: the compiled controller and, in simulated time on the simulated rig, the compiled
-    #: loop (False: the plain reference classes, tick by tick; tests and benches compare)
+    #: in simulated time on the simulated rig, the compiled loop of whole trials (False: the
+    #: real rig's loop, a Python tick calling the same compiled steps; tests compare the two)
     compiled: bool = True
     #: the controller's Design (control/design.py) as made by the session side (DeviceClient
     #: makes it when the config has none); None: the worker designs it (importing
@@ -189,8 +188,7 @@ class Worker:
         # comes up: no trial compiles, and a CAN drive's heartbeat never waits for it
         d = cfg.design
         self.warm_s = warm(d)
-        ctl_type = CompiledController if cfg.compiled else Controller
-        self.ctl = ctl_type(model, self.params, self.limits.torque_limit, d)
+        self.ctl = Controller(model, self.params, self.limits.torque_limit, d)
         truth = cfg.truth or PlantTruth.from_model(model)
         subject = None if cfg.nobody else population.draw(cfg.seed, cfg.spread)
         two_axis = cfg.imu is not None and cfg.imu.mode == "two_axis_linear"

@@ -9,7 +9,7 @@ from PySide6.QtGui import QGuiApplication
 from PySide6.QtWidgets import QApplication, QDialog, QMessageBox
 
 from ..device.unreachable import RigUnreachable
-from ..kernel.cache import first_run_notice
+from ..jit.cache import first_run_notice
 from ..protocol import ProtocolError
 from ..protocol.bundled import bundled_dir
 from ..session.events import RunnerEvent

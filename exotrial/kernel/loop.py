@@ -12,9 +12,13 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-
+from .. import taskmath
 from ..channels import CHANNELS
+from ..control import controller as ctl
+from ..control.admittance import Adm
+from ..control.controller import Ctl
+from ..jit.compiler import njit
+from ..taskmath import Task
 from ..trips import (
     ANGLE_HARD,
     ANGLE_LIMIT,
@@ -28,9 +32,7 @@ from ..trips import (
     STALE,
     VELOCITY,
 )
-from . import controller as kc
 from . import world as kw
-from .jit import njit
 
 # safety: limits, then state (a trip: its code, time and up to five values)
 (TORQUE_LIMIT, ANGLE_MIN, ANGLE_MAX, VEL_LIMIT, E_BUDGET, OSC_RMS, STALE_S, STALE_TORQUE,
@@ -42,91 +44,11 @@ SAFETY_SIZE = 33
 (P_DT, P_JD, P_BM, P_TH2, P_TH1, P_PREV_S, P_PREV_C, P_OVER_IMU, P_OVER_TQ, P_PEAK_IMU,
  P_PEAK_TQ, P_IMU_ERR, P_TQ_ERR) = range(13)
 PLAUS_SIZE = 13
-# sprint task (t_c NaN: not caught up yet)
-(T_DT, T_REF, T_N, T_I, T_SUMSQ, T_K, T_T, T_OMEGA, T_XREF, T_XH, T_EX, T_TC,
- T_WASPOS) = range(13)
-TASK_SIZE = 13
 # the trial
 (L_DT, L_N, L_K, L_T, L_IC, L_THIMU, L_COUPLED, L_TAU_OFF, L_IMU_BIAS, L_TQ_NEW, L_IMU_NEW,
  L_TQ_AGE, L_IMU_AGE, L_SW) = range(14)
 LOOP_SIZE = 14
 N_CHANNELS = len(CHANNELS)  # frozen by numba as a constant
-
-
-@njit
-def fsum(x, n):
-    """``math.fsum`` of x[:n] (CPython's algorithm: Shewchuk's exact partials, then half-even
-    rounding across them), which numba does not provide."""
-    p = np.empty(128)  # partials: at most ~40 for doubles
-    m = 0
-    for k in range(n):
-        v = x[k]
-        i = 0
-        for j in range(m):
-            y = p[j]
-            if abs(v) < abs(y):
-                v, y = y, v
-            hi = v + y
-            lo = y - (hi - v)
-            if lo != 0.0:
-                p[i] = lo
-                i += 1
-            v = hi
-        m = i
-        if v != 0.0:
-            p[m] = v
-            m += 1
-    hi, lo = 0.0, 0.0
-    if m > 0:
-        m -= 1
-        hi = p[m]
-        while m > 0:
-            v = hi
-            m -= 1
-            y = p[m]
-            hi = v + y
-            lo = y - (hi - v)
-            if lo != 0.0:
-                break
-        if m > 0 and ((lo < 0.0 and p[m - 1] < 0.0) or (lo > 0.0 and p[m - 1] > 0.0)):
-            y = lo * 2.0
-            v = hi + y
-            if y == v - hi:
-                hi = v
-    return hi
-
-
-@njit(inline=True)
-def task_step(ts, buf, omega):
-    """:meth:`SprintTask.step`: Omega_h, the cursors, e_x (eq. 8) and t_c (eq. 9)."""
-    w2 = omega * omega
-    n = buf.shape[0]
-    i = int(ts[T_I])
-    old = buf[i]
-    buf[i] = w2
-    i = (i + 1) % n
-    ts[T_I] = i
-    ts[T_SUMSQ] += w2 - old
-    if i == 0:
-        ts[T_SUMSQ] = fsum(buf, n)
-    prev_Omega, prev_e = ts[T_OMEGA], ts[T_EX]
-    Omega = math.sqrt(max(ts[T_SUMSQ], 0.0) / n)
-    ts[T_OMEGA] = Omega
-    k = int(ts[T_K])
-    if k > 0:
-        ts[T_XH] += 0.5 * ts[T_DT] * (prev_Omega + Omega)
-    t = k * ts[T_DT]
-    ts[T_T] = t
-    ts[T_K] = k + 1
-    ts[T_XREF] = ts[T_REF] * t
-    e = ts[T_XREF] - ts[T_XH]
-    ts[T_EX] = e
-    if math.isnan(ts[T_TC]):
-        if e > 0.0:
-            ts[T_WASPOS] = 1.0
-        elif ts[T_WASPOS] != 0.0:
-            ts[T_TC] = t - ts[T_DT] * e / (e - prev_e)
-    return Omega
 
 
 @njit(inline=True)
@@ -197,9 +119,9 @@ def cross_check(f, p, plp, t, theta, acc, tau_s, tau_cmd):
     d1 = (theta - th2) / (2.0 * dt)
     tau_s_prev, tau_cmd_prev = p[P_PREV_S], p[P_PREV_C]
     p[P_PREV_S], p[P_PREV_C] = tau_s, tau_cmd
-    a_enc = kc.lowpass_step(plp[1], d2)
-    imu_err = kc.lowpass_step(plp[0], acc) - a_enc
-    torque_err = kc.lowpass_step(plp[2], tau_s_prev) - kc.lowpass_step(
+    a_enc = ctl.lowpass_step(plp[1], d2)
+    imu_err = ctl.lowpass_step(plp[0], acc) - a_enc
+    torque_err = ctl.lowpass_step(plp[2], tau_s_prev) - ctl.lowpass_step(
         plp[3], p[P_JD] * d2 + p[P_BM] * d1 - tau_cmd_prev)
     p[P_IMU_ERR], p[P_TQ_ERR] = imu_err, torque_err
     p[P_PEAK_IMU] = max(p[P_PEAK_IMU], abs(imu_err))
@@ -241,7 +163,7 @@ def sensor_stale(f, t, coupled, age_tau, age_imu):
 
 
 @njit(inline=True)
-def tick(L, sw, swk, c, lp, m, r, s, vis, g_buf, g_i, gs_buf, gs_i, f, ebuf, p, plp, ts,
+def tick(L, sw, swk, c, adm, lp, m, r, s, vis, g_buf, g_i, gs_buf, gs_i, f, ebuf, p, plp, ts,
          tbuf, sensed, row):
     """:meth:`TrialLoop.tick` on the simulated rig, in simulated time."""
     dt = L[L_DT]
@@ -258,40 +180,41 @@ def tick(L, sw, swk, c, lp, m, r, s, vis, g_buf, g_i, gs_buf, gs_i, f, ebuf, p, 
     fresh_and_stale(L, f, t, r)
     coupled = L[L_COUPLED] != 0.0
     if coupled:
-        c[kc.I_C] = L[L_IC]
-        tau = kc.step(c, lp, theta, True, tau_s, acc)
-        omega, tau_ic = c[kc.OMEGA_HAT], c[kc.TAU_IC]
+        c[Ctl.I_c] = L[L_IC]
+        tau = ctl.step(c, adm, lp, theta, True, tau_s, acc)
+        omega, tau_ic = c[Ctl.omega_hat], c[Ctl.tau_ic]
     else:  # UNCOUPLED: the IMU on the ankle measures the leg
         tau, omega, tau_ic = 0.0, gyro, 0.0
         L[L_THIMU] += dt * (gyro - L[L_THIMU] / 20.0)
         theta = L[L_THIMU]
     sent = safety_check(f, ebuf, t, tau, theta, omega, tau_s, tau_ic, dt)
     if sent != tau and coupled:
-        kc.resync(c)
+        ctl.resync(c, adm)
     tau = sent
     if coupled:
         cross_check(f, p, plp, t, theta, acc, tau_s, tau)
     r[kw.TAU_CMD] = tau if r[kw.ENABLED] != 0.0 else 0.0
-    Om = task_step(ts, tbuf, omega)
-    r[kw.SCR_E], r[kw.SCR_OM], r[kw.SCR_REF] = ts[T_EX], Om, ts[T_REF]
+    Om = taskmath.task_step(ts, tbuf, omega)
+    r[kw.SCR_E], r[kw.SCR_OM], r[kw.SCR_REF] = ts[Task.e_x], Om, ts[Task.Omega_ref]
     kw.rig_advance(r, m, s, vis, gs_buf, gs_i)
     L[L_K] = k + 1
     L[L_T] = t
     row[0], row[1], row[2], row[3], row[4], row[5], row[6] = (t, theta, omega, acc, tau_s, tau,
                                                               tau_ic)
-    row[7], row[8], row[9], row[10], row[11] = L[L_IC], Om, ts[T_XREF], ts[T_XH], ts[T_EX]
-    row[12], row[13], row[14] = c[kc.ADM_TH], f[FLAGS], dt
+    row[7], row[8], row[9] = L[L_IC], Om, ts[Task.x_ref]
+    row[10], row[11] = ts[Task.x_h], ts[Task.e_x]
+    row[12], row[13], row[14] = adm[Adm.theta], f[FLAGS], dt
     row[15] = tau  # tau_drive: the simulated drive delivers what it is told
 
 
 @njit
-def run(until, stop_every, L, sw, swk, c, lp, m, r, s, vis, g_buf, g_i, gs_buf, gs_i, f, ebuf, p,
-        plp, ts, tbuf, sensed, out):
+def run(until, stop_every, L, sw, swk, c, adm, lp, m, r, s, vis, g_buf, g_i, gs_buf, gs_i, f,
+        ebuf, p, plp, ts, tbuf, sensed, out):
     """Ticks until tick ``until`` (exclusive) or a trip; sample k goes to ``out[k]``. With
     ``stop_every`` > 0 it also stops at the first multiple of it after the subject reported
     difficulty (where the plain worker, looking every ``stop_every`` ticks, would see it)."""
     while L[L_K] < until:
-        tick(L, sw, swk, c, lp, m, r, s, vis, g_buf, g_i, gs_buf, gs_i, f, ebuf, p, plp, ts,
+        tick(L, sw, swk, c, adm, lp, m, r, s, vis, g_buf, g_i, gs_buf, gs_i, f, ebuf, p, plp, ts,
              tbuf, sensed, out[int(L[L_K])])
         if f[TRIP_CODE] != 0.0:
             break

@@ -12,6 +12,7 @@ import math
 
 import numpy as np
 
+from ..jit.compiler import njit
 from ..sim.plant import K_LIMIT, KNEE_EXTENSION_LIMIT, KNEE_FLEXION_LIMIT
 from ..sim.subject import (
     B_HAT_MAX,
@@ -23,7 +24,6 @@ from ..sim.subject import (
     LEARN_FROM,
     PERCEIVE_EVERY,
 )
-from .jit import njit
 
 # mechanics: parameters, then state
 (K_T, B_T, K_B, B_B, K_ARM, B_ARM, BM_MOT, J_M, J_OUT, I_ARM, I_H, B_H, K_H, K_GRAV, COUPLED,

@@ -23,7 +23,7 @@ from ..device.config import safety_limits, worker_config
 from ..device.messages import Command, Event
 from ..device.rigfile import RigFile
 from ..device.trial import CH, CHANNELS, TrialSpec
-from ..kernel.cache import first_run_notice
+from ..jit.cache import first_run_notice
 from ..protocol import Condition, Protocol, TrialPlan, expand, ic_at
 from ..storage import SessionStore, StorageError
 from ..storage.store import TrialKept

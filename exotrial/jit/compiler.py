@@ -1,4 +1,4 @@
-"""numba's ``njit`` with the on-disk cache in a folder keyed by this package's source."""
+"""numba's ``njit`` with the on-disk cache in a folder keyed by the kernels' source."""
 
 from __future__ import annotations
 

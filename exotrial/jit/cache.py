@@ -5,15 +5,22 @@ from __future__ import annotations
 import functools
 import hashlib
 import os
+import re
 import sys
 from importlib.metadata import version
 from pathlib import Path
 
-_HERE = Path(__file__).resolve().parent
-#: modules whose constants the kernels compile in: an edit there must not load a stale kernel
-_CONSTANTS_FROM = tuple(_HERE.parent / f for f in ("control/admittance.py", "trips.py",
-                                                   "channels.py", "sim/plant.py",
-                                                   "sim/subject.py"))
+_PACKAGE = Path(__file__).resolve().parent.parent
+#: modules whose constants the kernels compile in (beside the modules that hold kernels): an
+#: edit there must not load a stale kernel
+_CONSTANTS_FROM = tuple(_PACKAGE / f for f in ("trips.py", "channels.py", "sim/plant.py",
+                                               "sim/subject.py", "jit/layout.py"))
+
+
+def kernel_modules() -> list[Path]:
+    """The package's modules that hold compiled functions (they import :func:`njit`)."""
+    mark = re.compile(r"^from [.\w]*jit\.compiler import .*njit", re.M)
+    return sorted(p for p in _PACKAGE.rglob("*.py") if mark.search(p.read_text("utf-8")))
 FIRST_COMPILE_S = 20  # what compiling them takes, the first time on a machine (2-core VM: ~17 s)
 
 
@@ -23,8 +30,8 @@ def cache_dir() -> Path:
     ``EXOTRIAL_CACHE_DIR`` (or ``NUMBA_CACHE_DIR``) overrides the base, default
     ``~/.cache/exotrial``."""
     h = hashlib.sha256()
-    for f in [*sorted(_HERE.glob("*.py")), *_CONSTANTS_FROM]:  # the kernels and their constants
-        h.update(f.name.encode() + f.read_bytes())
+    for f in [*kernel_modules(), *_CONSTANTS_FROM]:  # the kernels and their constants
+        h.update(os.path.relpath(f, _PACKAGE).encode() + f.read_bytes())
     h.update(f"{sys.version} numba {version('numba')}".encode())
     base = (os.environ.get("EXOTRIAL_CACHE_DIR") or os.environ.get("NUMBA_CACHE_DIR")
             or os.path.join(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache",
