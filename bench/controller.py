@@ -73,7 +73,6 @@ def trial_times_s(repeats: int = 5) -> dict[str, float]:
                 fast = FastTrial(loop)
                 while fast.k < loop.n:
                     fast.run(fast.k + 1000)
-                fast.pull()
                 rows = fast.out
             else:
                 rows = loop.run_fast()

@@ -37,11 +37,11 @@ def test_states_the_interface(backend):
 def test_one_advance_is_one_period_of_the_world(backend):
     rig, world, _ = backend
     rig.start_trial(coupled=True, sprint=False)
-    k0 = world._k
+    k0 = world.k
     for _ in range(50):
         rig.write(0.0)
         rig.advance()
-    assert world._k - k0 == 50 and rig.fault is None
+    assert world.k - k0 == 50 and rig.fault is None
 
 
 def test_coupled_torque_moves_the_arm_its_way_and_sensors_are_finite(backend):

@@ -268,7 +268,7 @@ def test_sensor_frames_stop_mid_trial_trip_stale(pair, sensor, limit_s):
     for _ in range(3):  # a stall of this VM's drive thread over 20 ms before the drop trips
         loop, data = _drop(pair, sensor, "stop")  # first: that is not this test, run again
         trip = loop.safety.tripped
-        offset = pair.drive.rig._k * 1e-3 - loop.k * 1e-3
+        offset = pair.drive.rig.k * 1e-3 - loop.k * 1e-3
         if trip is None or trip.t + offset > 0.3:
             break
         pair = Pair()

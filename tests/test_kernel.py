@@ -77,13 +77,13 @@ def _same_state(a: TrialLoop, b: TrialLoop) -> None:
     assert (pa.peak_imu, pa.peak_torque, pa.over) == (pb.peak_imu, pb.peak_torque, pb.over)
     assert np.array_equal(pa.p, pb.p) and np.array_equal(pa.plp, pb.plp)
     ra, rb = a.rig, b.rig
-    assert [getattr(ra.mech, n) for n in ("th", "om", "th_h", "om_h", "tau_s")] == [
-        getattr(rb.mech, n) for n in ("th", "om", "th_h", "om_h", "tau_s")]
-    sa_, sb_ = ra.subject, rb.subject
-    assert (sa_.cocontraction, sa_.difficulty, sa_.integ, sa_._vis) == (
-        sb_.cocontraction, sb_.difficulty, sb_.integ, sb_._vis)
-    assert ra.rng() == rb.rng() and sa_.rng() == sb_.rng()  # the noise carries on alike
-    assert a.ctl.theta_hat == b.ctl.theta_hat and a.ctl.adm.theta == b.ctl.adm.theta
+    assert np.array_equal(a.L, b.L) and np.array_equal(ra.r, rb.r)
+    assert np.array_equal(ra.mech.m, rb.mech.m)
+    assert np.array_equal(ra.subject.s, rb.subject.s)
+    assert np.array_equal(ra.subject.vis, rb.subject.vis)
+    assert ra.rng() == rb.rng() and ra.subject.rng() == rb.subject.rng()  # noise carries on
+    assert np.array_equal(a.ctl.c, b.ctl.c) and np.array_equal(a.ctl.adm.a, b.ctl.adm.a)
+    assert np.array_equal(a.ctl.lp.a, b.ctl.lp.a)
 
 
 def test_the_controller_step_compiled_equals_it_interpreted(monkeypatch):
@@ -139,7 +139,6 @@ def test_compiled_trial_equals_the_plain_loop_sample_for_sample(spec):
         fast = FastTrial.attach(b)
         assert fast is not None
         rows_b = fast.run(b.n).copy()
-        fast.pull()
         assert rows_a.shape == rows_b.shape == (a.n, len(CH))
         assert np.array_equal(rows_a, rows_b), np.argwhere(rows_a != rows_b)[:5]
         _same_state(a, b)
@@ -148,8 +147,8 @@ def test_compiled_trial_equals_the_plain_loop_sample_for_sample(spec):
 
 
 def test_chunks_commands_and_a_mid_trial_change_equal_the_plain_loop():
-    """The worker runs in chunks and pulls/pushes around commands: an operator's I_c switch at
-    a chunk boundary and the strap coming off mid-trial (the plant changed from outside)."""
+    """The worker runs in chunks and handles commands between them: an operator's I_c switch
+    at a chunk boundary and the strap coming off mid-trial (the plant changed from outside)."""
     worlds = _pair(seed=3)
     spec = TrialSpec(20.0, True, True, ((0.0, -0.14),), 2.4, 1.0)
     a, b = _loops(worlds, spec)
@@ -159,18 +158,15 @@ def test_chunks_commands_and_a_mid_trial_change_equal_the_plain_loop():
         rows_a.append(_plain(a, k_stop))
         while fast.k < k_stop:
             rows_b.append(fast.run(min(k_stop, fast.k + 700)).copy())
-        fast.pull()
         for loop in (a, b):
             if change == "set_ic":
                 loop.I_c = -0.16
                 loop.events.append((loop.k, "I_c", loop.I_c))
             else:
                 loop.rig.strap_off()
-        fast.push()
     rows_a.append(_plain(a))  # the arm alone under ASSIST runs away and trips
     while fast.k < b.n and not fast.tripped:
         rows_b.append(fast.run(fast.k + 700).copy())  # past the end: stops at the end
-    fast.pull()
     assert b.safety.tripped is not None and b.safety.tripped.code in (
         sf.ANGLE_HARD, sf.ENERGY, sf.OSCILLATION, sf.VELOCITY, sf.SENSOR)
     assert np.array_equal(np.vstack(rows_a), np.vstack(rows_b))
@@ -194,7 +190,6 @@ def test_compiled_trips_equal_the_plain_loop(limits, code):
     rows_a = _plain(a)
     fast = FastTrial(b)
     rows_b = fast.run(b.n).copy()
-    fast.pull()
     assert a.safety.tripped is not None and a.safety.tripped.code == code
     assert np.array_equal(rows_a, rows_b)
     _same_state(a, b)
@@ -211,22 +206,46 @@ def test_difficulty_stops_where_the_plain_worker_looks():
             break
     fast = FastTrial(b)
     rows_b = fast.run(b.n, stop_every=50).copy()
-    fast.pull()
     assert a.rig.difficulty and b.rig.difficulty and fast.difficulty
     assert a.k < a.n and a.k % 50 == 0
     assert np.array_equal(np.array(rows_a), rows_b)
     _same_state(a, b)
 
 
-def test_only_the_plain_simulated_rig_runs_compiled():
+def test_only_the_simulated_rig_itself_runs_compiled():
+    from exotrial.device.backend import RigWrapper
+
     rig = SimRig(PlantTruth(), population.draw(1), 1e-3, 1)
     ctl = Controller(DriveModel(), ControllerParams())
     assert eligible(TrialLoop(BASELINE, rig, ctl, Safety(SafetyLimits(), 1e-3), 1e-3))
-    rig.drop_imu_at = 2.0  # an injected fault: the plain loop models it
-    assert not eligible(TrialLoop(BASELINE, rig, ctl, Safety(SafetyLimits(), 1e-3), 1e-3))
-    rig.drop_imu_at = math.inf
-    spec = TrialSpec(1.0, True, False, ((0.0, 0.0),), 0.0, 1.0, excitation=(0.5,) * 1000)
-    assert not eligible(TrialLoop(spec, rig, ctl, Safety(SafetyLimits(), 1e-3), 1e-3))
+    wrapped = RigWrapper(rig)  # a fault injected in Python around it: the plain loop
+    assert not eligible(TrialLoop(BASELINE, wrapped, ctl, Safety(SafetyLimits(), 1e-3), 1e-3))
+
+
+@pytest.mark.parametrize("fault", ["drop_imu", "drop_torque", "drift_imu", "drift_torque",
+                                   "excitation"])
+def test_injected_sensor_faults_and_an_excitation_run_compiled_as_the_plain_loop(fault):
+    """A sensor going silent or drifting, and a commissioning excitation, are parameters of
+    the one compiled read and tick: both loops give the same samples and the same trip."""
+    worlds = _pair(seed=5)
+    spec = BASELINE
+    if fault == "excitation":
+        spec = TrialSpec(3.0, True, False, ((0.0, 0.0),), 0.0, 1.0,
+                         excitation=tuple(0.5 * math.sin(k * 0.01) for k in range(2500)))
+    for rig, _, _ in worlds:
+        if fault.startswith("drop"):
+            setattr(rig, f"{fault}_at", 2.0)
+        elif fault.startswith("drift"):
+            rig.inject_drift(fault.split("_")[1], 1.0, 3.0)
+    a, b = _loops(worlds, spec)
+    rows_a = _plain(a)
+    fast = FastTrial.attach(b)
+    assert fast is not None
+    rows_b = fast.run(b.n).copy()
+    assert np.array_equal(rows_a, rows_b)
+    _same_state(a, b)
+    if fault.startswith("drop"):
+        assert a.safety.tripped is not None and a.safety.tripped.code == sf.SENSOR_STALE
 
 
 def test_fsum_equals_math_fsum():
@@ -244,12 +263,16 @@ def test_warm_leaves_nothing_to_compile():
     from exotrial.control import controller as kc
 
     warm()
-    dispatchers = (kl.run, taskmath.fsum, taskmath.task_step, kc.step, kc.correct, kc.predict,
-                   kc.resync)
+    from exotrial.sim import rig as sim_rig
+
+    dispatchers = (kl.run, kl.control_tick, taskmath.fsum, kc.step, kc.correct, kc.predict,
+                   kc.resync, sim_rig.read, sim_rig.ages, sim_rig.write, sim_rig.show,
+                   sim_rig.advance)
     before = [len(d.signatures) for d in dispatchers]
     assert all(before)
     a, b = _loops(_pair(), BASELINE)
     FastTrial(b).run(b.n)
+    a.tick(0.0011)  # the real rig's path, a real period
     b.ctl.step(np.float64(0.1), 1, np.float32(0.5))  # the types a backend might hand over
     b.ctl.step(None, 0.0, 0.0)
     b.ctl.correct(0)
@@ -319,8 +342,8 @@ def test_an_edit_to_a_constant_the_kernels_compile_in_changes_their_folder(monke
 
     pkg = Path(cache.__file__).parent.parent
     kernels = {str(p.relative_to(pkg)) for p in cache.kernel_modules()}
-    assert {"control/controller.py", "control/admittance.py", "kernel/loop.py",
-            "kernel/world.py"} <= kernels
+    assert {"control/controller.py", "control/admittance.py", "kernel/loop.py", "taskmath.py",
+            "sim/plant.py", "sim/rig.py", "sim/subject.py", "sim/noise.py"} <= kernels
     imported = set()
     for f in cache.kernel_modules():
         for dots, mod, names in re.findall(r"^from (\.+)([\w.]*) import \(?([\w, ]*)",
@@ -332,7 +355,8 @@ def test_an_edit_to_a_constant_the_kernels_compile_in_changes_their_folder(monke
             else:
                 imported.add(str(base.relative_to(pkg)) + ".py")
     hashed = {str(p.relative_to(pkg)) for p in cache._CONSTANTS_FROM} | kernels
-    classes = {"control/design.py", "control/params.py", "jit/compiler.py"}  # no constants
+    classes = {"control/design.py", "control/params.py", "jit/compiler.py", "sim/person.py",
+               "sim/truth.py", "control/imu_geometry.py"}  # read by the views, not compiled in
     assert imported - classes <= hashed, imported - classes - hashed
     assert {"trips.py", "channels.py"} <= imported  # the leaves the kernels compile in
     assert all(p.exists() for p in cache._CONSTANTS_FROM)

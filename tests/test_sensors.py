@@ -101,12 +101,12 @@ def _fault(r: Rig, group: str, kind: str, at: float = 0.3):
     spec = TrialSpec(1.0, True, False, ((0.0, -0.1),), 0.0, 1.0)
     loop = TrialLoop(spec, r.loop_rig, r.ctl, Safety(r.limits, 1e-3), 1e-3)
     world = r.drive.rig
-    r.drive.sensor_faults[group] = (kind, world._k * 1e-3 + at)
-    start = world._k
+    r.drive.sensor_faults[group] = (kind, world.k * 1e-3 + at)
+    start = world.k
     while not loop.done and loop.safety.tripped is None:
         loop.tick()
     r.rig.disable()
-    return loop, (world._k - start) * 1e-3 - at
+    return loop, (world.k - start) * 1e-3 - at
 
 
 @pytest.mark.parametrize("kind", ["stop", "freeze", "counter", "invalid"])

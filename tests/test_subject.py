@@ -13,9 +13,8 @@ from exotrial.device.fast_trial import FastTrial
 from exotrial.device.safety import Safety, SafetyLimits
 from exotrial.device.trial import CH, TrialLoop, TrialSpec
 from exotrial.sim import population
-from exotrial.sim import subject as subject_mod
 from exotrial.sim.rig import SimRig
-from exotrial.sim.subject import Subject
+from exotrial.sim.subject import DRIVE_PER_DAMPING, Subject
 from exotrial.sim.truth import PlantTruth
 
 
@@ -81,7 +80,6 @@ def _sprint(rig: SimRig, coupled: bool, I_c: float, Omega_ref: float) -> np.ndar
                      1e-3)
     fast = FastTrial(loop)
     rows = fast.run(loop.n).copy()
-    fast.pull()
     assert loop.safety.tripped is None
     return rows
 
@@ -101,11 +99,11 @@ def test_the_sprint_is_all_out_until_the_cursors_are_about_to_meet():
             assert sub.effort == a_max
         elif ended is None:
             ended = loop.t
-            e_seen, v_seen = sub._vis[sub._vi]
+            e_seen, v_seen = sub.seen
             closing = v_seen - 2.4
             assert closing > 0 and e_seen < sub.p.tau_c * closing  # time to contact < tau_c
             assert sub.integ * p.K_i == pytest.approx(  # the drive its model says holds 2.4
-                subject_mod.DRIVE_PER_DAMPING * sub.b_hat * 2.4, rel=0.01)
+                DRIVE_PER_DAMPING * sub.b_hat * 2.4, rel=0.01)
     assert ended is not None and loop.task.t_c is not None
     assert 1.0 < ended < loop.task.t_c  # eased off before the cursors met, not at the start
     while not loop.done:  # tracking: never all out again, never a negative drive
@@ -181,18 +179,45 @@ def _swing_frequency(seed: int, sprint: bool) -> float:
     return 0.5 * (len(cross) - 1) / ((cross[-1] - cross[0]) * 1e-3)
 
 
-def test_the_drive_leads_the_leg_so_the_catch_up_swings_faster(monkeypatch):
+#: run with numba's JIT off, so that the model's constant can be changed between runs (the
+#: compiled step has it built in)
+_LEAD_OR_NOT = """
+import json
+import sys
+
+sys.path.insert(0, sys.argv[1])
+from test_subject import _swing_frequency
+
+from exotrial.sim import subject
+
+out = []
+for lead in (subject.DRIVE_LEAD, 0.0):
+    subject.DRIVE_LEAD = lead  # the interpreted step reads it each time
+    out.append([(_swing_frequency(s, True), _swing_frequency(s, False)) for s in (2, 3)])
+print(json.dumps(out))
+"""
+
+
+def test_the_drive_leads_the_leg_so_the_catch_up_swings_faster():
     """In fast cyclic movement activation leads the motion (the antagonist brakes the limb
     before it reverses): at full effort the drive turns before the leg does, an active
     stiffness that raises the catch-up's frequency; free swing, at little effort, barely
     changes. Without the lead the catch-up swung slower than free swing."""
+    import json
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
     sub = Subject(population.draw(3), 1e-3, 3)
     sub.start_trial(sprint=True)
     assert sub.step(0.6, 0.5, 0.0) < 0.0  # still moving outward, already pushed back
-    seeds = (2, 3)  # subjects whose catch-up lasts several swings
-    led = [(_swing_frequency(s, True), _swing_frequency(s, False)) for s in seeds]
-    monkeypatch.setattr(subject_mod, "DRIVE_LEAD", 0.0)  # the plain loop reads it each step
-    unled = [(_swing_frequency(s, True), _swing_frequency(s, False)) for s in seeds]
+    # subjects 2 and 3: their catch-up lasts several swings
+    run = subprocess.run([sys.executable, "-c", _LEAD_OR_NOT, str(Path(__file__).parent)],
+                         env={**os.environ, "NUMBA_DISABLE_JIT": "1"}, capture_output=True,
+                         text=True, timeout=600, check=True)
+    led, unled = json.loads(run.stdout)
+    assert led == [[_swing_frequency(s, True), _swing_frequency(s, False)] for s in (2, 3)]
     for (sprint, free), (sprint0, free0) in zip(led, unled, strict=True):
         assert sprint > 1.03 * sprint0
         assert free == pytest.approx(free0, rel=0.01)

@@ -35,7 +35,7 @@ class SampleRing:
         return self.shm.name
 
     # ---- producer (worker) ---------------------------------------------------------------
-    def put(self, row: tuple, block: bool = False, timeout: float = 5.0) -> bool:
+    def put(self, row: tuple | np.ndarray, block: bool = False, timeout: float = 5.0) -> bool:
         """Write one row; with ``block`` wait while the ring is full (False on timeout)."""
         w = int(self.head[0])
         if block and w - int(self.head[1]) >= self.capacity:

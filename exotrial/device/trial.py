@@ -13,6 +13,8 @@ import numpy as np
 
 from ..channels import CH, CHANNELS  # noqa: F401 - read as trial.CHANNELS by the session
 from ..control.controller import Controller
+from ..jit.layout import array, field
+from ..kernel.loop import Trial, control_tick
 from ..taskmath import SprintTask
 from .backend import RigBackend
 from .plausibility import Plausibility
@@ -41,21 +43,29 @@ class TrialSpec:
 
 
 class TrialLoop:
-    """State of one running trial; ``tick()`` once per control period."""
+    """State of one running trial; ``tick()`` once per control period.
+
+    A named view over the trial's arrays (:class:`~exotrial.kernel.loop.Trial` and the
+    controller's, safety's, plausibility's and task's own): :meth:`tick` reads the rig, runs
+    the compiled :func:`~exotrial.kernel.loop.control_tick` and talks to the rig again, so a
+    real rig's CAN I/O stays here in Python around the one compiled tick that the simulated
+    rig's compiled loop runs too."""
 
     def __init__(self, spec: TrialSpec, rig: RigBackend,
                  controller: Controller, safety: Safety, dt: float):
         self.spec, self.rig, self.ctl, self.safety, self.dt = spec, rig, controller, safety, dt
         self.n = round(spec.duration_s / dt)
-        self.k = 0
-        self.t = 0.0
         self.task = SprintTask(spec.Omega_ref, spec.rms_window_s, dt)
-        self._switch = list(spec.ic_profile[1:])  # pending I_c switches
-        self.I_c = spec.ic_profile[0][1]
-        self.theta_imu = 0.0  # UNCOUPLED: leg angle from the ankle gyroscope
+        switches = spec.ic_profile[1:]  # pending I_c switches: (t_s, I_c), and the tick done
+        self.switches = np.array(switches, dtype=float).reshape(-1, 2)
+        self.switched_at = np.full(len(switches), -1, dtype=np.int64)
+        self._noted = 0  # switches written to events
+        self.excitation = np.array(spec.excitation or (), dtype=float)
+        self._state = array(Trial, dt=dt, n=self.n, coupled=spec.coupled,
+                       excited=spec.excitation is not None, tau_offset=spec.tau_offset,
+                       imu_bias=spec.imu_bias, I_c=spec.ic_profile[0][1])
         self.events: list[tuple[int, str, float]] = []  # (sample index, what, value)
-        #: sensor freshness over the trial: ticks with a new torque / IMU value, oldest ages
-        self._fresh = [0, 0, 0.0, 0.0]
+        self._sensed, self._ages = np.zeros(4), np.zeros(3)
         rig.start_trial(spec.coupled, spec.sprint)
         if spec.rest:
             rig.keep_still()
@@ -67,78 +77,67 @@ class TrialLoop:
         self.plausibility = Plausibility(d.J_d, d.b_m, dt, th, d.check_sos)
 
     @property
+    def L(self) -> np.ndarray:
+        """The trial's state array (:class:`~exotrial.kernel.loop.Trial`)."""
+        return self._state
+
+    @property
+    def k(self) -> int:
+        """Ticks done."""
+        return int(self.L[Trial.k])
+
+    @property
+    def t(self) -> float:
+        """Time of the last tick, s."""
+        return float(self.L[Trial.t])
+
+    I_c = field(Trial.I_c, "The inertia-compensation gain in force, kg·m² (the worker sets "
+                "it on an operator's command).")
+    theta_imu = field(Trial.theta_imu, "UNCOUPLED: the leg angle from the ankle gyroscope, rad.")
+
+    @property
     def done(self) -> bool:
         return self.k >= self.n
 
-    def tick(self, period: float | None = None) -> tuple:
+    def tick(self, period: float | None = None) -> np.ndarray:
         """One control period; ``period`` is the real elapsed time since the last tick."""
         dt = self.dt if period is None else period
-        t = self.k * self.dt
-        if self._switch and t >= self._switch[0][0] - 1e-9:
-            self.I_c = self._switch.pop(0)[1]
-            self.events.append((self.k, "I_c", self.I_c))
-        rig, ctl = self.rig, self.ctl
-        theta, tau_s, acc, gyro = rig.read()
-        tau_s, acc = tau_s - self.spec.tau_offset, acc - self.spec.imu_bias
+        rig = self.rig
+        sensed, ages = self._sensed, self._ages
+        sensed[:] = rig.read()
         fault = rig.fault  # a backend's own fault (CAN: heartbeat, EMCY ...)
         if fault and self.safety.tripped is None:
-            self.safety.trip(RIG, t)
+            self.safety.trip(RIG, self.k * self.dt)
             if (trip := self.safety.tripped) is not None:
                 trip.detail = fault
-        age_tau, age_imu, age_pos = rig.sensor_ages()
-        f = self._fresh
-        if age_tau == 0.0:
-            f[0] += 1
-        elif age_tau > f[2]:
-            f[2] = age_tau
-        if age_imu == 0.0:
-            f[1] += 1
-        elif age_imu > f[3]:
-            f[3] = age_imu
-        self.safety.stale(t, self.spec.coupled, age_tau, age_imu)
-        ex = self.spec.excitation
-        if ex is not None:  # commissioning: open loop, the observer told what was sent
-            ctl.correct(theta if age_pos == 0.0 else None)
-            tau, omega, tau_ic = (ex[self.k] if self.k < len(ex) else 0.0), ctl.omega_hat, 0.0
-        elif self.spec.coupled:
-            ctl.I_c = self.I_c
-            # no new position this tick (its answer late): the observer predicts only
-            tau = ctl.step(theta if age_pos == 0.0 else None, tau_s, acc)
-            omega, tau_ic = ctl.omega_hat, ctl.tau_ic
-        else:  # UNCOUPLED: the drive stays off; the IMU on the ankle measures the leg
-            tau, omega, tau_ic = 0.0, gyro, 0.0
-            # angle by integrating the gyro, leaking toward 0 with a 20 s time constant so
-            # that bias cannot drift it away (the leg hangs at 0 on average)
-            self.theta_imu += dt * (gyro - self.theta_imu / 20.0)
-            theta = self.theta_imu
-        sent = self.safety.check(t, tau, theta, omega, tau_s, tau_ic, dt)
-        if ex is not None:
-            ctl.predict(sent, tau_s)
-        elif sent != tau and self.spec.coupled:
-            ctl.resync()
-        tau = sent
-        if self.spec.coupled and self.spec.excitation is None:
-            # no new angle this tick: the observer's prediction stands in
-            self.plausibility.step(self.safety.f, t, theta if age_pos == 0.0 else ctl.theta_hat,
-                                   acc, tau_s, tau)
+        ages[:] = rig.sensor_ages()
+        ctl, sf, pl, task = self.ctl, self.safety, self.plausibility, self.task
+        row = np.empty(len(CHANNELS))
+        tau = control_tick(self.L, self.switches, self.switched_at, self.excitation, ctl.c,
+                           ctl.adm.a, ctl.lp.a, sf.f, sf.ebuf, pl.p, pl.plp, task.ts, task.buf,
+                           sensed, ages, float(dt), row)
         rig.write(tau)
-        task = self.task
-        Om = task.step(omega)
-        rig.show(task.e_x, Om, self.spec.Omega_ref)
+        rig.show(task.e_x, row[CH["Omega_h"]], self.spec.Omega_ref)
         rig.advance()
-        self.k += 1
-        self.t = t
-        tau_drive = rig.drive_torque(tau)  # CAN: 0x6077 of the latest SYNC
-        return (t, theta, omega, acc, tau_s, tau, tau_ic,
-                self.I_c, Om, task.x_ref, task.x_h, task.e_x, ctl.adm.theta, self.safety.flags,
-                dt, tau_drive)
+        row[CH["tau_drive"]] = rig.drive_torque(tau)  # CAN: 0x6077 of the latest SYNC
+        if self.L[Trial.switches] > self._noted:
+            self.note_switches()
+        return row
+
+    def note_switches(self) -> None:
+        """Write the scheduled I_c switches done since the last call to :attr:`events`."""
+        done = int(self.L[Trial.switches])
+        for j in range(self._noted, done):
+            self.events.append((int(self.switched_at[j]), "I_c", float(self.switches[j, 1])))
+        self._noted = done
 
     @property
     def fresh(self) -> dict:
         """Ticks with a new torque / IMU value, and the oldest value each had to use, s."""
-        f = self._fresh
-        return {"torque_new": f[0], "imu_new": f[1], "torque_age_max_s": f[2],
-                "imu_age_max_s": f[3]}
+        L = self.L
+        return {"torque_new": int(L[Trial.torque_new]), "imu_new": int(L[Trial.imu_new]),
+                "torque_age_max_s": float(L[Trial.torque_age_max]),
+                "imu_age_max_s": float(L[Trial.imu_age_max])}
 
     def run_fast(self, stop_when=None) -> np.ndarray:
         """Run to the end (or until ``stop_when()`` is true) as fast as possible."""

@@ -209,7 +209,7 @@ class Worker:
         if inj.sensor_drift:  # a sensor's zero drifts from a trial time on
             world = (self._drive_sim.rig if self._drive_sim is not None
                      else cast("SimRig", self.rig))
-            world.drift[inj.sensor_drift] = (inj.sensor_drift_at_s, inj.sensor_drift_rate)
+            world.inject_drift(inj.sensor_drift, inj.sensor_drift_at_s, inj.sensor_drift_rate)
         if two_axis:  # the loop sees angular acceleration, converted from the two axes
             assert isinstance(self.rig, TwoAxisRig), "a two-axis IMU needs imu_linear()"
             assert cfg.imu is not None and cfg.imu.radius_m is not None  # the rig file says
@@ -426,8 +426,8 @@ class Worker:
         """A simulated-time trial in compiled chunks of COMPILED_CHUNK ticks. Between chunks,
         as the plain loop does every 50 ticks: commands, the watchdog, the status; the
         subject's difficulty report stops the chunk at the same tick the plain loop would.
-        The objects are brought up to date (pull) before anything reads or changes them, and
-        the arrays after (push)."""
+        The compiled run advances the objects' own arrays: a command changes what the next
+        chunk runs with."""
         stop_reason, difficulty = "", False
         last_status = start = time.perf_counter()
         pace = self.cfg.pace
@@ -446,11 +446,9 @@ class Worker:
                 silent = time.monotonic() - self.last_heard > self.cfg.watchdog_s
                 if (self.conn.poll(0) or silent or stop_reason
                         or (self._calibrating and fast.difficulty)):
-                    fast.pull()
                     stop_reason, difficulty = self._poll(loop, stop_reason, difficulty)
                     if silent:
                         loop.safety.trip(sf.WATCHDOG, loop.t, silent_s=self.cfg.watchdog_s)
-                    fast.push()
                     if stop_reason or difficulty or self.latched or fast.tripped:
                         break
                 now = time.perf_counter()
@@ -461,7 +459,6 @@ class Worker:
                 loop.safety.hold_zero = True  # the same state the compiled run reads
                 self.ring.put_many(fast.run(fast.k + 1))
         finally:
-            fast.pull()
             self.rig.disable()  # zero torque, whatever happened
         return stop_reason, difficulty
 

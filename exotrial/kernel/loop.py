@@ -1,16 +1,18 @@
-"""The trial loop's tick compiled: task, safety, plausibility, and a run of ticks.
+"""The trial loop's tick compiled: the safety's and plausibility's checks, the control tick
+every rig runs, and the simulated rig's run of ticks.
 
-Plain references: :class:`~exotrial.taskmath.SprintTask`,
-:meth:`~exotrial.device.safety.Safety.check`,
-:class:`~exotrial.device.plausibility.Plausibility` and
-:meth:`~exotrial.device.trial.TrialLoop.tick` on a :class:`~exotrial.sim.rig.SimRig`.
-:func:`run` is what the worker calls in simulated time: ticks until a given count, a trip or
-the end, each writing its sample row.
+:func:`control_tick` is one control period once the sensors are read; the real rig's
+:meth:`~exotrial.device.trial.TrialLoop.tick` calls it from Python between its CAN reads and
+writes, :func:`tick` between the simulated rig's compiled ones. :func:`run` is what the worker
+calls in simulated time: ticks until a given count, a trip or the end, each writing its sample
+row. :class:`~exotrial.device.safety.Safety` and
+:class:`~exotrial.device.plausibility.Plausibility` are named views over the arrays here.
 """
 
 from __future__ import annotations
 
 import math
+from enum import auto
 
 from .. import taskmath
 from ..channels import CHANNELS
@@ -18,6 +20,10 @@ from ..control import controller as ctl
 from ..control.admittance import Adm
 from ..control.controller import Ctl
 from ..jit.compiler import njit
+from ..jit.layout import Layout
+from ..sim import rig
+from ..sim.rig import Rig
+from ..sim.subject import Subj
 from ..taskmath import Task
 from ..trips import (
     ANGLE_HARD,
@@ -32,7 +38,6 @@ from ..trips import (
     STALE,
     VELOCITY,
 )
-from . import world as kw
 
 # safety: limits, then state (a trip: its code, time and up to five values)
 (TORQUE_LIMIT, ANGLE_MIN, ANGLE_MAX, VEL_LIMIT, E_BUDGET, OSC_RMS, STALE_S, STALE_TORQUE,
@@ -44,11 +49,32 @@ SAFETY_SIZE = 33
 (P_DT, P_JD, P_BM, P_TH2, P_TH1, P_PREV_S, P_PREV_C, P_OVER_IMU, P_OVER_TQ, P_PEAK_IMU,
  P_PEAK_TQ, P_IMU_ERR, P_TQ_ERR) = range(13)
 PLAUS_SIZE = 13
-# the trial
-(L_DT, L_N, L_K, L_T, L_IC, L_THIMU, L_COUPLED, L_TAU_OFF, L_IMU_BIAS, L_TQ_NEW, L_IMU_NEW,
- L_TQ_AGE, L_IMU_AGE, L_SW) = range(14)
-LOOP_SIZE = 14
 N_CHANNELS = len(CHANNELS)  # frozen by numba as a constant
+UNCOUPLED_LEAK_S = 20.0  # the gyro-integrated UNCOUPLED angle leaks toward 0 with this, s
+#: the sensors' reading of one tick, and how old each value is (s; 0: new this tick)
+THETA, TAU_S, ACC, GYRO = range(4)
+AGE_TAU, AGE_IMU, AGE_POS = range(3)
+
+
+class Trial(Layout):
+    """One trial's state: its constants, then the tick count, the I_c in force, the
+    UNCOUPLED angle, the sensors' freshness and how many I_c switches are done."""
+
+    dt = auto()
+    n = auto()
+    coupled = auto()
+    excited = auto()  # commissioning: the torque is the excitation's, open loop
+    tau_offset = auto()
+    imu_bias = auto()
+    k = auto()
+    t = auto()
+    I_c = auto()
+    theta_imu = auto()  # UNCOUPLED: leg angle from the ankle gyroscope
+    torque_new = auto()  # ticks with a new torque value
+    imu_new = auto()
+    torque_age_max = auto()  # the oldest value each had to use, s
+    imu_age_max = auto()
+    switches = auto()  # I_c switches done
 
 
 @njit(inline=True)
@@ -138,18 +164,16 @@ def cross_check(f, p, plp, t, theta, acc, tau_s, tau_cmd):
 
 
 @njit(inline=True)
-def fresh_and_stale(L, f, t, r):
-    """Sensor freshness over the trial and the SENSOR_STALE trip (:meth:`TrialLoop.tick`)."""
-    age_tau, age_imu = t - r[kw.TORQUE_T], t - r[kw.IMU_T]
+def freshness(L, age_tau, age_imu):
+    """Count the ticks with a new torque and IMU value, keep the oldest each had to use."""
     if age_tau == 0.0:
-        L[L_TQ_NEW] += 1.0
-    elif age_tau > L[L_TQ_AGE]:
-        L[L_TQ_AGE] = age_tau
+        L[Trial.torque_new] += 1.0
+    elif age_tau > L[Trial.torque_age_max]:
+        L[Trial.torque_age_max] = age_tau
     if age_imu == 0.0:
-        L[L_IMU_NEW] += 1.0
-    elif age_imu > L[L_IMU_AGE]:
-        L[L_IMU_AGE] = age_imu
-    sensor_stale(f, t, L[L_COUPLED] != 0.0, age_tau, age_imu)
+        L[Trial.imu_new] += 1.0
+    elif age_imu > L[Trial.imu_age_max]:
+        L[Trial.imu_age_max] = age_imu
 
 
 @njit(inline=True)
@@ -163,60 +187,82 @@ def sensor_stale(f, t, coupled, age_tau, age_imu):
 
 
 @njit(inline=True)
-def tick(L, sw, swk, c, adm, lp, m, r, s, vis, g_buf, g_i, gs_buf, gs_i, f, ebuf, p, plp, ts,
-         tbuf, sensed, row):
-    """:meth:`TrialLoop.tick` on the simulated rig, in simulated time."""
-    dt = L[L_DT]
-    k = int(L[L_K])
-    t = k * dt
-    j = int(L[L_SW])
+def control_tick(L, sw, swk, ex, c, adm, lp, f, ebuf, p, plp, ts, tbuf, sensed, ages, dt, row):
+    """One control period once the sensors are read (``sensed``, ``ages``): I_c schedule,
+    controller, safety, cross-check, task; writes the sample's first 15 channels to ``row``
+    and returns the torque to send. Every rig runs it: the real one from Python, around its
+    CAN I/O; the simulated one inside the compiled :func:`run`. ``dt``: the period that
+    really passed (real time) or the trial's (simulated time)."""
+    k = int(L[Trial.k])
+    t = k * L[Trial.dt]
+    j = int(L[Trial.switches])
     if j < sw.shape[0] and t >= sw[j, 0] - 1e-9:  # a scheduled I_c switch
-        L[L_IC] = sw[j, 1]
+        L[Trial.I_c] = sw[j, 1]
         swk[j] = k
-        L[L_SW] = j + 1
-    kw.rig_read(r, m, g_buf, g_i, sensed)
-    theta, tau_s, acc, gyro = sensed[0], sensed[1], sensed[2], sensed[3]
-    tau_s, acc = tau_s - L[L_TAU_OFF], acc - L[L_IMU_BIAS]
-    fresh_and_stale(L, f, t, r)
-    coupled = L[L_COUPLED] != 0.0
-    if coupled:
-        c[Ctl.I_c] = L[L_IC]
-        tau = ctl.step(c, adm, lp, theta, True, tau_s, acc)
+        L[Trial.switches] = j + 1
+    theta, gyro = sensed[THETA], sensed[GYRO]
+    tau_s, acc = sensed[TAU_S] - L[Trial.tau_offset], sensed[ACC] - L[Trial.imu_bias]
+    freshness(L, ages[AGE_TAU], ages[AGE_IMU])
+    coupled, excited = L[Trial.coupled] != 0.0, L[Trial.excited] != 0.0
+    sensor_stale(f, t, coupled, ages[AGE_TAU], ages[AGE_IMU])
+    has_theta = ages[AGE_POS] == 0.0  # none new this tick: the observer predicts only
+    if excited:  # commissioning: open loop, the observer told what was sent
+        ctl.correct(c, theta, has_theta)
+        tau, omega, tau_ic = (ex[k] if k < ex.shape[0] else 0.0), c[Ctl.omega_hat], 0.0
+    elif coupled:
+        c[Ctl.I_c] = L[Trial.I_c]
+        tau = ctl.step(c, adm, lp, theta, has_theta, tau_s, acc)
         omega, tau_ic = c[Ctl.omega_hat], c[Ctl.tau_ic]
-    else:  # UNCOUPLED: the IMU on the ankle measures the leg
+    else:  # UNCOUPLED: the drive stays off; the IMU on the ankle measures the leg
         tau, omega, tau_ic = 0.0, gyro, 0.0
-        L[L_THIMU] += dt * (gyro - L[L_THIMU] / 20.0)
-        theta = L[L_THIMU]
+        # angle by integrating the gyro, leaking toward 0 with a 20 s time constant so that
+        # bias cannot drift it away (the leg hangs at 0 on average)
+        L[Trial.theta_imu] += dt * (gyro - L[Trial.theta_imu] / UNCOUPLED_LEAK_S)
+        theta = L[Trial.theta_imu]
     sent = safety_check(f, ebuf, t, tau, theta, omega, tau_s, tau_ic, dt)
-    if sent != tau and coupled:
+    if excited:
+        ctl.predict(c, sent, tau_s)
+    elif sent != tau and coupled:
         ctl.resync(c, adm)
     tau = sent
-    if coupled:
-        cross_check(f, p, plp, t, theta, acc, tau_s, tau)
-    r[kw.TAU_CMD] = tau if r[kw.ENABLED] != 0.0 else 0.0
+    if coupled and not excited:  # no new angle this tick: the observer's prediction
+        cross_check(f, p, plp, t, theta if has_theta else c[Ctl.theta_hat], acc, tau_s, tau)
     Om = taskmath.task_step(ts, tbuf, omega)
-    r[kw.SCR_E], r[kw.SCR_OM], r[kw.SCR_REF] = ts[Task.e_x], Om, ts[Task.Omega_ref]
-    kw.rig_advance(r, m, s, vis, gs_buf, gs_i)
-    L[L_K] = k + 1
-    L[L_T] = t
+    L[Trial.k] = k + 1
+    L[Trial.t] = t
     row[0], row[1], row[2], row[3], row[4], row[5], row[6] = (t, theta, omega, acc, tau_s, tau,
                                                               tau_ic)
-    row[7], row[8], row[9] = L[L_IC], Om, ts[Task.x_ref]
+    row[7], row[8], row[9] = L[Trial.I_c], Om, ts[Task.x_ref]
     row[10], row[11] = ts[Task.x_h], ts[Task.e_x]
     row[12], row[13], row[14] = adm[Adm.theta], f[FLAGS], dt
-    row[15] = tau  # tau_drive: the simulated drive delivers what it is told
+    return tau
+
+
+@njit(inline=True)
+def tick(L, sw, swk, ex, c, adm, lp, m, r, s, vis, g_buf, g_i, gs_buf, gs_i, f, ebuf, p, plp,
+         ts, tbuf, sensed, ages, row):
+    """A tick of the simulated rig in simulated time: its sensors, :func:`control_tick`, the
+    torque sent, the cursors shown, the world advanced."""
+    rig.read(r, m, g_buf, g_i, sensed)
+    rig.ages(r, ages)
+    tau = control_tick(L, sw, swk, ex, c, adm, lp, f, ebuf, p, plp, ts, tbuf, sensed, ages,
+                       L[Trial.dt], row)
+    rig.write(r, tau)
+    rig.show(r, ts[Task.e_x], row[8], ts[Task.Omega_ref])
+    rig.advance(r, m, s, vis, gs_buf, gs_i)
+    row[15] = r[Rig.tau_cmd]  # tau_drive: the simulated drive delivers what it is told
 
 
 @njit
-def run(until, stop_every, L, sw, swk, c, adm, lp, m, r, s, vis, g_buf, g_i, gs_buf, gs_i, f,
-        ebuf, p, plp, ts, tbuf, sensed, out):
+def run(until, stop_every, L, sw, swk, ex, c, adm, lp, m, r, s, vis, g_buf, g_i, gs_buf, gs_i,
+        f, ebuf, p, plp, ts, tbuf, sensed, ages, out):
     """Ticks until tick ``until`` (exclusive) or a trip; sample k goes to ``out[k]``. With
     ``stop_every`` > 0 it also stops at the first multiple of it after the subject reported
     difficulty (where the plain worker, looking every ``stop_every`` ticks, would see it)."""
-    while L[L_K] < until:
-        tick(L, sw, swk, c, adm, lp, m, r, s, vis, g_buf, g_i, gs_buf, gs_i, f, ebuf, p, plp, ts,
-             tbuf, sensed, out[int(L[L_K])])
+    while L[Trial.k] < until:
+        tick(L, sw, swk, ex, c, adm, lp, m, r, s, vis, g_buf, g_i, gs_buf, gs_i, f, ebuf, p, plp,
+             ts, tbuf, sensed, ages, out[int(L[Trial.k])])
         if f[TRIP_CODE] != 0.0:
             break
-        if stop_every > 0 and s[kw.DIFFICULTY] != 0.0 and int(L[L_K]) % stop_every == 0:
+        if stop_every > 0 and s[Subj.difficulty] != 0.0 and int(L[Trial.k]) % stop_every == 0:
             break

@@ -291,12 +291,12 @@ class SimulatedDrive(PdoRules, can.Listener):
         # the IMU's samples go out when the simulated IMU takes one (200 Hz): sent on another
         # phase, its value reached the host up to 4 ms late, a lag in the compensator path
         # that the sim rig does not have. Between trials the world waits: its own clock.
-        k = self._syncs if self.rig.waiting else self.rig._k
+        k = self._syncs if self.rig.waiting else self.rig.k
         imu_sample = k % self.rig.imu_every == 0
         readings = {"torque": tau_s, "gyro": gyro, "acc": acc}
         if self.two_axis_imu and imu_sample:
             readings["acc_t"], readings["acc_r"] = self.rig.imu_linear()
-        t = self.rig._k * dt
+        t = self.rig.k * dt
         self.outputs.emit(readings, imu_sample, t, self)
         out = self.outputs
         if (out.plan.tpdo2 and "drop_tpdo" not in self.inject

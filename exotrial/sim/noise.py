@@ -1,16 +1,27 @@
 """Seeded Gaussian noise for the 1 kHz simulation, drawn in blocks (numpy) and served as floats.
 
 ``random.gauss`` costs ~1 µs a call; serving pre-drawn floats from a list costs ~0.05 µs, which
-matters at several draws per tick. Deterministic for a seed. The compiled loop
-(:mod:`exotrial.kernel`) draws from the same blocks (:meth:`Gauss.block`), so a trial gets the
-same noise whichever loop runs it.
+matters at several draws per tick. Deterministic for a seed. Compiled code draws from the same
+blocks (:meth:`Gauss.block`, :func:`gauss`), so a trial gets the same noise whichever loop
+runs it.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from ..jit.compiler import njit
+
 BLOCK = 4096
+
+
+@njit(inline=True)
+def gauss(buf, gi, mu, sigma):
+    """One draw of N(mu, sigma²) from a pre-drawn block (:meth:`Gauss.block`; the caller
+    makes sure it is long enough); ``gi`` is the one-element index array."""
+    i = gi[0]
+    gi[0] = i + 1
+    return mu + sigma * buf[i]
 
 
 class Gauss:

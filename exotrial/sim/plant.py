@@ -19,16 +19,54 @@ once per tick with the brace torque averaged over the substeps.
 from __future__ import annotations
 
 import math
+from enum import auto
+
+import numpy as np
 
 from ..control.params import LegParams
+from ..jit.compiler import njit
+from ..jit.layout import Layout, array, field
 from .truth import PlantTruth
 
 KNEE_EXTENSION_LIMIT, KNEE_FLEXION_LIMIT, K_LIMIT = 1.45, -1.2, 60.0  # rad, rad, N·m/rad
 
 
-def leg_passive_torque(lg: LegParams, th_h: float, om_h: float) -> float:
+class Mech(Layout):
+    """The mechanics' state: the bodies' parameters (set per trial), then their motion."""
+
+    k_t = auto()
+    b_t = auto()
+    k_b = auto()
+    b_b = auto()
+    k_arm = auto()
+    b_arm = auto()
+    b_m = auto()
+    J_m = auto()
+    J_out = auto()  # J_p + I_arm
+    I_arm = auto()
+    I_h = auto()
+    b_h = auto()
+    k_h = auto()
+    k_grav = auto()
+    coupled = auto()
+    substeps = auto()
+    port_imposed = auto()  # θ_h, θ̇_h are set from outside (impedance measurement)
+    th_m = auto()
+    om_m = auto()
+    th = auto()
+    om = auto()
+    th_h = auto()
+    om_h = auto()
+    acc = auto()
+    acc_h = auto()
+    tau_s = auto()
+    tau_b = auto()
+
+
+@njit(inline=True)
+def leg_passive_torque(m, th_h, om_h):
     """The leg's own torque about the knee: damping, stiffness, gravity, anatomical limits."""
-    tau = -lg.b_h * om_h - lg.k_h * th_h - lg.k_grav * math.sin(th_h)
+    tau = -m[Mech.b_h] * om_h - m[Mech.k_h] * th_h - m[Mech.k_grav] * math.sin(th_h)
     if th_h > KNEE_EXTENSION_LIMIT:  # full extension
         tau -= K_LIMIT * (th_h - KNEE_EXTENSION_LIMIT)
     elif th_h < KNEE_FLEXION_LIMIT:  # the chair behind
@@ -36,87 +74,104 @@ def leg_passive_torque(lg: LegParams, th_h: float, om_h: float) -> float:
     return tau
 
 
+@njit(inline=True)
+def leg_step(m, tau_mus, dt):
+    """Uncoupled: the leg alone, in substeps; nothing at the brace or the sensor."""
+    n = int(m[Mech.substeps])
+    h = dt / n
+    th_h, om_h, acc_h = m[Mech.th_h], m[Mech.om_h], 0.0
+    for _ in range(n):
+        acc_h = (tau_mus + leg_passive_torque(m, th_h, om_h)) / m[Mech.I_h]
+        om_h += h * acc_h
+        th_h += h * om_h
+    m[Mech.th_h], m[Mech.om_h], m[Mech.acc_h] = th_h, om_h, acc_h
+    m[Mech.tau_b] = m[Mech.tau_s] = 0.0
+
+
+@njit(inline=True)
+def mech_step(m, tau_m, tau_mus, dt):
+    """Advance by dt with motor torque τ_m (at the arm) and muscle torque held constant."""
+    if m[Mech.coupled] == 0.0:
+        leg_step(m, tau_mus, dt)
+        return
+    n = int(m[Mech.substeps])
+    h = dt / n
+    k_t, b_t, k_b, b_b = m[Mech.k_t], m[Mech.b_t], m[Mech.k_b], m[Mech.b_b]
+    k_arm, b_arm, b_m = m[Mech.k_arm], m[Mech.b_arm], m[Mech.b_m]
+    inv_J_m, inv_J_out, inv_I_h = 1.0 / m[Mech.J_m], 1.0 / m[Mech.J_out], 1.0 / m[Mech.I_h]
+    th_m, om_m, th, om = m[Mech.th_m], m[Mech.om_m], m[Mech.th], m[Mech.om]
+    th_h0, om_h0 = m[Mech.th_h], m[Mech.om_h]
+    # gravity: sin θ linearised about the start of the tick (θ moves < 0.02 rad in 1 ms; the
+    # error, < 2e-4 relative, is far below the integration's own)
+    th0, s0, c0 = th, math.sin(th), math.cos(th)
+    # multi-rate: the stiff drive (cable mode ~100 Hz) in substeps, the leg (brace mode ~9 Hz)
+    # once per tick; within the tick the brace sees the leg moving at its velocity
+    th_h, sum_tau_b = th_h0, 0.0
+    tau_b = grav = acc = 0.0
+    for _ in range(n):
+        tau_t = k_t * (th_m - th) + b_t * (om_m - om)
+        tau_b = k_b * (th_h - th) + b_b * (om_h0 - om)
+        sum_tau_b += tau_b
+        grav = k_arm * (s0 + c0 * (th - th0))
+        acc_m = (tau_m - tau_t - b_m * om_m) * inv_J_m
+        acc = (tau_t + tau_b - b_arm * om - grav) * inv_J_out
+        om_m += h * acc_m
+        om += h * acc
+        th_m += h * om_m
+        th += h * om
+        th_h += h * om_h0
+    if m[Mech.port_imposed] != 0.0:  # the port moves at the velocity it was given
+        om_h, acc_h = om_h0, 0.0
+    else:
+        leg = leg_passive_torque(m, th_h0, om_h0)
+        acc_h = (tau_mus - sum_tau_b / n + leg) * inv_I_h
+        om_h = om_h0 + dt * acc_h
+        th_h = th_h0 + dt * om_h
+    m[Mech.th_m], m[Mech.om_m], m[Mech.th], m[Mech.om] = th_m, om_m, th, om
+    m[Mech.th_h], m[Mech.om_h] = th_h, om_h
+    m[Mech.acc], m[Mech.acc_h], m[Mech.tau_b] = acc, acc_h, tau_b
+    m[Mech.tau_s] = tau_b - b_arm * om - grav - m[Mech.I_arm] * acc
+
+
 class Mechanics:
-    __slots__ = (
-        "dr",
-        "leg",
-        "coupled",
-        "substeps",
-        "port_imposed",
-        "th_m",
-        "om_m",
-        "th",
-        "om",
-        "th_h",
-        "om_h",
-        "acc",
-        "acc_h",
-        "tau_s",
-        "tau_b",
-    )
+    """The rig's bodies: a named view over the state array ``m`` (:class:`Mech`) that
+    :func:`mech_step` advances."""
+
+    __slots__ = ("_state",)
 
     def __init__(self, drive: PlantTruth, leg: LegParams, coupled: bool, substeps: int = 4):
-        self.dr, self.leg, self.coupled, self.substeps = drive, leg, coupled, substeps
-        self.port_imposed = False  # True: θ_h, θ̇_h are set from outside (impedance measurement)
-        self.th_m = self.om_m = self.th = self.om = self.th_h = self.om_h = 0.0
-        self.acc = self.acc_h = self.tau_s = self.tau_b = 0.0
+        d = drive
+        self._state = array(Mech, k_t=d.k_t, b_t=d.b_t, k_b=d.k_b, b_b=d.b_b, k_arm=d.k_arm,
+                            b_arm=d.b_arm, b_m=d.b_m, J_m=d.J_m, J_out=d.J_p + d.I_arm,
+                            I_arm=d.I_arm, I_h=leg.I_h, b_h=leg.b_h, k_h=leg.k_h,
+                            k_grav=leg.k_grav, coupled=coupled, substeps=substeps)
+
+    @property
+    def m(self) -> np.ndarray:
+        """The state array (:class:`Mech`) the compiled step advances in place."""
+        return self._state
+
+    coupled = field(Mech.coupled, "1: leg and exoskeleton move together; 0: the leg alone.")
+    port_imposed = field(Mech.port_imposed, "1: θ_h, θ̇_h are set from outside.")
+    th = field(Mech.th, "Arm angle θ, rad.")
+    om = field(Mech.om, "Arm velocity, rad/s.")
+    th_h = field(Mech.th_h, "Leg angle θ_h, rad.")
+    om_h = field(Mech.om_h, "Leg velocity, rad/s.")
+    acc = field(Mech.acc, "Arm acceleration, rad/s².")
+    acc_h = field(Mech.acc_h, "Leg acceleration, rad/s².")
+    tau_s = field(Mech.tau_s, "Torque at the sensor (port S), N·m.")
+    tau_b = field(Mech.tau_b, "Brace torque (port P), N·m.")
 
     def set_state(self, theta: float, omega: float) -> None:
         """Put the leg (and, coupled, the exoskeleton with it) at (θ, θ̇), springs relaxed."""
-        self.th_h = self.th = self.th_m = theta
-        self.om_h = self.om = self.om_m = omega
+        m = self._state
+        m[Mech.th_h] = m[Mech.th] = m[Mech.th_m] = theta
+        m[Mech.om_h] = m[Mech.om] = m[Mech.om_m] = omega
+
+    def open_brace(self) -> None:
+        """Nothing couples leg and arm any more (nobody on the rig, or the strap undone)."""
+        self._state[Mech.k_b] = self._state[Mech.b_b] = 0.0
 
     def step(self, tau_m: float, tau_mus: float, dt: float) -> None:
         """Advance by dt with motor torque τ_m (at the arm) and muscle torque held constant."""
-        if not self.coupled:
-            self._step_leg(tau_mus, dt)
-            return
-        d, lg = self.dr, self.leg
-        h = dt / self.substeps
-        # parameters as local floats: attribute look-ups would cost more than the arithmetic
-        k_t, b_t, k_b, b_b = d.k_t, d.b_t, d.k_b, d.b_b
-        k_arm, b_arm, b_m = d.k_arm, d.b_arm, d.b_m
-        inv_J_m, inv_J_out, inv_I_h = 1.0 / d.J_m, 1.0 / (d.J_p + d.I_arm), 1.0 / lg.I_h
-        imposed, sin = self.port_imposed, math.sin
-        th_m, om_m, th, om = self.th_m, self.om_m, self.th, self.om
-        th_h0, om_h0 = self.th_h, self.om_h
-        # gravity: sin θ linearised about the start of the tick (θ moves < 0.02 rad in 1 ms;
-        # the error, < 2e-4 relative, is far below the integration's own)
-        th0, s0, c0 = th, sin(th), math.cos(th)
-        # multi-rate: the stiff drive (cable mode ~100 Hz) in substeps, the leg (brace mode
-        # ~9 Hz) once per tick; within the tick the brace sees the leg moving at its velocity
-        th_h, sum_tau_b = th_h0, 0.0
-        for _ in range(self.substeps):
-            tau_t = k_t * (th_m - th) + b_t * (om_m - om)
-            tau_b = k_b * (th_h - th) + b_b * (om_h0 - om)
-            sum_tau_b += tau_b
-            grav = k_arm * (s0 + c0 * (th - th0))
-            acc_m = (tau_m - tau_t - b_m * om_m) * inv_J_m
-            acc = (tau_t + tau_b - b_arm * om - grav) * inv_J_out
-            om_m += h * acc_m
-            om += h * acc
-            th_m += h * om_m
-            th += h * om
-            th_h += h * om_h0
-        if imposed:  # the port moves at the velocity it was given
-            om_h, acc_h = om_h0, 0.0
-        else:
-            leg = leg_passive_torque(lg, th_h0, om_h0)
-            acc_h = (tau_mus - sum_tau_b / self.substeps + leg) * inv_I_h
-            om_h = om_h0 + dt * acc_h
-            th_h = th_h0 + dt * om_h
-        self.th_m, self.om_m, self.th, self.om = th_m, om_m, th, om
-        self.th_h, self.om_h = th_h, om_h
-        self.acc, self.acc_h, self.tau_b = acc, acc_h, tau_b
-        self.tau_s = tau_b - b_arm * om - grav - d.I_arm * acc
-
-    def _step_leg(self, tau_mus: float, dt: float) -> None:
-        lg = self.leg
-        h = dt / self.substeps
-        th_h, om_h = self.th_h, self.om_h
-        for _ in range(self.substeps):
-            acc_h = (tau_mus + leg_passive_torque(lg, th_h, om_h)) / lg.I_h
-            om_h += h * acc_h
-            th_h += h * om_h
-        self.th_h, self.om_h, self.acc_h = th_h, om_h, acc_h
-        self.tau_b = self.tau_s = 0.0
+        mech_step(self._state, float(tau_m), float(tau_mus), float(dt))

@@ -1,58 +1,140 @@
-"""The simulated rig backend: mechanics, sensors and the simulated subject in one object.
-
-It offers the same three calls a real rig does (read the sensors, write the torque command,
-let time pass) plus ``show``, which puts the cursors in front of the simulated subject the way
-the subject display puts them in front of a person.
-
-Sensors: encoder quantised to 131 072 counts/rev; IMU sampled and held at 200 Hz with noise and
-bias (on the arm when coupled; on the ankle when uncoupled, where its gyroscope gives the leg's
-angular velocity, §2.3.1); torque sensor with noise. All noise from one seeded generator.
-"""
-
 from __future__ import annotations
 
 import math
+from enum import auto
+
+import numpy as np
 
 from ..control.imu_geometry import axes_from_motion
 from ..control.params import LegParams
-from .noise import Gauss
-from .plant import Mechanics
+from ..jit.compiler import njit
+from ..jit.layout import Layout, array, field
+from .noise import Gauss, gauss
+from .plant import Mech, Mechanics, mech_step
 from .subject import Subject, SubjectParams
+from .subject import see as subject_see
+from .subject import step as subject_step
 from .truth import PlantTruth
 
 SUBJECT_EVERY = 4  # control ticks per step of the simulated subject (250 Hz)
+#: noise values one tick may draw at most: the torque sensor's and the IMU's two
+DRAWS_PER_TICK = 3
+
+
+class Rig(Layout):
+    """The simulated rig's state: the sensors' parameters and injected faults, then the tick,
+    the sensors' held values, the drive's command and what the screen shows."""
+
+    dt = auto()
+    q = auto()  # encoder quantum, rad
+    encoder_gain = auto()
+    imu_every = auto()  # ticks per IMU sample
+    imu_bias = auto()
+    imu_noise = auto()
+    gyro_noise = auto()
+    imu_gain = auto()
+    torque_gain = auto()
+    torque_noise = auto()
+    active = auto()  # a subject acts (0: nobody on the rig, or told to keep still)
+    drop_torque_at = auto()  # fault injection: from this time a sensor sends nothing new, s
+    drop_imu_at = auto()
+    torque_drift_at = auto()  # fault injection: a sensor's zero drifts from a time, s, at a
+    torque_drift_rate = auto()  # rate per s (torque N·m/s; IMU rad/s² per s)
+    imu_drift_at = auto()
+    imu_drift_rate = auto()
+    k = auto()
+    acc_held = auto()
+    gyro_held = auto()
+    tau_cmd = auto()
+    enabled = auto()
+    tau_mus = auto()
+    screen_e_x = auto()
+    screen_speed = auto()
+    screen_target = auto()
+    torque_t = auto()  # time of the newest torque and IMU values, s
+    imu_t = auto()
+    tau_s_held = auto()
+    axis_th = auto()  # the motion at the IMU's newest sample (θ, θ̇), for imu_linear
+    axis_om = auto()
+
+
+@njit(inline=True)
+def drifted(r, at, rate, t):
+    """The injected drift of a sensor's zero at time t (none before it starts)."""
+    return r[rate] * (t - r[at]) if t > r[at] else 0.0
+
+
+@njit(inline=True)
+def read(r, m, g_buf, g_i, out):
+    """The sensors now: ``out`` = (encoder angle rad, sensor torque N·m, IMU acceleration
+    rad/s², IMU gyro rad/s); the IMU sampled and held at its rate, on the arm when coupled, on
+    the ankle when not."""
+    k = int(r[Rig.k])
+    t = k * r[Rig.dt]
+    coupled = m[Mech.coupled] != 0.0
+    if k % int(r[Rig.imu_every]) == 0 and t < r[Rig.drop_imu_at]:
+        r[Rig.imu_t] = t
+        if coupled:
+            acc = m[Mech.acc] + r[Rig.imu_bias] + gauss(g_buf, g_i, 0.0, r[Rig.imu_noise])
+            r[Rig.gyro_held] = m[Mech.om] + gauss(g_buf, g_i, 0.0, r[Rig.gyro_noise])
+            r[Rig.axis_th], r[Rig.axis_om] = m[Mech.th], m[Mech.om]
+        else:
+            acc = m[Mech.acc_h] + r[Rig.imu_bias] + gauss(g_buf, g_i, 0.0, r[Rig.imu_noise])
+            r[Rig.gyro_held] = m[Mech.om_h] + gauss(g_buf, g_i, 0.0, r[Rig.gyro_noise])
+            r[Rig.axis_th], r[Rig.axis_om] = m[Mech.th_h], m[Mech.om_h]
+        r[Rig.acc_held] = r[Rig.imu_gain] * (
+            acc + drifted(r, Rig.imu_drift_at, Rig.imu_drift_rate, t))
+    q = r[Rig.q]
+    out[0] = np.rint(r[Rig.encoder_gain] * m[Mech.th] / q) * q
+    if t < r[Rig.drop_torque_at]:
+        r[Rig.torque_t] = t
+        if coupled:
+            r[Rig.tau_s_held] = r[Rig.torque_gain] * (
+                m[Mech.tau_s] + gauss(g_buf, g_i, 0.0, r[Rig.torque_noise])
+                + drifted(r, Rig.torque_drift_at, Rig.torque_drift_rate, t))
+        else:
+            r[Rig.tau_s_held] = 0.0
+    out[1], out[2], out[3] = r[Rig.tau_s_held], r[Rig.acc_held], r[Rig.gyro_held]
+
+
+@njit(inline=True)
+def ages(r, out):
+    """How old the torque sensor's, the IMU's and the encoder's values are, s (after
+    :func:`read`); the encoder is read every tick."""
+    t = r[Rig.k] * r[Rig.dt]
+    out[0], out[1], out[2] = t - r[Rig.torque_t], t - r[Rig.imu_t], 0.0
+
+
+@njit(inline=True)
+def write(r, tau):
+    """Torque command at the arm (N·m); ignored while the drive is disabled."""
+    r[Rig.tau_cmd] = tau if r[Rig.enabled] != 0.0 else 0.0
+
+
+@njit(inline=True)
+def show(r, e_x, cursor_speed, target_speed):
+    """What the screen shows the subject now."""
+    r[Rig.screen_e_x], r[Rig.screen_speed], r[Rig.screen_target] = (e_x, cursor_speed,
+                                                                    target_speed)
+
+
+@njit(inline=True)
+def advance(r, m, s, vis, gs_buf, gs_i):
+    """One period: the subject looks and acts every few ticks, the mechanics move."""
+    if int(r[Rig.k]) % SUBJECT_EVERY == 0 and r[Rig.active] != 0.0:
+        subject_see(s, vis, r[Rig.screen_e_x], r[Rig.screen_speed], r[Rig.screen_target])
+        r[Rig.tau_mus] = subject_step(s, vis, gs_buf, gs_i, m[Mech.th_h], m[Mech.om_h])
+    mech_step(m, r[Rig.tau_cmd], r[Rig.tau_mus], r[Rig.dt])
+    r[Rig.k] += 1.0
 
 
 class SimRig:
-    __slots__ = (
-        "truth",
-        "subject_params",
-        "dt",
-        "seed",
-        "mech",
-        "subject",
-        "rng",
-        "q",
-        "imu_every",
-        "_k",
-        "acc_held",
-        "gyro_held",
-        "tau_cmd",
-        "enabled",
-        "trial_count",
-        "tau_mus",
-        "_screen",
-        "waiting",
-        "drop_torque_at",
-        "drop_imu_at",
-        "_torque_t",
-        "_imu_t",
-        "_tau_s_held",
-        "drift",
-        "nobody",
-        "axes",
-        "still",
-    )
+    """The simulated rig: a named view over its state ``r`` (:class:`Rig`), its mechanics'
+    and its subject's, which the compiled functions above advance (from here on the plain
+    path, inside :func:`exotrial.kernel.loop.run` in simulated time)."""
+
+    __slots__ = ("truth", "subject_params", "seed", "mech", "subject", "rng", "trial_count",
+                 "waiting", "nobody", "still", "_state", "_sensed", "_ages")
 
     name = "sim"
     fault: str | None = None  # the simulated rig has no faults of its own (the CAN rig does)
@@ -63,67 +145,103 @@ class SimRig:
         #: nobody on the rig (commissioning): the brace open, the arm free, no muscle torque
         self.nobody = subject is None
         subject = subject or SubjectParams(leg=LegParams())  # nobody: never stepped
-        self.truth, self.subject_params, self.dt, self.seed = truth, subject, dt, seed
+        self.truth, self.subject_params, self.seed = truth, subject, seed
         self.rng = Gauss(seed * 7919 + 1)
         # the simulated person acts at 250 Hz (a neural command every 4 ms, smoothed by 40 ms
         # activation dynamics); the mechanics run at the control rate
         self.subject = Subject(subject, dt * SUBJECT_EVERY, seed)
-        self.q = 2 * math.pi / truth.counts_per_rev
-        self.imu_every = max(1, round(1.0 / (truth.imu_rate_hz * dt)))
+        d = truth
+        self._state = array(
+            Rig, dt=dt, q=2 * math.pi / d.counts_per_rev, encoder_gain=d.encoder_gain,
+            imu_every=max(1, round(1.0 / (d.imu_rate_hz * dt))), imu_bias=d.imu_acc_bias,
+            imu_noise=d.imu_acc_noise, gyro_noise=d.imu_gyro_noise, imu_gain=d.imu_gain,
+            torque_gain=d.torque_gain, torque_noise=d.torque_noise, drop_torque_at=math.inf,
+            drop_imu_at=math.inf, torque_drift_at=math.inf, imu_drift_at=math.inf)
+        self._sensed, self._ages = np.zeros(4), np.zeros(3)
         self.trial_count = 0
-        #: fault injection: from this time in each trial a sensor delivers nothing new
-        self.drop_torque_at = self.drop_imu_at = math.inf
-        #: fault injection: a sensor's zero drifts from a time in each trial, {sensor: (at_s,
-        #: rate per s)}: "imu" in rad/s² per s (a bias ramp), "torque" in N·m per s
-        self.drift: dict[str, tuple[float, float]] = {}
-        self.axes = (0.0, 0.0)  # the motion at the IMU's newest sample (θ, θ̇), for imu_linear
         self.start_trial(coupled=True, sprint=False)
+
+    @property
+    def r(self) -> np.ndarray:
+        """The state array (:class:`Rig`) the compiled functions advance in place."""
+        return self._state
+
+    dt = field(Rig.dt, "Control period, s.")
+    q = field(Rig.q, "Encoder quantum, rad.")
+    acc_held = field(Rig.acc_held, "The IMU's held angular acceleration, rad/s².")
+    gyro_held = field(Rig.gyro_held, "The IMU's held angular velocity, rad/s.")
+    tau_cmd = field(Rig.tau_cmd, "The drive's torque command, N·m.")
+    tau_mus = field(Rig.tau_mus, "The subject's muscle torque, N·m.")
+    drop_torque_at = field(Rig.drop_torque_at, "Fault injection: the torque sensor goes "
+                           "silent from this time in each trial, s.")
+    drop_imu_at = field(Rig.drop_imu_at, "Fault injection: the IMU goes silent from this "
+                        "time in each trial, s.")
+
+    @property
+    def k(self) -> int:
+        """Ticks into the trial."""
+        return int(self._state[Rig.k])
+
+    @property
+    def imu_every(self) -> int:
+        """Ticks per IMU sample."""
+        return int(self._state[Rig.imu_every])
+
+    @property
+    def enabled(self) -> bool:
+        """The drive follows its commands (a simulated CiA 402 drive sets it too)."""
+        return bool(self._state[Rig.enabled])
+
+    @enabled.setter
+    def enabled(self, on: bool) -> None:
+        self._state[Rig.enabled] = on
+
+    @property
+    def axes(self) -> tuple[float, float]:
+        """The motion at the IMU's newest sample (θ, θ̇)."""
+        return float(self._state[Rig.axis_th]), float(self._state[Rig.axis_om])
+
+    @property
+    def drifting(self) -> bool:
+        """A sensor drift is injected."""
+        r = self._state
+        return not (math.isinf(r[Rig.torque_drift_at]) and math.isinf(r[Rig.imu_drift_at]))
+
+    def inject_drift(self, sensor: str, at_s: float, rate: float) -> None:
+        """Fault injection: the sensor's zero drifts from ``at_s`` in each trial at ``rate``
+        per s: "imu" in rad/s² per s (a bias ramp), "torque" in N·m per s."""
+        at, per_s = {"imu": (Rig.imu_drift_at, Rig.imu_drift_rate),
+                     "torque": (Rig.torque_drift_at, Rig.torque_drift_rate)}[sensor]
+        self._state[at], self._state[per_s] = at_s, rate
 
     def start_trial(self, coupled: bool, sprint: bool) -> None:
         """Leg at rest hanging; the drive enabled only when coupled."""
         self.mech = Mechanics(self.truth, self.subject_params.leg, coupled)
         if self.nobody:  # the arm alone: nothing at the brace
-            self.mech.dr = self.truth.model_copy(update={"k_b": 0.0, "b_b": 0.0})
+            self.mech.open_brace()
         self.subject.start_trial(sprint)
-        self._k = 0
-        self.acc_held = self.gyro_held = 0.0
-        self.tau_cmd = self.tau_mus = 0.0
-        self._screen = (0.0, 0.0, 0.0)
-        self.enabled = coupled
+        r = self._state
+        r[Rig.k:Rig.axis_th] = 0.0  # the IMU's last motion is kept until it samples
+        r[Rig.enabled] = coupled
+        r[Rig.active] = not self.nobody
         self.trial_count += 1
         self.waiting = False
         self.still = False
-        self._torque_t = self._imu_t = 0.0
-        self._tau_s_held = 0.0
 
     def read(self) -> tuple[float, float, float, float]:
         """(encoder angle rad, sensor torque N·m, IMU acceleration rad/s², IMU gyro rad/s)."""
-        m, d, g = self.mech, self.truth, self.rng
-        t = self._k * self.dt
-        if self._k % self.imu_every == 0 and t < self.drop_imu_at:
-            self._imu_t = t
-            if m.coupled:
-                self.acc_held = m.acc + d.imu_acc_bias + g(0.0, d.imu_acc_noise)
-                self.gyro_held = m.om + g(0.0, d.imu_gyro_noise)
-            else:
-                self.acc_held = m.acc_h + d.imu_acc_bias + g(0.0, d.imu_acc_noise)
-                self.gyro_held = m.om_h + g(0.0, d.imu_gyro_noise)
-            self.acc_held = d.imu_gain * (self.acc_held + self._drifted("imu", t))
-            # the motion the two-axis IMU samples (its axes are worked out if asked for)
-            self.axes = (m.th, m.om) if m.coupled else (m.th_h, m.om_h)
-        theta = round(d.encoder_gain * m.th / self.q) * self.q
-        if t < self.drop_torque_at:
-            self._torque_t = t
-            self._tau_s_held = (d.torque_gain * (m.tau_s + g(0.0, d.torque_noise)
-                                                 + self._drifted("torque", t))
-                                if m.coupled else 0.0)
-        return theta, self._tau_s_held, self.acc_held, self.gyro_held
+        buf, i = self.rng.block(DRAWS_PER_TICK)
+        read(self._state, self.mech.m, buf, i, self._sensed)
+        self.rng.consumed(i)
+        th, tau_s, acc, gyro = self._sensed.tolist()
+        return th, tau_s, acc, gyro
 
     def keep_still(self) -> None:
         """The subject is asked to keep the leg still for this trial (a tare): no muscle
         torque; the leg and the arm hang."""
         self.still = True
-        self.tau_mus = 0.0
+        self._state[Rig.active] = 0.0
+        self._state[Rig.tau_mus] = 0.0
 
     def imu_linear(self) -> tuple[float, float]:
         """The two-axis IMU's newest sample (f_x, f_y), m/s² (rigs with ``imu: two_axis``):
@@ -132,23 +250,19 @@ class SimRig:
         d = self.truth
         return axes_from_motion(*self.axes, self.acc_held, d.imu_radius_m, d.imu_mount_deg)
 
-    def _drifted(self, sensor: str, t: float) -> float:
-        at, rate = self.drift.get(sensor, (math.inf, 0.0))
-        return rate * (t - at) if t > at else 0.0
-
     def sensor_ages(self) -> tuple[float, float, float]:
         """How old the torque sensor's, the IMU's and the encoder's newest values are, s (call
         after read); the encoder is read every tick."""
-        t = self._k * self.dt
-        return t - self._torque_t, t - self._imu_t, 0.0
+        ages(self._state, self._ages)
+        a, b, c = self._ages.tolist()
+        return a, b, c
 
     def write(self, tau: float) -> None:
         """Torque command at the arm (N·m); ignored while the drive is disabled."""
-        self.tau_cmd = tau if self.enabled else 0.0
+        write(self._state, float(tau))
 
     def disable(self) -> None:
-        self.enabled = False
-        self.tau_cmd = 0.0
+        self._state[Rig.enabled] = self._state[Rig.tau_cmd] = 0.0
 
     def idle(self) -> dict:
         """Between trials: zero torque, drive off. The simulated world waits (no simulated time
@@ -190,22 +304,20 @@ class SimRig:
 
     def strap_off(self) -> None:
         """Fault injection: the ankle brace comes undone (nothing couples leg and arm)."""
-        self.mech.dr = self.mech.dr.model_copy(update={"k_b": 0.0, "b_b": 0.0})
+        self.mech.open_brace()
 
     def show(self, e_x: float, cursor_speed: float, target_speed: float) -> None:
-        self._screen = (e_x, cursor_speed, target_speed)
+        show(self._state, float(e_x), float(cursor_speed), float(target_speed))
 
     def advance(self) -> None:
         """Let one period pass: the subject looks and acts (every 4 ms), the mechanics move.
         Between trials (``waiting``, e.g. a simulated CiA 402 drive's idle SYNCs) nothing does."""
         if self.waiting:
             return
-        m = self.mech
-        if self._k % SUBJECT_EVERY == 0 and not (self.nobody or self.still):
-            self.subject.see(*self._screen)
-            self.tau_mus = self.subject.step(m.th_h, m.om_h, m.tau_b)
-        m.step(self.tau_cmd, self.tau_mus, self.dt)
-        self._k += 1
+        subject = self.subject
+        buf, i = subject.rng.block(1)
+        advance(self._state, self.mech.m, subject.s, subject.vis, buf, i)
+        subject.rng.consumed(i)
 
     @property
     def difficulty(self) -> bool:

@@ -99,9 +99,14 @@ from __future__ import annotations
 
 import math
 import random
+from enum import auto
 
+import numpy as np
+
+from ..jit.compiler import njit
+from ..jit.layout import Layout, array, field
 from . import person
-from .noise import Gauss
+from .noise import Gauss, gauss
 from .person import SubjectParams  # noqa: F401 - read as subject.SubjectParams
 
 LEARN_FROM = 0.05  # (rad/s)²: the internal model learns once the leg swings
@@ -110,154 +115,281 @@ DRIVE_PER_DAMPING = math.pi / (2.0 * math.sqrt(2.0))  # RMS / mean |ω| of a sin
 CC_DRIVE_FULL = 0.5  # drive, as a share of a_max, at which the learnt co-contraction is all there
 DRIVE_LEAD = 0.5  # the drive's phase lead over the leg's velocity at full effort, rad
 PERCEIVE_EVERY = 10  # steps between updates of the slow percepts (braking shares, co-contraction)
+CENTRE_DEADBAND = 0.02  # rad: the reversal push turns toward the centre beyond this angle
+PAST_COMFORT_FADE = 0.3  # rad past A_comfort over which the outward push fades to nothing
+NOISE_SMOOTHING = 0.1  # per step: the motor noise is low-passed white noise...
+NOISE_GAIN = 3.0  # ...scaled back to the relative size ``noise`` (its s.d. ~ 1/3 of a draw's)
+ACTIVATION_S = 0.04  # muscle activation dynamics, s
+FELT_AVERAGE_S = 2.0  # the braking shares are felt as 2 s averages
+SETTLE_S = 5.0  # difficulty is judged once the swing has settled, not in the start-up
+HARD_FOR_S = 1.0  # braking felt this long in a row is reported as difficulty
+POWER_FLOOR = 1e-3  # W: below this total muscle power no braking share is felt
+
+#: the person's parameters the step reads (copied in at each trial: a sprint varies them)
+_PARAMS = ("a_max", "a_brake", "v_max", "w", "Omega_comfort", "K_e", "K_p", "K_i", "noise",
+           "brake_threshold", "A_comfort", "prop_tau_s", "K_cc", "B_cc", "cc_share", "cc_s",
+           "learn_s", "tau_c", "lead_share")
+
+
+class Subj(Layout):
+    """The subject's state: the person's parameters for this trial, then the model's."""
+
+    a_max = auto()
+    a_brake = auto()
+    v_max = auto()
+    w = auto()
+    Omega_comfort = auto()
+    K_e = auto()
+    K_p = auto()
+    K_i = auto()
+    noise = auto()
+    brake_threshold = auto()
+    A_comfort = auto()
+    prop_tau_s = auto()
+    K_cc = auto()
+    B_cc = auto()
+    cc_share = auto()
+    cc_s = auto()
+    learn_s = auto()
+    tau_c = auto()
+    lead_share = auto()
+    leg_b_h = auto()
+    leg_k_grav = auto()
+    leg_k_h = auto()
+    dt = auto()
+    effort = auto()
+    integ = auto()
+    tau = auto()
+    noise_state = auto()
+    prop_ms = auto()  # proprioceptive mean square velocity
+    p_brake_all = auto()
+    p_total_all = auto()
+    hard_time = auto()
+    difficulty = auto()
+    vi = auto()  # the visual delay line's next slot
+    Omega_ref_seen = auto()
+    t = auto()
+    tick = auto()
+    cocontraction = auto()  # carried from trial to trial: a learnt defensive state
+    sprint = auto()
+    I_hat = auto()
+    b_hat = auto()
+    omega_prev = auto()
+    total_prev = auto()
+    sprinting = auto()
+
+
+@njit(inline=True)
+def see(s, vis, e_x, cursor_speed, target_speed):
+    """What is on the screen now (the subject acts on it after the visual delay)."""
+    vi = int(s[Subj.vi])
+    vis[vi, 0], vis[vi, 1] = e_x, cursor_speed
+    s[Subj.vi] = (vi + 1) % vis.shape[0]
+    s[Subj.Omega_ref_seen] = target_speed
+
+
+@njit(inline=True)
+def drive_needed(s, speed):
+    """The drive its internal model says holds the leg at RMS ``speed``: the power the felt
+    damping takes (``b_hat ω²``) from a push of mean ``|ω|`` ≈ 0.9 × RMS (a sinusoidal
+    swing); none where the model has learnt negative damping."""
+    return max(0.0, DRIVE_PER_DAMPING * s[Subj.b_hat] * speed)
+
+
+@njit(inline=True)
+def end_sprint_near_contact(s, e_seen, closing):
+    """The sprint ends when the cursors' time to contact falls under ``tau_c`` (Lee's tau);
+    the drive then starts where the internal model says the target's speed holds."""
+    if closing > 0.0 and e_seen < s[Subj.tau_c] * closing:
+        s[Subj.sprinting] = 0.0
+        s[Subj.integ] = drive_needed(s, s[Subj.Omega_ref_seen]) / s[Subj.K_i]
+
+
+@njit(inline=True)
+def speed_error(s, vis, speed):
+    """Wanted minus felt leg speed. Vision sets the goal in sprint trials: the target's speed
+    plus a gap gain times the gap seen (a lead is corrected only by ``lead_share`` of a lag),
+    proprioception the felt speed; in free swing, the comfortable speed."""
+    if s[Subj.sprint] == 0.0:
+        return s[Subj.Omega_comfort] - speed
+    vi = int(s[Subj.vi])
+    e_seen = vis[vi, 0]  # oldest sample = delayed view
+    if s[Subj.sprinting] != 0.0:
+        end_sprint_near_contact(s, e_seen, vis[vi, 1] - s[Subj.Omega_ref_seen])
+    gap = e_seen if e_seen > 0.0 else s[Subj.lead_share] * e_seen
+    return s[Subj.Omega_ref_seen] + s[Subj.K_e] * gap - speed
+
+
+@njit(inline=True)
+def drive(s, err):
+    """Effort: all of ``a_max`` while sprinting; then a PI law on the speed error whose
+    integral, a drive level, is never negative (a push that holds the swing), saturated at
+    ``a_max`` pushing and ``-a_brake`` braking."""
+    if s[Subj.sprinting] != 0.0:
+        return s[Subj.a_max]
+    s[Subj.integ] = max(0.0, s[Subj.integ] + s[Subj.dt] * err)
+    a = s[Subj.K_p] * err + s[Subj.K_i] * s[Subj.integ]
+    if a > s[Subj.a_max]:
+        a, s[Subj.integ] = s[Subj.a_max], min(s[Subj.integ], s[Subj.a_max] / s[Subj.K_i])
+    return max(a, -s[Subj.a_brake])
+
+
+@njit(inline=True)
+def step(s, vis, g_buf, g_i, theta, omega):
+    """Muscle torque (N·m) for the next tick from the leg's angle and velocity."""
+    dt = s[Subj.dt]
+    s[Subj.prop_ms] += (dt / s[Subj.prop_tau_s]) * (omega * omega - s[Subj.prop_ms])
+    speed = math.sqrt(s[Subj.prop_ms])  # felt RMS velocity of the leg
+    a = drive(s, speed_error(s, vis, speed))
+    s[Subj.effort] = a
+    # the believed natural frequency, squared
+    w2 = (s[Subj.leg_k_grav] + s[Subj.leg_k_h]) / s[Subj.I_hat]
+    # the drive leads the motion, more so the harder it pushes (module docstring)
+    lead = DRIVE_LEAD * min(1.0, max(0.0, a) / s[Subj.a_max]) * math.sqrt(w2)
+    th_ = math.tanh((omega - lead * theta) / s[Subj.w])
+    sgn = -1.0 if theta > CENTRE_DEADBAND else 1.0
+    cmd = a * (th_ + (1.0 - abs(th_)) * sgn)
+    if cmd * omega > 0:  # concentric: force-velocity, and no outward push past A_comfort
+        cmd *= max(0.0, 1.0 - abs(omega) / s[Subj.v_max])
+        if theta * omega > 0:
+            cmd *= max(0.0, 1.0 - max(0.0, abs(theta) - s[Subj.A_comfort]) / PAST_COMFORT_FADE)
+    s[Subj.noise_state] += NOISE_SMOOTHING * (gauss(g_buf, g_i, 0.0, 1.0) - s[Subj.noise_state])
+    cmd *= 1.0 + s[Subj.noise] * NOISE_GAIN * s[Subj.noise_state]
+    s[Subj.tau] += (dt / ACTIVATION_S) * (cmd - s[Subj.tau])  # activation dynamics
+    c = s[Subj.cocontraction] * min(1.0, max(0.0, a) / (CC_DRIVE_FULL * s[Subj.a_max]))
+    total = s[Subj.tau] - c * (s[Subj.B_cc] * omega + s[Subj.K_cc] * theta)
+    learn(s, theta, omega, w2)
+    s[Subj.omega_prev], s[Subj.total_prev] = omega, total
+    s[Subj.tick] += 1.0
+    if s[Subj.tick] >= PERCEIVE_EVERY:
+        s[Subj.tick] = 0.0
+        perceive_difficulty(s, omega, total, PERCEIVE_EVERY * dt)
+    return total
+
+
+@njit(inline=True)
+def learn(s, theta, omega, w2):
+    """The internal model learns the felt inertia and damping of leg and exoskeleton from the
+    motion: the residual of ``total = I_hat θ̈ + b_hat θ̇ + own gravity and stiffness`` (θ̈
+    felt over one step, the torque its own), correlated with θ̈ and θ̇ and normalised by their
+    mean squares, so that its time constant is ``learn_s`` of swinging (``w2``, the natural
+    frequency squared its model believes, normalises the inertia's step)."""
+    if s[Subj.prop_ms] < LEARN_FROM:
+        return
+    acc = (omega - s[Subj.omega_prev]) / s[Subj.dt]
+    r = s[Subj.total_prev] - (s[Subj.I_hat] * acc + s[Subj.b_hat] * omega
+                              + s[Subj.leg_k_grav] * math.sin(theta) + s[Subj.leg_k_h] * theta)
+    k = s[Subj.dt] / s[Subj.learn_s]
+    ms = s[Subj.prop_ms]
+    s[Subj.I_hat] = min(I_HAT_MAX, max(I_HAT_MIN, s[Subj.I_hat] + k * r * acc / (w2 * ms + 1.0)))
+    s[Subj.b_hat] = min(B_HAT_MAX, max(-B_HAT_MAX, s[Subj.b_hat] + k * r * omega / (ms + 0.1)))
+
+
+@njit(inline=True)
+def perceive_difficulty(s, omega, total, dt):
+    """Co-contraction, and the braking share of all muscle power, co-contraction included
+    (felt as difficulty reversing the leg). Sampled every PERCEIVE_EVERY steps (25 Hz), plenty
+    for 2 s averages of a ~1 Hz swing."""
+    k = dt / FELT_AVERAGE_S
+    s[Subj.t] += dt
+    power_all = total * omega
+    s[Subj.p_brake_all] += k * (max(0.0, -power_all) - s[Subj.p_brake_all])
+    s[Subj.p_total_all] += k * (abs(power_all) - s[Subj.p_total_all])
+    total_all = s[Subj.p_total_all]
+    felt = s[Subj.p_brake_all] / total_all if total_all > POWER_FLOOR else 0.0
+    # co-contraction: its viscosity makes up a share of the damping the internal model has
+    # learnt the leg lost (the exoskeleton's negative damping), as fast as it is learnt
+    lost = max(0.0, s[Subj.leg_b_h] - s[Subj.b_hat])
+    B_cc = s[Subj.B_cc]
+    target = min(1.0, s[Subj.cc_share] * lost / B_cc) if B_cc > 0.0 else 0.0
+    s[Subj.cocontraction] += (dt / s[Subj.cc_s]) * (target - s[Subj.cocontraction])
+    hard = s[Subj.t] > SETTLE_S and felt > s[Subj.brake_threshold]
+    s[Subj.hard_time] = s[Subj.hard_time] + dt if hard else 0.0
+    if s[Subj.hard_time] >= HARD_FOR_S:
+        s[Subj.difficulty] = 1.0
 
 
 class Subject:
-    """Muscle torque each tick from what the subject senses; see the module docstring."""
+    """Muscle torque each tick from what the subject senses (see the module docstring): a
+    named view over its state ``s`` (:class:`Subj`) and its visual delay line ``vis`` (rows
+    of (e_x, own-cursor speed)), which the compiled :func:`step` advances."""
 
-    __slots__ = ("p", "base", "trial_rng", "rng", "dt", "effort", "integ", "tau", "noise_state",
-                 "prop_ms", "sprinting", "hard_time", "difficulty", "_vis", "_vi", "_nvis",
-                 "sprint", "Omega_ref_seen", "t", "cocontraction", "p_brake_all",
-                 "p_total_all", "_tick", "I_hat", "b_hat", "omega_prev", "total_prev")
+    __slots__ = ("_p", "base", "trial_rng", "rng", "_state", "vis")
 
     def __init__(self, params: SubjectParams, dt: float, seed: int):
-        self.p = self.base = params
-        self.dt = dt
+        self.base = params
         self.rng = Gauss(seed)
         # a stream of its own for the sprint-to-sprint variation: the motor noise stays the
         # same draw for draw whatever the trials vary
         self.trial_rng = random.Random(seed * 7919 + 1)
-        self._nvis = max(1, round(params.visual_delay_s / dt))
-        self.cocontraction = 0.0  # carried from trial to trial: a learnt defensive state
+        self._state = array(Subj, dt=dt)
+        self.vis = np.zeros((max(1, round(params.visual_delay_s / dt)), 2))
+        self.p = params
         self.I_hat, self.b_hat = params.leg.I_h, params.leg.b_h  # it knows its own leg
         self.start_trial(sprint=False)
 
+    @property
+    def s(self) -> np.ndarray:
+        """The state array (:class:`Subj`) the compiled step advances in place."""
+        return self._state
+
+    @property
+    def p(self) -> SubjectParams:
+        """The person as it runs this trial (a sprint varies it around :attr:`base`)."""
+        return self._p
+
+    @p.setter
+    def p(self, params: SubjectParams) -> None:
+        self._p = params
+        s, lg = self._state, params.leg
+        for name in _PARAMS:
+            s[Subj[name]] = getattr(params, name)
+        s[Subj.leg_b_h], s[Subj.leg_k_grav], s[Subj.leg_k_h] = lg.b_h, lg.k_grav, lg.k_h
+
+    dt = field(Subj.dt, "Step, s.")
+    effort = field(Subj.effort, "Swing effort a, N·m.")
+    integ = field(Subj.integ, "The drive level (the PI law's integral), rad.")
+    cocontraction = field(Subj.cocontraction, "Learnt co-contraction, 0-1.")
+    I_hat = field(Subj.I_hat, "The internal model's inertia, kg·m².")
+    b_hat = field(Subj.b_hat, "The internal model's damping, N·m·s/rad.")
+    Omega_ref_seen = field(Subj.Omega_ref_seen, "The target's speed it sees, rad/s.")
+    prop_ms = field(Subj.prop_ms, "Felt mean square velocity of the leg, (rad/s)².")
+    tau = field(Subj.tau, "Activated muscle torque (before co-contraction), N·m.")
+
+    @property
+    def seen(self) -> tuple[float, float]:
+        """What it acts on now, the screen a visual delay ago: (e_x, own-cursor speed)."""
+        e, v = self.vis[int(self._state[Subj.vi])].tolist()
+        return e, v
+
+    @property
+    def difficulty(self) -> bool:
+        """It reports difficulty reversing the leg (calibration's stop)."""
+        return bool(self._state[Subj.difficulty])
+
+    @property
+    def sprinting(self) -> bool:
+        """Still in the sprint's all-out phase."""
+        return bool(self._state[Subj.sprinting])
+
     def start_trial(self, sprint: bool) -> None:
         """Begin a trial at rest: sprint (watch the cursors) or free swing (comfortable)."""
-        self.sprint = sprint
-        self.sprinting = sprint
         self.p = person.sprint(self.base, self.trial_rng) if sprint else self.base
-        self.effort = self.integ = self.tau = self.noise_state = 0.0
-        self.prop_ms = 0.0  # proprioceptive mean square velocity
-        self.p_brake_all = self.p_total_all = 0.0
-        self.hard_time = 0.0
-        self.difficulty = False
-        self._vis = [(0.0, 0.0)] * self._nvis  # delayed (e_x, own-cursor speed)
-        self._vi = 0
-        self.Omega_ref_seen = 0.0
-        self.t = 0.0
-        self._tick = 0
-        self.omega_prev = self.total_prev = 0.0
+        s = self._state
+        cocontraction, I_hat, b_hat = s[Subj.cocontraction], s[Subj.I_hat], s[Subj.b_hat]
+        s[Subj.effort:] = 0.0
+        s[Subj.cocontraction], s[Subj.I_hat], s[Subj.b_hat] = cocontraction, I_hat, b_hat
+        s[Subj.sprint] = s[Subj.sprinting] = sprint
+        self.vis[:] = 0.0  # delayed (e_x, own-cursor speed)
 
     def see(self, e_x: float, cursor_speed: float, target_speed: float) -> None:
         """What is on the screen now (the subject acts on it after the visual delay)."""
-        self._vis[self._vi] = (e_x, cursor_speed)
-        self._vi = (self._vi + 1) % self._nvis
-        self.Omega_ref_seen = target_speed
+        see(self._state, self.vis, float(e_x), float(cursor_speed), float(target_speed))
 
-    def step(self, theta: float, omega: float, strap: float) -> float:
-        """Muscle torque (N·m) for the next tick from the leg's angle, velocity, strap force."""
-        p, dt = self.p, self.dt
-        self.prop_ms += (dt / p.prop_tau_s) * (omega * omega - self.prop_ms)
-        speed = math.sqrt(self.prop_ms)  # felt RMS velocity of the leg
-        a = self.effort = self._drive(self._speed_error(speed))
-        w2 = (p.leg.k_grav + p.leg.k_h) / self.I_hat  # the believed natural frequency, squared
-        # the drive leads the motion, more so the harder it pushes (module docstring)
-        lead = DRIVE_LEAD * min(1.0, max(0.0, a) / p.a_max) * math.sqrt(w2)
-        th_ = math.tanh((omega - lead * theta) / p.w)
-        s = th_ + (1.0 - abs(th_)) * (-1.0 if theta > 0.02 else 1.0)
-        cmd = a * s
-        if cmd * omega > 0:  # concentric: force-velocity, and no outward push past A_comfort
-            cmd *= max(0.0, 1.0 - abs(omega) / p.v_max)
-            if theta * omega > 0:
-                cmd *= max(0.0, 1.0 - max(0.0, abs(theta) - p.A_comfort) / 0.3)
-        self.noise_state += 0.1 * (self.rng() - self.noise_state)
-        cmd *= 1.0 + p.noise * 3.0 * self.noise_state
-        self.tau += (dt / 0.04) * (cmd - self.tau)  # activation dynamics
-        c = self.cocontraction * min(1.0, max(0.0, a) / (CC_DRIVE_FULL * p.a_max))
-        total = self.tau - c * (p.B_cc * omega + p.K_cc * theta)
-        self._learn(theta, omega, w2)
-        self.omega_prev, self.total_prev = omega, total
-        self._tick += 1
-        if self._tick >= PERCEIVE_EVERY:
-            self._tick = 0
-            self._perceive_difficulty(omega, total, PERCEIVE_EVERY * dt)
-        return total
-
-    def _speed_error(self, speed: float) -> float:
-        """Wanted minus felt leg speed. Vision sets the goal in sprint trials: the target's
-        speed plus a gap gain times the gap seen (a lead is corrected only by ``lead_share``
-        of a lag), proprioception the felt speed; in free swing, the comfortable speed."""
-        p = self.p
-        if not self.sprint:
-            return p.Omega_comfort - speed
-        e_seen, v_seen = self._vis[self._vi]  # oldest sample = delayed view
-        if self.sprinting:
-            self._end_sprint_near_contact(e_seen, v_seen - self.Omega_ref_seen)
-        gap = e_seen if e_seen > 0.0 else p.lead_share * e_seen
-        return self.Omega_ref_seen + p.K_e * gap - speed
-
-    def _end_sprint_near_contact(self, e_seen: float, closing: float) -> None:
-        """The sprint ends when the cursors' time to contact falls under ``tau_c`` (Lee's
-        tau); the drive then starts where the internal model says the target's speed holds."""
-        if closing > 0.0 and e_seen < self.p.tau_c * closing:
-            self.sprinting = False
-            self.integ = self._drive_needed(self.Omega_ref_seen) / self.p.K_i
-
-    def _drive(self, err: float) -> float:
-        """Effort: all of ``a_max`` while sprinting; then a PI law on the speed error whose
-        integral, a drive level, is never negative (a push that holds the swing), saturated
-        at ``a_max`` pushing and ``-a_brake`` braking."""
-        p = self.p
-        if self.sprinting:
-            return p.a_max
-        self.integ = max(0.0, self.integ + self.dt * err)
-        a = p.K_p * err + p.K_i * self.integ
-        if a > p.a_max:
-            a, self.integ = p.a_max, min(self.integ, p.a_max / p.K_i)
-        return max(a, -p.a_brake)
-
-    def _drive_needed(self, speed: float) -> float:
-        """The drive its internal model says holds the leg at RMS ``speed``: the power the
-        felt damping takes (``b_hat ω²``) from a push of mean ``|ω|`` ≈ 0.9 × RMS (a
-        sinusoidal swing); none where the model has learnt negative damping."""
-        return max(0.0, DRIVE_PER_DAMPING * self.b_hat * speed)
-
-    def _learn(self, theta: float, omega: float, w2: float) -> None:
-        """The internal model learns the felt inertia and damping of leg and exoskeleton from
-        the motion: the residual of ``total = I_hat θ̈ + b_hat θ̇ + own gravity and stiffness``
-        (θ̈ felt over one step, the torque its own), correlated with θ̈ and θ̇ and normalised by
-        their mean squares, so that its time constant is ``learn_s`` of swinging (``w2``, the
-        natural frequency squared its model believes, normalises the inertia's step)."""
-        p, lg = self.p, self.p.leg
-        if self.prop_ms < LEARN_FROM:
-            return
-        acc = (omega - self.omega_prev) / self.dt
-        r = self.total_prev - (self.I_hat * acc + self.b_hat * omega + lg.k_grav * math.sin(theta)
-                               + lg.k_h * theta)
-        k = self.dt / p.learn_s
-        self.I_hat = min(I_HAT_MAX, max(I_HAT_MIN, self.I_hat + k * r * acc
-                                        / (w2 * self.prop_ms + 1.0)))
-        self.b_hat = min(B_HAT_MAX, max(-B_HAT_MAX, self.b_hat + k * r * omega
-                                        / (self.prop_ms + 0.1)))
-
-    def _perceive_difficulty(self, omega: float, total: float, dt: float) -> None:
-        """Co-contraction, and the braking share of all muscle power, co-contraction included
-        (felt as difficulty reversing the leg). Sampled every PERCEIVE_EVERY steps (25 Hz),
-        plenty for 2 s averages of a ~1 Hz swing."""
-        p, k = self.p, dt / 2.0
-        self.t += dt
-        power_all = total * omega
-        self.p_brake_all += k * (max(0.0, -power_all) - self.p_brake_all)
-        self.p_total_all += k * (abs(power_all) - self.p_total_all)
-        felt = self.p_brake_all / self.p_total_all if self.p_total_all > 1e-3 else 0.0
-        # co-contraction: its viscosity makes up a share of the damping the internal model has
-        # learnt the leg lost (the exoskeleton's negative damping), as fast as it is learnt
-        lost = max(0.0, p.leg.b_h - self.b_hat)
-        target = min(1.0, p.cc_share * lost / p.B_cc) if p.B_cc > 0.0 else 0.0
-        self.cocontraction += (dt / p.cc_s) * (target - self.cocontraction)
-        settled = self.t > 5.0  # judged once the swing has settled, not in the start-up
-        hard = settled and felt > p.brake_threshold
-        self.hard_time = self.hard_time + dt if hard else 0.0
-        if self.hard_time >= 1.0:
-            self.difficulty = True
+    def step(self, theta: float, omega: float, strap: float = 0.0) -> float:
+        """Muscle torque (N·m) for the next tick from the leg's angle and velocity (the strap
+        force it feels is not used by the model)."""
+        buf, i = self.rng.block(1)
+        tau = step(self._state, self.vis, buf, i, float(theta), float(omega))
+        self.rng.consumed(i)
+        return tau
