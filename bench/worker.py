@@ -215,9 +215,9 @@ def _replay(plan, pdos: list, ops: list, paced: bool = True) -> tuple[np.ndarray
 
     import serial
 
+    from exotrial.device.clock import SPIN_S
     from exotrial.device.sensors.hub import SensorHub
     from exotrial.device.sensors.serial_feed import SerialFeed
-    from exotrial.device.worker import SPIN_S
 
     hub = SensorHub(plan, 1e-3)
     for key, objects, label in pdos:
@@ -260,7 +260,7 @@ def _cadence_penalty() -> str:
     """What the 1 kHz cadence costs any Python code on this machine: a 20-step loop timed
     back to back, then once per period after the worker's sleep and spin (caches and branch
     predictors cooled by the wait: a VM's halted vCPU loses more)."""
-    from exotrial.device.worker import SPIN_S
+    from exotrial.device.clock import SPIN_S
 
     d = {"a": 1}
 

@@ -588,15 +588,16 @@ def test_values_an_eds_leaves_to_the_device(tmp_path):
 def test_the_clock_spins_at_sched_other_where_real_time_tasks_are_throttled(monkeypatch):
     """A loop that never sleeps at SCHED_FIFO is stopped by the kernel's real-time throttling
     for the rest of each second (36-41 ms at t = 0.95 s, measured): it must not ask for it."""
-    from exotrial.device import worker
+    from exotrial.device import clock
+
 
     asked = []
-    monkeypatch.setattr(worker, "_try_realtime_priority", lambda: asked.append(1) or "FIFO")
-    monkeypatch.setattr(worker, "measure_spin", lambda dt: dt)  # sleeps cannot be trusted
-    monkeypatch.setattr(worker, "rt_throttled", lambda: True)
-    assert worker.choose_clock(1e-3)[0].startswith("SCHED_OTHER") and not asked
-    monkeypatch.setattr(worker, "rt_throttled", lambda: False)
-    assert worker.choose_clock(1e-3) == ("FIFO", 1e-3)
-    monkeypatch.setattr(worker, "measure_spin", lambda dt: 3e-4)  # sleep, then spin 300 µs
-    monkeypatch.setattr(worker, "rt_throttled", lambda: True)
-    assert worker.choose_clock(1e-3) == ("FIFO", 3e-4)
+    monkeypatch.setattr(clock, "try_realtime_priority", lambda: asked.append(1) or "FIFO")
+    monkeypatch.setattr(clock, "measure_spin", lambda dt: dt)  # sleeps cannot be trusted
+    monkeypatch.setattr(clock, "rt_throttled", lambda: True)
+    assert clock.choose_clock(1e-3)[0].startswith("SCHED_OTHER") and not asked
+    monkeypatch.setattr(clock, "rt_throttled", lambda: False)
+    assert clock.choose_clock(1e-3) == ("FIFO", 1e-3)
+    monkeypatch.setattr(clock, "measure_spin", lambda dt: 3e-4)  # sleep, then spin 300 µs
+    monkeypatch.setattr(clock, "rt_throttled", lambda: True)
+    assert clock.choose_clock(1e-3) == ("FIFO", 3e-4)

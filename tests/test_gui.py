@@ -166,9 +166,9 @@ def test_setup_dialog_validates_on_pick(qtbot, write):
 def test_auto_stops_after_three_faults_of_one_trial(qtbot, tmp_path):
     """--auto used to press Reset and Start next for ever on a trial that keeps faulting."""
     from exotrial.gui.app import parse
-    from exotrial.gui.controller import GuiController
+    from exotrial.gui.wiring import AppWiring
 
-    ctl = GuiController(parse(["--auto", "--fast", "--out", str(tmp_path)]))
+    ctl = AppWiring(parse(["--auto", "--fast", "--out", str(tmp_path)]))
     assert ctl.start()
     qtbot.addWidget(ctl.window)
     qtbot.addWidget(ctl.subject)
@@ -183,9 +183,9 @@ def test_a_rig_that_cannot_be_reached_is_one_line_and_leaves_no_session(tmp_path
     """--auto with the CAN example rig on a machine without can0: one line naming the rig
     file, exit code 1, and no session folder."""
     from exotrial.gui.app import parse
-    from exotrial.gui.controller import GuiController
+    from exotrial.gui.wiring import AppWiring
 
-    ctl = GuiController(parse(["--auto", "--fast", "--rig", "can-example", "--out",
+    ctl = AppWiring(parse(["--auto", "--fast", "--rig", "can-example", "--out",
                                str(tmp_path)]))
     assert not ctl.start() and ctl.exit_code == 1
     line = capsys.readouterr().out.strip()
@@ -264,7 +264,7 @@ def test_the_operator_window_and_the_subject_screen_are_remembered(qtbot, tmp_pa
     the subject display went to is the default next time (--fullscreen-screen overrides)."""
     from PySide6.QtWidgets import QApplication
 
-    from exotrial.gui import controller as mod
+    from exotrial.gui import wiring as mod
     from exotrial.gui.app import parse
     from exotrial.gui.setup_dialog import settings
 
@@ -274,7 +274,7 @@ def test_the_operator_window_and_the_subject_screen_are_remembered(qtbot, tmp_pa
     monkeypatch.setattr(mod.SetupDialog, "values", lambda self: values)  # Start pressed
 
     def launch(*extra):
-        ctl = mod.GuiController(parse(["--fast", "--out", str(tmp_path), *extra]))
+        ctl = mod.AppWiring(parse(["--fast", "--out", str(tmp_path), *extra]))
         ctl.args.auto = False  # as with a display: the remembered choices apply
         assert ctl.start()
         qtbot.addWidget(ctl.window)
@@ -298,7 +298,7 @@ def test_on_one_screen_the_subject_display_is_beside_the_operator_window(fast, q
     """A lab monitor and a laptop screen: side by side, neither over the other."""
     from PySide6.QtCore import QRect
 
-    from exotrial.gui.controller import place_side_by_side
+    from exotrial.gui.wiring import place_side_by_side
 
     runner, bridge, win, subject = fast
     for w, h in ((1920, 1080), (1366, 768)):
@@ -313,10 +313,10 @@ PLACE = """
 import sys
 from PySide6.QtWidgets import QApplication
 from exotrial.gui.app import parse
-from exotrial.gui.controller import GuiController
+from exotrial.gui.wiring import AppWiring
 if __name__ == "__main__":  # the worker process is spawned: it imports this file
     app = QApplication([])
-    ctl = GuiController(parse(["--auto", "--fast", "--out", sys.argv[1]]))
+    ctl = AppWiring(parse(["--auto", "--fast", "--out", sys.argv[1]]))
     assert ctl.start()
     app.processEvents()
     s, w = ctl.subject, ctl.window

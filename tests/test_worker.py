@@ -436,7 +436,7 @@ def test_delayed_imu_frames_trip_implausible_over_can_sim(clock):
 def test_a_misspelt_fault_or_setting_is_refused_not_ignored():
     """The worker's configuration is typed records: a dict given for one is validated, so a
     test's misspelt fault (or a bench's setting) is an error before any worker starts."""
-    from exotrial.device.worker import FaultInjection
+    from exotrial.device.faults import FaultInjection
 
     cfg = config(inject={"sensor_fault": "nan", "sensor_at_s": 1.0})
     assert cfg.inject == FaultInjection(sensor_fault="nan", sensor_at_s=1.0)

@@ -16,9 +16,9 @@ import numpy as np
 from ..control.params import ControllerParams
 from ..device.client import DeviceClient
 from ..device.config import safety_limits, worker_config
+from ..device.faults import FaultInjection
 from ..device.rigfile import RigFile, load_rig
 from ..device.trial import CHANNELS, TrialSpec
-from ..device.worker import FaultInjection
 from ..protocol.bundled import resolve
 from ..provenance import software
 from ..session.provenance import loop_timing

@@ -6,7 +6,7 @@ on the pipe. The loop never waits on the session side: commands are polled witho
 samples go to the ring, and in real time a slow reader loses the oldest samples *and is told*.
 
 Clocks: ``realtime`` sleeps to shortly before each deadline of a trial and spins the rest,
-or spins the whole period where the platform's sleeps overshoot (see ``choose_clock``;
+or spins the whole period where the platform's sleeps overshoot (see :mod:`.clock`;
 SCHED_FIFO where permitted and safe, gc paused during a trial), and sleeps between trials;
 the controller and the safety are given the real elapsed period, never an assumed 1 ms.
 ``fast`` runs as fast as possible in simulated time, deterministic for a seed, with
@@ -16,21 +16,19 @@ Faults the worker owns: the in-loop safety trips (``safety.py``), the operator s
 the next tick, latched until reset), the watchdog (no command or heartbeat from the session side
 for 0.5 s -> safe stop), and deadline overruns: one period over 20 ms, or more than 50 late
 periods (> 1.5 ms) in the last 1000, trip ``DEADLINE``. Shorter stalls (this VM shows 1-6 ms)
-are counted and handled with the true elapsed time.
+are counted and handled with the true elapsed time. The faults tests inject: :mod:`.faults`.
 """
 
 from __future__ import annotations
 
 import contextlib
 import gc
-import math
 import os
 import signal
 import sys
 import time
 from collections import deque
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import TYPE_CHECKING, cast
 
 import numpy as np
@@ -41,10 +39,11 @@ from ..control.design import Design
 from ..control.params import ControllerParams, DriveModel
 from ..sim import population
 from ..sim.truth import PlantTruth
-from . import drive_watchdog, host_timing
+from . import clock, drive_watchdog, host_timing
 from . import safety as sf
-from .backend import RigBackend, RigWrapper, TwoAxisRig, open_backend
+from .backend import RigBackend, TwoAxisRig, open_backend
 from .fast_trial import FastTrial, warm
+from .faults import FaultInjection, FaultyRig
 from .imu import TwoAxisImu
 from .limits import SafetyLimits
 from .messages import Command, Event
@@ -65,27 +64,7 @@ LATE_FACTOR, MAX_PERIOD_S, MAX_LATE_PER_1000 = 1.5, 0.020, 50
 STATUS_EVERY_S = 0.02
 COMPILED_CHUNK = 1000  # simulated time, compiled: ticks between looks at the pipe (~1 ms wall)
 GIL_SWITCH_S = 1e-4
-SPIN_S = 0.0003  # busy-wait at least the last 300 µs before a deadline (more: see measure_spin)
 IDLE_STATUS_EVERY_S = 0.05  # between trials: the rig's state to the operator window, ~20 Hz
-
-
-@dataclass(frozen=True)
-class FaultInjection:
-    """Faults a test injects into the worker (each off unless set)."""
-
-    stall_at_s: float | None = None  # real time: the process is late by stall_ms at this t
-    stall_ms: float = 0.0
-    sensor_fault: str = ""  # "nan" | "full_scale" | "frozen": every sensor from sensor_at_s
-    sensor_at_s: float = 0.0
-    idle_stall_after_s: float = 0.0  # the idle loop freezes idle_stall_ms once, after this
-    idle_stall_ms: float | None = None
-    sensor_drop: str = ""  # "torque" | "imu": its frames stop from sensor_drop_at_s
-    sensor_drop_at_s: float = 0.0
-    sensor_drop_kind: str = "stop"  # can_sim: "stop", "freeze" or "delay:N" frames
-    sensor_drift: str = ""  # "torque" | "imu": its zero ramps away from sensor_drift_at_s
-    sensor_drift_at_s: float = 0.0
-    sensor_drift_rate: float = 0.0  # per s
-    drive_errors: tuple[int, ...] = ()  # can_sim: the drive's error history (0x1003)
 
 
 @dataclass
@@ -163,14 +142,6 @@ class TrialTiming:
         return out
 
 
-def _try_realtime_priority() -> str:
-    try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(50))
-        return "SCHED_FIFO"
-    except (AttributeError, PermissionError, OSError):
-        return "SCHED_OTHER"
-
-
 class Worker:
     """Runs inside the worker process; see the module docstring."""
 
@@ -181,7 +152,7 @@ class Worker:
         self.params = cfg.controller
         # the clock first: from the rig's connect on, the idle loop must follow at once (a
         # CAN drive's heartbeat consumer expires 50 ms after the host goes quiet)
-        self.policy, self.spin_s = (choose_clock(self.params.dt) if cfg.clock == "realtime"
+        self.policy, self.spin_s = (clock.choose_clock(self.params.dt) if cfg.clock == "realtime"
                                     else ("fast", 0.0))
         self.limits = cfg.limits
         # the compiled tick loaded (compiled, the first time on a machine) before the rig
@@ -348,8 +319,8 @@ class Worker:
         if not self.cfg.nobody:
             return {"ok": False, "why": "only from `exotrial-rig check`"}
         policy, spin = ((self.policy, self.spin_s) if self.cfg.clock == "realtime"
-                        else choose_clock(self.params.dt))
-        out = host_timing.probe(seconds, self.params.dt, spin, self.rig.idle, _wait_until)
+                        else clock.choose_clock(self.params.dt))
+        out = host_timing.probe(seconds, self.params.dt, spin, self.rig.idle, clock.wait_until)
         out.update(policy=policy, spin_us=spin * 1e6, **self.host)
         if "SCHED_FIFO" not in policy and "throttled" not in policy:
             out["grant"] = host_timing.GRANT_FIFO
@@ -377,7 +348,7 @@ class Worker:
             last_status = t_prev
             while not loop.done:
                 if realtime:
-                    _wait_until(deadline, self.spin_s)
+                    clock.wait_until(deadline, self.spin_s)
                     now = time.perf_counter()
                     period = now - t_prev
                     t_prev = now
@@ -396,7 +367,7 @@ class Worker:
                     now, period = time.perf_counter(), dt
                     pending.append(loop.tick(dt))
                     if self.cfg.pace and loop.k % 20 == 0:
-                        _pace(t_prev, loop.k * dt, self.cfg.pace)
+                        clock.pace(t_prev, loop.k * dt, self.cfg.pace)
                     if len(pending) >= 250 or loop.done:
                         if not self.ring.put_many(pending):
                             stop_reason = "sample ring full for 5 s: session side not reading"
@@ -438,7 +409,7 @@ class Worker:
                 rows = fast.run(min(loop.n, fast.k + chunk),
                                 stop_every=50 if self._calibrating else 0)
                 if pace:
-                    _pace(start, fast.k * self.params.dt, pace)
+                    clock.pace(start, fast.k * self.params.dt, pace)
                 if not self.ring.put_many(rows):
                     stop_reason = "sample ring full for 5 s: session side not reading"
                 if fast.tripped:
@@ -516,91 +487,6 @@ def _heartbeat_settings(can: CanSettings) -> dict:
     """The heartbeats both ways as configured (and read back at connect)."""
     return {"drive_producer_ms": can.drive_heartbeat_ms,
             "drive_consumer_of_host_ms": can.host_heartbeat_timeout_ms}
-
-
-class FaultyRig(RigWrapper):
-    """Fault injection for tests: a rig whose sensors go bad at ``at_s`` of each trial."""
-
-    def __init__(self, rig: RigBackend, kind: str, at_s: float):
-        super().__init__(rig)
-        self._kind, self._at = kind, at_s
-        self._k, self._frozen = 0, None
-
-    def start_trial(self, coupled: bool, sprint: bool) -> None:
-        self._k, self._frozen = 0, None
-        self.inner.start_trial(coupled, sprint)
-
-    def advance(self) -> None:
-        self._k += 1
-        self.inner.advance()
-
-    def read(self):
-        values = self.inner.read()
-        if self._k * self.inner.dt < self._at:
-            return values
-        if self._kind == "nan":
-            return (math.nan,) + values[1:]
-        if self._kind == "full_scale":
-            return (values[0], 327.67) + values[2:]  # a 16-bit sensor stuck at full scale
-        self._frozen = self._frozen or values  # "frozen": every sensor stops changing
-        return self._frozen
-
-
-def measure_spin(dt: float, samples: int = 200) -> float:
-    """How long before each deadline the loop must stop sleeping and spin: the platform's
-    sleep overshoot (p99 of short sleeps) plus 100 µs, at least SPIN_S; a whole period when
-    that is over half of one (the platform's sleeps cannot be trusted: spin throughout).
-
-    On a quiet Linux box a sleep overshoots by 50-100 µs and 300 µs of spinning is plenty; on
-    the virtual machines measured here it overshoots by ~1 ms, so a fixed 300 µs made one
-    period in twenty late (the DEADLINE trip counts them), and a tick that follows a sleep
-    ran ~1.7x slower than one that follows a spin (the idle vCPU loses its caches: over
-    can_sim, compute per tick median 234 / p99 386 µs against 137 / 250 µs). Measured once,
-    at worker start (~0.1-0.3 s)."""
-    over = []
-    for _ in range(samples):
-        t0 = time.perf_counter()
-        time.sleep(0.0002)
-        over.append(time.perf_counter() - t0 - 0.0002)
-    spin = max(float(np.percentile(over, 99)) + 1e-4, SPIN_S)
-    return spin if spin <= 0.5 * dt else dt
-
-
-def rt_throttled() -> bool:
-    """The kernel limits real-time tasks to a share of each second (sched_rt_runtime_us; the
-    default 950 000 of 1 000 000): a SCHED_FIFO task that never sleeps is stopped for the
-    rest of each second, measured here as a 36-41 ms stall at t = 0.95 s of every trial."""
-    try:
-        return int(Path("/proc/sys/kernel/sched_rt_runtime_us").read_text()) >= 0
-    except (OSError, ValueError):
-        return False
-
-
-def choose_clock(dt: float) -> tuple[str, float]:
-    """The loop's scheduling policy and spin: sleep, then spin the measured overshoot, at
-    SCHED_FIFO where permitted; where sleeps overshoot by over half a period, spin the whole
-    period, at SCHED_FIFO only if the kernel does not throttle real-time tasks (measured on
-    the 2-core VMs here, spinning at SCHED_OTHER: 0-1 periods over 20 ms in 10 s, against
-    a 40 ms stall every second at SCHED_FIFO)."""
-    spin = measure_spin(dt)
-    if spin >= dt and rt_throttled():
-        return "SCHED_OTHER (spinning: real-time tasks are throttled)", spin
-    return _try_realtime_priority(), spin
-
-
-def _pace(start: float, sim_s: float, pace: float) -> None:
-    """Simulated time no faster than ``pace`` times the wall clock since ``start``."""
-    rest = start + sim_s / pace - time.perf_counter()
-    if rest > 0:
-        time.sleep(rest)
-
-
-def _wait_until(deadline: float, spin_s: float) -> None:
-    rest = deadline - time.perf_counter() - spin_s
-    if rest > 0:
-        time.sleep(rest)
-    while time.perf_counter() < deadline:
-        pass
 
 
 def worker_main(cfg: WorkerConfig, conn, ring_name: str) -> None:

@@ -58,13 +58,13 @@ def main(argv: list[str] | None = None) -> int:
         args.auto = True
     from PySide6.QtWidgets import QApplication
 
-    from .controller import GuiController
+    from .wiring import AppWiring
 
     app = QApplication.instance() or QApplication([])
-    ctl = GuiController(args)
-    if not ctl.start():
-        return ctl.exit_code or 2  # 1 invalid input; 2 the setup dialog was cancelled
-    if ctl.finished:
-        return ctl.exit_code
-    ctl.looping = True
+    wiring = AppWiring(args)
+    if not wiring.start():
+        return wiring.exit_code or 2  # 1 invalid input; 2 the setup dialog was cancelled
+    if wiring.finished:
+        return wiring.exit_code
+    wiring.looping = True
     return app.exec()

@@ -37,7 +37,10 @@ def place_side_by_side(operator, subject, area) -> None:
                         min(area.height(), subject_w * 9 // 16 + 1))
 
 
-class GuiController:
+class AppWiring:
+    """The application's wiring (not a control law): the setup dialog, the session runner,
+    the Qt bridge and the two windows, made and connected for one run of ``exotrial-gui``."""
+
     def __init__(self, args):
         self.args = args
         self.finished = False
