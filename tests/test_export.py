@@ -289,12 +289,12 @@ def test_octave_loads_the_mat_file(study, tmp_path):
                    rs.subject, f"{st.trial.arrays['theta'][-1]:.6f}"]
 
 
-def test_readme_reader_example_runs(study, tmp_path, capsys):
-    text = (ROOT / "README.md").read_text().split("## Getting the data out", 1)[1]
+def test_the_docs_reader_example_runs(study, tmp_path, capsys):
+    text = (ROOT / "docs" / "data.md").read_text().split("## Getting the data out", 1)[1]
     code = text.split("```python\n", 1)[1].split("```", 1)[0]
     folder = sorted(p.parent for p in study.rglob("session.json"))[0]
     code = code.replace('"data/demo01/20261214-101500"', repr(str(folder)))
     assert str(folder) in code
-    exec(compile(code, "README", "exec"), {})
+    exec(compile(code, "docs/data.md", "exec"), {})
     out = capsys.readouterr().out
     assert out.count("complete") == 7 and "trial-0002-BASELINE-1.h5" in out

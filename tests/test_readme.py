@@ -1,4 +1,5 @@
-"""The README's promises: the test command CI runs, and a reference entry for every field."""
+"""The README's promises: two commands, the test command CI runs; and the protocol page's: a
+reference entry for every field."""
 
 import re
 
@@ -26,5 +27,6 @@ def test_ci_runs_the_readme_test_command_verbatim():
 
 
 def test_every_protocol_field_is_documented():
-    missing = [n for n in model_vocabulary(Protocol) if f"`{n}`" not in README]
-    assert not missing, f"README protocol reference lacks: {missing}"
+    page = (ROOT / "docs" / "protocols.md").read_text()
+    missing = [n for n in model_vocabulary(Protocol) if f"`{n}`" not in page]
+    assert not missing, f"docs/protocols.md lacks: {missing}"

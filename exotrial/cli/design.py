@@ -1,5 +1,5 @@
 """`exotrial-design`: power and sample size for a follow-up study, from simulated studies of
-the population calibrated against the paper, run on a Dask cluster (see the README's
+the population calibrated against the paper, run on a Dask cluster (see docs/simulation.md,
 "Planning a study")."""
 
 from __future__ import annotations

@@ -269,7 +269,7 @@ def _sensor_problems(rig: RigFile, base: Path) -> list[tuple]:
     try:
         plan = sensor_plan(_absolute(rig, base))
     except SensorFileError as e:
-        return [(e.loc or ("sensors",), str(e), "a sensor the rig can decode (README: "
+        return [(e.loc or ("sensors",), str(e), "a sensor the rig can decode (docs/rigs.md: "
                  "'Connecting your sensors')", "")]
     return _cycle_problems(rig, plan) if plan is not None else []
 

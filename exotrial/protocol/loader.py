@@ -220,7 +220,7 @@ def _problem(err: Mapping[str, Any], data: Any, loc: _Located, vocabulary: set[s
         mark = _where(loc, path, exists, key=True)
     elif kind == "missing":
         message = f"missing field `{path[-1]}`"
-        hint = "add it (see 'Protocol files' in README.md)"
+        hint = "add it (see docs/protocols.md)"
         mark = _where(loc, path, False)
     elif kind == "union_tag_invalid":
         ctx = err.get("ctx", {})

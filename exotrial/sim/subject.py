@@ -1,98 +1,10 @@
-"""A simulated subject: a leg pendulum driven by a small sensorimotor model.
+"""A simulated subject: a leg pendulum driven by a small sensorimotor model (ours; the paper has
+none). It senses what a person does (its own leg, the strap, the cursors after a visual delay)
+and never reads the condition or I_c. Its per-tick step is the compiled :func:`step` below;
+:class:`Subject` is the named view over its state.
 
-What it senses, like a person: its own leg (angle, velocity, the muscle torque it produces,
-the strap force of the brace on the shank) and, in sprint trials, the two cursors on the
-screen (seen with a visual delay). It never reads the condition, I_c or any exoskeleton
-parameter: every difference between conditions comes out of the physics in ``plant.py``.
-
-Model (ours; the paper has none):
-
-* Rhythm generator: muscle torque in phase with the leg's velocity, led by a phase that grows
-  with effort: ``τ = a · s(θ, ψ)``, ``s = tanh(ψ/w) + (1-|tanh(ψ/w)|)·(-sign θ)``,
-  ``ψ = θ̇ − φ·ω̂_n·θ``. Velocity feedback is the simplest oscillator that locks to the leg's
-  own natural frequency (so more inertia means slower swings, §3.1); the second term pushes
-  toward the centre at each reversal and starts the swing from rest. The lead
-  ``φ = DRIVE_LEAD · a⁺/a_max`` (``ω̂_n`` the natural frequency its internal model believes,
-  ``√((k_grav + k_h)/I_hat)``) turns the drive before the leg reverses: in fast cyclic
-  movement activation leads the motion, the antagonist braking the limb before it reverses
-  (the triphasic pattern, Hallett, Shahani & Young, J. Neurol. Neurosurg. Psychiatry 1975).
-  It acts as an active stiffness, so a sprint swings faster, as the paper's subjects did in
-  the catch-up (Figure 9(b)). Without it, the wide swing of the catch-up ran at 0.89 of the
-  pendulum's natural frequency (slower than free swing). With it, 1.00 (0.94-1.13 for 5-95 %
-  of the UNCOUPLED trials of 48 subjects, seeds 2301-3001). Free swing, at little effort,
-  barely changes (under 1 %).
-  ``DRIVE_LEAD`` = 0.5 rad (29°) at full effort is ours. **Calibrated against the paper**:
-  on seeds 101-601 and 701-1401, 0 (no lead), 0.5 and 0.8 met 170, 175 and 175 of 182
-  targets. With 0.5, t_c BASELINE vs UNCOUPLED came closer to the paper's +41.7 % (mean +39
-  against +34 over 22 seed sets), and so did its between-subject s.d. (27 against 22 pp).
-* Effort ``a`` (N·m) regulates swing vigour. Vision sets the goal, proprioception regulates
-  the leg: the subject compares a wanted leg speed with the RMS velocity it feels in its own
-  leg (0.5 s averaging). In free swing it wants its comfortable speed. A sprint trial has two
-  phases, as the paper's instruction does (catch up, then track, §2.3.1):
-
-  - **the catch-up is all out**: effort ``a_max`` until the cursors' time to contact, the gap
-    seen over the speed by which its cursor is closing on the target's, falls under
-    ``tau_c`` (0.4-0.9 s). Timing an approach by the time to contact of the gap is Lee's tau
-    (Lee, Perception 1976; Lee, Ecol. Psychol. 1998);
-  - **then tracking**: it wants ``Omega_ref + K_e·gap`` (the cursors read after the visual
-    delay), a PI law saturated at ``a_max`` pushing and ``-a_brake`` braking. Its integral is a
-    drive level that holds the swing: never negative, and started at what the internal
-    model (below) says holds the target's speed, ``(π/2√2)·b_hat·Omega_ref`` (the power the
-    felt damping takes from a push of mean |θ̇|; Wolpert & Kawato's feed-forward internal
-    model). Where the model has learnt negative damping (ASSIST) that is nothing: the
-    exoskeleton's energy swings the leg and only braking is left. A lead over the target is
-    corrected only by ``lead_share`` of what a lag of the same size is (the gap is
-    ``e_x`` behind, ``lead_share·e_x`` ahead): the instruction was to catch up, and once
-    ahead the task feels done. With both, the subject overshoots in ASSIST and stays ahead,
-    as the paper's did (Figure 11(c), the right-plane zero α_E of §3.2.4; and the lead
-    shrinking when the catch trials take I_c away, §2.3.5), while in UNCOUPLED and BASELINE,
-    where the swing needs a push, the drive holds it level (α_E ≈ 0).
-
-  A force-velocity factor, activation dynamics (40 ms) and signal-dependent motor noise act on
-  the effort. Vigour, gap gain and ``tau_c`` vary from one sprint to the next
-  (:func:`.person.sprint`).
-* Amplitude: past a comfortable angle the subject stops pushing outward (people keep the foot
-  clear of the chair and the knee short of full extension), so vigour must come partly from
-  frequency, as in the paper (Figure 9).
-* An internal model of the leg it moves (adaptation within the session, issue 15): the felt
-  inertia ``I_hat`` and damping ``b_hat`` of leg and exoskeleton together, learnt from the
-  motion. Each step the subject compares its own torque with what its model says the motion
-  needed (``I_hat θ̈ + b_hat θ̇`` plus its own leg's gravity and stiffness, which it knows)
-  and corrects both by the residual correlated with θ̈ and θ̇, normalised so that the time
-  constant is ``learn_s`` seconds of swinging (least-mean-squares identification; people
-  adapt to a changed limb load within tens of movements, Shadmehr & Mussa-Ivaldi 1994). It
-  starts at the subject's own leg and is carried from trial to trial, never reset: it never
-  reads the condition or I_c, it learns them. Alone it finds its own leg; coupled, the
-  exoskeleton's 0.22 kg·m² (I_arm + I_e^d) and, with I_c < 0, less inertia and the port's
-  negative damping (Re Z < 0, §2.2.3).
-* Co-contraction, the defensive strategy §2.3.1 expects of people facing unfamiliar, unstable
-  dynamics (impedance control of the limb, Burdet et al., Nature 2001; Franklin et al. 2003):
-  the co-activated muscles' viscosity and stiffness, ``c·(K_cc θ + B_cc θ̇)`` of opposing
-  torque. Its learnt level makes up a share ``cc_share`` of the damping its model has learnt
-  the leg lost to the exoskeleton (``cc_share·max(0, b_h − b_hat)/B_cc``). So a person
-  restores part of the damping it is used to, and ``cc_share`` is its strategy: below 1 it
-  uses some of the exoskeleton's energy, above 1 it damps more than it lost. The level follows
-  that target within a swing (``cc_s`` = 0.5 s; the model is what learns slowly).
-  **Calibrated against the paper**: with 2 s the level stayed up through the catch-up of catch
-  trial #11, and #11 / #10 was 0.912-0.945 on seeds 101-601; with 0.5 s it was 0.941-0.971
-  (the paper 0.96), everything else within a point or two. Because the level comes from the
-  learnt model, it is there from the start of the next trial (anticipated, not a reflex to
-  braking) and goes as the model relearns a leg that lost nothing (a catch trial, §3.3). How
-  much of it acts scales with the drive: antagonists are co-activated in proportion to the
-  agonists' activation (the "common drive" of agonist and antagonist, De Luca & Mambrito,
-  J. Neurophysiol. 1987), so ``c`` = level ×
-  ``min(1, a⁺/(CC_DRIVE_FULL·a_max))``: all of it while sprinting, little while the
-  exoskeleton swings the leg. ``CC_DRIVE_FULL`` = 0.5 is ours. K_cc = 6 N·m/rad and B_cc =
-  0.8 N·m·s/rad at full co-contraction are ours too: a modest co-contraction (knee stiffness
-  under voluntary co-contraction reaches tens of N·m/rad). It keeps the simulated person from
-  using the negative damping fully in the catch-up, as the paper's subjects did not (ASSIST
-  slower than UNCOUPLED, §3.1).
-* Perceived difficulty reversing the leg (calibration, §2.3.1): the share of *all* muscle power
-  spent braking (co-contraction included), averaged over ~2 s. As I_c grows more negative the
-  exoskeleton's negative damping (Re Z < 0, §2.2.3) outgrows the leg's own, the subject brakes
-  and stiffens, and it reports difficulty when that share passes its threshold for 1 s, judged
-  only after the first 5 s of a trial (the start-up from rest needs braking whatever I_c is).
-  The per-subject threshold is drawn in :mod:`.population`, a property of the simulated person.
+The model, the source or reasoning of every constant, and which seed sets calibrated which
+choice: docs/simulation.md, "The subject model".
 """
 
 from __future__ import annotations
