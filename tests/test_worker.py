@@ -446,3 +446,22 @@ def test_a_misspelt_fault_or_setting_is_refused_not_ignored():
         cfg.limits = {"torque_limt": 5.0}
     with pytest.raises(ValueError, match="b_arm"):
         cfg.drive = {"b_arm": "heavy"}
+
+
+def test_every_worker_event_is_one_dataclass_and_a_misspelt_field_is_an_error():
+    """One declaration per message: each event the worker sends is a dataclass of its fields
+    (the two the client makes itself have none); the payload on the pipe is its fields, a
+    backend's record merged flat; a misspelt or missing field fails where it is sent."""
+    from exotrial.device import messages as m
+
+    declared = {c.event: c for c in m.Message.__subclasses__()}
+    assert set(declared) == set(m.Event) - {m.Event.WORKER_SILENT, m.Event.CLOSED}
+    assert len(declared) == len(m.Message.__subclasses__())  # no event declared twice
+    fault = m.Fault(reason="operator stop", code=8)
+    assert fault.payload() == {"reason": "operator stop", "code": 8, "idle": False}
+    assert m.Idle(extra={"theta": 0.1, "drive": "disabled"}).payload() == {
+        "theta": 0.1, "drive": "disabled"}
+    with pytest.raises(TypeError, match="reasons"):
+        m.Fault(reasons="operator stop", code=8)  # type: ignore[call-arg]
+    with pytest.raises(TypeError, match="code"):
+        m.Fault(reason="operator stop")  # type: ignore[call-arg]

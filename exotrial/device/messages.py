@@ -3,13 +3,18 @@
 A message is ``(name, payload)``: a :class:`Command` and one argument from the session side
 (:class:`~.client.DeviceClient`), an :class:`Event` and a dict from the worker
 (:mod:`.worker`). The names are ``StrEnum`` members, so they compare equal to their strings and
-the session log keeps its words; the payload of each is written beside it. A type checker
-holds every ``send`` to a member (``mypy`` in CI): a new message is added here or nowhere.
+the session log keeps its words. The worker sends each event as its dataclass below (one per
+:class:`Event`, its fields the payload's keys; a record a backend or a probe makes, whose keys
+are its own, travels in ``extra`` and is merged in flat), so a misspelt or missing field is an
+error where it is sent, and a type checker holds every ``send`` to these declarations (``mypy``
+in CI): a new message is added here or nowhere.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field, fields
 from enum import StrEnum
+from typing import Any, ClassVar
 
 
 class Command(StrEnum):
@@ -46,3 +51,122 @@ class Event(StrEnum):
     # made by the session side's client itself, never sent by the worker
     WORKER_SILENT = "worker_silent"  # silent_s: nothing heard mid-trial for that long
     CLOSED = "_closed"  # the pipe closed (the worker is gone)
+
+
+@dataclass(frozen=True)
+class Message:
+    """An event the worker sends: its :class:`Event` and its payload's fields."""
+
+    event: ClassVar[Event]
+
+    def payload(self) -> dict[str, Any]:
+        """The dict that crosses the pipe: the fields, with ``extra`` (if any) merged flat."""
+        out = {f.name: getattr(self, f.name) for f in fields(self) if f.name != "extra"}
+        out.update(getattr(self, "extra", {}))
+        return out
+
+
+@dataclass(frozen=True)
+class Ready(Message):
+    """The worker is up; ``extra``: the rig's came_up record (identity, EDS, watchdog ...)."""
+
+    event = Event.READY
+    policy: str
+    pid: int
+    spin_us: float
+    kernel_warm_s: float
+    host: dict
+    commissioning_refusal: str
+    commissioning: dict | None
+    bus_load: dict
+    error_history: list[int] | None
+    heartbeat: dict
+    extra: dict = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Failed(Message):
+    event = Event.FAILED
+    reason: str  # one line: why the rig did not come up
+
+
+@dataclass(frozen=True)
+class Heartbeat(Message):
+    event = Event.HEARTBEAT
+    t: float  # the worker's monotonic clock
+
+
+@dataclass(frozen=True)
+class Idle(Message):
+    """``extra``: the rig between trials (RigBackend.idle)."""
+
+    event = Event.IDLE
+    extra: dict = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Fault(Message):
+    event = Event.FAULT
+    reason: str
+    code: int  # trips.py
+    idle: bool = False  # found between trials
+
+
+@dataclass(frozen=True)
+class Refused(Message):
+    event = Event.REFUSED
+    reason: str  # why the trial did not start
+
+
+@dataclass(frozen=True)
+class ResetDone(Message):
+    event = Event.RESET_DONE
+    fault: str  # what is left of the backend's own fault ("" none)
+
+
+@dataclass(frozen=True)
+class Status(Message):
+    event = Event.STATUS
+    t: float
+    I_c: float
+    flags: int
+
+
+@dataclass(frozen=True)
+class TrialStarted(Message):
+    event = Event.TRIAL_STARTED
+    n: int  # the trial's ticks
+
+
+@dataclass(frozen=True)
+class TrialEnded(Message):
+    """``extra``: the trial's timing statistics (TrialTiming.stats)."""
+
+    event = Event.TRIAL_ENDED
+    n: int
+    done: bool
+    stop_reason: str
+    difficulty: bool
+    t_end: float
+    fault: str
+    fault_code: int
+    events: list
+    fresh: dict
+    sensors: dict
+    extra: dict = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class HostLoss(Message):
+    """``extra``: the measured reaction (RigBackend.host_loss)."""
+
+    event = Event.HOST_LOSS
+    extra: dict = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class HostProbe(Message):
+    """``extra``: the platform's timing (host_timing.probe)."""
+
+    event = Event.HOST_PROBE
+    extra: dict = field(default_factory=dict)

@@ -40,13 +40,14 @@ from ..control.params import ControllerParams, DriveModel
 from ..sim import population
 from ..sim.truth import PlantTruth
 from . import clock, drive_watchdog, host_timing
+from . import messages as msg_
 from . import safety as sf
 from .backend import RigBackend, TwoAxisRig, open_backend
 from .fast_trial import FastTrial, warm
 from .faults import FaultInjection, FaultyRig
 from .imu import TwoAxisImu
 from .limits import SafetyLimits
-from .messages import Command, Event
+from .messages import Command
 from .rigfile import ImuSettings
 from .ring import SampleRing
 from .safety import Safety
@@ -210,18 +211,19 @@ class Worker:
         else:
             setattr(self.rig, f"drop_{sensor}_at", at_s)
 
-    def send(self, what: Event, **info) -> None:
+    def send(self, msg: msg_.Message) -> None:
         with contextlib.suppress(BrokenPipeError, OSError):  # session gone: watchdog handles it
-            self.conn.send((what, info))
+            self.conn.send((msg.event, msg.payload()))
 
     def serve(self) -> None:
         """Between trials: the idle loop at the bus cycle, commands, the watchdog."""
-        self.send(Event.READY, policy=self.policy, pid=os.getpid(), spin_us=self.spin_s * 1e6,
-                  kernel_warm_s=self.warm_s, **self.came_up, host=self.host,
-                  commissioning_refusal=self.refusal,
-                  commissioning=self.cfg.commissioning if not self.refusal else None,
-                  bus_load=self.rig.bus_load, error_history=self.rig.error_history,
-                  heartbeat=_heartbeat_settings(self.cfg.can) if self.cfg.can else {})
+        self.send(msg_.Ready(
+            policy=self.policy, pid=os.getpid(), spin_us=self.spin_s * 1e6,
+            kernel_warm_s=self.warm_s, host=self.host, commissioning_refusal=self.refusal,
+            commissioning=self.cfg.commissioning if not self.refusal else None,
+            bus_load=self.rig.bus_load, error_history=self.rig.error_history,
+            heartbeat=_heartbeat_settings(self.cfg.can) if self.cfg.can else {},
+            extra=self.came_up))
         dt, last_status = self.params.dt, 0.0
         next_tick = time.perf_counter()
         try:
@@ -236,12 +238,12 @@ class Worker:
                 now = time.monotonic()
                 if now - last_status > IDLE_STATUS_EVERY_S:
                     last_status = now
-                    self.send(Event.IDLE, **self.idle_status)
+                    self.send(msg_.Idle(extra=self.idle_status))
                 if now - self.last_heard > self.cfg.watchdog_s:
                     self.rig.disable()
                     if self.latched is None:
                         self.latched = sf.Trip(sf.WATCHDOG, 0.0, {"silent_s": self.cfg.watchdog_s})
-                        self.send(Event.FAULT, reason=str(self.latched), code=sf.WATCHDOG)
+                        self.send(msg_.Fault(reason=str(self.latched), code=sf.WATCHDOG))
         finally:
             self.rig.disable()
             with contextlib.suppress(Exception):  # the bus may be gone already
@@ -274,17 +276,17 @@ class Worker:
         fault = self.rig.fault
         if fault and self.latched is None:
             self.latched = sf.Trip(sf.RIG, 0.0, detail=fault)
-            self.send(Event.FAULT, reason=f"rig fault between trials: {fault}", code=sf.RIG,
-                      idle=True)
+            self.send(msg_.Fault(reason=f"rig fault between trials: {fault}", code=sf.RIG,
+                                 idle=True))
 
     def handle_idle(self, cmd: Command, arg) -> None:
         if cmd == Command.HEARTBEAT:
-            self.send(Event.HEARTBEAT, t=time.monotonic())
+            self.send(msg_.Heartbeat(t=time.monotonic()))
         elif cmd == Command.START_TRIAL:
             if self.refusal:
-                self.send(Event.REFUSED, reason=self.refusal)
+                self.send(msg_.Refused(reason=self.refusal))
             elif self.latched is not None:
-                self.send(Event.REFUSED, reason=f"latched fault: {self.latched}; reset first")
+                self.send(msg_.Refused(reason=f"latched fault: {self.latched}; reset first"))
             else:
                 self.run_trial(TrialSpec(**arg))
         elif cmd == Command.RESET:
@@ -292,18 +294,18 @@ class Worker:
             self.latched = None
             self.safety.reset()
             self.ctl.reset(0.0)
-            self.send(Event.RESET_DONE, fault=self.rig.fault or "")
+            self.send(msg_.ResetDone(fault=self.rig.fault or ""))
         elif cmd == Command.OPERATOR_STOP:
             self.rig.disable()
             self.latched = sf.Trip(sf.OPERATOR, 0.0)
-            self.send(Event.FAULT, reason="operator stop", code=sf.OPERATOR)
+            self.send(msg_.Fault(reason="operator stop", code=sf.OPERATOR))
         elif cmd == Command.CALIBRATING:
             self._calibrating = bool(arg)
         elif cmd == Command.HOST_LOSS:
-            self.send(Event.HOST_LOSS, **self._host_loss())
+            self.send(msg_.HostLoss(extra=self._host_loss()))
             self.last_heard = time.monotonic()  # the session's heartbeats waited meanwhile
         elif cmd == Command.HOST_PROBE:
-            self.send(Event.HOST_PROBE, **self._host_probe(float(arg)))
+            self.send(msg_.HostProbe(extra=self._host_probe(float(arg))))
             self.last_heard = time.monotonic()
 
     def _host_loss(self) -> dict:
@@ -330,7 +332,7 @@ class Worker:
         self.safety.reset()
         self.rig.reset_sensor_stats()  # a CAN rig's sensors: counted for this trial
         loop = TrialLoop(spec, self.rig, self.ctl, self.safety, self.params.dt)
-        self.send(Event.TRIAL_STARTED, n=loop.n)
+        self.send(msg_.TrialStarted(n=loop.n))
         realtime = self.cfg.clock == "realtime"
         dt = self.params.dt
         timing, periods = TrialTiming(), []
@@ -381,7 +383,7 @@ class Worker:
                         break
                     if now - last_status > STATUS_EVERY_S:
                         last_status = now
-                        self.send(Event.STATUS, t=loop.t, I_c=loop.I_c, flags=loop.safety.flags)
+                        self.send(msg_.Status(t=loop.t, I_c=loop.I_c, flags=loop.safety.flags))
                     if time.monotonic() - self.last_heard > self.cfg.watchdog_s:
                         loop.safety.trip(sf.WATCHDOG, loop.t, silent_s=self.cfg.watchdog_s)
             if not loop.done:  # stopped early: one more tick commands (and records) zero
@@ -425,7 +427,7 @@ class Worker:
                 now = time.perf_counter()
                 if now - last_status > STATUS_EVERY_S:
                     last_status = now
-                    self.send(Event.STATUS, **fast.status())
+                    self.send(msg_.Status(**fast.status()))
             if fast.k < loop.n:  # stopped early: one more tick commands (and records) zero
                 loop.safety.hold_zero = True  # the same state the compiled run reads
                 self.ring.put_many(fast.run(fast.k + 1))
@@ -475,12 +477,11 @@ class Worker:
         if trip is not None and trip.code != sf.OPERATOR:
             self.latched = trip
         self._calibrating = False
-        self.send(Event.TRIAL_ENDED, n=loop.k, done=loop.done, stop_reason=stop_reason,
-                  difficulty=difficulty, t_end=loop.t,
-                  fault=str(trip) if trip else "", fault_code=trip.code if trip else 0,
-                  events=loop.events, fresh=dict(loop.fresh),
-                  sensors=self.rig.sensor_summary(),
-                  **timing.stats(periods, self.params.dt))
+        self.send(msg_.TrialEnded(
+            n=loop.k, done=loop.done, stop_reason=stop_reason, difficulty=difficulty,
+            t_end=loop.t, fault=str(trip) if trip else "", fault_code=trip.code if trip else 0,
+            events=loop.events, fresh=dict(loop.fresh), sensors=self.rig.sensor_summary(),
+            extra=timing.stats(periods, self.params.dt)))
 
 
 def _heartbeat_settings(can: CanSettings) -> dict:
@@ -506,7 +507,8 @@ def worker_main(cfg: WorkerConfig, conn, ring_name: str) -> None:
         worker = Worker(cfg, conn, ring_name)
     except Exception as e:  # the rig never came up: one line for the operator, then exit
         with contextlib.suppress(BrokenPipeError, OSError):
-            conn.send((Event.FAILED, {"reason": rig_error(cfg.rig_file, cfg.can, e)}))
+            failed = msg_.Failed(reason=rig_error(cfg.rig_file, cfg.can, e))
+            conn.send((failed.event, failed.payload()))
         return
     worker.serve()
     # served to the end: drive disabled, bus and ring closed. Skip the interpreter's teardown
