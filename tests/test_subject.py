@@ -257,3 +257,81 @@ def test_the_weak_person_catches_the_target_in_its_sprints(tmp_path):
                 total += 1
                 caught += not math.isnan(h.attrs["t_c"])
     assert total == 21 and caught >= 17, (caught, total)  # 1 of 21 before the fix
+
+
+#: six UNCOUPLED sprints of sim7204 (a slow gap closer: K_e 0.62) at 1.2x its comfortable speed:
+#: the times to catch the target (None: not caught)
+_SLOW_CLOSER = """
+from exotrial.control.controller import Controller
+from exotrial.control.params import ControllerParams, DriveModel
+from exotrial.device.safety import Safety, SafetyLimits
+from exotrial.device.trial import TrialLoop, TrialSpec
+from exotrial.sim import population, subject
+from exotrial.sim.rig import SimRig
+from exotrial.sim.truth import PlantTruth
+
+
+
+def sprints():
+    p = population.draw(7204)
+    rig = SimRig(PlantTruth(), p, 1e-3, 7204)
+    ctl = Controller(DriveModel(), ControllerParams())
+    t_c = []
+    for _ in range(6):
+        spec = TrialSpec(15.0, False, True, ((0.0, 0.0),), 1.2 * p.Omega_comfort, 1.0)
+        loop = TrialLoop(spec, rig, ctl, Safety(SafetyLimits(), 1e-3), 1e-3)
+        loop.run_fast()
+        t_c.append(loop.task.t_c)
+    return t_c
+"""
+_WITHOUT_AIM = _SLOW_CLOSER + """
+import json
+
+subject.AIM_PAST_S = 0.0  # the interpreted step reads it each time
+print(json.dumps(sprints()))
+"""
+
+
+def test_the_subject_intercepts_the_target_so_a_slow_closer_catches_it():
+    """Issue 31: a person with a low gap gain, wanting the target's speed plus K_e times the
+    gap, closed the gap exponentially and never reached the target (sim7204: 3 of its 5
+    UNCOUPLED trials). Aiming AIM_PAST_S of the target's travel past it until caught, it
+    catches every one; without the aim (the same source interpreted) it misses half."""
+    import json
+    import os
+    import subprocess
+    import sys
+
+    from exotrial.sim.subject import AIM_PAST_S
+
+    assert AIM_PAST_S == 0.3
+    run = subprocess.run([sys.executable, "-c", _WITHOUT_AIM],
+                         env={**os.environ, "NUMBA_DISABLE_JIT": "1"}, capture_output=True,
+                         text=True, timeout=600, check=True)
+    without = json.loads(run.stdout)
+    ns: dict = {}
+    exec(_SLOW_CLOSER, ns)  # the same trials, compiled, with the aim
+    with_aim = ns["sprints"]()
+    assert all(t is not None for t in with_aim), with_aim
+    assert sum(t is None for t in without) >= 2, without
+
+
+def test_the_aim_past_the_target_holds_until_the_cursor_reaches_it():
+    from exotrial.sim.subject import AIM_PAST_S, Subj, speed_error
+
+    sub = Subject(population.draw(3), 4e-3, 3)
+    sub.start_trial(sprint=True)
+    s, vis = sub.s, sub.vis
+    s[Subj.sprinting], s[Subj.Omega_ref_seen] = 0.0, 2.5
+    K_e, share = s[Subj.K_e], s[Subj.lead_share]
+
+    def error_seeing(e_x: float) -> float:
+        vis[int(s[Subj.vi])] = (e_x, 2.5)
+        return speed_error(s, vis, 2.5)
+
+    assert error_seeing(0.2) == pytest.approx(K_e * (0.2 + AIM_PAST_S * 2.5))  # behind: aims past
+    assert error_seeing(-0.1) == pytest.approx(K_e * share * -0.1)  # reached it: caught
+    assert error_seeing(0.2) == pytest.approx(K_e * 0.2)  # behind again later: plain gap
+    sub.start_trial(sprint=True)  # a new trial (its own gap gain): a new interception
+    s[Subj.sprinting], s[Subj.Omega_ref_seen] = 0.0, 2.5
+    assert error_seeing(0.2) == pytest.approx(s[Subj.K_e] * (0.2 + AIM_PAST_S * 2.5))

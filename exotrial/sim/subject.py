@@ -36,6 +36,9 @@ FELT_AVERAGE_S = 2.0  # the braking shares are felt as 2 s averages
 SETTLE_S = 5.0  # difficulty is judged once the swing has settled, not in the start-up
 HARD_FOR_S = 1.0  # braking felt this long in a row is reported as difficulty
 POWER_FLOOR = 1e-3  # W: below this total muscle power no braking share is felt
+#: until it has caught the target, it aims this far past it, in seconds of the target's travel
+#: (an interception, not an approach: docs/simulation.md, "Everyone can do the task")
+AIM_PAST_S = 0.3
 
 #: the person's parameters the step reads (copied in at each trial: a sprint varies them)
 _PARAMS = ("a_max", "a_brake", "v_max", "w", "Omega_comfort", "K_e", "K_p", "K_i", "noise",
@@ -89,6 +92,8 @@ class Subj(Layout):
     omega_prev = auto()
     total_prev = auto()
     sprinting = auto()
+    behind = auto()  # it has seen its cursor behind the target's this trial
+    caught = auto()  # ... and then reach it
 
 
 @njit(inline=True)
@@ -120,8 +125,9 @@ def end_sprint_near_contact(s, e_seen, closing):
 @njit(inline=True)
 def speed_error(s, vis, speed):
     """Wanted minus felt leg speed. Vision sets the goal in sprint trials: the target's speed
-    plus a gap gain times the gap seen (a lead is corrected only by ``lead_share`` of a lag),
-    proprioception the felt speed; in free swing, the comfortable speed."""
+    plus a gap gain times the gap seen (a lead is corrected only by ``lead_share`` of a lag;
+    until the cursor has reached the target, the gap is taken ``AIM_PAST_S`` of the target's
+    travel beyond it), proprioception the felt speed; in free swing, the comfortable speed."""
     if s[Subj.sprint] == 0.0:
         return s[Subj.Omega_comfort] - speed
     vi = int(s[Subj.vi])
@@ -129,6 +135,12 @@ def speed_error(s, vis, speed):
     if s[Subj.sprinting] != 0.0:
         end_sprint_near_contact(s, e_seen, vis[vi, 1] - s[Subj.Omega_ref_seen])
     gap = e_seen if e_seen > 0.0 else s[Subj.lead_share] * e_seen
+    if s[Subj.caught] == 0.0:  # an interception: aimed past the target, not at it
+        if e_seen > 0.0:
+            s[Subj.behind] = 1.0
+            gap = e_seen + AIM_PAST_S * s[Subj.Omega_ref_seen]
+        elif s[Subj.behind] != 0.0:
+            s[Subj.caught] = 1.0
     return s[Subj.Omega_ref_seen] + s[Subj.K_e] * gap - speed
 
 
