@@ -24,6 +24,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..control.controller import LowPass
+from ..jit.layout import array
 from ..kernel import loop as kl
 
 
@@ -37,9 +38,8 @@ class Plausibility:
                  sos: tuple[tuple[float, ...], ...]):
         """``sos``: the low-pass of both sides, ``Design.check_sos`` (a 2nd-order Butterworth at
         ``CHECK_CUTOFF_HZ``, designed with the controller)."""
-        self.p = p = np.zeros(kl.PLAUS_SIZE)
-        p[kl.P_DT], p[kl.P_JD], p[kl.P_BM] = dt, J_d, b_m
-        p[kl.P_TH2] = p[kl.P_TH1] = theta0  # θ_{k-2}, θ_{k-1}
+        # θ_{k-2}, θ_{k-1} start at the trial's angle
+        self.p = array(kl.Plaus, P_DT=dt, P_JD=J_d, P_BM=b_m, P_TH2=theta0, P_TH1=theta0)
         self.plp = np.array([LowPass(sos).a for _ in range(4)])
 
     def step(self, safety_state: np.ndarray, t: float, theta: float, acc: float, tau_s: float,
@@ -52,24 +52,24 @@ class Plausibility:
     @property
     def imu_err(self) -> float:
         """This tick's low-passed IMU minus encoder acceleration, rad/s²."""
-        return float(self.p[kl.P_IMU_ERR])
+        return float(self.p[kl.Plaus.P_IMU_ERR])
 
     @property
     def torque_err(self) -> float:
         """This tick's low-passed torque sensor minus drive model, N·m."""
-        return float(self.p[kl.P_TQ_ERR])
+        return float(self.p[kl.Plaus.P_TQ_ERR])
 
     @property
     def peak_imu(self) -> float:
         """The largest low-passed IMU disagreement seen."""
-        return float(self.p[kl.P_PEAK_IMU])
+        return float(self.p[kl.Plaus.P_PEAK_IMU])
 
     @property
     def peak_torque(self) -> float:
         """The largest low-passed torque disagreement seen."""
-        return float(self.p[kl.P_PEAK_TQ])
+        return float(self.p[kl.Plaus.P_PEAK_TQ])
 
     @property
     def over(self) -> tuple[int, int]:
         """Consecutive ticks beyond the bound: IMU, torque."""
-        return int(self.p[kl.P_OVER_IMU]), int(self.p[kl.P_OVER_TQ])
+        return int(self.p[kl.Plaus.P_OVER_IMU]), int(self.p[kl.Plaus.P_OVER_TQ])

@@ -42,6 +42,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..jit.layout import array
 from ..kernel import loop as kl
 from ..trips import (  # noqa: F401 - the trip codes, read as safety.X across the package
     ANGLE_HARD,
@@ -91,13 +92,13 @@ TRIP_VALUES = {NONFINITE: ("tau", "theta", "omega", "tau_s"), VELOCITY: ("omega"
 
 def _detail(code: int, f: np.ndarray, dt: float) -> str:
     """The words for a compiled trip that has them: which sensor, how far off, for how long."""
-    which, a_enc = f[kl.TV2], f[kl.TV3]
+    which, a_enc = f[kl.Saf.TV2], f[kl.Saf.TV3]
     if code == SENSOR_IMPLAUSIBLE and which == 1.0:
-        return (f"IMU {f[kl.TV0] + a_enc:+.1f} rad/s² against the encoder's "
-                f"{a_enc:+.1f} for {f[kl.TV4] * dt * 1e3:.0f} ms")
+        return (f"IMU {f[kl.Saf.TV0] + a_enc:+.1f} rad/s² against the encoder's "
+                f"{a_enc:+.1f} for {f[kl.Saf.TV4] * dt * 1e3:.0f} ms")
     if code == SENSOR_IMPLAUSIBLE:
-        return (f"torque sensor {f[kl.TV1]:+.2f} N·m off the drive model's prediction "
-                f"for {f[kl.TV4] * dt * 1e3:.0f} ms")
+        return (f"torque sensor {f[kl.Saf.TV1]:+.2f} N·m off the drive model's prediction "
+                f"for {f[kl.Saf.TV4] * dt * 1e3:.0f} ms")
     if code == SENSOR_STALE:
         name = "torque sensor" if which == 1.0 else "IMU"
         return f"{name}: no new value for {a_enc * 1e3:.1f} ms"
@@ -106,18 +107,14 @@ def _detail(code: int, f: np.ndarray, dt: float) -> str:
 
 def limits_array(lim: SafetyLimits, dt: float) -> np.ndarray:
     """The compiled safety's state, its limits filled in (kernel/loop.py's layout)."""
-    f = np.zeros(kl.SAFETY_SIZE)
-    f[kl.TORQUE_LIMIT], f[kl.ANGLE_MIN], f[kl.ANGLE_MAX] = (lim.torque_limit, lim.angle_min,
-                                                         lim.angle_max)
-    f[kl.VEL_LIMIT], f[kl.E_BUDGET], f[kl.OSC_RMS] = (lim.velocity_limit, lim.energy_budget_J,
-                                                    lim.osc_rms_Nm)
-    f[kl.STALE_S], f[kl.STALE_TORQUE], f[kl.HARD_MARGIN] = (lim.stale_s, lim.stale_torque_Nm,
-                                                          lim.hard_margin_rad)
-    f[kl.A_OSC] = 1.0 - math.exp(-2 * math.pi * lim.osc_cutoff_hz * dt)
-    f[kl.K_OSC] = dt / lim.osc_window_s
-    f[kl.TORQUE_MAX_AGE], f[kl.IMU_MAX_AGE] = lim.torque_max_age_s, lim.imu_max_age_s
-    f[kl.IMU_DISAGREE], f[kl.TORQUE_DISAGREE] = lim.imu_disagree_max, lim.torque_disagree_max
-    f[kl.PLAUS_FOR] = lim.plausible_for_s
+    f = array(kl.Saf, TORQUE_LIMIT=lim.torque_limit, ANGLE_MIN=lim.angle_min,
+              ANGLE_MAX=lim.angle_max, VEL_LIMIT=lim.velocity_limit,
+              E_BUDGET=lim.energy_budget_J, OSC_RMS=lim.osc_rms_Nm, STALE_S=lim.stale_s,
+              STALE_TORQUE=lim.stale_torque_Nm, HARD_MARGIN=lim.hard_margin_rad,
+              A_OSC=1.0 - math.exp(-2 * math.pi * lim.osc_cutoff_hz * dt),
+              K_OSC=dt / lim.osc_window_s, TORQUE_MAX_AGE=lim.torque_max_age_s,
+              IMU_MAX_AGE=lim.imu_max_age_s, IMU_DISAGREE=lim.imu_disagree_max,
+              TORQUE_DISAGREE=lim.torque_disagree_max, PLAUS_FOR=lim.plausible_for_s)
     return f
 
 
@@ -135,8 +132,8 @@ class Safety:
     def reset(self) -> None:
         """Clear a latched trip (explicit operator action) and the detectors' memory."""
         f = self.f
-        f[kl.TRIP_CODE:] = 0.0
-        f[kl.LAST_THETA] = math.nan
+        f[kl.Saf.TRIP_CODE:] = 0.0
+        f[kl.Saf.LAST_THETA] = math.nan
         self.ebuf[:] = 0.0
         self._trip: Trip | None = None
 
@@ -144,44 +141,44 @@ class Safety:
     @property
     def tripped(self) -> Trip | None:
         """The first trip since the last reset, with its values (None: none)."""
-        code = int(self.f[kl.TRIP_CODE])
+        code = int(self.f[kl.Saf.TRIP_CODE])
         if code == 0:
             return None
         if self._trip is None:  # tripped in compiled code: its record from the state
             f = self.f
-            values = {n: float(f[kl.TV0 + i]) for i, n in enumerate(TRIP_VALUES.get(code, ()))}
-            self._trip = Trip(code, float(f[kl.TRIP_T]), values, _detail(code, f, self.dt))
+            values = {n: float(f[kl.Saf.TV0 + i]) for i, n in enumerate(TRIP_VALUES.get(code, ()))}
+            self._trip = Trip(code, float(f[kl.Saf.TRIP_T]), values, _detail(code, f, self.dt))
         return self._trip
 
     @property
     def flags(self) -> int:
         """Every trip's bit since the last reset, and this tick's ANGLE_LIMIT / SATURATED."""
-        return int(self.f[kl.FLAGS])
+        return int(self.f[kl.Saf.FLAGS])
 
     @property
     def hold_zero(self) -> bool:
         """A controlled end without a fault (abort): torque 0 from now."""
-        return self.f[kl.HOLD_ZERO] != 0.0
+        return self.f[kl.Saf.HOLD_ZERO] != 0.0
 
     @hold_zero.setter
     def hold_zero(self, on: bool) -> None:
-        self.f[kl.HOLD_ZERO] = 1.0 if on else 0.0
+        self.f[kl.Saf.HOLD_ZERO] = 1.0 if on else 0.0
 
     @property
     def peak_energy_J(self) -> float:
         """The passivity observer's largest window energy (for setting budgets)."""
-        return float(self.f[kl.PEAK_E])
+        return float(self.f[kl.Saf.PEAK_E])
 
     @property
     def peak_osc_Nm(self) -> float:
         """The oscillation detector's largest RMS."""
-        return float(self.f[kl.PEAK_OSC])
+        return float(self.f[kl.Saf.PEAK_OSC])
 
     # ---- the checks ----------------------------------------------------------------------
     def trip(self, code: int, t: float, **values: float) -> None:
         """A trip raised in Python (operator, watchdog, deadline, a backend's fault): kept
         with its values if it is the first; its bit set either way."""
-        first = self.f[kl.TRIP_CODE] == 0.0
+        first = self.f[kl.Saf.TRIP_CODE] == 0.0
         kl.trip(self.f, code, float(t), 0.0, 0.0, 0.0, 0.0, 0.0)
         if first:
             self._trip = Trip(code, float(t), dict(values))

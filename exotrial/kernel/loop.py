@@ -39,16 +39,65 @@ from ..trips import (
     VELOCITY,
 )
 
-# safety: limits, then state (a trip: its code, time and up to five values)
-(TORQUE_LIMIT, ANGLE_MIN, ANGLE_MAX, VEL_LIMIT, E_BUDGET, OSC_RMS, STALE_S, STALE_TORQUE,
- HARD_MARGIN, A_OSC, K_OSC, TORQUE_MAX_AGE, IMU_MAX_AGE, IMU_DISAGREE, TORQUE_DISAGREE,
- PLAUS_FOR, TRIP_CODE, TRIP_T, TV0, TV1, TV2, TV3, TV4, FLAGS, HOLD_ZERO, E_I, E_SUM, LP_S,
- OSC_MS, PEAK_E, PEAK_OSC, LAST_THETA, SAME_S) = range(33)
-SAFETY_SIZE = 33
-# plausibility
-(P_DT, P_JD, P_BM, P_TH2, P_TH1, P_PREV_S, P_PREV_C, P_OVER_IMU, P_OVER_TQ, P_PEAK_IMU,
- P_PEAK_TQ, P_IMU_ERR, P_TQ_ERR) = range(13)
-PLAUS_SIZE = 13
+
+class Saf(Layout):
+    """The safety's state: its limits (set from SafetyLimits), then the trip kept and what
+    the checks carry from tick to tick."""
+
+    TORQUE_LIMIT = auto()
+    ANGLE_MIN = auto()
+    ANGLE_MAX = auto()
+    VEL_LIMIT = auto()
+    E_BUDGET = auto()
+    OSC_RMS = auto()
+    STALE_S = auto()
+    STALE_TORQUE = auto()
+    HARD_MARGIN = auto()
+    A_OSC = auto()
+    K_OSC = auto()
+    TORQUE_MAX_AGE = auto()
+    IMU_MAX_AGE = auto()
+    IMU_DISAGREE = auto()
+    TORQUE_DISAGREE = auto()
+    PLAUS_FOR = auto()
+    TRIP_CODE = auto()  # the first trip: its code (0: none), time and up to five values
+    TRIP_T = auto()
+    TV0 = auto()
+    TV1 = auto()
+    TV2 = auto()
+    TV3 = auto()
+    TV4 = auto()
+    FLAGS = auto()  # every trip's and limit's bit (trips.py)
+    HOLD_ZERO = auto()  # the worker's controlled end: send zero
+    E_I = auto()
+    E_SUM = auto()
+    LP_S = auto()
+    OSC_MS = auto()
+    PEAK_E = auto()
+    PEAK_OSC = auto()
+    LAST_THETA = auto()
+    SAME_S = auto()
+
+
+class Plaus(Layout):
+    """The sensors' cross-check: its constants, then the angle history, the last torques, the
+    ticks over each limit, the peaks and the errors now."""
+
+    P_DT = auto()
+    P_JD = auto()
+    P_BM = auto()
+    P_TH2 = auto()
+    P_TH1 = auto()
+    P_PREV_S = auto()
+    P_PREV_C = auto()
+    P_OVER_IMU = auto()
+    P_OVER_TQ = auto()
+    P_PEAK_IMU = auto()
+    P_PEAK_TQ = auto()
+    P_IMU_ERR = auto()
+    P_TQ_ERR = auto()
+
+
 N_CHANNELS = len(CHANNELS)  # frozen by numba as a constant
 UNCOUPLED_LEAK_S = 20.0  # the gyro-integrated UNCOUPLED angle leaks toward 0 with this, s
 #: the sensors' reading of one tick, and how old each value is (s; 0: new this tick)
@@ -80,57 +129,58 @@ class Trial(Layout):
 @njit(inline=True)
 def trip(f, code, t, v0, v1, v2, v3, v4):
     """:meth:`Safety.trip`: the first trip is kept with its values; every one sets its flag."""
-    if f[TRIP_CODE] == 0.0:
-        f[TRIP_CODE], f[TRIP_T] = code, t
-        f[TV0], f[TV1], f[TV2], f[TV3], f[TV4] = v0, v1, v2, v3, v4
-    f[FLAGS] = int(f[FLAGS]) | code
+    if f[Saf.TRIP_CODE] == 0.0:
+        f[Saf.TRIP_CODE], f[Saf.TRIP_T] = code, t
+        f[Saf.TV0], f[Saf.TV1], f[Saf.TV2], f[Saf.TV3], f[Saf.TV4] = v0, v1, v2, v3, v4
+    f[Saf.FLAGS] = int(f[Saf.FLAGS]) | code
 
 
 @njit(inline=True)
 def safety_check(f, ebuf, t, tau, theta, omega, tau_s, tau_ic, dt):
     """:meth:`Safety.check`: the torque that may be sent (0 once tripped)."""
-    f[FLAGS] = int(f[FLAGS]) & ~(ANGLE_LIMIT | SATURATED)
+    f[Saf.FLAGS] = int(f[Saf.FLAGS]) & ~(ANGLE_LIMIT | SATURATED)
     if not math.isfinite(tau + theta + omega + tau_s):
         trip(f, NONFINITE, t, tau, theta, omega, tau_s, 0.0)
         return 0.0
-    if abs(omega) > f[VEL_LIMIT]:
+    if abs(omega) > f[Saf.VEL_LIMIT]:
         trip(f, VELOCITY, t, omega, 0.0, 0.0, 0.0, 0.0)
-    if abs(tau_s) > 2 * f[TORQUE_LIMIT] or abs(theta) > math.pi:
+    if abs(tau_s) > 2 * f[Saf.TORQUE_LIMIT] or abs(theta) > math.pi:
         trip(f, SENSOR, t, tau_s, theta, 0.0, 0.0, 0.0)
-    if theta > f[ANGLE_MAX] + f[HARD_MARGIN] or theta < f[ANGLE_MIN] - f[HARD_MARGIN]:
+    margin = f[Saf.HARD_MARGIN]
+    if theta > f[Saf.ANGLE_MAX] + margin or theta < f[Saf.ANGLE_MIN] - margin:
         trip(f, ANGLE_HARD, t, theta, 0.0, 0.0, 0.0, 0.0)
-    f[SAME_S] = f[SAME_S] + dt if theta == f[LAST_THETA] else 0.0
-    f[LAST_THETA] = theta
-    if f[SAME_S] >= f[STALE_S] and abs(tau) > f[STALE_TORQUE]:
-        trip(f, STALE, t, tau, f[SAME_S], 0.0, 0.0, 0.0)
+    f[Saf.SAME_S] = f[Saf.SAME_S] + dt if theta == f[Saf.LAST_THETA] else 0.0
+    f[Saf.LAST_THETA] = theta
+    if f[Saf.SAME_S] >= f[Saf.STALE_S] and abs(tau) > f[Saf.STALE_TORQUE]:
+        trip(f, STALE, t, tau, f[Saf.SAME_S], 0.0, 0.0, 0.0)
     e = tau_ic * omega * dt  # passivity observer over a sliding window
-    i = int(f[E_I])
-    f[E_SUM] += e - ebuf[i]
+    i = int(f[Saf.E_I])
+    f[Saf.E_SUM] += e - ebuf[i]
     ebuf[i] = e
-    f[E_I] = (i + 1) % ebuf.shape[0]
-    if f[E_SUM] > f[PEAK_E]:
-        f[PEAK_E] = f[E_SUM]
-    if f[E_SUM] > f[E_BUDGET]:
-        trip(f, ENERGY, t, f[E_SUM], 0.0, 0.0, 0.0, 0.0)
-    f[LP_S] += f[A_OSC] * (tau - f[LP_S])  # oscillation above the voluntary band
-    hp = tau - f[LP_S]
-    f[OSC_MS] += f[K_OSC] * (hp * hp - f[OSC_MS])
-    if f[OSC_MS] > f[PEAK_OSC] ** 2:
-        f[PEAK_OSC] = math.sqrt(f[OSC_MS])
-    if f[OSC_MS] > f[OSC_RMS] ** 2:
-        trip(f, OSCILLATION, t, math.sqrt(f[OSC_MS]), 0.0, 0.0, 0.0, 0.0)
-    if f[TRIP_CODE] != 0.0 or f[HOLD_ZERO] != 0.0:
+    f[Saf.E_I] = (i + 1) % ebuf.shape[0]
+    if f[Saf.E_SUM] > f[Saf.PEAK_E]:
+        f[Saf.PEAK_E] = f[Saf.E_SUM]
+    if f[Saf.E_SUM] > f[Saf.E_BUDGET]:
+        trip(f, ENERGY, t, f[Saf.E_SUM], 0.0, 0.0, 0.0, 0.0)
+    f[Saf.LP_S] += f[Saf.A_OSC] * (tau - f[Saf.LP_S])  # oscillation above the voluntary band
+    hp = tau - f[Saf.LP_S]
+    f[Saf.OSC_MS] += f[Saf.K_OSC] * (hp * hp - f[Saf.OSC_MS])
+    if f[Saf.OSC_MS] > f[Saf.PEAK_OSC] ** 2:
+        f[Saf.PEAK_OSC] = math.sqrt(f[Saf.OSC_MS])
+    if f[Saf.OSC_MS] > f[Saf.OSC_RMS] ** 2:
+        trip(f, OSCILLATION, t, math.sqrt(f[Saf.OSC_MS]), 0.0, 0.0, 0.0, 0.0)
+    if f[Saf.TRIP_CODE] != 0.0 or f[Saf.HOLD_ZERO] != 0.0:
         return 0.0
-    lim = f[TORQUE_LIMIT]
+    lim = f[Saf.TORQUE_LIMIT]
     if tau > lim:
         tau = lim
-        f[FLAGS] = int(f[FLAGS]) | SATURATED
+        f[Saf.FLAGS] = int(f[Saf.FLAGS]) | SATURATED
     elif tau < -lim:
         tau = -lim
-        f[FLAGS] = int(f[FLAGS]) | SATURATED
-    if (theta > f[ANGLE_MAX] and tau > 0) or (theta < f[ANGLE_MIN] and tau < 0):
+        f[Saf.FLAGS] = int(f[Saf.FLAGS]) | SATURATED
+    if (theta > f[Saf.ANGLE_MAX] and tau > 0) or (theta < f[Saf.ANGLE_MIN] and tau < 0):
         tau = 0.0
-        f[FLAGS] = int(f[FLAGS]) | ANGLE_LIMIT
+        f[Saf.FLAGS] = int(f[Saf.FLAGS]) | ANGLE_LIMIT
     return tau
 
 
@@ -138,29 +188,29 @@ def safety_check(f, ebuf, t, tau, theta, omega, tau_s, tau_ic, dt):
 def cross_check(f, p, plp, t, theta, acc, tau_s, tau_cmd):
     """:meth:`Plausibility.step` and :meth:`TrialLoop._cross_check`: trips
     SENSOR_IMPLAUSIBLE (values: the two errors, which one, the encoder's acceleration, ticks)."""
-    dt = p[P_DT]
-    th2, th1 = p[P_TH2], p[P_TH1]
-    p[P_TH2], p[P_TH1] = th1, theta
+    dt = p[Plaus.P_DT]
+    th2, th1 = p[Plaus.P_TH2], p[Plaus.P_TH1]
+    p[Plaus.P_TH2], p[Plaus.P_TH1] = th1, theta
     d2 = (theta - 2.0 * th1 + th2) / (dt * dt)
     d1 = (theta - th2) / (2.0 * dt)
-    tau_s_prev, tau_cmd_prev = p[P_PREV_S], p[P_PREV_C]
-    p[P_PREV_S], p[P_PREV_C] = tau_s, tau_cmd
+    tau_s_prev, tau_cmd_prev = p[Plaus.P_PREV_S], p[Plaus.P_PREV_C]
+    p[Plaus.P_PREV_S], p[Plaus.P_PREV_C] = tau_s, tau_cmd
     a_enc = ctl.lowpass_step(plp[1], d2)
     imu_err = ctl.lowpass_step(plp[0], acc) - a_enc
     torque_err = ctl.lowpass_step(plp[2], tau_s_prev) - ctl.lowpass_step(
-        plp[3], p[P_JD] * d2 + p[P_BM] * d1 - tau_cmd_prev)
-    p[P_IMU_ERR], p[P_TQ_ERR] = imu_err, torque_err
-    p[P_PEAK_IMU] = max(p[P_PEAK_IMU], abs(imu_err))
-    p[P_PEAK_TQ] = max(p[P_PEAK_TQ], abs(torque_err))
-    n = f[PLAUS_FOR] / dt
-    p[P_OVER_IMU] = p[P_OVER_IMU] + 1 if abs(imu_err) > f[IMU_DISAGREE] else 0.0
-    p[P_OVER_TQ] = p[P_OVER_TQ] + 1 if abs(torque_err) > f[TORQUE_DISAGREE] else 0.0
-    if f[TRIP_CODE] != 0.0:
+        plp[3], p[Plaus.P_JD] * d2 + p[Plaus.P_BM] * d1 - tau_cmd_prev)
+    p[Plaus.P_IMU_ERR], p[Plaus.P_TQ_ERR] = imu_err, torque_err
+    p[Plaus.P_PEAK_IMU] = max(p[Plaus.P_PEAK_IMU], abs(imu_err))
+    p[Plaus.P_PEAK_TQ] = max(p[Plaus.P_PEAK_TQ], abs(torque_err))
+    n = f[Saf.PLAUS_FOR] / dt
+    p[Plaus.P_OVER_IMU] = p[Plaus.P_OVER_IMU] + 1 if abs(imu_err) > f[Saf.IMU_DISAGREE] else 0.0
+    p[Plaus.P_OVER_TQ] = p[Plaus.P_OVER_TQ] + 1 if abs(torque_err) > f[Saf.TORQUE_DISAGREE] else 0.0
+    if f[Saf.TRIP_CODE] != 0.0:
         return
-    if p[P_OVER_IMU] >= n:
-        trip(f, SENSOR_IMPLAUSIBLE, t, imu_err, torque_err, 1.0, a_enc, p[P_OVER_IMU])
-    elif p[P_OVER_TQ] >= n:
-        trip(f, SENSOR_IMPLAUSIBLE, t, imu_err, torque_err, 2.0, a_enc, p[P_OVER_TQ])
+    if p[Plaus.P_OVER_IMU] >= n:
+        trip(f, SENSOR_IMPLAUSIBLE, t, imu_err, torque_err, 1.0, a_enc, p[Plaus.P_OVER_IMU])
+    elif p[Plaus.P_OVER_TQ] >= n:
+        trip(f, SENSOR_IMPLAUSIBLE, t, imu_err, torque_err, 2.0, a_enc, p[Plaus.P_OVER_TQ])
 
 
 @njit(inline=True)
@@ -180,8 +230,8 @@ def freshness(L, age_tau, age_imu):
 def sensor_stale(f, t, coupled, age_tau, age_imu):
     """SENSOR_STALE: a sensor the trial needs has sent nothing new for too long (values: both
     ages in ms, which one, its age in s)."""
-    tq_old = coupled and age_tau > f[TORQUE_MAX_AGE]
-    if (tq_old or age_imu > f[IMU_MAX_AGE]) and f[TRIP_CODE] == 0.0:
+    tq_old = coupled and age_tau > f[Saf.TORQUE_MAX_AGE]
+    if (tq_old or age_imu > f[Saf.IMU_MAX_AGE]) and f[Saf.TRIP_CODE] == 0.0:
         which, age = (1.0, age_tau) if tq_old else (2.0, age_imu)
         trip(f, SENSOR_STALE, t, age_tau * 1e3, age_imu * 1e3, which, age, 0.0)
 
@@ -234,7 +284,7 @@ def control_tick(L, sw, swk, ex, c, adm, lp, f, ebuf, p, plp, ts, tbuf, sensed, 
                                                               tau_ic)
     row[7], row[8], row[9] = L[Trial.I_c], Om, ts[Task.x_ref]
     row[10], row[11] = ts[Task.x_h], ts[Task.e_x]
-    row[12], row[13], row[14] = adm[Adm.theta], f[FLAGS], dt
+    row[12], row[13], row[14] = adm[Adm.theta], f[Saf.FLAGS], dt
     return tau
 
 
@@ -262,7 +312,7 @@ def run(until, stop_every, L, sw, swk, ex, c, adm, lp, m, r, s, vis, g_buf, g_i,
     while L[Trial.k] < until:
         tick(L, sw, swk, ex, c, adm, lp, m, r, s, vis, g_buf, g_i, gs_buf, gs_i, f, ebuf, p, plp,
              ts, tbuf, sensed, ages, out[int(L[Trial.k])])
-        if f[TRIP_CODE] != 0.0:
+        if f[Saf.TRIP_CODE] != 0.0:
             break
         if stop_every > 0 and s[Subj.difficulty] != 0.0 and int(L[Trial.k]) % stop_every == 0:
             break
