@@ -110,22 +110,22 @@ def first_trial(lim: dict) -> float:
 
 
 def startup_and_plain(seconds: float, lim: dict) -> None:
-    """Issue 16: the worker's start to its first trial, and compiled against plain."""
+    """Issue 16: the worker's start to its first trial, and two real-time trials (one source:
+    the controller is compiled on every path, so the runs measure the VM's spread)."""
     for n in (1, 2):
         s = first_trial(lim)
         print(f"worker start -> first real-time sample, worker {n}: {s:.2f} s (target <= 2 s; "
               f"the first also starts the forkserver)")
     spec = TrialSpec(seconds, True, True, ((0.0, -0.12),), 2.2, 1.0)
-    # twice each, alternating: this VM's noise (a stolen vCPU) moves p99 by 100 us run to run
-    for compiled in (False, True, True, False):
+    # twice: this VM's noise (a stolen vCPU) moves p99 by 100 us run to run
+    for run in (1, 2):
         c = DeviceClient(WorkerConfig(DriveModel().model_dump(), ControllerParams().model_dump(),
-                                      lim, 1, "realtime", compiled=compiled))
+                                      lim, 1, "realtime"))
         try:
             data, _ = c.run_trial(spec)
         finally:
             c.close()
-        describe(f"worker, {'compiled' if compiled else 'plain'} controller",
-                 data[1:, CH["period"]])
+        describe(f"worker, real time, run {run}", data[1:, CH["period"]])
 
 
 SENSOR_RIGS = ("can-sim", "can-sim-dbc-imu", "can-sim-drive-analog",
