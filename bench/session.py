@@ -1,5 +1,5 @@
 """The paper's protocol for one simulated subject, headless, simulated time: the compiled loop
-beside the plain reference loop (today's before issue 16), same run.
+beside the real rig's Python tick (the same compiled steps called once per tick), same run.
 
 Target (issue 16): <= 1.5 s wall, HDF5 writing included. Prints the wall time split into the
 worker's start (the first one also starts the forkserver), the trials and the writing, and the
@@ -51,7 +51,7 @@ def one_session(out: str, compiled: bool) -> dict:
 if __name__ == "__main__":
     with tempfile.TemporaryDirectory() as out:
         for name, compiled in (("compiled", True), ("compiled, second session", True),
-                               ("plain reference loop", False)):
+                               ("the real rig's Python tick", False)):
             s = one_session(out, compiled)
             run = s["wall"] - s["start"] - s["write"]
             print(f"paper protocol, 1 simulated subject, {name}: {s['trials']} trials, "

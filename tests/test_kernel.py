@@ -1,4 +1,4 @@
-"""The compiled tick (exotrial.kernel) equals the plain reference classes, sample for sample.
+"""One source, compiled and interpreted; the real rig's Python tick and the compiled loop agree.
 
 Equality here is exact (``==`` on every float), not a tolerance: the compiled code is the same
 arithmetic in the same order, so any difference is a bug in one of the two.
