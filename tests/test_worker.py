@@ -465,3 +465,19 @@ def test_every_worker_event_is_one_dataclass_and_a_misspelt_field_is_an_error():
         m.Fault(reasons="operator stop", code=8)  # type: ignore[call-arg]
     with pytest.raises(TypeError, match="code"):
         m.Fault(reason="operator stop")  # type: ignore[call-arg]
+
+
+def test_a_command_with_the_wrong_argument_or_an_unknown_command_is_refused_by_the_client():
+    """Each command's argument type is declared once (messages.ARGUMENT): the client refuses
+    another before anything crosses the pipe."""
+    from exotrial.device.client import DeviceClient
+    from exotrial.device.messages import ARGUMENT, Command
+
+    assert set(ARGUMENT) == set(Command)
+    client = DeviceClient.__new__(DeviceClient)  # no worker: the check comes first
+    with pytest.raises(TypeError, match="set_ic"):
+        client.send(Command.SET_IC, "-0.1")
+    with pytest.raises(TypeError, match="start_trial"):
+        client.send(Command.START_TRIAL)
+    with pytest.raises(ValueError, match="sett_ic"):
+        client.send("sett_ic", -0.1)  # type: ignore[arg-type]

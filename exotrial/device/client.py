@@ -19,7 +19,7 @@ from dataclasses import asdict, replace
 
 import numpy as np
 
-from .messages import Command, Event
+from .messages import ARGUMENT, Command, Event
 from .ring import SampleRing
 from .start import start_early, worker_context
 from .trial import CHANNELS, TrialSpec
@@ -86,6 +86,10 @@ class DeviceClient:
             time.sleep(0.1)
 
     def send(self, cmd: Command, arg=None) -> None:
+        """One command and its argument (``messages.ARGUMENT`` says which type each takes)."""
+        cmd = Command(cmd)  # an unknown command is a ValueError here, not silence there
+        if not isinstance(arg, ARGUMENT[cmd]):
+            raise TypeError(f"command {cmd!s} takes {ARGUMENT[cmd]}, not {arg!r}")
         with self._lock:
             try:
                 self.conn.send((cmd, arg))

@@ -3,7 +3,8 @@
 A message is ``(name, payload)``: a :class:`Command` and one argument from the session side
 (:class:`~.client.DeviceClient`), an :class:`Event` and a dict from the worker
 (:mod:`.worker`). The names are ``StrEnum`` members, so they compare equal to their strings and
-the session log keeps its words. The worker sends each event as its dataclass below (one per
+the session log keeps its words. Each command's argument type is declared in :data:`ARGUMENT`
+(the client refuses another). The worker sends each event as its dataclass below (one per
 :class:`Event`, its fields the payload's keys; a record a backend or a probe makes, whose keys
 are its own, travels in ``extra`` and is merged in flat), so a misspelt or missing field is an
 error where it is sent, and a type checker holds every ``send`` to these declarations (``mypy``
@@ -31,6 +32,15 @@ class Command(StrEnum):
     HOST_LOSS = "host_loss"  # None: commissioning, the drive's reaction to a lost host
     HOST_PROBE = "host_probe"  # float, s: commissioning, the platform's 1 kHz timing
     SHUTDOWN = "shutdown"  # None: the drive disabled, the bus closed, the process ends
+
+
+#: each command's one argument, by type (None: it takes none); the client refuses another
+ARGUMENT: dict[Command, type | tuple[type, ...]] = {
+    Command.HEARTBEAT: type(None), Command.START_TRIAL: dict, Command.CALIBRATING: bool,
+    Command.RESET: type(None), Command.OPERATOR_STOP: type(None),
+    Command.SET_IC: (float, int), Command.ABORT: type(None), Command.DIFFICULTY: type(None),
+    Command.HOST_LOSS: type(None), Command.HOST_PROBE: (float, int),
+    Command.SHUTDOWN: type(None)}
 
 
 class Event(StrEnum):
