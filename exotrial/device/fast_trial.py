@@ -56,11 +56,6 @@ class FastTrial:
         """The simulated subject's report of difficulty reversing the leg."""
         return self.rig.subject.s[Subj.difficulty] != 0.0
 
-    def status(self) -> dict:
-        """The trial's time, I_c and safety flags now (the worker's status message)."""
-        loop = self.loop
-        return {"t": loop.t, "I_c": loop.I_c, "flags": loop.safety.flags}
-
     def run(self, until: int, stop_every: int = 0) -> np.ndarray:
         """Tick up to tick ``until`` (exclusive) or a trip; the sample rows made. With
         ``stop_every``, stop at the first multiple of it once the subject reported difficulty

@@ -61,7 +61,7 @@ class TrialLoop:
         self.switched_at = np.full(len(switches), -1, dtype=np.int64)
         self._noted = 0  # switches written to events
         self.excitation = np.array(spec.excitation or (), dtype=float)
-        self._state = array(Trial, dt=dt, n=self.n, coupled=spec.coupled,
+        self._state = array(Trial, dt=dt, coupled=spec.coupled,
                        excited=spec.excitation is not None, tau_offset=spec.tau_offset,
                        imu_bias=spec.imu_bias, I_c=spec.ic_profile[0][1])
         self.events: list[tuple[int, str, float]] = []  # (sample index, what, value)

@@ -427,7 +427,7 @@ class Worker:
                 now = time.perf_counter()
                 if now - last_status > STATUS_EVERY_S:
                     last_status = now
-                    self.send(msg_.Status(**fast.status()))
+                    self.send(msg_.Status(t=loop.t, I_c=loop.I_c, flags=loop.safety.flags))
             if fast.k < loop.n:  # stopped early: one more tick commands (and records) zero
                 loop.safety.hold_zero = True  # the same state the compiled run reads
                 self.ring.put_many(fast.run(fast.k + 1))

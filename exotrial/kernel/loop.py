@@ -110,7 +110,6 @@ class Trial(Layout):
     UNCOUPLED angle, the sensors' freshness and how many I_c switches are done."""
 
     dt = auto()
-    n = auto()
     coupled = auto()
     excited = auto()  # commissioning: the torque is the excitation's, open loop
     tau_offset = auto()
