@@ -105,7 +105,7 @@ def test_a_designs_study_statistics_are_exotrial_analyzes(short, tmp_path):
 
 def _design(out: Path, short: Path, *extra: str) -> int:
     return design(["--protocol", str(short), "--subjects", "2,3", "--studies", "1",
-                   "--out", str(out), *extra])
+                   "--no-paper-interval", "--out", str(out), *extra])
 
 
 def test_one_and_two_workers_give_the_same_table_and_a_design_resumes(short, tmp_path, capsys):
@@ -114,16 +114,16 @@ def test_one_and_two_workers_give_the_same_table_and_a_design_resumes(short, tmp
     one, two = (pd.read_csv(tmp_path / w / "design.csv") for w in ("w1", "w2"))
     assert one.equals(two) and len(one) == 8 and set(one["studies"]) == {1}
     out = capsys.readouterr()
-    assert "caveat: The simulated population is calibrated against the paper's six" in out.out
+    assert "caveat: How much people differ decides how many are needed" in out.out
     assert "local cluster of 2 worker processes" in out.err
     doc = json.loads((tmp_path / "w2" / "design.json").read_text())
-    assert doc["plan"]["sessions"] == 5 and doc["caveat"].startswith("The simulated")
+    assert doc["plan"]["sessions"] == 5 and doc["caveat"].startswith("How much people")
     html = (tmp_path / "w2" / "design.html").read_text()
-    assert html.index("Caveat") < html.index("power_curve.png")  # the caveat above the curve
+    assert html.index("How sure") < html.index("power_curve.png")  # the caveat above the curve
     assert (tmp_path / "w2" / "power_curve.png").stat().st_size > 10_000
     # more studies into the same folder: the first round is kept, only the second simulated
     assert design(["--protocol", str(short), "--subjects", "2,3", "--studies", "2",
-                   "--out", str(tmp_path / "w2"), "--workers", "2"]) == 0
+                   "--no-paper-interval", "--out", str(tmp_path / "w2"), "--workers", "2"]) == 0
     assert json.loads((tmp_path / "w2" / "design.json").read_text())["run"][
         "fresh_sessions"] == 5
     table = pd.read_csv(tmp_path / "w2" / "design.csv")
@@ -183,26 +183,71 @@ def _design_on_cluster(tmp_path: Path, env: dict, short: Path, cluster_tls: tupl
     try:
         _wait_for_worker(address, sec)
         code = design(["--protocol", str(short), "--subjects", "2", "--studies", "1",
-                       "--scheduler", address, *client_tls, "--out", str(tmp_path / "o")])
+                       "--no-paper-interval", "--scheduler", address, *client_tls,
+                       "--out", str(tmp_path / "o")])
     finally:
         _stop(procs)
     return code, address
 
 
-NOT_DAEMONIC = {"DASK_DISTRIBUTED__WORKER__DAEMON": "False"}
-
-
-def test_a_design_on_a_real_scheduler_and_worker_over_tcp(short, tmp_path, capsys):
-    code, address = _design_on_cluster(tmp_path, os.environ | NOT_DAEMONIC, short)
+def test_a_design_on_a_stock_scheduler_and_nanny_worker_over_tcp(short, tmp_path, capsys):
+    """`dask scheduler` and `dask worker` as a lab starts them: the worker under its nanny, a
+    daemonic process (sessions run in the task's own process, starting none)."""
+    env = {k: v for k, v in os.environ.items() if not k.startswith("DASK_")}
+    code, address = _design_on_cluster(tmp_path, env, short)
     assert code == 0
     t = pd.read_csv(tmp_path / "o" / "design.csv")
     assert list(t["subjects"]) == [2] * 4 and (t["studies"] == 1).all()
-    assert f"on {address}" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert f"on {address}" in err and "DAEMON" not in err
 
 
-def test_a_daemonic_worker_is_told_how_to_start(short, tmp_path, capsys):
-    assert _design_on_cluster(tmp_path, dict(os.environ), short)[0] == 3
-    assert "DASK_DISTRIBUTED__WORKER__DAEMON=False" in capsys.readouterr().err
+def test_a_memory_session_is_the_one_exotrial_run_records(tmp_path):
+    """The paper's protocol for one seed: the planner's session, run in this process and
+    measured from memory, gives every trial's measures as exotrial-run's session folder
+    measured by exotrial-analyze's own functions (the device worker process, HDF5 and back)."""
+    from exotrial.analysis.study import measure_session
+    from exotrial.design.session_task import KEPT, simulate_session
+    from exotrial.protocol import resolve
+
+    proto = resolve("protocols", "sprint-inertia-compensation")
+    rig = resolve("rigs", "sim").read_text()
+    effects = parse(DEFAULT)
+    mem = simulate_session(proto.read_text(), rig, 100_003, 1.0, effects)["rows"]
+    from exotrial.cli.run import main as run
+
+    assert run(["--protocol", str(proto), "--seed", "100003", "--subject", "sim100003",
+                "--out", str(tmp_path)]) == 0
+    folder = next(tmp_path.rglob("session.json")).parent
+    keep = (*KEPT, "t_c")
+    disk = [{k: r[k] for k in keep} for r in measure_session(folder).rows]
+    assert len(mem) == len(disk) >= 26  # the calibration ends where the subject says
+    for a, b in zip(mem, disk, strict=True):
+        assert a.keys() == b.keys()
+        for k in keep:
+            assert a[k] == b[k] or (a[k] != a[k] and b[k] != b[k]), (k, a, b)
+
+
+def test_a_resumed_design_simulates_only_the_sessions_that_had_not_finished(short, tmp_path):
+    """A study cut off after two of its three sessions: the rerun simulates one session, and
+    the table is the uninterrupted run's."""
+    from exotrial.cli.design import build_parser, make_plan
+    from exotrial.design.engine import Store
+
+    out = tmp_path / "o"
+    argv = ["--protocol", str(short), "--subjects", "3", "--studies", "1", "--workers", "1",
+            "--no-paper-interval", "--out", str(out)]
+    assert design(argv) == 0
+    whole = pd.read_csv(out / "design.csv")
+    store = Store(out, make_plan(build_parser().parse_args(argv)))
+    (study,) = list((out / "studies").glob("*.json"))
+    for session in json.loads(study.read_text())["sessions"][:2]:
+        store.save_session(session)
+    study.unlink()  # as if Ctrl-C came before the third session finished
+    assert design(argv) == 0
+    assert json.loads((out / "design.json").read_text())["run"]["fresh_sessions"] == 1
+    assert pd.read_csv(out / "design.csv").equals(whole)
+    assert not list((out / "sessions").iterdir())  # the study is kept whole: its sessions go
 
 
 def _certificates(d: Path) -> dict:
@@ -229,7 +274,7 @@ def test_a_design_on_a_tls_cluster_with_certificates(short, tmp_path):
 
     c = _certificates(tmp_path)
     certs = ("--tls-ca-file", c["ca"], "--tls-cert", c["cert"], "--tls-key", c["key"])
-    code, address = _design_on_cluster(tmp_path, os.environ | NOT_DAEMONIC, short,
+    code, address = _design_on_cluster(tmp_path, dict(os.environ), short,
                                        (*certs, "--protocol", "tls"), certs,
                                        security(c["ca"], c["cert"], c["key"]))
     assert code == 0 and address.startswith("tls://")
@@ -243,7 +288,8 @@ def test_ctrl_c_keeps_the_finished_studies_and_the_same_command_goes_on(short, t
 
     out = tmp_path / "o"
     cmd = [sys.executable, "-m", "exotrial.cli.design", "--protocol", str(short),
-           "--subjects", "2", "--studies", "4", "--workers", "1", "--out", str(out)]
+           "--subjects", "2", "--studies", "4", "--workers", "1", "--no-paper-interval",
+           "--out", str(out)]
     def own_group():  # as in a terminal: its own process group, SIGINT not ignored (a
         os.setpgrp()  # background job's children inherit it ignored)
         signal.signal(signal.SIGINT, signal.SIG_DFL)
@@ -258,12 +304,14 @@ def test_ctrl_c_keeps_the_finished_studies_and_the_same_command_goes_on(short, t
     assert p.returncode == 130, err
     lines = [x for x in err.splitlines() if "sessions, " not in x]  # progress lines aside
     assert "Traceback" not in err and len(lines) == 2, err  # what ran, then one line
-    assert "the finished studies are kept" in lines[-1]
+    assert "what finished is kept under" in lines[-1] and str(out / "studies") in lines[-1]
     kept = len(list((out / "studies").glob("*.json")))
+    sessions = len(list((out / "sessions").glob("*.json")))
     assert 1 <= kept < 4
+    assert (str(out / "sessions") in lines[-1]) == (sessions > 0)
     assert design(cmd[3:]) == 0
     doc = json.loads((out / "design.json").read_text())
-    assert doc["run"]["fresh_sessions"] == 2 * (4 - kept)
+    assert doc["run"]["fresh_sessions"] == 2 * (4 - kept) - sessions
     assert (pd.read_csv(out / "design.csv")["studies"] == 4).all()
 
 
@@ -293,19 +341,6 @@ def test_a_lost_worker_costs_nothing_but_time(short, tmp_path):
         calm = engine.run(plan, tmp_path / "calm", client, lambda _: None)
     assert killed
     assert power.power_table(plan, lost).equals(power.power_table(plan, calm))
-
-
-def test_a_dead_workers_scratch_folder_is_swept_and_a_live_ones_kept(tmp_path):
-    from exotrial.design.session_task import PREFIX, sweep
-
-    dead = subprocess.Popen([sys.executable, "-c", "pass"])
-    dead.wait()
-    (tmp_path / f"{PREFIX}{dead.pid}-abc" / "sessions").mkdir(parents=True)
-    (tmp_path / f"{PREFIX}{os.getpid()}-def").mkdir()
-    (tmp_path / f"{PREFIX}old").mkdir()  # not ours to judge: no pid in its name
-    assert sweep(str(tmp_path)) == [f"{PREFIX}{dead.pid}-abc"]
-    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(
-        [f"{PREFIX}{os.getpid()}-def", f"{PREFIX}old"])
 
 
 def test_two_local_clusters_at_once_with_port_8787_taken():
@@ -380,3 +415,62 @@ def test_a_scheduler_address_where_something_else_answers_is_one_line(tmp_path, 
     assert {"http": "said nothing", "garbage": "bytes no Dask scheduler sends",
             "silent-close": "closed the connection"}[peer] in line[0]
     assert not (tmp_path / "o" / "studies").exists()
+
+
+def test_the_plan_comes_with_the_papers_interval_and_says_how_sure_it_is(short, tmp_path,
+                                                                         capsys):
+    """By default the design runs the calibrated population and the two spreads that bound
+    the paper's 90 % interval of σ (χ², 5 degrees of freedom); the recommendation is a
+    sentence with its range and interval, and too few studies are a warning with the number
+    that would do."""
+    from exotrial.design.interval import paper_sd_interval, spread_bounds, studies_for
+
+    lo, hi = paper_sd_interval("U,B")
+    assert lo == pytest.approx(34.9, abs=0.1) and hi == pytest.approx(108.5, abs=0.1)
+    assert paper_sd_interval("U,A") == pytest.approx((25.2, 78.3), abs=0.1)
+    assert studies_for(0.8) == 77 and studies_for(0.5) > studies_for(0.9)
+    out = tmp_path / "o"
+    assert design(["--protocol", str(short), "--subjects", "2,3", "--studies", "2",
+                   "--effects", "t_c:U,B", "--out", str(out)]) == 0
+    table = pd.read_csv(out / "design.csv")
+    assert sorted(set(table["spread"])) == sorted({1.0, *spread_bounds()})
+    assert (out / f"spread-{spread_bounds()[1]:g}" / "studies").is_dir()
+    doc = json.loads((out / "design.json").read_text())
+    assert doc["paper_sd_interval_UB"]["low"] == pytest.approx(lo)
+    printed = capsys.readouterr().out
+    for line in doc["recommendations"] + doc["warnings"]:
+        assert line in printed
+    if doc["subjects_for_target"]["t_c U→B (%)"]:  # 2 studies: the interval is wide
+        assert "plan for" in doc["recommendations"][0]
+        assert "95 % interval" in doc["recommendations"][0]
+        assert doc["warnings"] and "--studies" in doc["warnings"][0]
+    html = (out / "design.html").read_text()
+    for words in ("time to zero position error", "UNCOUPLED", "one-sample t-test",
+                  "between-subject s.d. of R (pp)", "90% interval is 35 to 108 pp"):
+        assert words in html, words
+
+
+def test_the_typical_draw_check_reduces_studies_to_the_papers_numbers(tmp_path, capsys):
+    """python -m exotrial.design.typical: each simulated 6-subject study reduced to the
+    numbers the paper reports of its six (§3), and each number's 5th-95th percentiles over
+    the studies against the paper's value (the full check: 200 studies, docs/simulation.md)."""
+    from exotrial.design import typical
+
+    assert typical.PAPER["R_UB_sd"] == pytest.approx(51.93, abs=0.01)
+    assert typical.PAPER["R_UA_sd"] == pytest.approx(37.48, abs=0.01)
+    out = tmp_path / "typical.json"
+    code = typical.main(["--studies", "2", "--seed", "2_000_001", "--workers", "2",
+                         "--out", str(out)])
+    doc = json.loads(out.read_text())
+    assert len(doc["studies"]) == 2 and len(doc["verdict"]) == len(typical.PAPER)
+    for s in doc["studies"]:
+        assert -0.2 < s["I_c_mean"] < -0.1 and s["I_c_sd"] > 0
+        assert 0 <= s["p_condition"] <= 1 and 0.5 < s["catch_11_10"] < 1.5
+        assert 0.0 <= s["caught_min"] <= 1.0
+    for r in doc["verdict"]:
+        assert r["p5"] <= r["p50"] <= r["p95"] and r["studies"] == 2
+        assert r["inside"] == (r["p5"] <= r["paper"] <= r["p95"])
+    printed = capsys.readouterr().out
+    assert "s.d. of R U→B, pp" in printed and code == (
+        0 if all(r["inside"] for r in doc["verdict"])
+        and min(s["caught_min"] for s in doc["studies"]) >= typical.CAUGHT_MIN else 1)

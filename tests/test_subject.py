@@ -40,7 +40,9 @@ def test_no_cocontraction_or_difficulty_in_baseline():
 
 
 def test_negative_damping_makes_the_subject_stiffen_and_relax_as_it_relearns():
-    rig = SimRig(PlantTruth(), population.draw(2), 1e-3, 2)
+    # a person who restores 90 % of the damping it feels lost (the population's range is
+    # wider: issue 41), so that the rise is seen second by second
+    rig = SimRig(PlantTruth(), replace(population.draw(2), cc_share=0.9), 1e-3, 2)
     # 15 s at a strong compensation, then I_c removed without the subject being told
     levels = _free_swing(rig, ((0.0, -0.18), (15.0, 0.0)), 25.0)
     at_switch, five_later = levels[14], levels[19]
@@ -85,7 +87,8 @@ def _sprint(rig: SimRig, coupled: bool, I_c: float, Omega_ref: float) -> np.ndar
 
 
 def test_the_sprint_is_all_out_until_the_cursors_are_about_to_meet():
-    p = replace(population.draw(3), tau_c=0.6)
+    # a person whose push follows neither the load nor the help it feels: all out is a_max
+    p = replace(population.draw(3), tau_c=0.6, load_gain=0.0, slack=0.0)
     rig = SimRig(PlantTruth(), p, 1e-3, 3)
     sub = rig.subject
     rig.start_trial(False, True)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import json
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -12,7 +13,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from ..storage import StorageError, find_sessions, read_session
+from ..storage import RecordedTrial, StorageError, find_sessions, read_session
 from ..taskmath import cursors, omega_h
 from .hilbert import swing_mode
 from .measures import COLUMNS, Trial, measure
@@ -86,7 +87,7 @@ def measure_session(folder: Path, on_row=None,
             if on_row:
                 on_row(None)
             continue
-        tr = Trial(subject, sid, st.trial.attrs, st.trial.arrays, st.trial.path)
+        tr = _trial(subject, sid, st.trial)
         row = measure(tr, needs)
         part.rows.append(row)
         if needs is None:  # the figures' time histories and example
@@ -97,6 +98,17 @@ def measure_session(folder: Path, on_row=None,
         if on_row:
             on_row(row)
     return part
+
+
+def measure_recorded(subject: str, session: str, trials: Iterable[RecordedTrial],
+                     needs: frozenset[str] | None = None) -> list[dict]:
+    """The rows of trials already read (a session kept in memory, storage/memory.py), as
+    :func:`measure_session` measures a folder's."""
+    return [measure(_trial(subject, session, rec), needs) for rec in trials]
+
+
+def _trial(subject: str, session: str, rec: RecordedTrial) -> Trial:
+    return Trial(subject, session, rec.attrs, rec.arrays, rec.path)
 
 
 def analyse(paths: list[str | Path], progress=None, jobs: int = 1) -> Study:

@@ -42,6 +42,10 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--spread-scale", type=float, default=1.0, metavar="K",
                     help="widen the population's personal factors K times (default 1: as "
                     "calibrated against the paper)")
+    ap.add_argument("--no-paper-interval", dest="paper_interval", action="store_false",
+                    help="simulate the calibrated population only (default: also the two "
+                    "spreads that bound the 90 %% interval of the paper's between-subject "
+                    "s.d., so the recommended n comes with its range; 3x the sessions)")
     ap.add_argument("--out", required=True, help="output folder; an interrupted design "
                     "resumes from the studies kept there")
     ap.add_argument("--workers", type=int, default=0,
@@ -122,6 +126,8 @@ def main(argv: list[str] | None = None) -> int:
     except (ValueError, ProtocolError) as e:
         print(f"exotrial-design: {e}", file=sys.stderr)
         return EXIT_USAGE if not isinstance(e, ProtocolError) else EXIT_INVALID
+    import pandas as pd
+
     from ..design import engine, power, report
 
     try:
@@ -136,23 +142,29 @@ def main(argv: list[str] | None = None) -> int:
               "(tls:// otherwise)", file=sys.stderr)
     out = Path(args.out)
     workers = args.workers or os.cpu_count() or 1
-    bar = SessionProgress(plan.sessions)
+    populations = _populations(plan, out, args.paper_interval)
+    total = sum(p.sessions for p, _ in populations)
+    bar = SessionProgress(total)
     t0 = time.perf_counter()
     try:
         with engine.cluster(args.scheduler, workers, sec) as client:
             info = engine.check_workers(client, plan.software["commit"])
             where = args.scheduler or f"a local cluster of {len(info)} worker processes"
-            print(f"exotrial-design: {plan.sessions} sessions ({plan.studies} studies x "
-                  f"{'+'.join(map(str, plan.subjects))} subjects) on {where}",
-                  file=sys.stderr)
-            studies = engine.run(plan, out, client, bar)
+            spreads = ", ".join(f"{p.spread:g}" for p, _ in populations)
+            print(f"exotrial-design: {total} sessions ({plan.studies} studies x "
+                  f"{'+'.join(map(str, plan.subjects))} subjects, spread scale {spreads}) "
+                  f"on {where}", file=sys.stderr)
+            tables = [power.power_table(p, engine.run(p, folder, client, bar))
+                      for p, folder in populations]
     except KeyboardInterrupt:
         bar.close()
-        kept = out / "studies"
+        kept = [str(d) for _, folder in populations for d in (folder / "studies",
+                                                              folder / "sessions")
+                if d.is_dir() and any(d.iterdir())]
         print("exotrial-design: interrupted: " + (
-            f"the finished studies are kept under {kept}; run the same command again to go on"
-            if kept.is_dir() and any(kept.iterdir()) else "no study had finished, nothing was "
-            "kept"), file=sys.stderr)
+            f"what finished is kept under {' and '.join(kept)}; run the same command again "
+            "to go on" if kept else "no session had finished, nothing was kept"),
+              file=sys.stderr)
         return EXIT_INTERRUPTED
     except engine.DesignError as e:
         bar.close()
@@ -160,7 +172,7 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_UNFINISHED
     bar.close()
     wall = time.perf_counter() - t0
-    table = power.power_table(plan, studies)
+    table = pd.concat(tables, ignore_index=True)
     doc = report.write(plan, table, out, {"wall_s": wall, "workers": len(info),
                                           "fresh_sessions": bar.fresh})
     print(summary(table, doc))
@@ -169,16 +181,27 @@ def main(argv: list[str] | None = None) -> int:
     return EXIT_OK
 
 
+def _populations(plan, out: Path, paper_interval: bool) -> list:
+    """The plan at its own spread (its results in ``out``) and, asked for and at the
+    calibrated spread, at the two spreads bounding the paper's interval (``out/spread-K``)."""
+    from dataclasses import replace
+
+    from ..design.interval import spread_bounds
+
+    if not paper_interval or plan.spread != 1.0:
+        return [(plan, out)]
+    return [(plan, out)] + [(replace(plan, spread=k), out / f"spread-{k:g}")
+                            for k in spread_bounds()]
+
+
 def summary(table, doc: dict) -> str:
-    lines = [f"caveat: {doc['caveat']}", f"{'effect':<24} {'subjects':>8} {'studies':>7} "
-             f"{'power':>6} {'95 % interval':>14} {'mean':>7} {'sd':>6}"]
+    lines = [f"caveat: {doc['caveat']}", f"{'effect':<24} {'spread':>6} {'subjects':>8} "
+             f"{'studies':>7} {'power':>6} {'95 % interval':>14} {'mean':>7} {'sd':>6}"]
     for r in table.itertuples(index=False):
         ci = f"[{r.power_ci_low:.2f}, {r.power_ci_high:.2f}]"
-        lines.append(f"{r.effect:<24} {r.subjects:>8} {r.studies:>7} {r.power:>6.2f} "
-                     f"{ci:>14} {r.effect_mean:>7.1f} {r.effect_sd:>6.1f}")
-    for name, n in doc["subjects_for_target"].items():
-        lines.append(f"{name}: 80 % power " + (f"from {n} subjects" if n else
-                                                 "not reached by the counts simulated"))
+        lines.append(f"{r.effect:<24} {r.spread:>6g} {r.subjects:>8} {r.studies:>7} "
+                     f"{r.power:>6.2f} {ci:>14} {r.effect_mean:>7.1f} {r.effect_sd:>6.1f}")
+    lines += doc["recommendations"] + doc["warnings"]
     return "\n".join(lines)
 
 

@@ -106,15 +106,16 @@ def cluster(scheduler: str | None, workers: int, sec=None) -> Iterator:
         finally:
             client.close()
         return
-    # a session starts its device worker process: the workers must not be daemonic
-    # ... and Ctrl-C is the client's to handle, not each cluster process's
+    # Ctrl-C is the client's to handle, not each cluster process's
     quiet = ["exotrial.design.quiet_workers"]
-    with dask.config.set({"distributed.worker.daemon": False,
-                          "distributed.worker.preload": quiet}), \
+    with dask.config.set({"distributed.worker.preload": quiet}), \
             LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                          host="127.0.0.1", dashboard_address=LOOPBACK_ANY_PORT,
                          scheduler_kwargs={"dashboard": False},
-                         silence_logs=40) as local, Client(local) as client:
+                         # CRITICAL: a worker's heartbeat racing the cluster's close on a
+                         # loaded machine logs an ERROR with a traceback; a task's own
+                         # failure reaches the client through its future, never the log
+                         silence_logs=50) as local, Client(local) as client:
         yield client
 
 
@@ -140,13 +141,38 @@ def _worker_software() -> dict:
 
 
 class Store:
-    """``OUT/studies/<key>.json``, one per finished study, written atomically."""
+    """``OUT/studies/<key>.json``, one per finished study, and ``OUT/sessions/<seed>.json``,
+    one per finished session of a study not yet finished, each written atomically: a resumed
+    design simulates neither again."""
 
     def __init__(self, out: Path, plan: DesignPlan):
         self.dir = Path(out) / "studies"
         self.dir.mkdir(parents=True, exist_ok=True)
+        self.sessions = Path(out) / "sessions"
         self.plan = plan
         self.fingerprint = plan.simulation_fingerprint()
+
+    def load_session(self, seed: int) -> dict | None:
+        """A finished session of this design (None: not finished, or cut off mid-write)."""
+        f = self.sessions / f"{seed}.json"
+        try:
+            rec = json.loads(f.read_text())
+        except (OSError, ValueError):
+            return None
+        if rec.get("fingerprint") != self.fingerprint:
+            raise DesignError(f"{f}: a session of another design (protocol, rig, spread or "
+                              "software differ): give a new --out, or remove that folder")
+        return rec["session"]
+
+    def save_session(self, session: dict) -> None:
+        self.sessions.mkdir(exist_ok=True)
+        _write_atomic(self.sessions / f"{session['seed']}.json",
+                      {"fingerprint": self.fingerprint, "session": session})
+
+    def forget_sessions(self, seeds: tuple[int, ...]) -> None:
+        """A study is kept whole: its sessions' own files go."""
+        for seed in seeds:
+            (self.sessions / f"{seed}.json").unlink(missing_ok=True)
 
     def load(self, sp: StudyPlan) -> dict | None:
         f = self.dir / f"{sp.key}.json"
@@ -165,10 +191,29 @@ class Store:
 
     def save(self, rec: dict) -> None:
         rec = rec | {"fingerprint": self.fingerprint, "alpha": self.plan.alpha}
-        f = self.dir / f"{rec['key']}.json"
-        tmp = f.with_suffix(".part")
-        tmp.write_text(json.dumps(json_safe(rec)))
-        tmp.replace(f)
+        _write_atomic(self.dir / f"{rec['key']}.json", rec)
+
+
+def _write_atomic(f: Path, rec: dict) -> None:
+    tmp = f.with_suffix(".part")
+    tmp.write_text(json.dumps(json_safe(rec)))
+    tmp.replace(f)
+
+
+def _sessions(plan: DesignPlan, sp: StudyPlan, client, store: Store,
+              on_session: Callable[[dict], None]) -> list:
+    """A study's sessions: each one kept from an earlier run (its record), else a task."""
+    out: list = []
+    for seed in sp.seeds:
+        kept = store.load_session(seed)
+        if kept is not None:
+            on_session({"resumed": True})
+            out.append(kept)
+        else:
+            out.append(client.submit(simulate_session, plan.protocol_text, plan.rig_text, seed,
+                                     plan.spread, plan.effects,
+                                     key=f"session-{store.fingerprint}-{seed}", pure=False))
+    return out
 
 
 def run(plan: DesignPlan, out: Path, client, on_session: Callable[[dict], None],
@@ -184,28 +229,27 @@ def run(plan: DesignPlan, out: Path, client, on_session: Callable[[dict], None],
         if sp.key in done:
             for _ in sp.seeds:
                 on_session({"resumed": True})
-    todo = [sp for sp in plans if sp.key not in done]
-    tag = store.fingerprint
     kind: dict = {}
     futures = []
-    for sp in todo:
-        sessions = [client.submit(simulate_session, plan.protocol_text, plan.rig_text, seed,
-                                  plan.spread, plan.effects, key=f"session-{tag}-{seed}",
-                                  pure=False) for seed in sp.seeds]
+    for sp in (sp for sp in plans if sp.key not in done):
+        sessions = _sessions(plan, sp, client, store, on_session)
         study = client.submit(reduce_study, sp.key, sp.seeds, plan.effects, *sessions,
-                              key=f"study-{tag}-{sp.key}", pure=False)
-        kind.update({f.key: "session" for f in sessions})
+                              key=f"study-{store.fingerprint}-{sp.key}", pure=False)
+        fresh = [f for f in sessions if not isinstance(f, dict)]
+        kind.update({f.key: "session" for f in fresh})
         kind[study.key] = "study"
-        futures += sessions + [study]
+        futures += fresh + [study]
     try:
         for fut in as_completed(futures):
             if fut.status == "error":
                 raise DesignError(f"{fut.key} failed: {fut.exception()}")
             if kind[fut.key] == "session":
+                store.save_session(fut.result())
                 on_session({"resumed": False})
                 continue
             rec = fut.result()
             store.save(rec)
+            store.forget_sessions(tuple(rec["seeds"]))
             done[rec["key"]] = rec
             if on_study:
                 on_study(rec)

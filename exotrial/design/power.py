@@ -12,7 +12,7 @@ from statsmodels.stats.proportion import proportion_confint
 from .effects import Effect
 from .plan import DesignPlan
 
-COLUMNS = ("effect", "measure", "test", "subjects", "studies", "significant", "power",
+COLUMNS = ("effect", "measure", "test", "spread", "subjects", "studies", "significant", "power",
            "power_ci_low", "power_ci_high", "effect_mean", "effect_sd", "p_median",
            "between_subject_sd", "alpha")
 
@@ -23,7 +23,7 @@ def power_table(plan: DesignPlan, studies: list[dict]) -> pd.DataFrame:
     for e in plan.effects:
         for n in plan.subjects:
             stats = [s["statistics"][e.name] for s in studies if len(s["seeds"]) == n]
-            rows.append(_row(e, n, stats, plan.alpha))
+            rows.append(_row(e, n, stats, plan.alpha) | {"spread": plan.spread})
     return pd.DataFrame(rows, columns=list(COLUMNS))
 
 
@@ -46,7 +46,10 @@ def _row(e: Effect, n: int, stats: list[dict], alpha: float) -> dict:
             "between_subject_sd": float(np.mean(sds)) if sds else math.nan, "alpha": alpha}
 
 
-def subjects_for(table: pd.DataFrame, effect: str, target: float = 0.8) -> int | None:
-    """The smallest subject count whose power reaches ``target`` (None: none does)."""
-    t = table[(table["effect"] == effect) & (table["power"] >= target)]
+def subjects_for(table: pd.DataFrame, effect: str, target: float = 0.8,
+                 spread: float = 1.0) -> int | None:
+    """The smallest subject count whose power reaches ``target`` at ``spread`` (None: none
+    does)."""
+    t = table[(table["effect"] == effect) & (table["power"] >= target)
+              & (table["spread"] == spread)]
     return int(t["subjects"].min()) if len(t) else None

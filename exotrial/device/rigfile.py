@@ -194,9 +194,12 @@ def load_rig(path: str | Path) -> RigFile:
     problem with file:line:column. A ``can.eds`` path is relative to the rig file; it comes
     back absolute, checked to be a readable EDS."""
     path = resolve("rigs", path)
-    text = read_text(path, "rig file")
-    base = path.resolve().parent
-    rig = validate_text(text, str(path), RigFile, model_vocabulary(RigFile),
+    return parse_rig(read_text(path, "rig file"), str(path), path.resolve().parent)
+
+
+def parse_rig(text: str, file: str, base: Path) -> RigFile:
+    """A rig file's text (named ``file`` in its problems), its relative paths from ``base``."""
+    rig = validate_text(text, file, RigFile, model_vocabulary(RigFile),
                         semantic=lambda r: _eds_problems(r, base) or _sensor_problems(r, base))
     return _absolute(rig, base)
 

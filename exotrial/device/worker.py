@@ -487,11 +487,20 @@ class Worker:
         if trip is not None and trip.code != sf.OPERATOR:
             self.latched = trip
         self._calibrating = False
-        self.send(msg_.TrialEnded(
-            n=loop.k, done=loop.done, stop_reason=stop_reason, difficulty=difficulty,
-            t_end=loop.t, fault=str(trip) if trip else "", fault_code=trip.code if trip else 0,
-            events=loop.events, fresh=dict(loop.fresh), sensors=self.rig.sensor_summary(),
-            extra=timing.stats(periods, self.params.dt)))
+        self.send(trial_ended(loop, self.rig, timing.stats(periods, self.params.dt),
+                              stop_reason, difficulty))
+
+
+def trial_ended(loop: TrialLoop, rig: RigBackend, timing: dict, stop_reason: str,
+                difficulty: bool) -> msg_.TrialEnded:
+    """How a trial ended, as the session side reads it (the worker's and the in-process
+    device's one message): its ticks, why it stopped, its trip, events and timing."""
+    trip = loop.safety.tripped
+    return msg_.TrialEnded(
+        n=loop.k, done=loop.done, stop_reason=stop_reason, difficulty=difficulty,
+        t_end=loop.t, fault=str(trip) if trip else "", fault_code=trip.code if trip else 0,
+        events=loop.events, fresh=dict(loop.fresh), sensors=rig.sensor_summary(),
+        extra=timing)
 
 
 def _heartbeat_settings(can: CanSettings, watchdog: dict) -> dict:

@@ -94,15 +94,7 @@ class JsonLines(logging.Handler):
                   f"({sys.exc_info()[1]}); the session goes on", file=sys.stderr)
 
     def emit(self, record: logging.LogRecord) -> None:
-        entry = {"time": _dt.datetime.fromtimestamp(record.created).astimezone().isoformat(
-                     timespec="milliseconds"),
-                 "mono_s": round(getattr(record, "mono_s", time.monotonic()), 6),
-                 "level": record.levelname, "event": getattr(record, "event", "log"),
-                 "trial": getattr(record, "trial", None), "plan": getattr(record, "plan", ""),
-                 "operator": getattr(record, "operator", ""),
-                 "source": getattr(record, "source", ""), "message": record.getMessage(),
-                 "data": getattr(record, "data", {})}
-        line = (json.dumps(entry, default=_plain, ensure_ascii=False) + "\n").encode()
+        line = (json.dumps(entry(record), default=_plain, ensure_ascii=False) + "\n").encode()
         try:
             fd = os.open(self.path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
             try:
@@ -112,6 +104,29 @@ class JsonLines(logging.Handler):
                 os.close(fd)
         except OSError:  # a full disk must not stop the session: this record is lost
             self.handleError(record)
+
+
+def entry(record: logging.LogRecord) -> dict:
+    """A record as the log keeps it (the file's line, a memory log's item)."""
+    return {"time": _dt.datetime.fromtimestamp(record.created).astimezone().isoformat(
+                timespec="milliseconds"),
+            "mono_s": round(getattr(record, "mono_s", time.monotonic()), 6),
+            "level": record.levelname, "event": getattr(record, "event", "log"),
+            "trial": getattr(record, "trial", None), "plan": getattr(record, "plan", ""),
+            "operator": getattr(record, "operator", ""),
+            "source": getattr(record, "source", ""), "message": record.getMessage(),
+            "data": getattr(record, "data", {})}
+
+
+class MemoryLines(logging.Handler):
+    """The log of a session kept in memory (storage/memory.py): its entries, in a list."""
+
+    def __init__(self) -> None:
+        super().__init__(logging.DEBUG)
+        self.entries: list[dict] = []
+
+    def emit(self, record: logging.LogRecord) -> None:
+        self.entries.append(entry(record))
 
 
 def _plain(value):
@@ -125,7 +140,8 @@ class SessionLog:
     """A session's logger (``exotrial.session.<n>``, propagating to ``exotrial.session``, where
     the CLI attaches its handler) with the file handler on its folder."""
 
-    def __init__(self, folder: Path, operator: str = "", subject: str = ""):
+    def __init__(self, folder: Path, operator: str = "", subject: str = "",
+                 in_memory: bool = False):
         self.path = Path(folder) / LOG_FILE
         self.operator, self.subject = operator, subject
         self.source = "headless"  # the operator window sets "operator window"
@@ -133,8 +149,15 @@ class SessionLog:
         # records still reach the handlers of "exotrial.session" (the CLI's) and above
         self.logger = logging.Logger(f"exotrial.session.{next(_ids)}", logging.DEBUG)
         self.logger.parent = logging.getLogger("exotrial.session")
-        self.file = JsonLines(self.path)
+        self.file: JsonLines | MemoryLines = MemoryLines() if in_memory else JsonLines(self.path)
         self.logger.addHandler(self.file)
+
+    @property
+    def empty(self) -> bool:
+        """Nothing logged yet (a new session; a resumed one has its earlier lines)."""
+        if isinstance(self.file, MemoryLines):
+            return not self.file.entries
+        return self.path.stat().st_size == 0
 
     def event(self, what: str, info: dict, trial: int | None = None, plan: str = "") -> None:
         level = logging.WARNING if what in WARNING_EVENTS else logging.INFO

@@ -20,6 +20,7 @@ import numpy as np
 from ..control.params import ControllerParams
 from ..device.client import DeviceClient, TrialRefused, WorkerDied
 from ..device.config import safety_limits, worker_config
+from ..device.in_process import InProcessDevice, in_process_device
 from ..device.messages import Command, Event
 from ..device.rigfile import RigFile
 from ..device.trial import CH, CHANNELS, TrialSpec
@@ -103,8 +104,10 @@ class SessionRunner:
     skipped) or "realtime" (1 kHz wall clock; countdown and rest waited out).
     """
 
-    def __init__(self, session: Session, clock: str = "fast"):
+    def __init__(self, session: Session, clock: str = "fast", in_process: bool = False):
         self.s = session
+        #: the simulated rig in this process (device/in_process.py), not a worker process
+        self.in_process = in_process
         self.state = State.READY
         self.next_index = 0
         self.results: list[TrialResult] = []
@@ -126,8 +129,9 @@ class SessionRunner:
         self._warned_target = False  # the first block's sprints mostly missed the target
         m = session.store.manifest
         #: the session log (session.log.jsonl): every event, command and fault, as it happens
-        self.log = SessionLog(session.store.folder, m.get("operator", ""), m.get("subject", ""))
-        resumed = bool(m.get("trials")) or self.log.path.stat().st_size > 0
+        self.log = SessionLog(session.store.folder, m.get("operator", ""), m.get("subject", ""),
+                              in_memory=session.store.in_memory)
+        resumed = bool(m.get("trials")) or not self.log.empty
         self.log.event("session", {"opened": "resumed" if resumed else "new", "clock": clock,
                                    "protocol": session.protocol.name,
                                    "rig": session.rig.name, "folder": str(session.store.folder)})
@@ -145,7 +149,7 @@ class SessionRunner:
                                            session.seed, clock,
                                            session.store.manifest.get("rig_file", ""),
                                            spread=session.spread)
-        self.device: DeviceClient | None = None
+        self.device: DeviceClient | InProcessDevice | None = None
         self.poll_s = 0.0005  # session-side read interval (a GUI sets a few ms: fewer wake-ups)
         self.live: list[Callable[[np.ndarray], None]] = []  # sample taps (the GUI's plots)
         #: more attributes for each trial's file, asked for as it is written (a view's own
@@ -154,20 +158,21 @@ class SessionRunner:
         session.store.write_spilled()  # resumed: a trial a full disk kept out goes in first
         self._restore_values()
 
-    def open_device(self) -> DeviceClient:
+    def open_device(self) -> DeviceClient | InProcessDevice:
         """Start the worker process (once); its fault, if any, is the session's. Serialised:
         a STOP pressed while the worker is still starting (the first trial's first seconds)
         waits for it and goes to that worker, never to a second one started beside it."""
         with self._device_lock:
             return self._open_device()
 
-    def _open_device(self) -> DeviceClient:
+    def _open_device(self) -> DeviceClient | InProcessDevice:
         if self.device is None:
             notice = first_run_notice()
             if notice:  # the worker will compile its loop: say so before the wait
                 self.notices.append(notice)
                 self.emit(RunnerEvent.NOTICE, message=notice)
-            self.device = DeviceClient(self.worker_config)
+            self.device = (in_process_device(self.worker_config) if self.in_process
+                           else DeviceClient(self.worker_config))
             self._record_rig(self.device.ready_info)
             self.device.poll_s = self.poll_s
             self.device.on_idle = self._idle_event
@@ -412,6 +417,7 @@ class SessionRunner:
                     self.reset()
                     if self.state is State.FAULT:
                         raise ActionRefused("the fault would not clear; see the messages above")
+                    continue  # the fault was the last trial's: the schedule may be DONE
                 plan = self.s.plans[self.next_index]
                 result = self.start_next()
                 tries[plan.seq] = tries.get(plan.seq, 0) + 1 if result.fault else 0
@@ -563,7 +569,7 @@ class SessionRunner:
                 self._set_ic(last, plan, plan.duration_s, "ramp limit reached, no report")
         return nxt
 
-    def _tare(self, dev: DeviceClient, plan: TrialPlan) -> str:
+    def _tare(self, dev: DeviceClient | InProcessDevice, plan: TrialPlan) -> str:
         """The sensors' zero at rest, before the first coupled trial: the drive enabled at zero
         torque, the subject keeping still, 1.5 s; the means of the last 1.2 s are subtracted
         from every later reading. Returns why it failed ("" when done)."""

@@ -2,15 +2,17 @@
 
 from __future__ import annotations
 
+import functools
 import hashlib
 from pathlib import Path
 
-from ..device.rigfile import RigFile, load_rig
+from ..device.rigfile import RigFile, load_rig, parse_rig
 from ..device.unreachable import RigUnreachable
-from ..protocol import ProtocolError, load_protocol, parse_protocol
+from ..protocol import Protocol, ProtocolError, load_protocol, parse_protocol
 from ..protocol.bundled import resolve
 from ..provenance import software
 from ..storage import SessionStore, open_session
+from ..storage.memory import MemoryStore
 from .runner import Session, SessionRunner
 
 
@@ -41,17 +43,44 @@ def new_session(protocol: str | Path, rig: str | Path, subject: str, out: str | 
     p = load_protocol(protocol)
     r = load_rig(rig)
     text = protocol.read_text(encoding="utf-8")
-    meta = {"operator": operator, "protocol_file": str(protocol.resolve()),
+    meta = _meta(p, text, str(protocol.resolve()), r, str(rig.resolve()), seed, spread,
+                 operator, clock)
+    store = SessionStore.create(Path(out), subject, meta)
+    return SessionRunner(Session(p, text, r, store, seed, spread), clock)
+
+
+def memory_session(protocol_text: str, rig_text: str, subject: str, seed: int = 1,
+                   spread: float = 1.0, operator: str = "") -> SessionRunner:
+    """A simulated session held in memory (storage/memory.py) on the simulated rig in this
+    process (device/in_process.py): a study planner's, measured from memory and let go. The
+    same trials as :func:`new_session` with ``clock="fast"`` for the same seed."""
+    p, r = _parsed(protocol_text, rig_text)
+    store = MemoryStore(subject, _meta(p, protocol_text, "<protocol>", r, "<rig>", seed, spread,
+                                       operator, "fast"))
+    return SessionRunner(Session(p, protocol_text, r, store, seed, spread), "fast",
+                         in_process=True)
+
+
+@functools.lru_cache(maxsize=8)
+def _parsed(protocol_text: str, rig_text: str) -> tuple[Protocol, RigFile]:
+    """A protocol's and a rig's text, validated once per process (a planner's worker runs
+    hundreds of sessions of the same two files; a session only reads them)."""
+    return (parse_protocol(protocol_text, "<protocol>"),
+            parse_rig(rig_text, "<rig>", Path.cwd()))
+
+
+def _meta(p: Protocol, text: str, protocol_file: str, r: RigFile, rig_file: str, seed: int,
+          spread: float, operator: str, clock: str) -> dict:
+    """What a session's manifest records of its inputs and software."""
+    return {"operator": operator, "protocol_file": protocol_file,
             "protocol_text": text, "protocol_sha256": hashlib.sha256(text.encode()).hexdigest(),
-            "rig_file": str(rig.resolve()), "rig": r.model_dump(), "seed": seed,
+            "rig_file": rig_file, "rig": r.model_dump(), "seed": seed,
             "population_spread": spread,
             "software_commit": software()["commit"],
             "software": software(), "protocol": p.model_dump(mode="json"),
             # a person's trials are compressed (the write hides in the rest between trials); a
             # simulated session's, which its seed regenerates, are not: 5 ms a trial, not 35
             "compression": "gzip" if clock == "realtime" else "none"}
-    store = SessionStore.create(Path(out), subject, meta)
-    return SessionRunner(Session(p, text, r, store, seed, spread), clock)
 
 
 class RigChanged(ValueError):  # noqa: N818 (reads as the event it is)

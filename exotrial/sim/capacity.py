@@ -15,7 +15,12 @@ from __future__ import annotations
 
 import functools
 import math
+from dataclasses import replace
 
+import numpy as np
+
+from ..jit.compiler import njit
+from . import rig
 from .rig import SimRig
 from .truth import PlantTruth
 
@@ -27,16 +32,29 @@ TOP_SHARE = 0.58
 
 @functools.lru_cache(maxsize=4096)
 def top_speed(params, seconds: float = 6.0, dt: float = 1e-3) -> float:
-    """The person's top RMS knee speed, rad/s, sprinting all out with the leg alone."""
-    rig = SimRig(PlantTruth(), params, dt, 1)
-    rig.start_trial(coupled=False, sprint=True)
-    rig.subject.p = rig.subject.base  # its own vigour, not one trial's
-    n, ms, counted = round(seconds / dt), 0.0, 0
+    """The person's top RMS knee speed, rad/s, sprinting all out with the leg alone (its own
+    leg: no load to respond to and no device to leave work to)."""
+    sim = SimRig(PlantTruth(), replace(params, load_gain=0.0, slack=0.0), dt, 1)
+    sim.start_trial(coupled=False, sprint=True)
+    sim.subject.p = sim.subject.base  # its own vigour, not one trial's
+    n = round(seconds / dt)
+    g_buf, g_i = sim.rng.block(rig.DRAWS_PER_TICK * n + 3)
+    gs_buf, gs_i = sim.subject.rng.block(n // rig.SUBJECT_EVERY + 2)
+    subject = sim.subject
+    return _all_out(sim.r, sim.mech.m, subject.s, subject.vis, g_buf, g_i, gs_buf, gs_i,
+                    np.zeros(4), n)
+
+
+@njit
+def _all_out(r, m, s, vis, g_buf, g_i, gs_buf, gs_i, sensed, n):
+    """``n`` ticks of the leg alone far behind the target (all out throughout); the RMS of
+    the gyroscope's angular velocity over the second half."""
+    ms, counted = 0.0, 0
     for k in range(n):
-        rig.show(-100.0, 0.0, 100.0)  # far behind the target: all out throughout
-        rig.advance()
+        rig.show(r, -100.0, 0.0, 100.0)
+        rig.advance(r, m, s, vis, gs_buf, gs_i)
         if k >= n // 2:
-            omega = rig.read()[3]
-            ms += omega * omega
+            rig.read(r, m, g_buf, g_i, sensed)
+            ms += sensed[3] * sensed[3]
             counted += 1
     return math.sqrt(ms / counted)

@@ -30,15 +30,17 @@ class Gauss:
     def __init__(self, seed: int):
         self._rng = np.random.default_rng(seed)
         self._arr = np.empty(0)
-        self._buf: list[float] = []
+        self._buf: list[float] | None = []
         self._i = 0
 
     def __call__(self, mu: float = 0.0, sigma: float = 1.0) -> float:
         """One draw of N(mu, sigma²) (same call shape as random.gauss)."""
         i = self._i
-        if i >= len(self._buf):
+        if i >= len(self._arr):
             self._set(self._rng.standard_normal(BLOCK))
             i = 0
+        if self._buf is None:  # served as floats: a list of the block, made once it is used
+            self._buf = self._arr.tolist()
         self._i = i + 1
         return mu + sigma * self._buf[i]
 
@@ -57,4 +59,6 @@ class Gauss:
         self._i = int(index[0])
 
     def _set(self, arr: np.ndarray) -> None:
-        self._arr, self._buf = arr, arr.tolist()
+        """A new block; its list for :meth:`__call__` is made when a draw first needs it (the
+        compiled loop reads the array, and a trial's block is ~10^4 values)."""
+        self._arr, self._buf = arr, None

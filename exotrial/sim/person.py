@@ -39,6 +39,10 @@ class SubjectParams:
     learn_s: float = 5.0  # time constant of the internal model's learning, s of swinging
     tau_c: float = 0.6  # time to contact of the cursors at which the sprint gives way, s
     lead_share: float = 1.0  # how much a lead over the target is corrected, share of a lag
+    #: how its push follows the inertia it feels (subject.felt_load): 1 in proportion, 0 not
+    load_gain: float = 0.0
+    #: how much of the work it feels the device do it leaves to it (subject.felt_load): 0-1
+    slack: float = 0.0
     mass_kg: float = 76.5  # the person's body mass and height (the leg was built from them)
     height_m: float = 1.78
 

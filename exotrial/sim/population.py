@@ -27,10 +27,16 @@ SEGMENT_CV = 0.10
 STRENGTH_CV = 0.25
 COCONTRACTION_SCALE = (1.0, 2.5)  # × (K_cc 6 N·m/rad, B_cc 0.8 N·m·s/rad)
 BRAKE_THRESHOLD = (0.52, 0.62)  # braking share felt as "hard to reverse" (calibration report)
-CC_SHARE = (0.5, 1.1)  # share of the damping lost to the exoskeleton that co-contraction restores
+CC_SHARE = (0.4, 1.6)  # share of the damping lost to the exoskeleton that co-contraction restores
 LEARN_S = (2.0, 5.0)  # time constant of the internal model's learning, s of swinging
 TAU_C = (0.4, 0.9)  # time to contact at which the sprint gives way to tracking, s
 LEAD_SHARE = (0.15, 0.45)  # how much a lead over the target is corrected, share of a lag
+LOAD_GAIN = (-1.4, 1.0)  # how the push follows the felt inertia (subject.felt_load)
+SLACK = (0.0, 0.25)  # how much of the work it feels the device do it leaves to it
+#: a person holds back under a load (a negative load_gain) in full only with this much top
+#: speed to spare, in comfortable speeds beyond the least within_capacity allows; less, in
+#: proportion (a weak, brisk person cannot afford to: seed 300101 missed 4 of 21 sprints)
+SPARE_FULL = 1.0
 
 
 def body(r: random.Random) -> tuple[float, float]:
@@ -53,7 +59,7 @@ def leg(r: random.Random, mass: float, height: float) -> LegParams:
 #: paper measures none of (the model's choices above); the body (the paper's measured mass
 #: and height, Winter's proportions) and the perception (visual delay) are left as drawn
 WIDENED = ("a_max", "a_brake", "cc_share", "K_cc", "B_cc", "K_e", "tau_c", "lead_share",
-           "learn_s")
+           "learn_s", "load_gain", "slack")
 
 
 def _widen(r: random.Random, lo: float, hi: float, spread: float) -> float:
@@ -88,7 +94,25 @@ def draw(seed: int, spread: float = 1.0) -> SubjectParams:
         learn_s=_widen(r, *LEARN_S, spread),
         mass_kg=mass, height_m=height,
         tau_c=_widen(r, *TAU_C, spread), lead_share=_widen(r, *LEAD_SHARE, spread))
-    return within_capacity(person)
+    # drawn last: every factor above is the draw it was before this one was added (issue 41)
+    if person.cc_share > 1.0 and strength < 1.0:  # ... and so is co-contracting beyond the loss
+        person = replace(person, cc_share=max(1.0, person.cc_share * strength))
+    person = within_capacity(person)
+    gain = _widen_signed(r, *LOAD_GAIN, spread)
+    slack = _widen(r, *SLACK, spread)
+    # holding back under a load, and slacking, are for those with speed to spare
+    spare = top_speed(person) / person.Omega_comfort - 1.0 / TOP_SHARE
+    afford = min(1.0, max(0.0, spare / SPARE_FULL))
+    return replace(person, load_gain=gain * afford if gain < 0.0 else gain,
+                   slack=min(1.0, slack) * afford)
+
+
+def _widen_signed(r: random.Random, lo: float, hi: float, spread: float) -> float:
+    """``r.uniform(lo, hi)``, its deviation from the middle scaled by ``spread`` (a factor
+    that may be negative: no floor)."""
+    x = r.uniform(lo, hi)
+    mid = 0.5 * (lo + hi)
+    return x if spread == 1.0 else mid + spread * (x - mid)
 
 
 def within_capacity(person: SubjectParams) -> SubjectParams:

@@ -39,11 +39,22 @@ POWER_FLOOR = 1e-3  # W: below this total muscle power no braking share is felt
 #: until it has caught the target, it aims this far past it, in seconds of the target's travel
 #: (an interception, not an approach: docs/simulation.md, "Everyone can do the task")
 AIM_PAST_S = 0.3
+#: the felt inertia's share of its own leg's that :func:`felt_load` scales the push by, at
+#: most and at least (the leg with the arm feels ~1.6-1.9 times the leg's; ours)
+FELT_LOAD_MIN, FELT_LOAD_MAX = 0.5, 3.0
+#: behind the target, a person co-contracts to restore at most this share of the damping lost
+#: (more slowed the strongest co-contractors so that they missed the target in 3-4 of 11
+#: ASSIST sprints: seeds 700136, 700375, 701016)
+CC_SHARE_BEHIND = 1.1
+#: s: a push held back under a load comes back to all of it over this time of the trial (held
+#: back throughout, weak persons did not catch the target in 3-5 of 7 BASELINE sprints: seeds
+#: 300101, 300114)
+HOLD_BACK_S = 8.0
 
 #: the person's parameters the step reads (copied in at each trial: a sprint varies them)
 _PARAMS = ("a_max", "a_brake", "v_max", "w", "Omega_comfort", "K_e", "K_p", "K_i", "noise",
            "brake_threshold", "A_comfort", "prop_tau_s", "K_cc", "B_cc", "cc_share", "cc_s",
-           "learn_s", "tau_c", "lead_share")
+           "learn_s", "tau_c", "lead_share", "load_gain", "slack")
 
 
 class Subj(Layout):
@@ -68,9 +79,12 @@ class Subj(Layout):
     learn_s = auto()
     tau_c = auto()
     lead_share = auto()
+    load_gain = auto()
+    slack = auto()
     leg_b_h = auto()
     leg_k_grav = auto()
     leg_k_h = auto()
+    leg_I_h = auto()
     dt = auto()
     effort = auto()
     integ = auto()
@@ -145,16 +159,41 @@ def speed_error(s, vis, speed):
 
 
 @njit(inline=True)
+def felt_load(s):
+    """How the person's push follows the inertia it feels: ``(I_hat / own leg's) **
+    load_gain``, the felt inertia its internal model has learnt (never the condition), kept
+    within [FELT_LOAD_MIN, FELT_LOAD_MAX] of its own leg's. ``load_gain`` 1: it pushes in
+    proportion to the load (the added inertia costs it nothing but effort); 0: as it pushes
+    its own leg; below 0: it holds back under a load at first; and it slacks by ``slack``
+    times the share of its leg's damping it feels the device take away. A push held back
+    or slackened comes back over HOLD_BACK_S of the trial (docs/simulation.md, "The
+    population's spread")."""
+    ratio = min(FELT_LOAD_MAX, max(FELT_LOAD_MIN, s[Subj.I_hat] / s[Subj.leg_I_h]))
+    load = ratio ** s[Subj.load_gain]
+    # slacking: a person lets the device do a share of the work it feels the device doing
+    # (the damping its internal model has learnt the leg lost, as a share of its own)
+    helped = min(1.0, max(0.0, s[Subj.leg_b_h] - s[Subj.b_hat]) / s[Subj.leg_b_h])
+    load *= 1.0 - s[Subj.slack] * helped
+    if load < 1.0:  # held back: less and less as the trial goes on without the target
+        load = 1.0 - (1.0 - load) * max(0.0, 1.0 - s[Subj.t] / HOLD_BACK_S)
+    return load
+
+
+@njit(inline=True)
 def drive(s, err):
-    """Effort: all of ``a_max`` while sprinting; then a PI law on the speed error whose
-    integral, a drive level, is never negative (a push that holds the swing), saturated at
-    ``a_max`` pushing and ``-a_brake`` braking."""
+    """Effort: all of its sprint's push (``a_max`` times :func:`felt_load`) while
+    sprinting; then a PI law on the speed error whose integral, a drive level, is never
+    negative (a push that holds the swing), saturated at ``a_max`` (or more, for one who
+    pushes harder under a load) pushing and ``-a_brake`` braking. Holding back under a load
+    is the sprint's: tracking, it still has all its strength (everyone catches the target)."""
+    load = felt_load(s)
     if s[Subj.sprinting] != 0.0:
-        return s[Subj.a_max]
+        return s[Subj.a_max] * load
+    a_max = s[Subj.a_max] * max(1.0, load)
     s[Subj.integ] = max(0.0, s[Subj.integ] + s[Subj.dt] * err)
     a = s[Subj.K_p] * err + s[Subj.K_i] * s[Subj.integ]
-    if a > s[Subj.a_max]:
-        a, s[Subj.integ] = s[Subj.a_max], min(s[Subj.integ], s[Subj.a_max] / s[Subj.K_i])
+    if a > a_max:
+        a, s[Subj.integ] = a_max, min(s[Subj.integ], a_max / s[Subj.K_i])
     return max(a, -s[Subj.a_brake])
 
 
@@ -225,7 +264,10 @@ def perceive_difficulty(s, omega, total, dt):
     # learnt the leg lost (the exoskeleton's negative damping), as fast as it is learnt
     lost = max(0.0, s[Subj.leg_b_h] - s[Subj.b_hat])
     B_cc = s[Subj.B_cc]
-    target = min(1.0, s[Subj.cc_share] * lost / B_cc) if B_cc > 0.0 else 0.0
+    share = s[Subj.cc_share]
+    if s[Subj.behind] != 0.0 and s[Subj.caught] == 0.0:  # behind the target: less defensive
+        share = min(share, CC_SHARE_BEHIND)
+    target = min(1.0, share * lost / B_cc) if B_cc > 0.0 else 0.0
     s[Subj.cocontraction] += (dt / s[Subj.cc_s]) * (target - s[Subj.cocontraction])
     hard = s[Subj.t] > SETTLE_S and felt > s[Subj.brake_threshold]
     s[Subj.hard_time] = s[Subj.hard_time] + dt if hard else 0.0
@@ -269,6 +311,7 @@ class Subject:
         for name in _PARAMS:
             s[Subj[name]] = getattr(params, name)
         s[Subj.leg_b_h], s[Subj.leg_k_grav], s[Subj.leg_k_h] = lg.b_h, lg.k_grav, lg.k_h
+        s[Subj.leg_I_h] = lg.I_h
 
     dt = field(Subj.dt, "Step, s.")
     effort = field(Subj.effort, "Swing effort a, N·m.")

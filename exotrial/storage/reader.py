@@ -42,7 +42,13 @@ class RecordedTrial:
     attrs: dict
     arrays: dict[str, np.ndarray]
     units: dict[str, str]
-    events: pd.DataFrame
+    #: the file's ``events`` table as stored (sample, what, value): :attr:`events` reads it
+    event_rows: np.ndarray
+
+    @cached_property
+    def events(self) -> pd.DataFrame:
+        """The trial's events: sample, t (s), what, value (made when first read)."""
+        return events_table(self.event_rows, self.attrs)
 
     @cached_property
     def channels(self) -> pd.DataFrame:
@@ -85,10 +91,11 @@ def read_trial(path: str | Path) -> RecordedTrial:
         raise StorageError(f"{path}: an exotrial trial file without {e}; it is damaged") from e
     if "t" not in arrays:
         raise StorageError(f"{path}: an exotrial trial file without its time channel 't'")
-    return RecordedTrial(path, attrs, arrays, units, _events(ev, attrs))
+    return RecordedTrial(path, attrs, arrays, units, ev)
 
 
-def _events(ev: np.ndarray, attrs: dict) -> pd.DataFrame:
+def events_table(ev: np.ndarray, attrs: dict) -> pd.DataFrame:
+    """A trial's events table as a DataFrame, its samples' times from the trial's ``dt``."""
     import pandas as pd
 
     dt = float(attrs.get("dt", 1e-3))

@@ -65,10 +65,14 @@ def _h5_image(plan_attrs: dict, channels: tuple, data: np.ndarray, attrs: dict, 
         for i, (ch, unit) in enumerate(channels):
             ds = g.create_dataset(ch, data=np.ascontiguousarray(data[:, i]), **opts)
             ds.attrs["unit"] = unit
-        ev = np.array([(k, str(w).encode(), v) for k, w, v in events],
-                      dtype=[("sample", "i8"), ("what", "S16"), ("value", "f8")])
-        f.create_dataset("events", data=ev)
+        f.create_dataset("events", data=events_array(events))
     return buf.getvalue()
+
+
+def events_array(events: list) -> np.ndarray:
+    """A trial's events, ``(sample, what, value)`` tuples, as the file's ``events`` table."""
+    return np.array([(k, str(w).encode(), v) for k, w, v in events],
+                    dtype=[("sample", "i8"), ("what", "S16"), ("value", "f8")])
 
 
 def _fsync_dir(d: Path) -> None:
@@ -81,6 +85,8 @@ def _fsync_dir(d: Path) -> None:
 
 class SessionStore:
     """A session folder: manifest + one HDF5 file per trial."""
+
+    in_memory = False  # storage/memory.MemoryStore: nothing written
 
     def __init__(self, folder: Path, manifest: dict):
         self.folder, self.manifest = Path(folder), manifest
@@ -155,10 +161,7 @@ class SessionStore:
         rule is for starting a trial (``check_free``); a trial that has run is written if it
         fits, and one that cannot be (disk full, I/O error) raises TrialKept with its record."""
         record = (plan_attrs, channels, data, attrs, events)
-        attempt = 1 + sum(t["seq"] == plan_attrs["seq"] for t in self.manifest["trials"])
-        name = (f"trial-{plan_attrs['seq']:04d}-{plan_attrs['condition']}-"
-                f"{plan_attrs['index']}{f'-a{attempt}' if attempt > 1 else ''}.h5")
-        plan_attrs = {**plan_attrs, "attempt": attempt}
+        name, plan_attrs = self.next_name(plan_attrs)
         path = self.folder / name
         if path.exists():
             raise StorageError(f"{path}: already exists; exotrial never overwrites a trial")
@@ -172,8 +175,7 @@ class SessionStore:
             raise self._kept(path, e, record) from e
         os.replace(tmp, path)
         _fsync_dir(self.folder)
-        self.manifest["trials"].append({"file": name, **plan_attrs,
-                                        "outcome": attrs.get("outcome")})
+        self._listed(name, plan_attrs, attrs)
         try:
             self.save_manifest()
         except StorageError as e:  # the trial is on disk; a resume lists it (adopt_orphans)
@@ -181,6 +183,19 @@ class SessionStore:
                                f"updated ({e}): free space, then exotrial-run --resume "
                                f"{self.folder} lists it") from e
         return path
+
+    def next_name(self, plan_attrs: dict) -> tuple[str, dict]:
+        """The file name of the trial ``plan_attrs`` plans, and its attributes with its
+        attempt number (1 + the times this planned trial was recorded before)."""
+        attempt = 1 + sum(t["seq"] == plan_attrs["seq"] for t in self.manifest["trials"])
+        name = (f"trial-{plan_attrs['seq']:04d}-{plan_attrs['condition']}-"
+                f"{plan_attrs['index']}{f'-a{attempt}' if attempt > 1 else ''}.h5")
+        return name, {**plan_attrs, "attempt": attempt}
+
+    def _listed(self, name: str, plan_attrs: dict, attrs: dict) -> None:
+        """The trial in the manifest's list (in memory; save_manifest writes it)."""
+        self.manifest["trials"].append({"file": name, **plan_attrs,
+                                        "outcome": attrs.get("outcome")})
 
     def _kept(self, path: Path, e: OSError, record: tuple) -> TrialKept:
         """Keep a trial that could not be written: in a spill file elsewhere (and in memory)."""

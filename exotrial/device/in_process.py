@@ -1,0 +1,164 @@
+"""A simulated rig in the session's own process: the device a study planner's sessions use.
+
+In simulated time on the simulated rig nothing waits on a clock and no hardware is there to
+protect, so a session needs no device worker process: :class:`InProcessDevice` runs the same
+objects the worker would (the controller, the safety, the simulated rig and its subject, each
+trial's :class:`~exotrial.device.trial.TrialLoop`) and the same compiled loop
+(:class:`~exotrial.device.fast_trial.FastTrial`) in the caller's thread, and answers with the
+worker's own :class:`~exotrial.device.messages.TrialEnded` payload. A session on it gives the
+trials ``exotrial-run`` gives for the same seed (tests/test_design.py holds them equal).
+
+It offers the part of :class:`~exotrial.device.client.DeviceClient` a headless session uses
+(``run_trial``, ``send``, ``wait_for``, ``close``); anything else (a real rig, real time, the
+faults tests inject) is the worker's, and :func:`in_process_device` refuses it.
+"""
+
+from __future__ import annotations
+
+import threading
+from collections.abc import Callable
+
+import numpy as np
+
+from ..control.controller import Controller
+from ..sim import population
+from ..sim.truth import PlantTruth
+from . import messages as msg_
+from . import safety as sf
+from .backend import open_backend
+from .fast_trial import FastTrial, warm
+from .messages import Command, Event
+from .safety import Safety
+from .trial import CHANNELS, TrialLoop, TrialSpec
+from .worker import COMPILED_CHUNK, TrialTiming, WorkerConfig, trial_ended
+
+#: where the subject's report of difficulty is looked for while calibrating (as the worker)
+DIFFICULTY_EVERY = 50
+
+
+class InProcessRefused(ValueError):  # noqa: N818 (reads as the event it is)
+    """A configuration only the device worker process can run (a real rig, real time, an
+    injected fault)."""
+
+
+def in_process_device(cfg: WorkerConfig) -> InProcessDevice:
+    """The in-process device for ``cfg``; InProcessRefused says why a config needs the worker."""
+    if cfg.backend != "sim" or cfg.clock != "fast" or cfg.nobody or not cfg.compiled:
+        raise InProcessRefused(f"in process: only the simulated rig (backend sim) in simulated "
+                               f"time with a subject, not backend {cfg.backend!r} clock "
+                               f"{cfg.clock!r}{' nobody' if cfg.nobody else ''}")
+    if cfg.inject != type(cfg.inject)():
+        raise InProcessRefused("in process: injected faults are the device worker's")
+    if cfg.pace:
+        raise InProcessRefused("in process: a paced dry run is the device worker's")
+    return InProcessDevice(cfg)
+
+
+class InProcessDevice:
+    """The simulated rig and its loop in this process (see the module docstring)."""
+
+    policy = "in process (simulated time)"
+
+    def __init__(self, cfg: WorkerConfig):
+        if cfg.design is None:
+            from ..control.design import design
+
+            cfg.design = design(cfg.drive, cfg.controller)
+        self.cfg, self.dt = cfg, cfg.controller.dt
+        self.warm_s = warm(cfg.design)
+        self.ctl = Controller(cfg.drive, cfg.controller, cfg.limits.torque_limit, cfg.design)
+        truth = cfg.truth or PlantTruth.from_model(cfg.drive)
+        self.rig, _ = open_backend("sim", truth, population.draw(cfg.seed, cfg.spread),
+                                   cfg.controller, cfg.seed, imu_rate_hz=cfg.drive.imu_rate_hz)
+        self.safety = Safety(cfg.limits, self.dt)
+        #: no wall clock paces the trials: the timing a trial reports is the nominal period's
+        self._timing = TrialTiming().stats([], self.dt)
+        self.latched: sf.Trip | None = None
+        self.ready_info: dict = {"policy": self.policy, "kernel_warm_s": self.warm_s,
+                                 "bus_load": {}, "error_history": None, "heartbeat": {},
+                                 "commissioning_refusal": "", **self.rig.came_up()}
+        self.poll_s = 0.0
+        self.on_idle: Callable[[str, dict], None] | None = None
+        self.idle_status: dict = {}
+        self._calibrating = False
+        self._abort = threading.Event()  # Abort or Stop from another thread: the next chunk
+        self._stop = threading.Event()
+        self._answers: dict[str, dict] = {}
+
+    def send(self, cmd: Command, arg=None) -> None:
+        """A command, handled as the worker handles it between or during trials."""
+        cmd = Command(cmd)
+        if cmd == Command.CALIBRATING:
+            self._calibrating = bool(arg)
+        elif cmd == Command.ABORT:
+            self._abort.set()
+        elif cmd == Command.OPERATOR_STOP:
+            self._stop.set()
+            self.rig.disable()
+            self.latched = sf.Trip(sf.OPERATOR, 0.0)
+        elif cmd == Command.RESET:
+            self.rig.reset_fault()
+            self.latched = None
+            self._stop.clear()
+            self.safety.reset()
+            self.ctl.reset(0.0)
+            self._answers[Event.RESET_DONE] = msg_.ResetDone(fault=self.rig.fault or "").payload()
+
+    def wait_for(self, what: Event, timeout: float) -> tuple[str, dict]:
+        """The answer to the last command that has one (Reset)."""
+        if what not in self._answers:
+            raise RuntimeError(f"in process: nothing answers {what!r}")
+        return what, self._answers.pop(what)
+
+    def run_trial(self, spec: TrialSpec, on_samples=None, on_event=None,
+                  calibrating: bool = False) -> tuple[np.ndarray, dict]:
+        """One trial in compiled chunks; (its sample rows, the worker's TrialEnded payload)."""
+        from .client import TrialRefused
+
+        if self.latched is not None:
+            raise TrialRefused(f"latched fault: {self.latched}; reset first")
+        self._calibrating = self._calibrating or calibrating
+        self._abort.clear()
+        self.safety.reset()
+        loop = TrialLoop(spec, self.rig, self.ctl, self.safety, self.dt)
+        fast = FastTrial.attach(loop)
+        assert fast is not None, "the simulated rig runs the compiled loop"
+        chunks, stop_reason, difficulty = self._ticks(loop, fast, on_samples)
+        if self._stop.is_set() and not fast.tripped:
+            loop.safety.trip(sf.OPERATOR, loop.t)
+        if fast.k < loop.n:  # stopped early: one more tick commands (and records) zero
+            loop.safety.hold_zero = True
+            chunks.append(fast.run(fast.k + 1))
+        self.rig.disable()
+        data = np.concatenate(chunks) if chunks else np.empty((0, len(CHANNELS)))
+        ended = trial_ended(loop, self.rig, self._timing, stop_reason, difficulty)
+        trip = loop.safety.tripped
+        if trip is not None and trip.code != sf.OPERATOR:
+            self.latched = trip
+        self._calibrating = False
+        return data, {**ended.payload(), "missed_samples": 0}
+
+    def _ticks(self, loop: TrialLoop, fast: FastTrial, on_samples) -> tuple[list, str, bool]:
+        """The trial's ticks in chunks of COMPILED_CHUNK, as the worker runs them: between
+        chunks an abort or a stop is seen, and while calibrating the subject's report of
+        difficulty stops the run at the tick the worker's would."""
+        chunks: list[np.ndarray] = []
+        stop_reason, difficulty = "", False
+        every = DIFFICULTY_EVERY if self._calibrating else 0
+        while fast.k < loop.n:
+            rows = fast.run(min(loop.n, fast.k + COMPILED_CHUNK), stop_every=every)
+            chunks.append(rows)
+            if on_samples is not None:
+                on_samples(rows)
+            if fast.tripped:
+                break
+            if self._calibrating and fast.difficulty:
+                difficulty = True
+            if self._abort.is_set():
+                stop_reason = "aborted by the operator"
+            if difficulty or stop_reason or self._stop.is_set():
+                break
+        return chunks, stop_reason, difficulty
+
+    def close(self) -> None:
+        self.rig.disable()
