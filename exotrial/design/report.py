@@ -32,8 +32,8 @@ TERMS = {
 def test_of(e: Effect) -> str:
     """Which test gives the power of ``e``, in words."""
     if e.test == CONDITION:
-        return (f"the repeated-measures ANOVA of {e.measure} over the three conditions: the "
-                "condition term's p")
+        return (f"the ANOVA of {e.measure} with condition, subject and trial as factors "
+                "(exotrial-analyze's): the condition term's p")
     a, b = e.test.split(",")
     return (f"a two-sided one-sample t-test of the subjects' R of {e.measure} from {a} to {b} "
             "against 0 (eq. (12))")
@@ -45,6 +45,15 @@ def spread_caveat(plan: DesignPlan, table: pd.DataFrame) -> str:
     cal = table[(table["spread"] == plan.spread) & (table["effect"] == "t_c U→B (%)")]
     ours = (f"{cal['between_subject_sd'].mean():.0f} pp in the simulated studies"
             if len(cal) and cal["between_subject_sd"].notna().any() else "")
+    reached = ""
+    others = sorted(set(table["spread"]) - {plan.spread})
+    if others:
+        got = [(k, table[(table["spread"] == k) & (table["effect"] == "t_c U→B (%)")][
+            "between_subject_sd"].mean()) for k in others]
+        reached = (" The spread scales reached an s.d. of " + ", ".join(
+            f"{v:.0f} pp at {k:g}" for k, v in got if v == v) + ": widening the personal "
+            "factors saturates (each stays within what a person can do), so the upper end "
+            "is approached, not reached, and its n is a lower bound.") if got else ""
     return (f"How much people differ decides how many are needed. The paper's six subjects "
             f"differ in R(t_c) U→B by a standard deviation of {paper_sd('U,B'):.0f} pp"
             f"{f' ({ours})' if ours else ''}; from six people that figure is uncertain: "
@@ -53,7 +62,7 @@ def spread_caveat(plan: DesignPlan, table: pd.DataFrame) -> str:
             "(its means, spreads, p-values, calibrated I_c and catch ratio), not against a "
             "sample of people. Where the table has more than one spread scale, the others "
             "are the populations at the two ends of that interval: if people vary as much as "
-            "the upper end, the larger number of subjects is the one to plan for.")
+            f"the upper end, the larger number of subjects is the one to plan for.{reached}")
 
 
 def recommendations(plan: DesignPlan, table: pd.DataFrame) -> tuple[list[str], list[str]]:
