@@ -334,7 +334,23 @@ def test_a_late_answer_never_passes_for_the_next_ticks(on_link):
         pair.close()
 
 
-def _late_answer(pair):
+@pytest.mark.timing
+@pytest.mark.parametrize("on_link", [False, True], ids=["virtual bus", "in-process link"])
+def test_on_a_quiet_core_the_late_answer_is_seen_late(on_link):
+    """Timing (quiet core): the tick whose answer was held back 5 ms finds no fresh
+    position. Under load the host's own tick can be later than the answer, so the property
+    test above does not ask it."""
+    pair = Pair(on_link=on_link)
+    pair.rig.connect()
+    try:
+        assert 300 in _late_answer(pair)
+    finally:
+        pair.close()
+
+
+def _late_answer(pair) -> list[int]:
+    """One 1 s trial whose SYNC at tick 300 is answered 5 ms late: the ticks that had no
+    fresh position; asserts that every fresh one is the world's."""
     pair.rig.reply_timeout_s = 0.002
     # the late answer holds the torque frame back too: not a freshness test, 10 periods
     loop = pair.loop(1.0, limits=SafetyLimits(torque_max_age_s=0.010))
@@ -351,10 +367,11 @@ def _late_answer(pair):
         theta_world = round(world.mech.th / world.q) * world.q
         mismatch += abs(pair.rig.theta - theta_world) > 1e-9
     assert loop.safety.tripped is None
-    # the injected late one is there (others are this machine's stalls: a busy machine had
-    # 55 in 1000, so their count is no test); the property: a fresh position is the world's
-    assert 300 in late, late
+    assert "late_tpdo" not in pair.drive.inject  # the late answer was sent
+    # whatever the load (a busy machine had 55 late ticks in 1000, and a host tick later
+    # than the answer sees it in time): a fresh position is always the world's
     assert mismatch == 0
+    return late
 
 
 def test_observer_predicts_through_a_missing_angle():
