@@ -48,7 +48,8 @@ class MemoryStore(SessionStore):
         as its own array, units, events."""
         name, plan_attrs = self.next_name(plan_attrs)
         path = self.folder / name
-        arrays = {ch: np.ascontiguousarray(data[:, i]) for i, (ch, _) in enumerate(channels)}
+        cols = np.array(data.T)  # one copy, each channel a contiguous row (not 16 strided)
+        arrays = {ch: cols[i] for i, (ch, _) in enumerate(channels)}
         units = {ch: unit for ch, unit in channels}
         kept = {"format": FORMAT, **{k: "" if v is None else v
                                       for k, v in {**plan_attrs, **attrs}.items()}}
