@@ -26,6 +26,7 @@ from ..sim.truth import PlantTruth
 from . import messages as msg_
 from . import safety as sf
 from .backend import open_backend
+from .client import TrialRefused
 from .fast_trial import FastTrial, warm
 from .messages import Command, Event
 from .safety import Safety
@@ -34,6 +35,16 @@ from .worker import COMPILED_CHUNK, TrialTiming, WorkerConfig, trial_ended
 
 #: where the subject's report of difficulty is looked for while calibrating (as the worker)
 DIFFICULTY_EVERY = 50
+
+
+_WARMED: list[float] = []  # this process's kernels, loaded once (a planner's worker: hundreds)
+
+
+def _warm_once(d) -> float:
+    """Load every kernel once per process (fast_trial.warm); the seconds the first load took."""
+    if not _WARMED:
+        _WARMED.append(warm(d))
+    return _WARMED[0]
 
 
 class InProcessRefused(ValueError):  # noqa: N818 (reads as the event it is)
@@ -65,7 +76,7 @@ class InProcessDevice:
 
             cfg.design = design(cfg.drive, cfg.controller)
         self.cfg, self.dt = cfg, cfg.controller.dt
-        self.warm_s = warm(cfg.design)
+        self.warm_s = _warm_once(cfg.design)
         self.ctl = Controller(cfg.drive, cfg.controller, cfg.limits.torque_limit, cfg.design)
         truth = cfg.truth or PlantTruth.from_model(cfg.drive)
         self.rig, _ = open_backend("sim", truth, population.draw(cfg.seed, cfg.spread),
@@ -113,8 +124,6 @@ class InProcessDevice:
     def run_trial(self, spec: TrialSpec, on_samples=None, on_event=None,
                   calibrating: bool = False) -> tuple[np.ndarray, dict]:
         """One trial in compiled chunks; (its sample rows, the worker's TrialEnded payload)."""
-        from .client import TrialRefused
-
         if self.latched is not None:
             raise TrialRefused(f"latched fault: {self.latched}; reset first")
         self._calibrating = self._calibrating or calibrating

@@ -62,14 +62,17 @@ WIDENED = ("a_max", "a_brake", "cc_share", "K_cc", "B_cc", "K_e", "tau_c", "lead
            "learn_s", "load_gain", "slack")
 
 
-def _widen(r: random.Random, lo: float, hi: float, spread: float) -> float:
+def _widen(r: random.Random, lo: float, hi: float, spread: float,
+           floor: float | None = 0.1) -> float:
     """``r.uniform(lo, hi)`` with its deviation from the middle scaled by ``spread`` (the
-    same draw from the stream whatever the spread), kept above a tenth of the middle."""
+    same draw from the stream whatever the spread), kept above ``floor`` of the middle (None:
+    a factor that may be negative, no floor)."""
     x = r.uniform(lo, hi)
     if spread == 1.0:  # the calibrated population, bit for bit
         return x
     mid = 0.5 * (lo + hi)
-    return max(0.1 * mid, mid + spread * (x - mid))
+    wide = mid + spread * (x - mid)
+    return wide if floor is None else max(floor * mid, wide)
 
 
 def draw(seed: int, spread: float = 1.0) -> SubjectParams:
@@ -94,25 +97,17 @@ def draw(seed: int, spread: float = 1.0) -> SubjectParams:
         learn_s=_widen(r, *LEARN_S, spread),
         mass_kg=mass, height_m=height,
         tau_c=_widen(r, *TAU_C, spread), lead_share=_widen(r, *LEAD_SHARE, spread))
-    # drawn last: every factor above is the draw it was before this one was added (issue 41)
-    if person.cc_share > 1.0 and strength < 1.0:  # ... and so is co-contracting beyond the loss
+    if person.cc_share > 1.0 and strength < 1.0:  # co-contracting beyond the loss: the strong
         person = replace(person, cc_share=max(1.0, person.cc_share * strength))
     person = within_capacity(person)
-    gain = _widen_signed(r, *LOAD_GAIN, spread)
+    # drawn last: every factor above is the draw it was before these were added (issue 41)
+    gain = _widen(r, *LOAD_GAIN, spread, floor=None)
     slack = _widen(r, *SLACK, spread)
     # holding back under a load, and slacking, are for those with speed to spare
     spare = top_speed(person) / person.Omega_comfort - 1.0 / TOP_SHARE
     afford = min(1.0, max(0.0, spare / SPARE_FULL))
     return replace(person, load_gain=gain * afford if gain < 0.0 else gain,
                    slack=min(1.0, slack) * afford)
-
-
-def _widen_signed(r: random.Random, lo: float, hi: float, spread: float) -> float:
-    """``r.uniform(lo, hi)``, its deviation from the middle scaled by ``spread`` (a factor
-    that may be negative: no floor)."""
-    x = r.uniform(lo, hi)
-    mid = 0.5 * (lo + hi)
-    return x if spread == 1.0 else mid + spread * (x - mid)
 
 
 def within_capacity(person: SubjectParams) -> SubjectParams:
