@@ -206,8 +206,10 @@ def test_sigkill_mid_session_leaves_completed_trials_readable(tmp_path, delay):
         assert attrs["outcome"] == "complete" and len(ch["t"]) > 0
     assert not [p for p in folder.iterdir() if p.suffix == ".h5" and p.name not in
                 {t["file"] for t in m["trials"]}]  # no listed-less finished files
+    # every line whole; at delay 0 the kill may land after the manifest and before the log's
+    # first line (seen on a loaded machine), so an empty log is a whole one too
     lines = (folder / "session.log.jsonl").read_text().splitlines()
-    assert lines and all(json.loads(line) for line in lines)  # every line whole
+    assert all(json.loads(line) for line in lines)
     again = resume_session(folder)
     again.run_all()
     assert len(open_session(folder).manifest["trials"]) == len(again.s.plans)

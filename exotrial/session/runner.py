@@ -101,10 +101,12 @@ class SessionRunner:
     """Runs a session's schedule through the device worker process, headless or under a GUI.
 
     ``clock`` is the worker's: "fast" (simulated time, as fast as possible; countdown and rest
-    skipped) or "realtime" (1 kHz wall clock; countdown and rest waited out).
+    skipped) or "realtime" (1 kHz wall clock; countdown and rest waited out). ``resumed``:
+    opened by ``resume_session`` (its log says so even if the interrupted run logged nothing).
     """
 
-    def __init__(self, session: Session, clock: str = "fast", in_process: bool = False):
+    def __init__(self, session: Session, clock: str = "fast", in_process: bool = False,
+                 resumed: bool = False):
         self.s = session
         #: the simulated rig in this process (device/in_process.py), not a worker process
         self.in_process = in_process
@@ -131,7 +133,7 @@ class SessionRunner:
         #: the session log (session.log.jsonl): every event, command and fault, as it happens
         self.log = SessionLog(session.store.folder, m.get("operator", ""), m.get("subject", ""),
                               in_memory=session.store.in_memory)
-        resumed = bool(m.get("trials")) or not self.log.empty
+        resumed = resumed or bool(m.get("trials")) or not self.log.empty
         self.log.event("session", {"opened": "resumed" if resumed else "new", "clock": clock,
                                    "protocol": session.protocol.name,
                                    "rig": session.rig.name, "folder": str(session.store.folder)})

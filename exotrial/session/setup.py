@@ -113,6 +113,7 @@ def resume_session(folder: str | Path, clock: str = "fast",
                            "with the rig parameters the session recorded")
     runner = SessionRunner(Session(p, m["protocol_text"], recorded, store,
                                    int(m.get("seed", 1)),
-                                   float(m.get("population_spread", 1.0))), clock)
+                                   float(m.get("population_spread", 1.0))), clock,
+                           resumed=True)
     runner.notices.extend(notices)
     return runner
