@@ -29,10 +29,10 @@ ASSIST = TrialSpec(15.0, True, True, ((0.0, -0.14),), 2.4, 1.0)
 
 
 @numba.njit
-def _compiled_steps(c, adm, lp, n):
+def _compiled_steps(control, n):
     s = 0.0
     for k in range(n):
-        s += kc.step(c, adm, lp, 0.001 * (k % 100), True, 0.1, 1.0)
+        s += kc.step_alone(control, 0.001 * (k % 100), True, 0.1, 1.0)
     return s
 
 
@@ -53,11 +53,11 @@ def step_times_us(n: int = 20000) -> dict[str, float]:
         for k in range(n):
             comp.step(0.001 * (k % 100), 0.1, 1.0)
 
-    arrays = comp.c, comp.adm.a, comp.lp.a
-    _compiled_steps(*arrays, 10)
+    arrays = comp.arrays
+    _compiled_steps(arrays, 10)
     return {"called from Python (real-time worker, target <= 1.5 us)": _median_us(run_call, n),
             "inside the compiled loop (target <= 0.5 us)": _median_us(
-                lambda m: _compiled_steps(*arrays, m), 50 * n)}
+                lambda m: _compiled_steps(arrays, m), 50 * n)}
 
 
 def trial_times_s(repeats: int = 5) -> dict[str, float]:

@@ -1,14 +1,45 @@
-"""The sampled channels: one row of a trial's data, in order, with units.
+"""The sampled channels: one row of a trial's data, with units.
 
-A leaf module shared by the compiled loop, the worker's ring, the session's HDF5 files and
-the GUI, so that a column's index is declared once.
+A leaf module shared by the compiled tick, the worker's ring, the session's HDF5 files and the
+GUI, so that a column's index is declared once: compiled code writes ``row[Ch.theta]``,
+everything else reads ``CH["theta"]`` (the same number). The members' order is the files'
+column order; readers go by the names stored with the data, and tests/test_architecture.py
+pins the order so a file written today reads the same tomorrow.
 """
 
+from __future__ import annotations
+
+from enum import auto
+
+from .jit.layout import Layout
+
+
+class Ch(Layout):
+    """A sample row's channels."""
+
+    t = auto()
+    theta = auto()
+    omega = auto()
+    acc = auto()
+    tau_s = auto()
+    tau_cmd = auto()
+    tau_ic = auto()
+    I_c = auto()
+    Omega_h = auto()
+    x_ref = auto()
+    x_h = auto()
+    e_x = auto()
+    theta_ref = auto()
+    safety = auto()
+    period = auto()
+    tau_drive = auto()
+
+
+UNITS = {Ch.t: "s", Ch.theta: "rad", Ch.omega: "rad/s", Ch.acc: "rad/s^2", Ch.tau_s: "N m",
+         Ch.tau_cmd: "N m", Ch.tau_ic: "N m", Ch.I_c: "kg m^2", Ch.Omega_h: "rad/s",
+         Ch.x_ref: "rad", Ch.x_h: "rad", Ch.e_x: "rad", Ch.theta_ref: "rad", Ch.safety: "flags",
+         Ch.period: "s", Ch.tau_drive: "N m"}
+
 #: (name, unit) of every sampled channel, in row order.
-CHANNELS: tuple[tuple[str, str], ...] = (
-    ("t", "s"), ("theta", "rad"), ("omega", "rad/s"), ("acc", "rad/s^2"), ("tau_s", "N m"),
-    ("tau_cmd", "N m"), ("tau_ic", "N m"), ("I_c", "kg m^2"), ("Omega_h", "rad/s"),
-    ("x_ref", "rad"), ("x_h", "rad"), ("e_x", "rad"), ("theta_ref", "rad"), ("safety", "flags"),
-    ("period", "s"), ("tau_drive", "N m"),
-)
-CH = {name: i for i, (name, _) in enumerate(CHANNELS)}
+CHANNELS: tuple[tuple[str, str], ...] = tuple((c.name, UNITS[c]) for c in Ch)
+CH = {c.name: int(c) for c in Ch}

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 from enum import auto
+from typing import NamedTuple
 
 import numpy as np
 
@@ -49,9 +50,17 @@ class Task(Layout):
     was_positive = auto()
 
 
+class TaskArrays(NamedTuple):
+    """The streaming task's arrays, the bundle :func:`task_step` takes."""
+
+    state: np.ndarray  #: :class:`Task`
+    window: np.ndarray  #: the RMS window's squared velocities
+
+
 @njit(inline=True)
-def task_step(ts, buf, omega):
+def task_step(task, omega):
     """Take the sample of angular velocity at the next time; return Omega_h (eqs. 8, 9)."""
+    ts, buf = task.state, task.window
     w2 = omega * omega
     n = buf.shape[0]
     i = int(ts[Task.i])
@@ -87,12 +96,13 @@ class SprintTask:
     ``ts`` (:class:`Task`) and ``buf`` (the window's squared velocities) that
     :func:`task_step` advances, in the worker's loop or called from here."""
 
-    __slots__ = ("_state", "buf")
+    __slots__ = ("_state", "buf", "arrays")
 
     def __init__(self, Omega_ref: float, window_s: float, dt: float):
         n = window_samples(window_s, dt)
         self._state = array(Task, dt=dt, Omega_ref=Omega_ref, n=n, t_c=math.nan)
         self.buf = np.zeros(n)
+        self.arrays = TaskArrays(self._state, self.buf)  #: what the compiled step takes
 
     @property
     def ts(self) -> np.ndarray:
@@ -116,7 +126,7 @@ class SprintTask:
 
     def step(self, omega: float) -> float:
         """Take the sample of angular velocity at the next time; return Omega_h."""
-        return task_step(self._state, self.buf, float(omega))
+        return task_step(self.arrays, float(omega))
 
 
 @njit

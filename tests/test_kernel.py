@@ -22,7 +22,9 @@ from exotrial.device.fast_trial import FastTrial, eligible, warm
 from exotrial.device.safety import Safety, SafetyLimits
 from exotrial.device.trial import CH, TrialLoop, TrialSpec
 from exotrial.device.worker import WorkerConfig
-from exotrial.kernel import loop as kl
+from exotrial.kernel import checks as kl
+from exotrial.kernel import tick as ktick
+from exotrial.sim import loop as sim_loop
 from exotrial.sim import population
 from exotrial.sim.rig import SimRig
 from exotrial.sim.truth import PlantTruth
@@ -99,9 +101,10 @@ def test_the_controller_step_compiled_equals_it_interpreted(monkeypatch):
     comp.reset(0.0)
     for mod, name in ((controller, "correct"), (controller, "predict"),
                       (controller, "resync"), (controller, "lowpass_step"),
-                      (controller, "admittance_step"), (admittance, "admittance_step")):
+                      (controller, "admittance_step"), (admittance, "admittance_step"),
+                      (controller, "step"), (controller, "saturate"), (controller, "sent")):
         monkeypatch.setattr(mod, name, getattr(mod, name).py_func)
-    interpreted = controller.step.py_func
+    interpreted = controller.step_alone.py_func
     saturated = 0
     for k in range(20000):
         if k % 2500 == 0:
@@ -109,8 +112,7 @@ def test_the_controller_step_compiled_equals_it_interpreted(monkeypatch):
         th = None if k % 97 == 0 else float(0.6 * math.sin(k * 3e-3) + 1e-4 * rng.normal())
         tau_s, acc = float(2.0 * rng.normal()), float(8.0 * rng.normal())
         a = comp.step(th, tau_s, acc)
-        b = interpreted(ref.c, ref.adm.a, ref.lp.a, 0.0 if th is None else th, th is not None,
-                        tau_s, acc)
+        b = interpreted(ref.arrays, 0.0 if th is None else th, th is not None, tau_s, acc)
         assert a == b, k
         saturated += abs(a) == 3.0
     assert saturated > 100  # the anti-windup path was exercised
@@ -265,8 +267,8 @@ def test_warm_leaves_nothing_to_compile():
     warm()
     from exotrial.sim import rig as sim_rig
 
-    dispatchers = (kl.run, kl.control_tick, taskmath.fsum, kc.step, kc.correct, kc.predict,
-                   kc.resync, sim_rig.read, sim_rig.ages, sim_rig.write, sim_rig.show,
+    dispatchers = (sim_loop.run, ktick.control_tick, taskmath.fsum, kc.step_alone, kc.correct,
+                   kc.predict, kc.resync, sim_rig.read, sim_rig.ages, sim_rig.write, sim_rig.show,
                    sim_rig.advance)
     before = [len(d.signatures) for d in dispatchers]
     assert all(before)
@@ -361,7 +363,7 @@ def test_an_edit_to_a_constant_the_kernels_compile_in_changes_their_folder(monke
 
     pkg = Path(cache.__file__).parent.parent
     kernels = {str(p.relative_to(pkg)) for p in cache.kernel_modules()}
-    assert {"control/controller.py", "control/admittance.py", "kernel/loop.py", "taskmath.py",
+    assert {"control/controller.py", "control/admittance.py", "kernel/tick.py", "kernel/checks.py", "kernel/schedule.py", "sim/loop.py", "taskmath.py",
             "sim/plant.py", "sim/rig.py", "sim/subject.py", "sim/noise.py"} <= kernels
     imported = set()
     for f in cache.kernel_modules():
@@ -415,7 +417,7 @@ def plain_run():
 """
 _INTERPRETED = _PLAIN_RUN + """
 import sys
-from exotrial.kernel import loop as kl
+from exotrial.kernel import checks as kl
 
 assert not hasattr(kl.safety_check, "py_func"), "numba is compiling: NUMBA_DISABLE_JIT unset"
 rows, trips = plain_run()

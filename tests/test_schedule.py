@@ -10,9 +10,9 @@ from exotrial.protocol import (
     Protocol,
     expand,
     expected_duration_s,
-    ic_at,
     load_protocol,
 )
+from exotrial.kernel.schedule import SWITCH_TOLERANCE_S, ic_at
 from exotrial.protocol.models import AssistBlock, CalibrationBlock
 from exotrial.protocol.schedule import calibration_ramp
 from tests.conftest import PAPER_PROTOCOL
@@ -138,7 +138,7 @@ def test_expansion_properties(p):
             assert pl.duration_s == c.duration_s
             mid = (c.t_on_s + c.t_off_s) / 2
             assert ic_at(prof, mid) == 0.0 and ic_at(prof, c.t_off_s) == -0.1
-            if c.t_on_s > 0:
+            if c.t_on_s / 2 < c.t_on_s - SWITCH_TOLERANCE_S:  # a switch is due within it
                 assert ic_at(prof, c.t_on_s / 2) == -0.1
 
 

@@ -153,7 +153,7 @@ class PredictorCorrector:
         a = self._state
         a[Adm.theta], a[Adm.omega], a[Adm.xi] = theta, omega, 0.0
         f = self.c_theta * theta + self.c_omega * omega + self.c_u * u
-        a[Adm.f0:Adm.f3 + 1] = f  # f(t), f(t-T), f(t-2T), f(t-3T)
+        a[Adm.f0] = a[Adm.f1] = a[Adm.f2] = a[Adm.f3] = f  # f(t), f(t-T), f(t-2T), f(t-3T)
 
     def step(self, u: float) -> float:
         """Advance one period with input u(t+T); return the new f = θ̈(t+T)."""

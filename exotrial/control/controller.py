@@ -14,7 +14,8 @@ Per tick, in order:
    torque is *not* fed forward to the motor: through the compliant cable (actuator and sensor
    non-collocated) that positive force feedback destabilises the ~100 Hz drive mode, the
    instability §2.1 warns of; the LQ loop rejects the user's torque on its own.
-5. Observer prediction with the torque actually commanded.
+5. Observer prediction with the torque actually sent, after the safety's limits
+   (:func:`sent`).
 
 Each step is a compiled function over the controller's state arrays (numba, one source: the
 real rig's loop calls them from Python, the simulated-time loop inlines them); the classes are
@@ -24,6 +25,7 @@ named views over the same arrays.
 from __future__ import annotations
 
 from enum import auto
+from typing import NamedTuple
 
 import numpy as np
 
@@ -33,17 +35,26 @@ from .admittance import Adm, AdmittanceModel, admittance_step
 from .design import Design, design
 from .params import ControllerParams, DriveModel
 
-# a low-pass section's row: its coefficients (a0 = 1), then its state
-B0, B1, B2, A1, A2, Z1, Z2 = range(7)
+
+class Sos(Layout):
+    """A low-pass section's row: its coefficients (a0 = 1), then its state."""
+
+    b0 = auto()
+    b1 = auto()
+    b2 = auto()
+    a1 = auto()
+    a2 = auto()
+    z1 = auto()
+    z2 = auto()
 
 
 @njit(inline=True)
 def lowpass_step(lp, x):
     """The cascade of second-order sections, direct form II transposed."""
     for i in range(lp.shape[0]):
-        y = lp[i, B0] * x + lp[i, Z1]
-        lp[i, Z1] = lp[i, B1] * x - lp[i, A1] * y + lp[i, Z2]
-        lp[i, Z2] = lp[i, B2] * x - lp[i, A2] * y
+        y = lp[i, Sos.b0] * x + lp[i, Sos.z1]
+        lp[i, Sos.z1] = lp[i, Sos.b1] * x - lp[i, Sos.a1] * y + lp[i, Sos.z2]
+        lp[i, Sos.z2] = lp[i, Sos.b2] * x - lp[i, Sos.a2] * y
         x = y
     return x
 
@@ -55,15 +66,19 @@ class LowPass:
     __slots__ = ("a",)
 
     def __init__(self, sos: tuple[tuple[float, ...], ...]):
-        self.a = np.array([[s[i] / s[3] for i in (0, 1, 2, 4, 5)] + [0.0, 0.0] for s in sos])
+        """``sos``: scipy's sections, rows of (b0, b1, b2, a0, a1, a2)."""
+        self.a = np.zeros((len(sos), len(Sos)))
+        for row, (b0, b1, b2, a0, a1, a2) in zip(self.a, sos, strict=True):
+            row[Sos.b0], row[Sos.b1], row[Sos.b2] = b0 / a0, b1 / a0, b2 / a0
+            row[Sos.a1], row[Sos.a2] = a1 / a0, a2 / a0
 
     def reset(self, x: float = 0.0) -> None:
         """Set the state to the steady state for a constant input x (no transient)."""
         for row in self.a:
-            b0, b1, b2, a1, a2 = row[:Z1]
+            b0, b1, b2, a1, a2 = row[Sos.b0], row[Sos.b1], row[Sos.b2], row[Sos.a1], row[Sos.a2]
             y = x * (b0 + b1 + b2) / (1.0 + a1 + a2)
-            row[Z2] = b2 * x - a2 * y
-            row[Z1] = b1 * x - a1 * y + row[Z2]
+            row[Sos.z2] = b2 * x - a2 * y
+            row[Sos.z1] = b1 * x - a1 * y + row[Sos.z2]
             x = y
 
     def step(self, x: float) -> float:
@@ -123,9 +138,25 @@ def resync(c, adm):
     c[Ctl.xi_hat] = adm[Adm.xi]
 
 
+class ControlArrays(NamedTuple):
+    """The controller's arrays, the bundle its compiled :func:`step` takes."""
+
+    ctl: np.ndarray  #: :class:`Ctl`
+    adm: np.ndarray  #: the admittance model's :class:`~.admittance.Adm`
+    lowpass: np.ndarray  #: the compensator's low-pass H_lo, rows of :class:`Sos`
+
+
 @njit(inline=True)
-def step(c, adm, lp, theta_meas, has_theta, tau_s, acc):
-    """One tick: observer, compensator (§2.2.2), admittance (eqs. 1-7), LQ; the torque."""
+def saturate(tau, lim):
+    """The torque limit's one clamp, to +-``lim`` (the safety's, and the controller's alone)."""
+    return lim if tau > lim else (-lim if tau < -lim else tau)
+
+
+@njit(inline=True)
+def step(control, theta_meas, has_theta, tau_s, acc):
+    """One tick up to the command: observer correction, compensator (§2.2.2), admittance
+    (eqs. 1-7), LQ; the torque asked for, before any limit (:func:`sent` follows)."""
+    c, adm, lp = control.ctl, control.adm, control.lowpass
     correct(c, theta_meas, has_theta)  # 1. observer correction
     th, om = c[Ctl.theta_hat], c[Ctl.omega_hat]
     a_f = lowpass_step(lp, acc)  # 2. inertia compensator, §2.2.2
@@ -134,16 +165,29 @@ def step(c, adm, lp, theta_meas, has_theta, tau_s, acc):
     c[Ctl.tau_ic] = tau_ic
     f_ref = admittance_step(adm, tau_s + tau_ic)  # 3. admittance model, eqs. (1)-(7)
     # 4. LQ tracking with error integral
-    u = (c[Ctl.J_d] * f_ref + c[Ctl.b_m] * adm[Adm.omega]
-         - c[Ctl.K1] * (th - adm[Adm.theta]) - c[Ctl.K2] * (om - adm[Adm.omega])
-         - c[Ctl.K3] * (c[Ctl.xi_hat] - adm[Adm.xi]))
-    tau = u
-    lim = c[Ctl.tau_max]
-    if tau > lim or tau < -lim:
-        tau = lim if tau > 0 else -lim
-        resync(c, adm)
+    return (c[Ctl.J_d] * f_ref + c[Ctl.b_m] * adm[Adm.omega]
+            - c[Ctl.K1] * (th - adm[Adm.theta]) - c[Ctl.K2] * (om - adm[Adm.omega])
+            - c[Ctl.K3] * (c[Ctl.xi_hat] - adm[Adm.xi]))
+
+
+@njit(inline=True)
+def sent(control, tau, asked, tau_s):
+    """After the limits: a torque sent that is not the one asked for (saturated, overridden)
+    re-syncs the reference (anti-windup); 5. the observer predicts with the torque sent."""
+    c = control.ctl
+    if tau != asked:
+        resync(c, control.adm)
     c[Ctl.tau_cmd] = tau
-    predict(c, tau, tau_s)  # 5. observer prediction with what was commanded
+    predict(c, tau, tau_s)
+
+
+@njit(inline=True)
+def step_alone(control, theta_meas, has_theta, tau_s, acc):
+    """The controller on its own (no safety around it): :func:`step` saturated at its
+    ``tau_max``, then :func:`sent`."""
+    asked = step(control, theta_meas, has_theta, tau_s, acc)
+    tau = saturate(asked, control.ctl[Ctl.tau_max])
+    sent(control, tau, asked, tau_s)
     return tau
 
 
@@ -152,7 +196,7 @@ class Controller:
     named view over its state ``c`` (:class:`Ctl`), its admittance model's ``adm.a`` and its
     low-pass's ``lp.a``, the arrays the compiled functions advance."""
 
-    __slots__ = ("d", "adm", "lp", "_state")
+    __slots__ = ("d", "adm", "lp", "_state", "arrays")
 
     def __init__(self, drive: DriveModel, params: ControllerParams, tau_max: float | None = None,
                  d: Design | None = None):
@@ -161,10 +205,13 @@ class Controller:
         # virtual damping and stiffness cancel the arm's (§2.2.2): b̄ = -b_arm, k̄ = -k_arm
         self.adm = AdmittanceModel(params.dt, params.I_e_d, -drive.b_arm, -drive.k_arm)
         self.lp = LowPass(d.sos)
-        lim = drive.torque_limit if tau_max is None else min(tau_max, drive.torque_limit)
+        # the safety's limit (config.safety_limits caps it at the drive's), else the drive's
+        lim = drive.torque_limit if tau_max is None else tau_max
         (K1, K2, K3), (_, a12, a22), (bu1, bu2), (M1, M2) = d.K, d.A, d.Bu, d.M
         self._state = array(Ctl, T=params.dt, K1=K1, K2=K2, K3=K3, a12=a12, a22=a22, bu1=bu1,
                             bu2=bu2, M1=M1, M2=M2, J_d=d.J_d, b_m=d.b_m, tau_max=lim)
+        #: the bundle the compiled step takes (the same arrays as the views')
+        self.arrays = ControlArrays(self._state, self.adm.a, self.lp.a)
         self.reset(0.0)
 
     @property
@@ -205,9 +252,8 @@ class Controller:
         then predicts only. Fed the previous angle instead, it would see the arm stop for a
         tick and the LQ loop answer that phantom with a full-scale torque spike."""
         has = theta_meas is not None
-        return step(self._state, self.adm.a, self.lp.a,
-                    0.0 if theta_meas is None else float(theta_meas), has, float(tau_s),
-                    float(acc))
+        return step_alone(self.arrays, 0.0 if theta_meas is None else float(theta_meas), has,
+                          float(tau_s), float(acc))
 
     def correct(self, theta_meas: float | None) -> tuple[float, float]:
         """The Kalman observer's correction by this tick's angle (none without one)."""

@@ -3,7 +3,8 @@
 Every object of a :class:`~exotrial.device.trial.TrialLoop` (the trial, the controller, the
 safety, the plausibility, the task, the simulated rig, its mechanics and its subject) keeps its
 state in arrays that its compiled functions advance; :class:`FastTrial` hands those same arrays
-to :func:`exotrial.kernel.loop.run`, so nothing is copied in or out: between two runs the
+to :func:`exotrial.sim.loop.run` as named bundles (:class:`~exotrial.sim.loop.SimTrial`),
+so nothing is copied in or out: between two runs the
 objects are what the plain loop would have left, and a command the worker handles between
 them (an I_c set, a stop) is seen by the next.
 """
@@ -16,7 +17,8 @@ from ..channels import CHANNELS
 from ..control.controller import Controller
 from ..control.design import Design
 from ..jit.cache import mark_compiled
-from ..kernel import loop as kl
+from ..kernel.state import new_io
+from ..sim import loop as sim_loop
 from ..sim import rig as sim_rig
 from ..sim.subject import Subj
 from .trial import TrialLoop
@@ -37,7 +39,7 @@ class FastTrial:
         assert isinstance(loop.rig, sim_rig.SimRig), "the compiled loop runs the simulated rig"
         self.loop, self.rig = loop, loop.rig
         self.out = np.zeros((loop.n, len(CHANNELS)))
-        self.sensed, self.ages = np.zeros(4), np.zeros(3)
+        self.io = new_io()
 
     @classmethod
     def attach(cls, loop: TrialLoop) -> FastTrial | None:
@@ -60,18 +62,19 @@ class FastTrial:
     def run(self, until: int, stop_every: int = 0) -> np.ndarray:
         """Tick up to tick ``until`` (exclusive) or a trip; the sample rows made. With
         ``stop_every``, stop at the first multiple of it once the subject reported difficulty
-        (see :func:`~exotrial.kernel.loop.run`)."""
+        (see :func:`~exotrial.sim.loop.run`)."""
         loop, rig = self.loop, self.rig
-        ctl, sf, pl, task = loop.ctl, loop.safety, loop.plausibility, loop.task
         subject = rig.subject
         k0, until = self.k, min(until, loop.n)  # never past the trial's rows
         n = max(0, until - k0)
         g_buf, g_i = rig.rng.block(sim_rig.DRAWS_PER_TICK * n + 3)
         gs_buf, gs_i = subject.rng.block(n // sim_rig.SUBJECT_EVERY + 2)
-        kl.run(until, stop_every, loop.L, loop.switches, loop.switched_at, loop.excitation,
-               ctl.c, ctl.adm.a, ctl.lp.a, rig.mech.m, rig.r, subject.s, subject.vis, g_buf,
-               g_i, gs_buf, gs_i, sf.f, sf.ebuf, pl.p, pl.plp, task.ts, task.buf, self.sensed,
-               self.ages, self.out)
+        sim = sim_loop.SimTrial(
+            trial=loop.arrays, control=loop.ctl.arrays, guard=loop.safety.arrays,
+            check=loop.plausibility.arrays, task=loop.task.arrays, io=self.io,
+            world=sim_loop.World(rig=rig.r, mech=rig.mech.m, subject=subject.s, vis=subject.vis),
+            noise=sim_loop.Noise(sensors=g_buf, sensors_i=g_i, subject=gs_buf, subject_i=gs_i))
+        sim_loop.run(until, stop_every, sim, self.out)
         rig.rng.consumed(g_i)
         subject.rng.consumed(gs_i)
         loop.note_switches()

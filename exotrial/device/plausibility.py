@@ -16,7 +16,7 @@ dominates):
 A disagreement beyond its bound that persists for ``plausible_for_s`` trips
 ``SENSOR_IMPLAUSIBLE``. The bounds and their reasoning are in :class:`SafetyLimits`; they sit
 in the safety's state (:mod:`.safety`), and the check is the compiled ``cross_check`` of
-:mod:`exotrial.kernel.loop`, the same on the real rig and in every simulation.
+:mod:`exotrial.kernel.checks`, the same on the real rig and in every simulation.
 """
 
 from __future__ import annotations
@@ -25,51 +25,54 @@ import numpy as np
 
 from ..control.controller import LowPass
 from ..jit.layout import array
-from ..kernel import loop as kl
+from ..kernel import checks as kc
+from ..kernel.state import Check, Plaus, PlausLP
 
 
 class Plausibility:
     """The two cross-checks of one trial, a named view over their compiled state (``p`` in
-    kernel/loop.py's layout, the four low-passes ``plp``): IMU, encoder, sensor, model."""
+    kernel/state.py's layout, the four low-passes ``plp`` by :class:`PlausLP`; together
+    :attr:`arrays`)."""
 
-    __slots__ = ("p", "plp")
+    __slots__ = ("p", "plp", "arrays")
 
     def __init__(self, J_d: float, b_m: float, dt: float, theta0: float,
                  sos: tuple[tuple[float, ...], ...]):
         """``sos``: the low-pass of both sides, ``Design.check_sos`` (a 2nd-order Butterworth at
         ``CHECK_CUTOFF_HZ``, designed with the controller)."""
         # θ_{k-2}, θ_{k-1} start at the trial's angle
-        self.p = array(kl.Plaus, P_DT=dt, P_JD=J_d, P_BM=b_m, P_TH2=theta0, P_TH1=theta0)
-        self.plp = np.array([LowPass(sos).a for _ in range(4)])
+        self.p = array(Plaus, P_DT=dt, P_JD=J_d, P_BM=b_m, P_TH2=theta0, P_TH1=theta0)
+        self.plp = np.array([LowPass(sos).a for _ in PlausLP])
+        self.arrays = Check(self.p, self.plp)  #: the bundle the compiled check takes
 
     def step(self, safety_state: np.ndarray, t: float, theta: float, acc: float, tau_s: float,
              tau_cmd: float) -> None:
         """This tick's readings and the command sent; a persistent disagreement trips the
         safety whose state is ``safety_state`` (:attr:`.Safety.f`, which holds the bounds)."""
-        kl.cross_check(safety_state, self.p, self.plp, float(t), float(theta), float(acc),
+        kc.cross_check(safety_state, self.arrays, float(t), float(theta), float(acc),
                        float(tau_s), float(tau_cmd))
 
     @property
     def imu_err(self) -> float:
         """This tick's low-passed IMU minus encoder acceleration, rad/s²."""
-        return float(self.p[kl.Plaus.P_IMU_ERR])
+        return float(self.p[Plaus.P_IMU_ERR])
 
     @property
     def torque_err(self) -> float:
         """This tick's low-passed torque sensor minus drive model, N·m."""
-        return float(self.p[kl.Plaus.P_TQ_ERR])
+        return float(self.p[Plaus.P_TQ_ERR])
 
     @property
     def peak_imu(self) -> float:
         """The largest low-passed IMU disagreement seen."""
-        return float(self.p[kl.Plaus.P_PEAK_IMU])
+        return float(self.p[Plaus.P_PEAK_IMU])
 
     @property
     def peak_torque(self) -> float:
         """The largest low-passed torque disagreement seen."""
-        return float(self.p[kl.Plaus.P_PEAK_TQ])
+        return float(self.p[Plaus.P_PEAK_TQ])
 
     @property
     def over(self) -> tuple[int, int]:
         """Consecutive ticks beyond the bound: IMU, torque."""
-        return int(self.p[kl.Plaus.P_OVER_IMU]), int(self.p[kl.Plaus.P_OVER_TQ])
+        return int(self.p[Plaus.P_OVER_IMU]), int(self.p[Plaus.P_OVER_TQ])

@@ -27,12 +27,13 @@ Applied to every torque command before it reaches the drive, every tick:
 
 Once tripped, the command is 0 until reset. Every trip records what, when and the values.
 
-**One source.** The checks are the compiled functions of :mod:`exotrial.kernel.loop`
+**One source.** The checks are the compiled functions of :mod:`exotrial.kernel.checks`
 (``safety_check``, ``cross_check``, ``sensor_stale``): the real rig's loop, calling them from
 Python every tick, and every simulation, running them inside the compiled tick, are guarded by
 the same code. :class:`Safety` is a named view over their state (``f``, laid out by the
-kernel's names, and the energy window ``ebuf``), and the home of trips raised in Python (the
-operator, the watchdog, a backend's fault, deadline misses).
+kernel's names, and the energy window ``ebuf``; together :attr:`Safety.arrays`), and the
+home of trips raised in Python (the operator, the watchdog, a backend's fault, deadline
+misses).
 """
 
 from __future__ import annotations
@@ -43,7 +44,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..jit.layout import array
-from ..kernel import loop as kl
+from ..kernel import checks as kc
+from ..kernel.state import SAF_LIMITS, Guard, Saf
 from ..trips import (  # noqa: F401 - the trip codes, read as safety.X across the package
     ANGLE_HARD,
     ANGLE_LIMIT,
@@ -82,32 +84,35 @@ class Trip:
         return f"{self.reason}{detail} at t={self.t:.3f} s" + (f" ({vals})" if vals else "")
 
 
-#: the values each compiled trip keeps (kernel/loop.py's TV0...), by name
-TRIP_VALUES = {NONFINITE: ("tau", "theta", "omega", "tau_s"), VELOCITY: ("omega",),
-               SENSOR: ("tau_s", "theta"), ANGLE_HARD: ("theta",), STALE: ("tau", "unchanged_s"),
-               ENERGY: ("energy_J",), OSCILLATION: ("rms_Nm",),
-               SENSOR_IMPLAUSIBLE: ("imu_err", "torque_err"),
-               SENSOR_STALE: ("torque_age_ms", "imu_age_ms")}
+#: the values each compiled trip keeps (kernel/checks.py), named by their Saf members
+TRIP_VALUES = {NONFINITE: (Saf.v_tau, Saf.v_theta, Saf.v_omega, Saf.v_tau_s),
+               VELOCITY: (Saf.v_omega,), SENSOR: (Saf.v_tau_s, Saf.v_theta),
+               ANGLE_HARD: (Saf.v_theta,), STALE: (Saf.v_tau, Saf.v_unchanged_s),
+               ENERGY: (Saf.v_energy_J,), OSCILLATION: (Saf.v_rms_Nm,),
+               SENSOR_IMPLAUSIBLE: (Saf.v_imu_err, Saf.v_torque_err),
+               SENSOR_STALE: (Saf.v_torque_age_ms, Saf.v_imu_age_ms)}
+#: the members a reset clears: all but the limits
+_CLEARED = np.array([m for m in Saf if m not in SAF_LIMITS], dtype=np.int64)
 
 
 def _detail(code: int, f: np.ndarray, dt: float) -> str:
     """The words for a compiled trip that has them: which sensor, how far off, for how long."""
-    which, a_enc = f[kl.Saf.TV2], f[kl.Saf.TV3]
+    which, a_enc = f[Saf.v_which], f[Saf.v_a_enc]
     if code == SENSOR_IMPLAUSIBLE and which == 1.0:
-        return (f"IMU {f[kl.Saf.TV0] + a_enc:+.1f} rad/s² against the encoder's "
-                f"{a_enc:+.1f} for {f[kl.Saf.TV4] * dt * 1e3:.0f} ms")
+        return (f"IMU {f[Saf.v_imu_err] + a_enc:+.1f} rad/s² against the encoder's "
+                f"{a_enc:+.1f} for {f[Saf.v_ticks] * dt * 1e3:.0f} ms")
     if code == SENSOR_IMPLAUSIBLE:
-        return (f"torque sensor {f[kl.Saf.TV1]:+.2f} N·m off the drive model's prediction "
-                f"for {f[kl.Saf.TV4] * dt * 1e3:.0f} ms")
+        return (f"torque sensor {f[Saf.v_torque_err]:+.2f} N·m off the drive model's "
+                f"prediction for {f[Saf.v_ticks] * dt * 1e3:.0f} ms")
     if code == SENSOR_STALE:
         name = "torque sensor" if which == 1.0 else "IMU"
-        return f"{name}: no new value for {a_enc * 1e3:.1f} ms"
+        return f"{name}: no new value for {f[Saf.v_age_s] * 1e3:.1f} ms"
     return ""
 
 
 def limits_array(lim: SafetyLimits, dt: float) -> np.ndarray:
-    """The compiled safety's state, its limits filled in (kernel/loop.py's layout)."""
-    f = array(kl.Saf, TORQUE_LIMIT=lim.torque_limit, ANGLE_MIN=lim.angle_min,
+    """The compiled safety's state, its limits filled in (kernel/state.py's layout)."""
+    f = array(Saf, TORQUE_LIMIT=lim.torque_limit, ANGLE_MIN=lim.angle_min,
               ANGLE_MAX=lim.angle_max, VEL_LIMIT=lim.velocity_limit,
               E_BUDGET=lim.energy_budget_J, OSC_RMS=lim.osc_rms_Nm, STALE_S=lim.stale_s,
               STALE_TORQUE=lim.stale_torque_Nm, HARD_MARGIN=lim.hard_margin_rad,
@@ -121,19 +126,20 @@ def limits_array(lim: SafetyLimits, dt: float) -> np.ndarray:
 class Safety:
     """The safety of one loop: limits, detectors, the latched trip (see the module docstring)."""
 
-    __slots__ = ("lim", "dt", "f", "ebuf", "_trip")
+    __slots__ = ("lim", "dt", "f", "ebuf", "arrays", "_trip")
 
     def __init__(self, limits: SafetyLimits, dt: float):
         self.lim, self.dt = limits, dt
         self.f = limits_array(limits, dt)
         self.ebuf = np.zeros(max(1, round(limits.energy_window_s / dt)))
+        self.arrays = Guard(self.f, self.ebuf)  #: the bundle the compiled checks take
         self.reset()
 
     def reset(self) -> None:
         """Clear a latched trip (explicit operator action) and the detectors' memory."""
         f = self.f
-        f[kl.Saf.TRIP_CODE:] = 0.0
-        f[kl.Saf.LAST_THETA] = math.nan
+        f[_CLEARED] = 0.0
+        f[Saf.LAST_THETA] = math.nan
         self.ebuf[:] = 0.0
         self._trip: Trip | None = None
 
@@ -141,54 +147,54 @@ class Safety:
     @property
     def tripped(self) -> Trip | None:
         """The first trip since the last reset, with its values (None: none)."""
-        code = int(self.f[kl.Saf.TRIP_CODE])
+        code = int(self.f[Saf.TRIP_CODE])
         if code == 0:
             return None
         if self._trip is None:  # tripped in compiled code: its record from the state
             f = self.f
-            values = {n: float(f[kl.Saf.TV0 + i]) for i, n in enumerate(TRIP_VALUES.get(code, ()))}
-            self._trip = Trip(code, float(f[kl.Saf.TRIP_T]), values, _detail(code, f, self.dt))
+            values = {m.name.removeprefix("v_"): float(f[m]) for m in TRIP_VALUES.get(code, ())}
+            self._trip = Trip(code, float(f[Saf.TRIP_T]), values, _detail(code, f, self.dt))
         return self._trip
 
     @property
     def flags(self) -> int:
         """Every trip's bit since the last reset, and this tick's ANGLE_LIMIT / SATURATED."""
-        return int(self.f[kl.Saf.FLAGS])
+        return int(self.f[Saf.FLAGS])
 
     @property
     def hold_zero(self) -> bool:
         """A controlled end without a fault (abort): torque 0 from now."""
-        return self.f[kl.Saf.HOLD_ZERO] != 0.0
+        return self.f[Saf.HOLD_ZERO] != 0.0
 
     @hold_zero.setter
     def hold_zero(self, on: bool) -> None:
-        self.f[kl.Saf.HOLD_ZERO] = 1.0 if on else 0.0
+        self.f[Saf.HOLD_ZERO] = 1.0 if on else 0.0
 
     @property
     def peak_energy_J(self) -> float:
         """The passivity observer's largest window energy (for setting budgets)."""
-        return float(self.f[kl.Saf.PEAK_E])
+        return float(self.f[Saf.PEAK_E])
 
     @property
     def peak_osc_Nm(self) -> float:
         """The oscillation detector's largest RMS."""
-        return float(self.f[kl.Saf.PEAK_OSC])
+        return float(self.f[Saf.PEAK_OSC])
 
     # ---- the checks ----------------------------------------------------------------------
     def trip(self, code: int, t: float, **values: float) -> None:
         """A trip raised in Python (operator, watchdog, deadline, a backend's fault): kept
         with its values if it is the first; its bit set either way."""
-        first = self.f[kl.Saf.TRIP_CODE] == 0.0
-        kl.trip(self.f, code, float(t), 0.0, 0.0, 0.0, 0.0, 0.0)
+        first = self.f[Saf.TRIP_CODE] == 0.0
+        kc.trip(self.f, code, float(t))
         if first:
             self._trip = Trip(code, float(t), dict(values))
 
     def check(self, t: float, tau: float, theta: float, omega: float, tau_s: float,
               tau_ic: float, dt: float) -> float:
         """Return the torque that may be sent (0 once tripped). ``dt`` is the real elapsed time."""
-        return kl.safety_check(self.f, self.ebuf, float(t), float(tau), float(theta),
-                               float(omega), float(tau_s), float(tau_ic), float(dt))
+        return kc.safety_check(self.arrays, float(t), float(tau), float(theta), float(omega),
+                               float(tau_s), float(tau_ic), float(dt))
 
     def stale(self, t: float, coupled: bool, age_tau: float, age_imu: float) -> None:
         """SENSOR_STALE: a sensor the trial needs has sent nothing new for too long."""
-        kl.sensor_stale(self.f, float(t), bool(coupled), float(age_tau), float(age_imu))
+        kc.sensor_stale(self.f, float(t), bool(coupled), float(age_tau), float(age_imu))

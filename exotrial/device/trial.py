@@ -14,7 +14,8 @@ import numpy as np
 from ..channels import CH, CHANNELS  # noqa: F401 - read as trial.CHANNELS by the session
 from ..control.controller import Controller
 from ..jit.layout import array, field
-from ..kernel.loop import Trial, control_tick
+from ..kernel.state import Age, Sensed, Trial, TrialArrays, new_io
+from ..kernel.tick import control_tick
 from ..taskmath import SprintTask
 from .backend import RigBackend
 from .plausibility import Plausibility
@@ -45,9 +46,10 @@ class TrialSpec:
 class TrialLoop:
     """State of one running trial; ``tick()`` once per control period.
 
-    A named view over the trial's arrays (:class:`~exotrial.kernel.loop.Trial` and the
-    controller's, safety's, plausibility's and task's own): :meth:`tick` reads the rig, runs
-    the compiled :func:`~exotrial.kernel.loop.control_tick` and talks to the rig again, so a
+    A named view over the trial's arrays (:class:`~exotrial.kernel.state.TrialArrays`) beside
+    the controller's, safety's, plausibility's and task's own bundles: :meth:`tick` reads the
+    rig, runs the compiled :func:`~exotrial.kernel.tick.control_tick` over those bundles and
+    talks to the rig again, so a
     real rig's CAN I/O stays here in Python around the one compiled tick that the simulated
     rig's compiled loop runs too."""
 
@@ -64,8 +66,10 @@ class TrialLoop:
         self._state = array(Trial, dt=dt, coupled=spec.coupled,
                        excited=spec.excitation is not None, tau_offset=spec.tau_offset,
                        imu_bias=spec.imu_bias, I_c=spec.ic_profile[0][1])
+        #: the bundle the compiled tick takes
+        self.arrays = TrialArrays(self._state, self.switches, self.switched_at, self.excitation)
         self.events: list[tuple[int, str, float]] = []  # (sample index, what, value)
-        self._sensed, self._ages = np.zeros(4), np.zeros(3)
+        self.io = new_io()  # the rig's reading each tick, and its ages
         rig.start_trial(spec.coupled, spec.sprint)
         if spec.rest:
             rig.keep_still()
@@ -78,7 +82,7 @@ class TrialLoop:
 
     @property
     def L(self) -> np.ndarray:
-        """The trial's state array (:class:`~exotrial.kernel.loop.Trial`)."""
+        """The trial's state array (:class:`~exotrial.kernel.state.Trial`)."""
         return self._state
 
     @property
@@ -103,21 +107,20 @@ class TrialLoop:
         """One control period; ``period`` is the real elapsed time since the last tick."""
         dt = self.dt if period is None else period
         rig = self.rig
-        sensed, ages = self._sensed, self._ages
-        sensed[:] = rig.read()
+        sensed, ages = self.io
+        sensed[Sensed.theta], sensed[Sensed.tau_s], sensed[Sensed.acc], sensed[Sensed.gyro] = (
+            rig.read())
         fault = rig.fault  # a backend's own fault (CAN: heartbeat, EMCY ...)
         if fault and self.safety.tripped is None:
             self.safety.trip(RIG, self.k * self.dt)
             if (trip := self.safety.tripped) is not None:
                 trip.detail = fault
-        ages[:] = rig.sensor_ages()
-        ctl, sf, pl, task = self.ctl, self.safety, self.plausibility, self.task
+        ages[Age.tau], ages[Age.imu], ages[Age.pos] = rig.sensor_ages()
         row = np.empty(len(CHANNELS))
-        tau = control_tick(self.L, self.switches, self.switched_at, self.excitation, ctl.c,
-                           ctl.adm.a, ctl.lp.a, sf.f, sf.ebuf, pl.p, pl.plp, task.ts, task.buf,
-                           sensed, ages, float(dt), row)
+        tau = control_tick(self.arrays, self.ctl.arrays, self.safety.arrays,
+                           self.plausibility.arrays, self.task.arrays, self.io, float(dt), row)
         rig.write(tau)
-        rig.show(task.e_x, row[CH["Omega_h"]], self.spec.Omega_ref)
+        rig.show(self.task.e_x, row[CH["Omega_h"]], self.spec.Omega_ref)
         rig.advance()
         row[CH["tau_drive"]] = rig.drive_torque(tau)  # CAN: 0x6077 of the latest SYNC
         if self.L[Trial.switches] > self._noted:

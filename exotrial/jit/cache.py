@@ -15,7 +15,8 @@ from pathlib import Path
 _PACKAGE = Path(__file__).resolve().parent.parent
 #: modules whose constants the kernels compile in (beside the modules that hold kernels): an
 #: edit there must not load a stale kernel
-_CONSTANTS_FROM = tuple(_PACKAGE / f for f in ("trips.py", "channels.py", "jit/layout.py"))
+_CONSTANTS_FROM = tuple(_PACKAGE / f for f in ("trips.py", "channels.py", "jit/layout.py",
+                                                  "kernel/state.py"))
 
 
 def kernel_modules() -> list[Path]:

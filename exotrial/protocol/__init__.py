@@ -21,7 +21,7 @@ from .models import (
     UncoupledBlock,
     semantic_problems,
 )
-from .schedule import IcSegment, TrialPlan, expand, expected_duration_s, ic_at
+from .schedule import IcSegment, TrialPlan, expand, expected_duration_s
 
 VOCABULARY = model_vocabulary(Protocol)
 
@@ -49,6 +49,6 @@ def protocol_schema() -> dict:
 __all__ = [
     "IC_HARD_LIMIT_KGM2", "AssistBlock", "BaselineBlock", "CalibrationBlock", "CatchType",
     "Condition", "ControllerSettings", "IcSegment", "Problem", "Protocol", "ProtocolError",
-    "TaskSettings", "TrialPlan", "UncoupledBlock", "expand", "expected_duration_s", "ic_at",
+    "TaskSettings", "TrialPlan", "UncoupledBlock", "expand", "expected_duration_s",
     "load_protocol", "parse_protocol", "protocol_schema",
 ]

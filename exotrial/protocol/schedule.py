@@ -68,17 +68,6 @@ class TrialPlan:
         return f"{self.condition.value} #{self.index}"
 
 
-def ic_at(profile: tuple[tuple[float, float], ...], t: float) -> float:
-    """Value of a resolved piecewise-constant I_c profile at time t."""
-    value = profile[0][1]
-    for t_start, v in profile:
-        if t >= t_start:
-            value = v
-        else:
-            break
-    return value
-
-
 def expand(p: Protocol) -> tuple[TrialPlan, ...]:
     """Expand a protocol into its schedule: preferred-velocity step first, then every block."""
     zero = (IcSegment(0.0, "zero"),)

@@ -25,7 +25,8 @@ from ..device.messages import Command, Event
 from ..device.rigfile import RigFile
 from ..device.trial import CH, CHANNELS, TrialSpec
 from ..jit.cache import first_run_notice
-from ..protocol import Condition, Protocol, TrialPlan, expand, ic_at
+from ..kernel.schedule import ic_at
+from ..protocol import Condition, Protocol, TrialPlan, expand
 from ..storage import SessionStore, StorageError
 from ..storage.store import TrialKept
 from ..taskmath import time_to_zero_error

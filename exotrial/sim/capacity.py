@@ -20,7 +20,9 @@ from dataclasses import replace
 import numpy as np
 
 from ..jit.compiler import njit
+from ..kernel.state import Sensed
 from . import rig
+from .loop import Noise, World
 from .rig import SimRig
 from .truth import PlantTruth
 
@@ -41,20 +43,22 @@ def top_speed(params, seconds: float = 6.0, dt: float = 1e-3) -> float:
     g_buf, g_i = sim.rng.block(rig.DRAWS_PER_TICK * n + 3)
     gs_buf, gs_i = sim.subject.rng.block(n // rig.SUBJECT_EVERY + 2)
     subject = sim.subject
-    return _all_out(sim.r, sim.mech.m, subject.s, subject.vis, g_buf, g_i, gs_buf, gs_i,
-                    np.zeros(4), n)
+    world = World(rig=sim.r, mech=sim.mech.m, subject=subject.s, vis=subject.vis)
+    noise = Noise(sensors=g_buf, sensors_i=g_i, subject=gs_buf, subject_i=gs_i)
+    return _all_out(world, noise, np.zeros(len(Sensed)), n)
 
 
-@njit
-def _all_out(r, m, s, vis, g_buf, g_i, gs_buf, gs_i, sensed, n):
+@njit(refcount=False)
+def _all_out(world, noise, sensed, n):
     """``n`` ticks of the leg alone far behind the target (all out throughout); the RMS of
     the gyroscope's angular velocity over the second half."""
+    r = world.rig
     ms, counted = 0.0, 0
     for k in range(n):
         rig.show(r, -100.0, 0.0, 100.0)
-        rig.advance(r, m, s, vis, gs_buf, gs_i)
+        rig.advance(r, world.mech, world.subject, world.vis, noise.subject, noise.subject_i)
         if k >= n // 2:
-            rig.read(r, m, g_buf, g_i, sensed)
-            ms += sensed[3] * sensed[3]
+            rig.read(r, world.mech, noise.sensors, noise.sensors_i, sensed)
+            ms += sensed[Sensed.gyro] * sensed[Sensed.gyro]
             counted += 1
     return math.sqrt(ms / counted)

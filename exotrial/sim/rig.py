@@ -9,6 +9,7 @@ from ..control.imu_geometry import axes_from_motion
 from ..control.params import LegParams
 from ..jit.compiler import njit
 from ..jit.layout import Layout, array, field
+from ..kernel.state import Age, Sensed
 from .noise import Gauss, gauss
 from .plant import Mech, Mechanics, mech_step
 from .subject import Subject, SubjectParams
@@ -58,6 +59,12 @@ class Rig(Layout):
     axis_om = auto()
 
 
+#: what a trial starts afresh (the parameters, injected faults and the IMU's last motion stay)
+_PER_TRIAL = np.array([Rig.k, Rig.acc_held, Rig.gyro_held, Rig.tau_cmd, Rig.enabled, Rig.tau_mus,
+                       Rig.screen_e_x, Rig.screen_speed, Rig.screen_target, Rig.torque_t,
+                       Rig.imu_t, Rig.tau_s_held], dtype=np.int64)
+
+
 @njit(inline=True)
 def drifted(r, at, rate, t):
     """The injected drift of a sensor's zero at time t (none before it starts)."""
@@ -66,8 +73,8 @@ def drifted(r, at, rate, t):
 
 @njit(inline=True)
 def read(r, m, g_buf, g_i, out):
-    """The sensors now: ``out`` = (encoder angle rad, sensor torque N·m, IMU acceleration
-    rad/s², IMU gyro rad/s); the IMU sampled and held at its rate, on the arm when coupled, on
+    """The sensors now, into ``out`` (:class:`~exotrial.kernel.state.Sensed`); the IMU
+    sampled and held at its rate, on the arm when coupled, on
     the ankle when not."""
     k = int(r[Rig.k])
     t = k * r[Rig.dt]
@@ -85,7 +92,7 @@ def read(r, m, g_buf, g_i, out):
         r[Rig.acc_held] = r[Rig.imu_gain] * (
             acc + drifted(r, Rig.imu_drift_at, Rig.imu_drift_rate, t))
     q = r[Rig.q]
-    out[0] = np.rint(r[Rig.encoder_gain] * m[Mech.th] / q) * q
+    out[Sensed.theta] = np.rint(r[Rig.encoder_gain] * m[Mech.th] / q) * q
     if t < r[Rig.drop_torque_at]:
         r[Rig.torque_t] = t
         if coupled:
@@ -94,15 +101,16 @@ def read(r, m, g_buf, g_i, out):
                 + drifted(r, Rig.torque_drift_at, Rig.torque_drift_rate, t))
         else:
             r[Rig.tau_s_held] = 0.0
-    out[1], out[2], out[3] = r[Rig.tau_s_held], r[Rig.acc_held], r[Rig.gyro_held]
+    out[Sensed.tau_s], out[Sensed.acc], out[Sensed.gyro] = (r[Rig.tau_s_held], r[Rig.acc_held],
+                                                            r[Rig.gyro_held])
 
 
 @njit(inline=True)
 def ages(r, out):
-    """How old the torque sensor's, the IMU's and the encoder's values are, s (after
-    :func:`read`); the encoder is read every tick."""
+    """How old the torque sensor's, the IMU's and the encoder's values are, s, into ``out``
+    (:class:`~exotrial.kernel.state.Age`; after :func:`read`); the encoder is read every tick."""
     t = r[Rig.k] * r[Rig.dt]
-    out[0], out[1], out[2] = t - r[Rig.torque_t], t - r[Rig.imu_t], 0.0
+    out[Age.tau], out[Age.imu], out[Age.pos] = t - r[Rig.torque_t], t - r[Rig.imu_t], 0.0
 
 
 @njit(inline=True)
@@ -131,7 +139,7 @@ def advance(r, m, s, vis, gs_buf, gs_i):
 class SimRig:
     """The simulated rig: a named view over its state ``r`` (:class:`Rig`), its mechanics'
     and its subject's, which the compiled functions above advance (from here on the plain
-    path, inside :func:`exotrial.kernel.loop.run` in simulated time)."""
+    path, inside :func:`exotrial.sim.loop.run` in simulated time)."""
 
     __slots__ = ("truth", "subject_params", "seed", "mech", "subject", "rng", "trial_count",
                  "waiting", "nobody", "still", "_state", "_sensed", "_ages")
@@ -157,7 +165,7 @@ class SimRig:
             imu_noise=d.imu_acc_noise, gyro_noise=d.imu_gyro_noise, imu_gain=d.imu_gain,
             torque_gain=d.torque_gain, torque_noise=d.torque_noise, drop_torque_at=math.inf,
             drop_imu_at=math.inf, torque_drift_at=math.inf, imu_drift_at=math.inf)
-        self._sensed, self._ages = np.zeros(4), np.zeros(3)
+        self._sensed, self._ages = np.zeros(len(Sensed)), np.zeros(len(Age))
         self.trial_count = 0
         self.start_trial(coupled=True, sprint=False)
 
@@ -207,6 +215,12 @@ class SimRig:
         r = self._state
         return not (math.isinf(r[Rig.torque_drift_at]) and math.isinf(r[Rig.imu_drift_at]))
 
+    def drop_sensor(self, sensor: str, at_s: float) -> None:
+        """Fault injection: the sensor ("torque" or "imu") sends nothing new from ``at_s`` in
+        each trial."""
+        at = {"torque": Rig.drop_torque_at, "imu": Rig.drop_imu_at}[sensor]
+        self._state[at] = at_s
+
     def inject_drift(self, sensor: str, at_s: float, rate: float) -> None:
         """Fault injection: the sensor's zero drifts from ``at_s`` in each trial at ``rate``
         per s: "imu" in rad/s² per s (a bias ramp), "torque" in N·m per s."""
@@ -221,7 +235,7 @@ class SimRig:
             self.mech.open_brace()
         self.subject.start_trial(sprint)
         r = self._state
-        r[Rig.k:Rig.axis_th] = 0.0  # the IMU's last motion is kept until it samples
+        r[_PER_TRIAL] = 0.0  # the IMU's last motion is kept until it samples
         r[Rig.enabled] = coupled
         r[Rig.active] = not self.nobody
         self.trial_count += 1
@@ -233,8 +247,9 @@ class SimRig:
         buf, i = self.rng.block(DRAWS_PER_TICK)
         read(self._state, self.mech.m, buf, i, self._sensed)
         self.rng.consumed(i)
-        th, tau_s, acc, gyro = self._sensed.tolist()
-        return th, tau_s, acc, gyro
+        v = self._sensed
+        return (float(v[Sensed.theta]), float(v[Sensed.tau_s]), float(v[Sensed.acc]),
+                float(v[Sensed.gyro]))
 
     def keep_still(self) -> None:
         """The subject is asked to keep the leg still for this trial (a tare): no muscle
@@ -254,8 +269,8 @@ class SimRig:
         """How old the torque sensor's, the IMU's and the encoder's newest values are, s (call
         after read); the encoder is read every tick."""
         ages(self._state, self._ages)
-        a, b, c = self._ages.tolist()
-        return a, b, c
+        a = self._ages
+        return float(a[Age.tau]), float(a[Age.imu]), float(a[Age.pos])
 
     def write(self, tau: float) -> None:
         """Torque command at the arm (N·m); ignored while the drive is disabled."""

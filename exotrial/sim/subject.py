@@ -110,6 +110,13 @@ class Subj(Layout):
     caught = auto()  # ... and then reach it
 
 
+#: what a trial starts afresh: every member but the person's parameters, the step and what is
+#: carried from trial to trial (the learnt co-contraction and internal model)
+_KEPT = {*(Subj[n] for n in _PARAMS), Subj.leg_b_h, Subj.leg_k_grav, Subj.leg_k_h,
+         Subj.leg_I_h, Subj.dt, Subj.cocontraction, Subj.I_hat, Subj.b_hat}
+_PER_TRIAL = np.array([m for m in Subj if m not in _KEPT], dtype=np.int64)
+
+
 @njit(inline=True)
 def see(s, vis, e_x, cursor_speed, target_speed):
     """What is on the screen now (the subject acts on it after the visual delay)."""
@@ -344,7 +351,7 @@ class Subject:
         self.p = person.sprint(self.base, self.trial_rng) if sprint else self.base
         s = self._state
         cocontraction, I_hat, b_hat = s[Subj.cocontraction], s[Subj.I_hat], s[Subj.b_hat]
-        s[Subj.effort:] = 0.0
+        s[_PER_TRIAL] = 0.0
         s[Subj.cocontraction], s[Subj.I_hat], s[Subj.b_hat] = cocontraction, I_hat, b_hat
         s[Subj.sprint] = s[Subj.sprinting] = sprint
         self.vis[:] = 0.0  # delayed (e_x, own-cursor speed)
