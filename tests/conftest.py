@@ -53,12 +53,12 @@ def assert_completed_or_safely_stopped(data, info, n: int) -> bool:
     from exotrial.channels import CH
     from exotrial.trips import DEADLINE
 
-    assert info["missed_samples"] == 0, info
-    if info["done"]:
+    assert info.missed_samples == 0, info
+    if info.done:
         assert len(data) == n, (len(data), n)
         return True
-    assert info["fault_code"] == DEADLINE, info.get("fault") or info.get("stop_reason")
-    assert len(data) == info["n"] and 0 < len(data) <= n, (len(data), info["n"])
+    assert info.fault_code == DEADLINE, info.fault or info.stop_reason
+    assert len(data) == info.n and 0 < len(data) <= n, (len(data), info.n)
     assert data[-1, CH["tau_cmd"]] == 0.0, data[-1]
     return False
 

@@ -18,9 +18,10 @@ CAN_SIM = CanSettings(interface="virtual", channel="contract", reply_timeout_ms=
 def backend(request):
     """(rig, the simulated world behind it, can_sim's simulated drive or None)."""
     can = CAN_SIM if request.param == "can_sim" else None
-    rig, drive = open_backend(request.param, PlantTruth(), population.draw(4),
-                              ControllerParams(), 4, can)
-    world = rig if request.param == "sim" else rig.simulation
+    opened = open_backend(request.param, PlantTruth(), population.draw(4),
+                          ControllerParams(), 4, can)
+    rig, world, drive = opened.rig, opened.world, opened.drive
+    assert world is (rig if request.param == "sim" else drive.rig)
     yield rig, world, drive
     rig.disable()
     if drive is not None:
@@ -216,3 +217,17 @@ def test_close_releases_the_rig(backend):
     rig.advance()
     rig.close()
     assert world.tau_cmd == 0.0 or not world.enabled
+
+
+def test_a_wrapper_forwards_the_interface_and_nothing_else():
+    """RigWrapper forwards every member RigBackend declares (a wrapper is a rig) and has no
+    catch-all: a member nobody declared is not reached through it."""
+    from exotrial.device.backend import RigWrapper
+    from exotrial.sim.rig import SimRig
+
+    declared = {n for n in dir(RigBackend) if not n.startswith("_")} | set(
+        RigBackend.__annotations__)
+    wrapped = RigWrapper(SimRig(PlantTruth(), population.draw(4), 1e-3, 4))
+    assert all(hasattr(wrapped, n) for n in declared)
+    assert "__getattr__" not in vars(RigWrapper)
+    assert not hasattr(wrapped, "subject") and not hasattr(wrapped, "mech")

@@ -105,12 +105,12 @@ def test_screenshots_mid_trial_show_the_cursors(qtbot, tmp_path):
         # clicked before that, nothing starts and the old trial's samples are what is shown
         qtbot.waitUntil(lambda: win.buttons["start_next"].isEnabled(), timeout=5000)
         win.buttons["start_next"].click()  # UNCOUPLED sprint, real time
-        qtbot.waitUntil(lambda: runner._running is not None, timeout=5000)
+        qtbot.waitUntil(lambda: runner.running_plan is not None, timeout=5000)
         qtbot.waitUntil(lambda: len(bridge.samples) > 2000, timeout=20000)
         win.timer.stop()  # freeze the view: what is grabbed is what refresh() drew
         win.refresh()
         last = bridge.snapshot()[-1]
-        assert subject.running, (subject.message, runner.state, bridge.busy, runner._running,
+        assert subject.running, (subject.message, runner.state, bridge.busy, runner.running_plan,
                                  [(x.plan.label, x.outcome, x.fault) for x in runner.results])
         op, subj = win.grab().toImage(), subject.grab().toImage()
         op.save(str(tmp_path / "operator.png"))
@@ -209,7 +209,7 @@ def test_session_overview_after_trials_and_frame_timing_in_the_files(fast, qtbot
         "refresh_hz": subject.refresh_hz(), "frame_timing": "timer"}
     # a simulated-time trial is over in a frame or two (the compiled loop): the frames the
     # display counts are stood in for, so that what reaches the file is known
-    subject.frame_clock._intervals = [0.016, 0.017, 0.030]
+    subject.frame_clock.intervals = [0.016, 0.017, 0.030]
     counted = win.frame_stats()
     assert counted["frames"] == 4 and counted["frames_dropped"] == 1
     assert counted["frame_interval_median_s"] == 0.017 and counted["frame_interval_max_s"] == 0.030

@@ -43,30 +43,30 @@ def _send_after_first_chunk(dev, cmd):
 def test_an_operator_stop_mid_trial_zeroes_the_torque_latches_and_needs_a_reset(runner):
     dev = runner.open_device()
     data, info = dev.run_trial(SPRINT, _send_after_first_chunk(dev, Command.OPERATOR_STOP))
-    assert not info["done"] and info["fault_code"] == OPERATOR
+    assert not info.done and info.fault_code == OPERATOR
     assert len(data) < round(SPRINT.duration_s / 1e-3)  # it stopped at the next chunk
     assert data[-1, CH["tau_cmd"]] == 0.0  # the controlled end: zero commanded and recorded
     with pytest.raises(TrialRefused, match="latched"):
         dev.run_trial(SPRINT)
     dev.send(Command.RESET)
-    assert dev.wait_for(Event.RESET_DONE, 1)[1]["fault"] == ""
+    assert dev.wait_for(Event.RESET_DONE, 1).fault == ""
     data, info = dev.run_trial(SPRINT)
-    assert info["done"] and info["fault"] == ""
+    assert info.done and info.fault == ""
 
 
 def test_an_abort_ends_the_trial_at_zero_torque_without_latching(runner):
     dev = runner.open_device()
     data, info = dev.run_trial(SPRINT, _send_after_first_chunk(dev, Command.ABORT))
-    assert not info["done"] and info["stop_reason"] == "aborted by the operator"
-    assert data[-1, CH["tau_cmd"]] == 0.0 and info["fault"] == ""
-    assert dev.run_trial(SPRINT)[1]["done"]  # nothing latched
+    assert not info.done and info.stop_reason == "aborted by the operator"
+    assert data[-1, CH["tau_cmd"]] == 0.0 and info.fault == ""
+    assert dev.run_trial(SPRINT)[1].done  # nothing latched
 
 
 def test_a_safety_trip_latches_until_reset(runner):
     cfg = runner.worker_config
     dev = in_process_device(replace(cfg, limits=replace(cfg.limits, velocity_limit=0.3)))
     data, info = dev.run_trial(SPRINT)
-    assert info["fault_code"] == VELOCITY and not info["done"]
+    assert info.fault_code == VELOCITY and not info.done
     assert data[-1, CH["tau_cmd"]] == 0.0
     with pytest.raises(TrialRefused, match="velocity"):
         dev.run_trial(SPRINT)

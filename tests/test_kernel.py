@@ -302,8 +302,8 @@ def test_worker_compiled_equals_worker_plain():
     keys = ("n", "done", "difficulty", "t_end", "fault", "events", "fresh", "missed_samples")
     for (da, ia), (db, ib) in zip(plain, compiled, strict=True):
         assert np.array_equal(da, db)
-        assert {k: ia[k] for k in keys} == {k: ib[k] for k in keys}
-    assert plain[3][1]["difficulty"] and not plain[3][1]["done"]  # calibration: a report
+        assert {k: getattr(ia, k) for k in keys} == {k: getattr(ib, k) for k in keys}
+    assert plain[3][1].difficulty and not plain[3][1].done  # calibration: a report
 
 
 def test_the_compiled_loop_is_cached_in_its_folder_and_a_cold_one_is_announced(
@@ -363,7 +363,8 @@ def test_an_edit_to_a_constant_the_kernels_compile_in_changes_their_folder(monke
 
     pkg = Path(cache.__file__).parent.parent
     kernels = {str(p.relative_to(pkg)) for p in cache.kernel_modules()}
-    assert {"control/controller.py", "control/admittance.py", "kernel/tick.py", "kernel/checks.py", "kernel/schedule.py", "sim/loop.py", "taskmath.py",
+    assert {"control/controller.py", "control/admittance.py", "kernel/tick.py",
+            "kernel/checks.py", "kernel/schedule.py", "sim/loop.py", "taskmath.py",
             "sim/plant.py", "sim/rig.py", "sim/subject.py", "sim/noise.py"} <= kernels
     imported = set()
     for f in cache.kernel_modules():

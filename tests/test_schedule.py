@@ -4,6 +4,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from exotrial.kernel.schedule import SWITCH_TOLERANCE_S, ic_at
 from exotrial.protocol import (
     CatchType,
     Condition,
@@ -12,7 +13,6 @@ from exotrial.protocol import (
     expected_duration_s,
     load_protocol,
 )
-from exotrial.kernel.schedule import SWITCH_TOLERANCE_S, ic_at
 from exotrial.protocol.models import AssistBlock, CalibrationBlock
 from exotrial.protocol.schedule import calibration_ramp
 from tests.conftest import PAPER_PROTOCOL

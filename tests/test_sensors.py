@@ -24,7 +24,6 @@ import cantools
 import pytest
 
 from exotrial.bus.can_settings import CanSettings, CanSetupError
-from exotrial.bus.sensors import dbc as dbcs
 from exotrial.bus.sensors.plan import BUNDLED_DBC
 from exotrial.control.controller import Controller
 from exotrial.control.params import ControllerParams
@@ -34,7 +33,6 @@ from exotrial.device.imu import TwoAxisImu
 from exotrial.device.rigfile import load_rig
 from exotrial.device.safety import Safety, SafetyLimits
 from exotrial.device.sensors import step
-from exotrial.device.sensors.tables import WIDEST
 from exotrial.device.trial import TrialLoop, TrialSpec
 from exotrial.protocol.errors import ProtocolError
 from exotrial.sim import population
@@ -281,11 +279,11 @@ def test_each_form_runs_a_real_time_trial_through_the_worker(name):
                         "realtime")
     cfg.can = {**cfg.can.model_dump(), "channel": f"rt-{name}"}
     data, info = run_trial_rt(cfg, TrialSpec(1.5, True, False, ((0.0, -0.12),), 0.0, 1.0))
-    assert info["done"] and info["fault"] == "", info["fault"]
-    assert data.shape[0] == 1500 and info["fresh"]["torque_new"] >= 1450
-    feeds = info["sensors"]["feeds"]
+    assert info.done and info.fault == "", info.fault
+    assert data.shape[0] == 1500 and info.fresh["torque_new"] >= 1450
+    feeds = info.sensors["feeds"]
     rate = rig.drive.imu_rate_hz
-    imu_feed = info["sensors"]["sources"]["gyro"]["feed"]
+    imu_feed = info.sensors["sources"]["gyro"]["feed"]
     assert abs(feeds[imu_feed]["rate_hz"] / rate - 1) < 0.1, feeds
 
 
@@ -439,8 +437,51 @@ def test_the_cantools_corpus_is_checked_in_ci():
         assert len(_dbc_files()) > 140, "EXOTRIAL_CANTOOLS_DBC names no corpus (or one)"
 
 
+def _step_tables(msg):
+    """One message's step tables, every signal the step reads a quantity (and a group) of its
+    own, in DBC units over its whole range; the signals it refuses, by name."""
+    from types import SimpleNamespace
+
+    from exotrial.bus.sensors.plan import MessagePlan, SignalPlan
+    from exotrial.device.sensors import tables
+
+    m = MessagePlan(msg.name, 0, msg.length, msg, "")
+    sigs, refused = [], []
+    for sig in msg.signals:
+        try:
+            tables.readable(m, sig)
+            if sig.multiplexer_signal:  # its multiplexers must be readable too
+                tables.readable(m, msg.get_signal_by_name(sig.multiplexer_signal))
+            sigs.append(sig)
+        except tables.TableError:
+            refused.append(sig.name)
+    if not sigs:
+        return None, sigs, refused
+    m.group = sigs[0].name
+    m.signals = [SignalPlan(s.name, s.name, s, 1.0, 1.0, 0.0, -math.inf, math.inf) for s in sigs]
+    plan = SimpleNamespace(channels={s.name: None for s in sigs}, messages={0: m},
+                           groups={s.name: [s.name] for s in sigs})
+    return tables.build(plan, [], 1e-3), sigs, refused
+
+
+def _step_decode(t, data: bytes) -> tuple[dict, bool]:
+    """The step's reading of one frame: each quantity's value if the frame carried it, and
+    whether the frame was rejected (a value at its range's end: here, a float not finite)."""
+    I, F = t.I, t.F  # noqa: E741
+    before = int(step.view(I, F).reasons.sum())
+    step.begin(I, F, 0.0)
+    step.frame(I, F, 0, data, 0.0)
+    h = step.view(I, F)
+    cycle = int(I[step.Head.CYCLE])
+    got = {q: float(h.values[k]) for k, q in enumerate(t.quantities) if h.at[k] == cycle}
+    return got, int(h.reasons.sum()) > before
+
+
 @pytest.mark.parametrize("path", _dbc_files(), ids=lambda p: p.name)
-def test_compiled_decoders_agree_with_cantools(path):
+def test_the_step_decodes_as_cantools_does(path):
+    """The compiled step, the one decoder, against cantools' own decode on random frames of
+    every DBC here and in CI's corpus (cantools' test files, opendbc): integers, floats,
+    multiplexed signals. A signal it cannot read is refused when the tables are built."""
     try:
         db = cantools.database.load_file(str(path), database_format="dbc", strict=False)
     except Exception:  # noqa: BLE001 - files cantools itself rejects (its own error tests)
@@ -450,33 +491,69 @@ def test_compiled_decoders_agree_with_cantools(path):
     for msg in db.messages:
         if msg.length == 0 or msg.length > 64:
             continue
-        decoders = {s.name: dbcs.compile_signal(msg, s) for s in msg.signals}
-        stepped = [(s.name, *dbcs.bit_field(s, msg.length), s.length, s.is_signed)
-                   for s in msg.signals if not s.is_float and s.length <= WIDEST]
+        t, sigs, _ = _step_tables(msg)
+        if t is None:
+            continue
         for _ in range(20):
             data = bytes(rng.getrandbits(8) for _ in range(msg.length))
             try:
                 ref = msg.decode(data, decode_choices=False, scaling=True, allow_truncated=False,
                                  allow_excess=True)
-                raw = msg.decode(data, decode_choices=False, scaling=False,
-                                 allow_truncated=False, allow_excess=True)
             except Exception:  # noqa: BLE001 - a multiplexer value the DBC does not list
                 continue
-            for name, little, shift, bits, signed in stepped:  # the compiled step's reading
-                if name in raw:
-                    assert step._raw(data, len(data), little, shift, bits, signed) == raw[name], (
-                        msg.name, name)
-            for name, value in ref.items():
-                got = decoders[name](data)
-                assert got is not None, (path.name, msg.name, name)
-                if math.isnan(value):
-                    assert math.isnan(got), (msg.name, name)
-                else:
-                    assert got == pytest.approx(value, rel=1e-9, abs=1e-9), (msg.name, name)
-                checked += 1
+            got, rejected = _step_decode(t, data)
+            if rejected:  # a float the frame carried was not a number
+                assert any(not math.isfinite(ref[s.name]) for s in sigs if s.name in ref), (
+                    msg.name)
+                continue
+            for s in sigs:
+                assert (s.name in got) == (s.name in ref), (path.name, msg.name, s.name)
+                if s.name in ref:
+                    assert got[s.name] == pytest.approx(ref[s.name], rel=1e-9, abs=1e-9), (
+                        msg.name, s.name)
+                    checked += 1
     if not checked:
         pytest.skip("no signal cantools decodes from random frames (empty or multiplexed "
                     "on values the file does not list)")
+
+
+_FLOATS_AND_MUX = """VERSION ""
+
+BU_: IMU
+
+BO_ 291 IMU_DATA: 8 IMU
+ SG_ MODE M : 0|8@1+ (1,0) [0|0] "" Vector__XXX
+ SG_ GYRO m1 : 8|32@1- (1,0) [0|0] "rad/s" Vector__XXX
+ SG_ ACC m2 : 8|32@1- (0.5,1) [0|0] "rad/s^2" Vector__XXX
+ SG_ TEMP m2 : 40|16@1- (1,0) [0|0] "degC" Vector__XXX
+
+BO_ 292 TORQUE_D: 8 IMU
+ SG_ TAU : 7|64@0- (1,0) [0|0] "Nm" Vector__XXX
+
+SIG_VALTYPE_ 291 GYRO : 1;
+SIG_VALTYPE_ 291 ACC : 1;
+SIG_VALTYPE_ 292 TAU : 2;
+"""
+
+
+def test_floats_and_multiplexed_signals_are_the_steps_too(tmp_path):
+    """A float32 and a multiplexed float32 little endian, a big-endian float64: decoded by
+    the compiled step as cantools decodes them; a frame whose multiplexer selects another
+    signal leaves that signal's value and age alone."""
+    path = tmp_path / "floats.dbc"
+    path.write_text(_FLOATS_AND_MUX)
+    db = cantools.database.load_file(str(path))
+    imu, tq = db.get_message_by_name("IMU_DATA"), db.get_message_by_name("TORQUE_D")
+    t, sigs, refused = _step_tables(imu)
+    assert not refused and {s.name for s in sigs} == {"MODE", "GYRO", "ACC", "TEMP"}
+    got, rejected = _step_decode(t, imu.encode({"MODE": 1, "GYRO": -1.25}, strict=False))
+    assert not rejected and got == {"MODE": 1.0, "GYRO": -1.25}
+    got, _ = _step_decode(t, imu.encode({"MODE": 2, "ACC": 3.5, "TEMP": -4}, strict=False))
+    assert got == {"MODE": 2.0, "ACC": 3.5, "TEMP": -4.0}
+    t, sigs, _ = _step_tables(tq)
+    value = -1.0 / 3.0
+    got, _ = _step_decode(t, tq.encode({"TAU": value}))
+    assert got == {"TAU": value}  # exact: a binary64 read bit for bit
 
 
 # ---- Xbus ---------------------------------------------------------------------------------------
@@ -597,112 +674,53 @@ def test_a_session_on_a_lab_dbc_records_its_sensors_and_the_drive_torque(tmp_pat
     assert coupled >= 3
 
 
-@pytest.mark.parametrize("name", ["can-sim", "can-sim-dbc-imu", "can-sim-drive-analog",
-                                  "can-sim-canopen-amplifier", "can-sim-serial-mti"])
-def test_the_compiled_step_computes_what_the_general_handlers_compute(name):
-    """device/sensors/step.py decodes each frame from its tables; the hub's general handlers
-    (Python over the plan's decoders) are its reference: on random frames, wrong lengths,
-    counters that agree often enough to complete samples, both give the same values, SYNC
-    counts, samples and rejections."""
-    from canopen.objectdictionary import import_od
-
-    from exotrial.bus.can_settings import TPDO2
-    from exotrial.bus.sensors.plan import build_plan
-    from exotrial.device.sensors.hub import SensorHub
-
-    r = load_rig(name)
-    od = import_od(str(ROOT / "exotrial/bundled/eds/exotrial-sim-drive.eds"), 1)
-    named = {q: getattr(r.sensors, q) for q in r.sensors.sources()}
-    c = r.can or CanSettings()
-    plan = build_plan(c, named, r.imu.mode == "two_axis_linear", od)
-    pdos = [(TPDO2[2] + c.node_id, plan.tpdo2, "drive TPDO2")] if plan.tpdo2 else []
-    pdos += [(0x180 + nid, n.objects, f"node {nid} TPDO1") for nid, n in plan.nodes.items()]
-    for _, objects, _ in pdos:
-        for o in objects:
-            o.stuck_ms = 5.0  # held 5 SYNCs: stuck
-    fast, ref = SensorHub(plan, 1e-3, pdos), SensorHub(plan, 1e-3, pdos, True)
-    assert not fast.tables.general and len(ref.tables.general) == len(plan.messages)
-    for key, objects, label in pdos:
-        ref.handlers[key] = _reference_pdo(ref, key, objects, label)
-    rng = random.Random(name)
-    sizes = {k: sum(o.bits for o in objects) // 8 for k, objects, _ in pdos}
-    sizes.update({k: m.length for k, m in plan.messages.items()})
-    keys = list(sizes)
-    for tick in range(4000):
-        if tick % 3 == 0:
-            fast.begin_cycle()
-            ref.begin_cycle()
-        key = rng.choice(keys)
-        data = bytearray(rng.getrandbits(8) for _ in range(sizes[key]))
-        if rng.random() < 0.9 and key in plan.messages:
-            m = plan.messages[key]  # valid statuses, a counter that moves on every 12
-            values = m.message.decode(bytes(data), decode_choices=False, scaling=False)
-            for _, valid, status in m.status:
-                values[status] = rng.choice(sorted(valid))
-            if m.counter:
-                values[m.counter[2]] = (tick // 12 + (tick > 2000)) % m.counter[1]
-            data = bytearray(m.message.encode(values, scaling=False, strict=False))
-        if key not in plan.messages and (rng.random() < 0.1 or 1000 <= tick < 1300):
-            data = bytearray(sizes[key])  # a PDO held at one raw value: stuck
-        if rng.random() < 0.02:
-            data = data[:-1]  # a frame of the wrong length
-        for hub in (fast, ref):
-            assert hub.on_frame(key, bytes(data))
-            assert hub.complete() == (hub.missing <= 0)
-        assert fast.value == ref.value and fast.at == ref.at, tick
-        assert fast.rejected == ref.rejected and fast.samples == ref.samples, tick
-        assert fast.missing == ref.missing and fast.feed_stats().keys() == ref.feed_stats().keys()
-    framed = {fast.group_of[s.quantity] for m in plan.messages.values() for s in m.signals}
-    framed |= {fast.group_of[o.quantity] for _, objects, _ in pdos for o in objects}
-    assert min(fast.samples[g] for g in framed) > 50 and fast.rejected  # all paths ran
-    if any(m.counter for m in plan.messages.values()):
-        assert {"frozen", "skipped"} <= {k.split()[-1].strip("()") for k in fast.rejected}
-    if pdos:
-        assert any("unchanged for 5 ms" in k for k in fast.rejected)
-    assert {n for n, _, _ in fast.feed_stats().values()} == {
-        n for n, _, _ in ref.feed_stats().values()}
+_INTERPRETED_RUN = """
+import pickle, sys
+from exotrial.device.sensors import step
+assert not hasattr(step.frame, "py_func"), "numba is compiling: NUMBA_DISABLE_JIT unset"
+from tests.sensor_run import random_run
+pickle.dump([random_run(name) for name in sys.argv[2:]], open(sys.argv[1], "wb"))
+"""
+SENSOR_RIGS = ("can-sim", "can-sim-dbc-imu", "can-sim-drive-analog",
+               "can-sim-canopen-amplifier", "can-sim-serial-mti")
 
 
-def _reference_pdo(hub, key: int, objects: list, label: str):
-    """A PDO's handler in plain Python over struct (the compiled step's oracle): an object at
-    its range's end or unchanged for its stuck time is rejected alone."""
-    import struct
+def test_the_compiled_step_equals_it_interpreted(tmp_path):
+    """One decoder: the compiled step against its own source run by the interpreter
+    (NUMBA_DISABLE_JIT=1), frame by frame over random frames, wrong lengths, counters that
+    complete samples and PDOs held stuck, for every bundled sensor rig: the same values,
+    ages, samples, rejections and feed counts. Every path ran."""
+    import pickle
+    import subprocess
+    import sys
 
-    from exotrial.device.sensors import step
+    from tests.sensor_run import random_run
 
-    i, size = hub.tables.index[key], sum(o.bits for o in objects) // 8
-    unpack = struct.Struct("<" + "".join(o.fmt[1] for o in objects)).unpack_from
-    last: dict[int, float] = {}
-    changed: dict[int, int] = {}
-    stuck = [None if o.stuck_ms is None else max(1, round(o.stuck_ms / 1000 / hub.dt))
-             for o in objects]
-
-    def take(data: bytes, now: float) -> None:
-        step.arrive(hub.I, hub.F, i, now)
-        if len(data) < size:
-            hub.reject(f"{label}: fewer than {size} bytes")
-            return
-        values, c = [], hub.cycle
-        for k, (o, raw) in enumerate(zip(objects, unpack(data), strict=True)):
-            if not (o.raw_lo < raw < o.raw_hi):
-                hub.reject(f"{o.quantity}: at its range's end")
-                continue
-            if raw != last.get(k):
-                last[k], changed[k] = raw, c
-            elif (limit := stuck[k]) is not None and c - changed[k] >= limit:
-                hub.reject(f"{o.quantity}: unchanged for {o.stuck_ms:.0f} ms")
-                continue
-            values.append((o.quantity, raw * o.scale + o.offset))
-        hub.commit(values)
-    return take
+    out = tmp_path / "runs.pkl"
+    env = {**os.environ, "NUMBA_DISABLE_JIT": "1", "PYTHONPATH": str(ROOT)}
+    subprocess.run([sys.executable, "-c", _INTERPRETED_RUN, str(out), *SENSOR_RIGS], env=env,
+                   check=True, timeout=600, cwd=ROOT)
+    interpreted = pickle.loads(out.read_bytes())
+    for name, (ref, _) in zip(SENSOR_RIGS, interpreted, strict=True):
+        run, framed = random_run(name)
+        for tick, (a, b) in enumerate(zip(run, ref, strict=True)):
+            assert a == b, (name, tick)
+        value, at, rejected, samples, _, feeds = run[-1]
+        assert min(samples[g] for g in framed) > 50 and rejected, name  # all paths ran
+        assert all(n > 0 for n in feeds.values()), name
+        whys = {k.split()[-1].strip("()") for k in rejected}
+        if name == "can-sim-dbc-imu":  # its counted frames: a repeated and a skipped counter
+            assert {"frozen", "skipped"} <= whys, rejected
+        if name in ("can-sim-drive-analog", "can-sim-canopen-amplifier"):  # PDOs held
+            assert any("unchanged for 5 ms" in k for k in rejected), rejected
 
 
 @pytest.mark.parametrize("glitch", ["one frame", "whole sample", "one frame, then lost"])
 def test_every_sample_a_wrong_rolling_counter_costs_is_counted(glitch):
     """The three-frame DBC IMU (two frames carry a counter): a wrong counter on one frame, on
     a whole sample, or on one frame while its partner is lost. The rejection counts add up to
-    the samples the hub did not complete, in the compiled step and its reference alike (one
-    rejection had been counted where ~9 samples were lost)."""
+    the samples the hub did not complete (one rejection had been counted where ~9 samples
+    were lost)."""
     from canopen.objectdictionary import import_od
 
     from exotrial.bus.sensors.plan import build_plan
@@ -714,26 +732,22 @@ def test_every_sample_a_wrong_rolling_counter_costs_is_counted(glitch):
     plan = build_plan(r.can or CanSettings(), named, r.imu.mode == "two_axis_linear", od)
     counted = [(k, m) for k, m in plan.messages.items() if m.counter]
     assert len(counted) == 2
-    hubs = SensorHub(plan, 1e-3, []), SensorHub(plan, 1e-3, [], True)
+    fast = SensorHub(plan, 1e-3, [])
     cycles, bad = 60, 30
     for cycle in range(cycles):
-        for hub in hubs:
-            hub.begin_cycle()
+        fast.begin_cycle()
         for j, (key, m) in enumerate(counted):
             values = {s.name: 1 << (s.length - 1) for s in m.message.signals}  # mid-range
-            for _, valid, status in m.status:
-                values[status] = sorted(valid)[0]
-            count = cycle % m.counter[1]
+            for status in m.status:
+                values[status.name] = sorted(status.valid)[0]
+            count = cycle % m.counter.modulus
             if cycle == bad and (j == 0 or glitch == "whole sample"):
-                count = (count + 8) % m.counter[1]
+                count = (count + 8) % m.counter.modulus
             if cycle == bad + 1 and j == 1 and glitch == "one frame, then lost":
                 continue
-            values[m.counter[2]] = count
+            values[m.counter.name] = count
             data = bytes(m.message.encode(values, scaling=False, strict=False))
-            for hub in hubs:
-                hub.on_frame(key, data)
-    fast, ref = hubs
-    assert fast.rejected == ref.rejected and fast.samples == ref.samples
+            fast.on_frame(key, data)
     group = fast.group_of["gyro"]
     lost = cycles - fast.samples[group]  # a sample a lost frame left incomplete included
     assert lost >= 2 and sum(fast.rejected.values()) == lost, dict(fast.rejected)

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from exotrial.control.params import ControllerParams, DriveModel
+from exotrial.device import messages as m
 from exotrial.device import safety as sf
 from exotrial.device.client import DeviceClient, WorkerDied
 from exotrial.device.safety import SafetyLimits
@@ -39,7 +40,7 @@ STALL_TRIPS = (sf.SENSOR_STALE, sf.RIG, sf.DEADLINE)  # what a VM stall of 5-20 
 
 
 def stalled(info) -> bool:
-    return info["fault_code"] in STALL_TRIPS
+    return info.fault_code in STALL_TRIPS
 
 
 def run_trial_rt(cfg, spec, retry_if=stalled, tries=4):
@@ -81,7 +82,7 @@ def short(duration, ic=-0.14):
 
 def test_fast_trial_streams_every_sample(client):
     data, info = client.run_trial(ASSIST)
-    assert info["done"] and info["missed_samples"] == 0 and info["fault"] == ""
+    assert info.done and info.missed_samples == 0 and info.fault == ""
     assert data.shape[0] == 15000
     np.testing.assert_allclose(np.diff(data[:, CH["t"]]), 1e-3, atol=1e-12)
 
@@ -106,8 +107,8 @@ def test_realtime_trial_keeps_1khz_on_a_quiet_core(client):
     t0 = time.monotonic()
     data, info = client.run_trial(short(1.0))
     wall = time.monotonic() - t0
-    assert 0.95 < wall < 1.5 and data.shape[0] == 1000 and info["missed_samples"] == 0
-    assert abs(info["period_median_s"] - 1e-3) < 5e-5
+    assert 0.95 < wall < 1.5 and data.shape[0] == 1000 and info.missed_samples == 0
+    assert abs(info.timing["period_median_s"] - 1e-3) < 5e-5
 
 
 def test_a_stall_skips_the_missed_periods_instead_of_catching_up():
@@ -122,13 +123,13 @@ def test_a_stall_skips_the_missed_periods_instead_of_catching_up():
             data, info = c.run_trial(short(0.5))
         finally:
             c.close()
-        if info["done"] or info["t_end"] > 0.21:
+        if info.done or info.t_end > 0.21:
             break
     t, period = data[:, CH["t"]], data[:, CH["period"]]
     near = np.flatnonzero((t > 0.19) & (t < 0.21))
     after = near[np.argmax(period[near])]  # the tick that carries the stall
-    assert period[after] >= 0.006 * 0.9 and info["missed_deadlines"] >= 1
-    assert info["skipped_periods"] >= 5
+    assert period[after] >= 0.006 * 0.9 and info.timing["missed_deadlines"] >= 1
+    assert info.timing["skipped_periods"] >= 5
     assert period[after + 1:after + 10].min() > 0.5e-3 * 0.99  # no burst after it
 
 
@@ -141,14 +142,14 @@ def test_operator_stop_zeroes_torque_and_latches(client):
     timer2 = threading.Timer(0.3, lambda: t_sent.append(time.monotonic()))
     timer2.start()
     data, info = client.run_trial(short(3.0))
-    assert info["fault_code"] == sf.OPERATOR and not info["done"]
+    assert info.fault_code == sf.OPERATOR and not info.done
     assert data[-1, CH["tau_cmd"]] == 0.0 and data.shape[0] < 500  # stopped within ~0.2 s
     client.send("start_trial", asdict(short(1.0)))
-    assert "latched" in client.wait_for("refused", 5)[1]["reason"]
+    assert "latched" in client.wait_for("refused", 5).reason
     client.send("reset")
     client.wait_for("reset_done", 5)
     _, info = client.run_trial(short(0.2))
-    assert info["done"]
+    assert info.done
 
 
 @pytest.mark.parametrize("stall_ms,trips", [(2, False), (5, False), (25, True)])
@@ -161,16 +162,16 @@ def test_deadline_misses(stall_ms, trips):
             data, info = c.run_trial(short(0.5))
         finally:
             c.close()
-        tripped = info["fault_code"] == sf.DEADLINE
-        if not (tripped and info["t_end"] < 0.199):  # the injected stall was reached
+        tripped = info.fault_code == sf.DEADLINE
+        if not (tripped and info.t_end < 0.199):  # the injected stall was reached
             break
     t = data[:, CH["t"]]
     at_stall = np.abs(t - 0.2) < 0.004  # the tick after the stall carries its period
-    assert info["missed_deadlines"] >= 1
+    assert info.timing["missed_deadlines"] >= 1
     assert data[at_stall, CH["period"]].max() >= stall_ms / 1000 * 0.9  # the true period used
     # the injected stall trips exactly when it is over the 20 ms limit; a trip later in the
     # trial (this VM's own stalls over 20 ms) is not the injected one's
-    assert (tripped and abs(info["t_end"] - 0.2) < 0.004) is trips
+    assert (tripped and abs(info.t_end - 0.2) < 0.004) is trips
     if trips:
         assert data[-1, CH["tau_cmd"]] == 0.0
 
@@ -184,9 +185,9 @@ def test_bad_sensor_values_trip(kind, code):
         data, info = c.run_trial(ASSIST)
     finally:
         c.close()
-    assert not info["done"] and info["fault"] and data[-1, CH["tau_cmd"]] == 0.0
+    assert not info.done and info.fault and data[-1, CH["tau_cmd"]] == 0.0
     if code is not None:
-        assert info["fault_code"] == code
+        assert info.fault_code == code
     assert data[-1, CH["t"]] < 4.0  # within a second of the fault
 
 
@@ -206,9 +207,9 @@ def test_worker_frozen_100ms_trips_deadline():
             info, events, data = _frozen(client)
         finally:
             client.close()
-        if info["t_end"] >= 0.25:
+        if info.t_end >= 0.25:
             break
-    assert info["fault_code"] == sf.DEADLINE and data[-1, CH["tau_cmd"]] == 0.0
+    assert info.fault_code == sf.DEADLINE and data[-1, CH["tau_cmd"]] == 0.0
     assert "worker_silent" in events  # the session side noticed (after 80 ms of silence)
 
 
@@ -222,7 +223,7 @@ def _frozen(client):
     timer.start()
     events = []
     try:
-        data, info = client.run_trial(short(2.0), on_event=lambda w, i: events.append(w))
+        data, info = client.run_trial(short(2.0), on_event=lambda msg: events.append(msg.event))
     finally:  # a trial that tripped before the freeze: the worker lives on until it thaws
         timer.join()
     return info, events, data
@@ -234,7 +235,7 @@ def test_watchdog_session_silent(client):
     client._alive = False  # no more heartbeats: the session side goes silent
     time.sleep(0.15)
     data, info = client.run_trial(short(3.0))
-    assert info["fault_code"] == sf.WATCHDOG and data[-1, CH["tau_cmd"]] == 0.0
+    assert info.fault_code == sf.WATCHDOG and data[-1, CH["tau_cmd"]] == 0.0
     assert data[-1, CH["t"]] < 0.7
 
 
@@ -326,22 +327,6 @@ def test_simulated_time_is_deterministic_for_a_seed():
     np.testing.assert_array_equal(runs[0], runs[1])
 
 
-def test_set_ic_mid_trial(client):
-    sent = []
-
-    def switch_once(rows):  # the operator switches I_c once the trial is under way
-        if not sent:
-            sent.append(rows[-1, CH["t"]])
-            client.send("set_ic", 0.0)
-
-    data, info = client.run_trial(TrialSpec(60.0, True, True, ((0.0, -0.12),), 2.4, 1.0),
-                                  on_samples=switch_once)
-    assert data[0, CH["I_c"]] == -0.12 and data[-1, CH["I_c"]] == 0.0
-    (k, what, value), = info["events"]
-    assert what == "I_c" and value == 0.0 and data[k, CH["t"]] > sent[0]
-    assert np.all(data[:k, CH["I_c"]] == -0.12) and np.all(data[k:, CH["I_c"]] == 0.0)
-
-
 def _can_sim_client(**inject):
     cfg = WorkerConfig(DriveModel().model_dump(), ControllerParams().model_dump(),
                        asdict(SafetyLimits()), seed=5, clock="fast", backend="can_sim",
@@ -354,14 +339,14 @@ def test_idle_between_trials_over_can_sim_stays_healthy_and_streams_status():
     client = _can_sim_client()
     try:
         seen = []
-        client.on_idle = lambda what, info: seen.append((what, info))
+        client.on_idle = seen.append  # each event decoded: its dataclass
         time.sleep(10.0)  # 10 s between trials: 200 heartbeat-consumer times
-        assert not [s for s in seen if s[0] == "fault"]
-        statuses = [i for w, i in seen if w == "idle"]
+        assert not [msg for msg in seen if isinstance(msg, m.Fault)]
+        statuses = [msg.extra for msg in seen if isinstance(msg, m.Idle)]
         assert len(statuses) >= 150  # ~20 Hz
         assert statuses[-1]["drive"] == "ready to switch on" and statuses[-1]["bus"] == "ACTIVE"
         data, info = client.run_trial(short(0.5))
-        assert info["done"] and not info["fault"]
+        assert info.done and not info.fault
     finally:
         client.close()
 
@@ -370,18 +355,18 @@ def test_idle_loop_frozen_drive_quick_stops_and_the_session_is_told():
     client = _can_sim_client(idle_stall_after_s=0.3, idle_stall_ms=200)
     try:
         faults = []
-        client.on_idle = lambda what, info: faults.append(info) if what == "fault" else None
+        client.on_idle = lambda msg: faults.append(msg) if isinstance(msg, m.Fault) else None
         deadline = time.monotonic() + 3
         while not faults and time.monotonic() < deadline:
             time.sleep(0.01)
-        assert faults and "EMCY 0x8130" in faults[0]["reason"]
-        assert "between trials" in faults[0]["reason"]
+        assert faults and "EMCY 0x8130" in faults[0].reason and faults[0].idle
+        assert "between trials" in faults[0].reason
         client.send("start_trial", asdict(short(0.5)))
-        assert "latched" in client.wait_for("refused", 5)[1]["reason"]
+        assert "latched" in client.wait_for("refused", 5).reason
         client.send("reset")
-        assert client.wait_for("reset_done", 5)[1]["fault"] == ""
+        assert client.wait_for("reset_done", 5).fault == ""
         data, info = client.run_trial(short(0.5))
-        assert info["done"] and not info["fault"]
+        assert info.done and not info.fault
     finally:
         client.close()
 
@@ -405,12 +390,12 @@ def test_sensor_stops_mid_assist_trips_stale_and_holds_the_arm(clock, backend, s
     # oscillation trip (a stalled drive thread disturbs the loop; ci17 saw one at the drop):
     # run again (under a loaded CI the VM stalled 4 runs in a row, so up to 8 runs)
     data, info = run_trial_rt(cfg, TrialSpec(4.0, True, False, ((0.0, -0.12),), 0.0, 1.0),
-                              lambda info: info["t_end"] <= at - world_ahead
-                              or info["fault_code"] == sf.OSCILLATION, tries=8)
-    assert info["fault_code"] == sf.SENSOR_STALE, info["fault"]
-    assert ("torque sensor" if sensor == "torque" else "IMU") in info["fault"]
+                              lambda info: info.t_end <= at - world_ahead
+                              or info.fault_code == sf.OSCILLATION, tries=8)
+    assert info.fault_code == sf.SENSOR_STALE, info.fault
+    assert ("torque sensor" if sensor == "torque" else "IMU") in info.fault
     t = data[:, CH["t"]]
-    t_trip = info["t_end"]
+    t_trip = info.t_end
     slack = 0.0065 + (0.002 if clock == "realtime" else 0.0)
     assert at - world_ahead < t_trip <= at - world_ahead + limit_s + slack, t_trip
     assert data[-1, CH["tau_cmd"]] == 0.0
@@ -426,8 +411,8 @@ def test_real_time_assist_trial_over_can_sim_completes():
     cfg = can_sim_limits(config("realtime", backend="can_sim",
                                 can={"interface": "virtual", "channel": "rt-assist"}))
     data, info = run_trial_rt(cfg, short(3.0))  # an oscillation trip is not retried
-    assert info["done"] and info["fault"] == "", info["fault"]
-    assert data.shape[0] == 3000 and info["missed_samples"] == 0
+    assert info.done and info.fault == "", info.fault
+    assert data.shape[0] == 3000 and info.missed_samples == 0
     tau = data[:, CH["tau_cmd"]]
     assert np.std(np.diff(tau)) < 0.6  # the simulated rig's is 0.45 N·m per tick
 
@@ -451,15 +436,15 @@ def test_drifting_sensor_trips_implausible(clock, backend, sensor, rate, words):
                  **({"can": can} if backend == "can_sim" else {}))
     data, info = run_trial_rt(can_sim_limits(cfg) if backend == "can_sim" else cfg,
                               TrialSpec(6.0, True, False, ((0.0, -0.12),), 0.0, 1.0))
-    assert info["fault_code"] == sf.SENSOR_IMPLAUSIBLE, info["fault"]
-    assert words in info["fault"]
+    assert info.fault_code == sf.SENSOR_IMPLAUSIBLE, info.fault
+    assert words in info.fault
     bound = {"imu": 4.0, "torque": 1.5}[sensor]
     at = 0.5 - (0.1 if backend == "can_sim" else 0.0)  # can_sim's world is 0.1 s ahead
     passed = at + bound / rate  # the drift passes the bound here (the swing's own error aside)
     # 0.25 s persistence + the 5 Hz low-pass's lag; over can_sim a loaded machine's late
     # answers (ticks that predict only) add some
     slack = 0.25 + (0.25 if backend == "sim" else 0.6)
-    assert passed < info["t_end"] < passed + slack, info["t_end"]
+    assert passed < info.t_end < passed + slack, info.t_end
     assert data[-1, CH["tau_cmd"]] == 0.0
 
 
@@ -472,8 +457,8 @@ def test_delayed_imu_frames_trip_implausible_over_can_sim(clock):
     data, info = run_trial_rt(can_sim_limits(config(clock, backend="can_sim", can=can,
                                                     inject=inject)),
                               TrialSpec(8.0, True, False, ((0.0, -0.12),), 0.0, 1.0))
-    assert info["fault_code"] == sf.SENSOR_IMPLAUSIBLE, info["fault"]
-    assert "IMU" in info["fault"] and 0.9 < info["t_end"] < 8.0
+    assert info.fault_code == sf.SENSOR_IMPLAUSIBLE, info.fault
+    assert "IMU" in info.fault and 0.9 < info.t_end < 8.0
     assert data[-1, CH["tau_cmd"]] == 0.0
 
 
@@ -496,11 +481,20 @@ def test_every_worker_event_is_one_dataclass_and_a_misspelt_field_is_an_error():
     """One declaration per message: each event the worker sends is a dataclass of its fields
     (the two the client makes itself have none); the payload on the pipe is its fields, a
     backend's record merged flat; a misspelt or missing field fails where it is sent."""
-    from exotrial.device import messages as m
+
 
     declared = {c.event: c for c in m.Message.__subclasses__()}
-    assert set(declared) == set(m.Event) - {m.Event.WORKER_SILENT, m.Event.CLOSED}
+    assert set(declared) == set(m.Event) == set(m.MESSAGES)
     assert len(declared) == len(m.Message.__subclasses__())  # no event declared twice
+    assert all(m.MESSAGES[e] is c for e, c in declared.items())
+    ended = m.decode("trial_ended", {"n": 2, "done": True, "stop_reason": "", "difficulty": False,
+                                     "t_end": 0.001, "fault": "", "fault_code": 0,
+                                     "events": [(1, "I_c", -0.1)], "fresh": {}, "sensors": {},
+                                     "timing": {}})
+    assert isinstance(ended, m.TrialEnded) and ended.events == [m.TrialEvent(1, "I_c", -0.1)]
+    assert m.decode("idle", {"theta": 0.1}) == m.Idle(extra={"theta": 0.1})
+    with pytest.raises(ValueError, match="theta"):
+        m.decode("fault", {"reason": "x", "code": 1, "theta": 0.1})  # not a Fault's field
     fault = m.Fault(reason="operator stop", code=8)
     assert fault.payload() == {"reason": "operator stop", "code": 8, "idle": False}
     assert m.Idle(extra={"theta": 0.1, "drive": "disabled"}).payload() == {
@@ -519,8 +513,8 @@ def test_a_command_with_the_wrong_argument_or_an_unknown_command_is_refused_by_t
 
     assert set(ARGUMENT) == set(Command)
     client = DeviceClient.__new__(DeviceClient)  # no worker: the check comes first
-    with pytest.raises(TypeError, match="set_ic"):
-        client.send(Command.SET_IC, "-0.1")
+    with pytest.raises(TypeError, match="host_probe"):
+        client.send(Command.HOST_PROBE, "0.5")
     with pytest.raises(TypeError, match="start_trial"):
         client.send(Command.START_TRIAL)
     with pytest.raises(ValueError, match="sett_ic"):

@@ -15,6 +15,7 @@ import numpy as np
 
 from ..storage import read_trial
 from ..taskmath import cursors, omega_h, time_to_zero_error
+from ..trips import Outcome
 from .errorfit import fit_error_response
 from .hilbert import swing_mode
 
@@ -77,7 +78,7 @@ def measure(tr: Trial, needs: frozenset[str] | None = None) -> dict:
            "I_c": float(np.min(ch["I_c"])) if len(t) else NAN,
            "Omega_ref": float(a.get("Omega_ref", NAN))}
     row.update({k: NAN for k in COLUMNS if k not in row and k != "missing"})
-    if row["outcome"] != "complete":
+    if row["outcome"] != Outcome.COMPLETE:
         missing.append(f"trial {row['outcome'] or 'without outcome'}")
     Om = omega_h(ch["omega"], dt, float(a.get("rms_window_s", 1.0)))
     # the catch trials' peaks (#11 / #10): before 7.5 s, and over the whole trial (a sprint

@@ -24,6 +24,8 @@ import pandas as pd
 import statsmodels.formula.api as smf
 from statsmodels.stats.anova import anova_lm
 
+from ..trips import Outcome
+
 CONDITIONS = ("UNCOUPLED", "BASELINE", "ASSIST")
 PAIRS = {"U,B": ("UNCOUPLED", "BASELINE"), "B,A": ("BASELINE", "ASSIST"),
          "U,A": ("UNCOUPLED", "ASSIST")}
@@ -33,7 +35,7 @@ def analysed(trials: pd.DataFrame) -> pd.DataFrame:
     """The trials that enter eq. (11): condition blocks, complete, not dropped, not #11-type."""
     t = trials
     keep = (t["condition"].isin(CONDITIONS) & ~t["dropped"].astype(bool)
-            & (t["outcome"] == "complete") & (t["catch"].fillna("") != "ic_off"))
+            & (t["outcome"] == Outcome.COMPLETE) & (t["catch"].fillna("") != "ic_off"))
     return t[keep]
 
 

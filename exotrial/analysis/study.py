@@ -15,6 +15,7 @@ import pandas as pd
 
 from ..storage import RecordedTrial, StorageError, find_sessions, read_session
 from ..taskmath import cursors, omega_h
+from ..trips import Outcome
 from .hilbert import swing_mode
 from .measures import COLUMNS, Trial, measure
 from .stats import anova, catch_ratios, mean_sem, paired_differences, percentage_variations
@@ -191,7 +192,7 @@ def _measure_parallel(folders: list[Path], jobs: int, on_row) -> list[SessionPar
 def _collect_series(series: dict, tr, row: dict) -> None:
     if row["condition"] not in ("UNCOUPLED", "BASELINE", "ASSIST") or row["dropped"]:
         return
-    if row["outcome"] != "complete" or row["catch"] == "ic_off" or not row["Omega_ref"] > 0:
+    if row["outcome"] != Outcome.COMPLETE or row["catch"] == "ic_off" or not row["Omega_ref"] > 0:
         return
     ch, dt = tr.ch, float(tr.attrs.get("dt", 1e-3))
     t = ch["t"]

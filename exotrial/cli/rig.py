@@ -17,6 +17,7 @@ import numpy as np
 
 from ..protocol.errors import ProtocolError
 from ..provenance import add_version
+from ..trips import Outcome
 from ._common import EXIT_INVALID, EXIT_OK
 
 EXIT_FAILED = 1  # a check row failed, or the rig could not be brought up
@@ -123,18 +124,18 @@ def check(args, inject: dict | None = None) -> int:
         if probe:
             rows += ck.host_rows(probe)
     dt = rs.ctl.dt
-    if not info["done"]:
+    if not info.done:
         rows.append(ck.Row("run", "pulse run", f"stopped at {len(data) * dt:.2f} s",
-                           "complete", False, info.get("fault") or info.get("stop_reason")))
+                           str(Outcome.COMPLETE), False, info.fault or info.stop_reason))
     rest_vals: dict = {}
     if len(data) > round(ck.REST_S / dt):
-        rows += ck.sensor_rows(info.get("fresh", {}), len(data), dt, rs.rig.drive.imu_rate_hz)
-        if info.get("sensors"):
-            rows += ck.source_rows(info["sensors"], data, dt, rs.rig.drive.imu_rate_hz,
+        rows += ck.sensor_rows(info.fresh, len(data), dt, rs.rig.drive.imu_rate_hz)
+        if info.sensors:
+            rows += ck.source_rows(info.sensors, data, dt, rs.rig.drive.imu_rate_hz,
                                    _saturating(rs.rig))
         rest, rest_vals = ck.rest_rows(data, dt)
         rows += rest
-    if info["done"]:
+    if info.done:
         d = rs.rig.drive
         rows += ck.sign_rows(data, dt, d.J_m + d.J_p, d.b_m, d.I_arm, t_pulses)
     print(ck.format_table(rows))
@@ -217,9 +218,9 @@ def identify(args, inject: dict | None = None) -> int:
           f"± {peak:.2f} rad, {len(torque) * dt:.0f} s")
     with rs:
         data, info, path = rs.run(torque, "IDENTIFY")
-    if not info["done"]:
+    if not info.done:
         raise ValueError(f"the excitation run stopped at {len(data) * dt:.1f} s: "
-                         f"{info.get('fault') or info.get('stop_reason')}; nothing was fitted")
+                         f"{info.fault or info.stop_reason}; nothing was fitted")
     t0 = time.perf_counter()
     win = idf.fit_window(args.periods, dt)
     fit = fit_arm(data[win, CH["theta"]], data[win, CH["tau_s"]], dt, freqs, PERIOD_S)

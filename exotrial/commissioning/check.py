@@ -28,6 +28,7 @@ from scipy import signal
 
 from ..device import drive_watchdog
 from ..device.can_rig import START_MEAN_S
+from ..device.messages import TrialEnded
 from ..device.trial import CH
 from .excitation import pulses
 from .fit import derivatives
@@ -113,14 +114,14 @@ def _liveness_rows(ready: dict, age: float) -> list[Row]:
                 "" if hb else "no heartbeat consumer configured")]
 
 
-def state_row(info: dict, idle_after: dict) -> Row:
+def state_row(info: TrialEnded, idle_after: dict) -> Row:
     """The run enabled the drive (operation enabled) and disabled it again after."""
-    ran = info.get("done", False) or info.get("n", 0) > 0
+    ran = info.done or info.n > 0
     after = str(idle_after.get("drive", "?"))
     ok = ran and after != "operation enabled"
     return Row("drive", "state machine", f"enabled for the run, then '{after}'",
                "operation enabled -> disabled", ok,
-               "" if ok else (info.get("fault") or f"the drive stayed '{after}'"))
+               "" if ok else (info.fault or f"the drive stayed '{after}'"))
 
 
 def sensor_rows(fresh: dict, ticks: int, dt: float, imu_rate_hz: float) -> list[Row]:

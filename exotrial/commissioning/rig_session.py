@@ -17,12 +17,14 @@ from ..control.params import ControllerParams
 from ..device.client import DeviceClient
 from ..device.config import safety_limits, worker_config
 from ..device.faults import FaultInjection
+from ..device.messages import TrialEnded
 from ..device.rigfile import RigFile, load_rig
 from ..device.trial import CHANNELS, TrialSpec
 from ..protocol.bundled import resolve
 from ..provenance import software
 from ..session.provenance import loop_timing
 from ..storage import SessionStore
+from ..trips import outcome
 
 #: the angle limits of a commissioning run (the protocol defaults' soft limits); the arm swings
 #: far less (each signal is sized for a share of them)
@@ -80,7 +82,7 @@ class RigSession:
                                 ("drive_identity", "eds", "bus_load") if self.ready_info.get(k)}})
         return self.store
 
-    def run(self, torque: np.ndarray, condition: str) -> tuple[np.ndarray, dict, Path]:
+    def run(self, torque: np.ndarray, condition: str) -> tuple[np.ndarray, TrialEnded, Path]:
         """Send ``torque`` (N·m per tick) open loop; return (samples, end info, trial file)."""
         dt = self.ctl.dt
         spec = TrialSpec(len(torque) * dt, True, False, ((0.0, 0.0),), 0.0, 1.0,
@@ -88,20 +90,20 @@ class RigSession:
         assert self.device is not None, "open() first"
         data, info = self.device.run_trial(spec)
         store = self._open_store()
-        attrs = {"outcome": "complete" if info["done"] else "aborted",
+        attrs = {"outcome": str(outcome(info.done, False, info.fault_code)),
                  "planned_duration_s": spec.duration_s, "actual_duration_s": len(data) * dt,
-                 "fault": info.get("fault", ""), "stop_reason": info.get("stop_reason", ""),
+                 "fault": info.fault, "stop_reason": info.stop_reason,
                  "dt": dt, "clock": self.clock, "Omega_ref": 0.0, "t_c": np.nan,
                  "I_c_profile": np.array([[0.0, 0.0]]), "rms_window_s": 1.0,
                  **loop_timing(data[:, [n for n, _ in CHANNELS].index("period")], dt),
-                 "missed_samples": int(info.get("missed_samples", 0)),
-                 "compute_median_s": float(info.get("compute_median_s", np.nan)),
-                 "compute_max_s": float(info.get("compute_max_s", np.nan)),
+                 "missed_samples": info.missed_samples,
+                 "compute_median_s": float(info.timing.get("compute_median_s", np.nan)),
+                 "compute_max_s": float(info.timing.get("compute_max_s", np.nan)),
                  "policy": self.device.policy,
                  "torque_cap_Nm": float(np.max(np.abs(torque))) if len(torque) else 0.0}
         path = store.write_trial({"seq": self._seq, "block": -1, "condition": condition,
                                   "index": 1, "catch": "", "dropped": False, "coupled": True,
                                   "task": "excitation"}, CHANNELS, data, attrs,
-                                 info.get("events", []))
+                                 info.events)
         self._seq += 1
         return data, info, path

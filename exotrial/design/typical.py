@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from ..analysis.stats import anova, catch_ratios, percentage_variations
+from ..trips import Outcome
 from .effects import parse
 from .study_task import trials_table
 
@@ -62,7 +63,7 @@ def study_numbers(sessions: list[dict]) -> dict:
 
 def caught_share(t) -> float:
     """The lowest share, over the study's subjects, of complete sprint trials with a t_c."""
-    s = t[(t["outcome"] == "complete") & (t["condition"] != "PREFERRED")
+    s = t[(t["outcome"] == Outcome.COMPLETE) & (t["condition"] != "PREFERRED")
           & (t["condition"] != "CALIBRATION") & t["Omega_ref"].gt(0)]
     return float(s.groupby("subject")["t_c"].apply(lambda x: np.isfinite(x).mean()).min())
 

@@ -17,6 +17,7 @@ its empty value. :class:`RigWrapper` is the base of the rigs that change one par
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
 from ..bus.can_settings import CanSettings
@@ -26,6 +27,8 @@ from ..sim.truth import PlantTruth
 
 if TYPE_CHECKING:
     from ..sim.can_drive import SimulatedDrive
+    from ..sim.rig import SimRig
+    from .can_rig import CanRig
 
 #: (encoder angle rad, sensor torque N·m, IMU angular acceleration rad/s², IMU gyro rad/s)
 Reading = tuple[float, float, float, float]
@@ -120,14 +123,11 @@ class TwoAxisRig(RigBackend, Protocol):
 
 class RigWrapper:
     """A rig that changes one part of another: every member of :class:`RigBackend` forwarded
-    to ``inner`` (a subclass overrides what it changes), a backend's own extras (``imu_linear``,
-    ``simulation``, ...) reached through it too."""
+    to ``inner``, and only those (a subclass overrides what it changes; tests/test_backend.py
+    holds the list to the protocol's)."""
 
     def __init__(self, inner: RigBackend):
         self.inner = inner
-
-    def __getattr__(self, name: str):
-        return getattr(self.inner, name)
 
     name = property(lambda self: self.inner.name)
     dt = property(lambda self: self.inner.dt)
@@ -185,21 +185,31 @@ class RigWrapper:
         self.inner.close()
 
 
+@dataclass
+class OpenedRig:
+    """A backend as it was opened, with its parts by type (None where it has none): what the
+    worker's bring-up configures and a test injects faults into, reached without a cast."""
+
+    rig: RigBackend
+    world: SimRig | None = None  #: the simulated world (sim: the rig; can_sim: the drive's)
+    can: CanRig | None = None  #: the CAN rig (can, can_sim)
+    drive: SimulatedDrive | None = None  #: can_sim's simulated drive
+
+
 def open_backend(backend: str, truth: PlantTruth, subject: SubjectParams | None,
                  ctl: ControllerParams, seed: int, can: CanSettings | None = None,
                  realtime: bool = False, two_axis_imu: bool = False,
-                 sensors: dict | None = None, imu_rate_hz: float = 200.0
-                 ) -> tuple[RigBackend, SimulatedDrive | None]:
+                 sensors: dict | None = None, imu_rate_hz: float = 200.0) -> OpenedRig:
     """Build the named backend (imported lazily: the CAN stack only when asked for).
 
-    Returns (rig, extra) where extra is the simulated drive for ``can_sim`` (else None).
     In real time a CAN rig waits at most 0.8 periods for the SYNC's answer. ``two_axis_imu``:
     the IMU delivers two linear axes and the rig offers ``imu_linear()``. ``sensors``: the rig
     file's sensor sources (device/sensors/spec.py; what is not named: exotrial's frames)."""
     if backend == "sim":
         from ..sim.rig import SimRig
 
-        return SimRig(truth, subject, ctl.dt, seed), None
+        world = SimRig(truth, subject, ctl.dt, seed)
+        return OpenedRig(rig=world, world=world)
     if backend not in BACKENDS:
         raise ValueError(f"unknown rig backend {backend!r}; known: {', '.join(BACKENDS)}")
     from .can_rig import CanRig
@@ -209,11 +219,13 @@ def open_backend(backend: str, truth: PlantTruth, subject: SubjectParams | None,
     if backend == "can_sim":
         rig, drive = can_sim_rig(settings, truth, subject, ctl.dt, seed, two_axis_imu, sensors,
                                  imu_rate_hz)
+        opened = OpenedRig(rig=rig, world=drive.rig, can=rig, drive=drive)
     else:
-        rig, drive = CanRig(settings, ctl.dt, sensors=sensors, two_axis=two_axis_imu,
-                            imu_rate_hz=imu_rate_hz), None
+        rig = CanRig(settings, ctl.dt, sensors=sensors, two_axis=two_axis_imu,
+                     imu_rate_hz=imu_rate_hz)
         rig.connect()
+        opened = OpenedRig(rig=rig, can=rig)
     rig.simulated_time = not realtime
     if realtime:
         rig.reply_timeout_s = min(rig.reply_timeout_s, REPLY_FRACTION * ctl.dt)
-    return rig, drive
+    return opened

@@ -54,7 +54,7 @@ class CanEnable(CanParts):
                    f"{c.presence_ms:.0f} ms)" for g in needed if got[g] < PRESENCE_SHARE * want[g]]
         if missing:
             why = {k: v for k, v in hub.rejected.items()}
-            self._set_fault("sensors missing before enabling: " + ", ".join(missing)
+            self.set_fault("sensors missing before enabling: " + ", ".join(missing)
                             + "; check their power, cables and the rig file's sensors"
                             + (f" (rejected: {why})" if why else ""))
         return not missing
@@ -84,7 +84,7 @@ class CanEnable(CanParts):
             if cia402_state(self.statusword) == state:
                 return True
             if time.monotonic() > deadline:
-                self._set_fault(f"drive did not reach '{state}' within {timeout * 1000:.0f} ms "
+                self.set_fault(f"drive did not reach '{state}' within {timeout * 1000:.0f} ms "
                                 f"(it shows '{cia402_state(self.statusword)}', statusword "
                                 f"0x{self.statusword:04x})")
         return False
@@ -114,6 +114,6 @@ class CanEnable(CanParts):
                     return
         finally:
             self._resetting = False
-        self._set_fault(f"drive still in fault after a fault reset "
+        self.set_fault(f"drive still in fault after a fault reset "
                         f"(statusword 0x{self.statusword:04x})")
 

@@ -68,5 +68,5 @@ class CanParts:
     def _wait_reply(self) -> bool:
         raise NotImplementedError  # can_rig.CanRig
 
-    def _set_fault(self, text: str) -> None:
+    def set_fault(self, text: str) -> None:
         raise NotImplementedError  # can_rig.CanRig

@@ -44,7 +44,7 @@ class CanReceive(CanParts):
     def on_message_received(self, msg: can.Message) -> None:
         a, d = msg.arbitration_id, bytes(msg.data)
         if msg.is_error_frame:
-            self._set_fault("CAN error frame on the bus")
+            self.set_fault("CAN error frame on the bus")
             return
         key = a | EXTENDED if msg.is_extended_id else a
         if key in self._drive_keys:
@@ -68,13 +68,13 @@ class CanReceive(CanParts):
                     self._pos_at = self._cycle
             self._answered()
             if sw & SW_FAULT and not self._resetting:
-                self._set_fault(f"drive statusword fault bit set (0x{sw:04x})")
+                self.set_fault(f"drive statusword fault bit set (0x{sw:04x})")
         elif function == 0x080 and len(d) >= 2:
             code = struct.unpack_from("<H", d)[0]
             if code:
                 self.emcy_log.append((time.monotonic(), code))
                 del self.emcy_log[:-100]
-                self._set_fault(f"drive EMCY 0x{code:04x} ({emcy_text(code)})")
+                self.set_fault(f"drive EMCY 0x{code:04x} ({emcy_text(code)})")
         elif function == 0x700:
             if self.guard_s and d:  # a guard answer: its toggle must alternate (CiA 301)
                 toggle = d[0] & 0x80
@@ -85,7 +85,7 @@ class CanReceive(CanParts):
             self.drive_nmt = d[0] & 0x7F if d else None
             if self._reading and self.drive_nmt not in (5, None) and not self._resetting:
                 state = drive_watchdog.NMT_STATES.get(self.drive_nmt, self.drive_nmt)
-                self._set_fault(f"drive left NMT operational (its heartbeat says {state})")
+                self.set_fault(f"drive left NMT operational (its heartbeat says {state})")
 
     def _from_sensor_node(self, a: int, nid: int, d: bytes) -> None:
         if a & 0x780 == 0x700:
@@ -93,9 +93,9 @@ class CanReceive(CanParts):
             state = d[0] & 0x7F if d else None
             if self._reading and state not in (5, None) and not self._resetting:
                 name = drive_watchdog.NMT_STATES.get(state, state)
-                self._set_fault(f"sensor node {nid} left NMT operational ({name})")
+                self.set_fault(f"sensor node {nid} left NMT operational ({name})")
         elif len(d) >= 2 and (code := struct.unpack_from("<H", d)[0]):
-            self._set_fault(f"sensor node {nid} EMCY 0x{code:04x} ({emcy_text(code)})")
+            self.set_fault(f"sensor node {nid} EMCY 0x{code:04x} ({emcy_text(code)})")
 
     def _answered(self) -> None:
         """Wake the tick once its SYNC is answered: the drive's TPDO1 and every sensor frame
@@ -106,19 +106,19 @@ class CanReceive(CanParts):
                 self._reply.set()
 
     def on_error(self, exc: Exception) -> None:
-        self._set_fault(f"CAN receive thread died: {exc}")
+        self.set_fault(f"CAN receive thread died: {exc}")
 
-    def _set_fault(self, text: str) -> None:
+    def set_fault(self, text: str) -> None:
         if self.fault is None:
             self.fault = text
 
-    def _receive(self, timeout: float) -> bool:
+    def receive(self, timeout: float) -> bool:
         """One frame from the bus, if one comes within ``timeout``: to this rig and to
         canopen (its node's heartbeat and EMCY consumers); False when none came."""
         try:
             msg = self.bus.recv(timeout)
         except (can.CanError, OSError) as e:  # e.g. the interface went down
-            self._set_fault(f"CAN receive failed: {e}")
+            self.set_fault(f"CAN receive failed: {e}")
             return False
         if msg is None:
             return False
@@ -134,12 +134,12 @@ class CanReceive(CanParts):
         silent = now - self._drive_hb
         if self.guard_s:  # guarded: answers every guard time, judged over the life time
             if silent > drive_watchdog.answers_lost_after_ms(self.watchdog) / 1000.0:
-                self._set_fault(f"drive's guard answers lost ({silent * 1000:.0f} ms)")
+                self.set_fault(f"drive's guard answers lost ({silent * 1000:.0f} ms)")
         elif silent > 3 * self.cfg.drive_heartbeat_ms / 1000.0:
-            self._set_fault(f"drive heartbeat lost ({silent * 1000:.0f} ms)")
+            self.set_fault(f"drive heartbeat lost ({silent * 1000:.0f} ms)")
         for nid, seen in self._node_hb.items():
             if now - seen > 3 * self.plan.nodes[nid].heartbeat_ms / 1000.0:
-                self._set_fault(f"sensor node {nid}'s heartbeat lost "
+                self.set_fault(f"sensor node {nid}'s heartbeat lost "
                                 f"({(now - seen) * 1000:.0f} ms)")
 
 

@@ -90,6 +90,13 @@ class CanRig(CanStartup, CanEnable, CanReceive, can.Listener):
         self.plan = build_plan(settings, SOURCES.validate_python(sensors or {}), two_axis,
                                self.od)
         self.imu_two_axis = two_axis
+        self._init_sensors(settings, dt)
+        self.serial_ports = serial_ports or {}  # port name -> an open port (can_sim's pty)
+        self._init_bus(settings, bus)
+        self._init_state(settings)
+
+    def _init_sensors(self, settings: CanSettings, dt: float) -> None:
+        """The sensor hub over the plan's frames, and where read() finds each quantity."""
         from .sensors.hub import SensorHub
 
         pdos = ([(TPDO2[2] + settings.node_id, self.plan.tpdo2, "drive TPDO2")]
@@ -105,7 +112,9 @@ class CanRig(CanStartup, CanEnable, CanReceive, can.Listener):
         self._linear_at = tuple(qs.index(q) if q in qs else -1 for q in ("acc_t", "acc_r"))
         self._mean_from, self._mean_to = (round(t / dt) for t in START_MEAN_S)
         self._reads, self._start_sums = 0, [0.0] * len(qs)  # reads since reset_sensor_stats
-        self.serial_ports = serial_ports or {}  # port name -> an open port (can_sim's pty)
+
+    def _init_bus(self, settings: CanSettings, bus: can.BusABC | None) -> None:
+        """The bus, canopen's network on it, the drive's and the sensor nodes' nodes."""
         self.bus = bus or can.Bus(interface=settings.interface, channel=settings.channel,
                                   bitrate=settings.bitrate, **settings.bus_options)
         self.bus_config = _bus_config(self.bus, settings)
@@ -123,6 +132,9 @@ class CanRig(CanStartup, CanEnable, CanReceive, can.Listener):
         self.network.connect()
         assert self.network.notifier is not None  # connect() starts it
         self.network.notifier.add_listener(self)
+
+    def _init_state(self, settings: CanSettings) -> None:
+        """The rig's state before connect: nothing enabled, no fault, no frames yet."""
         self.fault: str | None = None
         self.enabled = False
         self.coupled = True
@@ -168,6 +180,15 @@ class CanRig(CanStartup, CanEnable, CanReceive, can.Listener):
         self._node_keys.update({0x080 + nid: nid for nid in self.plan.nodes})
 
     # ---- the rig interface ----------------------------------------------------------------
+    @property
+    def drive_heard_at(self) -> float:
+        """The monotonic time of the drive's newest heartbeat (or guard answer)."""
+        return self._drive_hb
+
+    def send_guard_request(self) -> None:
+        """One guard request to a guarded drive (drive_watchdog)."""
+        self.bus.send(self._guard_msg)
+
     def sensor_ages(self) -> tuple[float, float, float]:
         """How old the torque sensor's, the IMU's and the drive's position's newest good values
         are, s: the SYNCs sent since each last delivered (0 when it answered the latest)."""
@@ -245,9 +266,9 @@ class CanRig(CanStartup, CanEnable, CanReceive, can.Listener):
         else:
             self._lost += 1
             if self._lost >= self.cfg.lost_tpdo_limit:
-                self._set_fault(f"no TPDO from the drive for {self._lost} ticks")
+                self.set_fault(f"no TPDO from the drive for {self._lost} ticks")
         if self.bus.state == can.BusState.ERROR:
-            self._set_fault("CAN bus-off")
+            self.set_fault("CAN bus-off")
         self._check_drive_heartbeat()
 
     def disable(self) -> None:
@@ -306,7 +327,7 @@ class CanRig(CanStartup, CanEnable, CanReceive, can.Listener):
                 self._next_guard = now + self.guard_s
                 self.bus.send(self._guard_msg)
         except can.CanError as e:  # e.g. transmit queue full
-            self._set_fault(f"CAN transmit failed: {e}")
+            self.set_fault(f"CAN transmit failed: {e}")
 
     def _wait_reply(self) -> bool:
         """Wait for this SYNC's answer; False when the drive's TPDO for it has not come."""
@@ -316,9 +337,9 @@ class CanRig(CanStartup, CanEnable, CanReceive, can.Listener):
         deadline = time.perf_counter() + self.reply_timeout_s
         while not self._replied:
             left = deadline - time.perf_counter()
-            if left <= 0 or not self._receive(left):
+            if left <= 0 or not self.receive(left):
                 break
-        while self._receive(0.0):  # whatever else has arrived (the IMU's frame, heartbeats)
+        while self.receive(0.0):  # whatever else has arrived (the IMU's frame, heartbeats)
             pass
         # simulated time: a serial IMU's packet, once due, waited for (its reader thread
         # commits it; in real time the tick does nothing for the port)

@@ -10,14 +10,18 @@ from __future__ import annotations
 
 import contextlib
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from ..bus.can_settings import CanSettings
 from .can_rig import CanRig
 
+if TYPE_CHECKING:
+    from ..sim.can_drive import SimulatedDrive
+
 
 def can_sim_rig(settings: CanSettings, truth, subject, dt: float, seed: int,
                 two_axis_imu: bool = False, sensors: dict | None = None,
-                imu_rate_hz: float = 200.0):
+                imu_rate_hz: float = 200.0) -> tuple[CanRig, SimulatedDrive]:
     """Returns (rig, simulated drive), the rig connected."""
     import serial
 

@@ -64,43 +64,24 @@ class CanStartup(CanParts):
         time.sleep(0.01)
         self.identity = self._identity(self.node, self.od)
         self._check_identity(self.node, self.od, self.identity)
-        self.error_history = self._error_history()
-        supported = self._read(0x6502, 0, "<I")
+        self.error_history = self.read_error_history()
+        supported = self.sdo_upload(0x6502, 0, "<I")
         if not supported & CST_SUPPORTED:
             raise CanSetupError(f"drive {c.node_id}: 0x6502 (supported drive modes) reads "
                                 f"0x{supported:08x}, without cyclic synchronous torque (bit 9)")
-        if not guarded:
-            self._write(0x1017, 0, "<H", c.drive_heartbeat_ms)
-        elif 0x1017 in self.od:  # CiA 301: a node guards only with its heartbeat off
-            self._write(0x1017, 0, "<H", 0)
-        try:  # 0x1016 (or guarding) and the reaction to a lost host, read back (drive_watchdog)
-            self.watchdog = drive_watchdog.configure(self)
-        except drive_watchdog.WatchdogRefused as e:
-            raise CanSetupError(str(e)) from None
-        self.guard_s = c.guard_time_ms / 1000.0 if guarded else 0.0
+        self._configure_watchdog(guarded)
         value, exponent = interpolation_period(self.dt)
-        self._write(0x60C2, 1, "<B", value)
-        self._write(0x60C2, 2, "<b", exponent)
+        self.sdo_download(0x60C2, 1, "<B", value)
+        self.sdo_download(0x60C2, 2, "<b", exponent)
         for comm, mapping, base, entries in (RPDO1, TPDO1):
             self._configure_pdo(comm, mapping, base + c.node_id, entries)
         if self.plan.tpdo2:  # the drive objects the sensors name (an analog input ...)
             comm, mapping, base = TPDO2
             self._configure_pdo(comm, mapping, base + c.node_id,
                                 tuple(o.entry for o in self.plan.tpdo2))
-        self._write(0x6060, 0, "<b", CST_MODE)
+        self.sdo_download(0x6060, 0, "<b", CST_MODE)
         self._await_mode(CST_MODE)
-        if guarded:  # again, after the PDOs: still guarded as configured
-            got = (self._read(0x100C, 0, "<H"), self._read(0x100D, 0, "<B"))
-            want = (c.guard_time_ms, drive_watchdog.life_time_factor(c))
-            if got != want:
-                raise CanSetupError(f"drive {c.node_id}: guard time and life time factor "
-                                    f"read back as {got}, written {want}; refusing to enable "
-                                    "without them")
-        else:
-            consumer = self._read(0x1016, 1, "<I")  # again, after the PDOs: still the host's
-            if consumer & 0xFFFF != c.host_heartbeat_timeout_ms or consumer >> 16 != c.host_id:
-                raise CanSetupError(f"drive {c.node_id}: heartbeat consumer read back as "
-                                    f"0x{consumer:08x}; refusing to enable without it")
+        self._watchdog_still_set(guarded)
         for nid in self.sensor_nodes:
             self._sensor_node_up(nid)
         self._open_serial()
@@ -114,6 +95,37 @@ class CanStartup(CanParts):
         self._reading = True
         self._send_cyclic(CW_SHUTDOWN, 0)
         self._wait_reply()
+
+    def _configure_watchdog(self, guarded: bool) -> None:
+        """The drive's heartbeat (off where it is guarded), 0x1016 or guarding, and its
+        reaction to a lost host, written and read back (drive_watchdog)."""
+        c = self.cfg
+        if not guarded:
+            self.sdo_download(0x1017, 0, "<H", c.drive_heartbeat_ms)
+        elif 0x1017 in self.od:  # CiA 301: a node guards only with its heartbeat off
+            self.sdo_download(0x1017, 0, "<H", 0)
+        try:
+            self.watchdog = drive_watchdog.configure(self)
+        except drive_watchdog.WatchdogRefused as e:
+            raise CanSetupError(str(e)) from None
+        self.guard_s = c.guard_time_ms / 1000.0 if guarded else 0.0
+
+    def _watchdog_still_set(self, guarded: bool) -> None:
+        """Again, after the PDOs: the drive still guarded, or consuming the host's heartbeat,
+        as configured; CanSetupError otherwise."""
+        c = self.cfg
+        if guarded:
+            got = (self.sdo_upload(0x100C, 0, "<H"), self.sdo_upload(0x100D, 0, "<B"))
+            want = (c.guard_time_ms, drive_watchdog.life_time_factor(c))
+            if got != want:
+                raise CanSetupError(f"drive {c.node_id}: guard time and life time factor "
+                                    f"read back as {got}, written {want}; refusing to enable "
+                                    "without them")
+            return
+        consumer = self.sdo_upload(0x1016, 1, "<I")
+        if consumer & 0xFFFF != c.host_heartbeat_timeout_ms or consumer >> 16 != c.host_id:
+            raise CanSetupError(f"drive {c.node_id}: heartbeat consumer read back as "
+                                f"0x{consumer:08x}; refusing to enable without it")
 
     def _await_heartbeats(self, timeout: float) -> None:
         """After NMT start: the drive's heartbeat, and every sensor node's."""
@@ -140,7 +152,7 @@ class CanStartup(CanParts):
         ident = self._identity(node, plan.od)
         self._check_identity(node, plan.od, ident)
         self.sensor_identity[nid] = ident
-        self._write(0x1017, 0, "<H", plan.heartbeat_ms, node)
+        self.sdo_download(0x1017, 0, "<H", plan.heartbeat_ms, node)
         self._configure_pdo(0x1800, 0x1A00, 0x180 + nid, tuple(o.entry for o in plan.objects),
                             node)
 
@@ -171,9 +183,9 @@ class CanStartup(CanParts):
         writes += [(mapping, i, e) for i, e in enumerate(entries, 1)]
         writes += [(mapping, 0, len(entries)), (comm, 1, cob_id)]
         for index, sub, value in writes:
-            self._write(index, sub, fmt.get((index, sub), "<I"), value, node)
+            self.sdo_download(index, sub, fmt.get((index, sub), "<I"), value, node)
         for index, sub, value in writes[2:]:  # the end state of each (COB-ID valid)
-            got = self._read(index, sub, fmt.get((index, sub), "<I"), node)
+            got = self.sdo_upload(index, sub, fmt.get((index, sub), "<I"), node)
             if got & (0xFFFFFFFF if (index, sub) != (comm, 1) else 0x800007FF) != value:
                 raise CanSetupError(
                     f"{self._who(node)}: 0x{index:04X}:{sub:02X} read back as "
@@ -193,8 +205,8 @@ class CanStartup(CanParts):
         """A fixed mapping must carry ``entries`` in order, on its COB-ID, on every SYNC
         (the transmission type set to 1 where it can be, else already 1)."""
         who, name = self._who(node), OBJECT_NAMES.get(mapping, f"0x{mapping:04X}")
-        got = [self._read(mapping, i, "<I", node)
-               for i in range(1, self._read(mapping, 0, "<B", node) + 1)]
+        got = [self.sdo_upload(mapping, i, "<I", node)
+               for i in range(1, self.sdo_upload(mapping, 0, "<B", node) + 1)]
         if tuple(got) != tuple(entries):
             listed = ", ".join(f"0x{e >> 16:04X}:{e >> 8 & 0xFF:02X}" for e in got) or "nothing"
             want = ", ".join(f"0x{e >> 16:04X}:{e >> 8 & 0xFF:02X}" for e in entries)
@@ -208,19 +220,19 @@ class CanStartup(CanParts):
             writes = [(1, cob_id | PDO_INVALID), (2, 1), (1, cob_id)] if (
                 ident is None or ident.writable) else [(2, 1)]
             for sub, value in writes:
-                self._write(comm, sub, "<I" if sub == 1 else "<B", value, node)
-        if (t := self._read(comm, 2, "<B", node)) != 1:
+                self.sdo_download(comm, sub, "<I" if sub == 1 else "<B", value, node)
+        if (t := self.sdo_upload(comm, 2, "<B", node)) != 1:
             raise CanSetupError(f"{who}: 0x{comm:04X}:02 (transmission type) is {t}, not 1 "
                                 "(every SYNC), and cannot be written: the loop needs the value "
                                 "of every SYNC")
-        if (got_id := self._read(comm, 1, "<I", node)) & 0x800007FF != cob_id:
+        if (got_id := self.sdo_upload(comm, 1, "<I", node)) & 0x800007FF != cob_id:
             raise CanSetupError(f"{who}: 0x{comm:04X}:01 (COB-ID) reads 0x{got_id:08X}, not "
                                 f"0x{cob_id:03X} (valid): the PDO would not reach the rig")
 
     def _await_mode(self, mode: int) -> None:
         """0x6061 must follow 0x6060 (canopen's own mode setter only logs on a timeout)."""
         deadline = time.monotonic() + MODE_TIMEOUT_S
-        shown = self._read(0x6061, 0, "<b")
+        shown = self.sdo_upload(0x6061, 0, "<b")
         while shown != mode:
             if time.monotonic() > deadline:
                 raise CanSetupError(f"drive {self.cfg.node_id}: 0x6061 (modes of operation "
@@ -228,7 +240,7 @@ class CanStartup(CanParts):
                                     f"torque), {MODE_TIMEOUT_S * 1000:.0f} ms after 0x6060 "
                                     f"was set")
             time.sleep(0.01)
-            shown = self._read(0x6061, 0, "<b")
+            shown = self.sdo_upload(0x6061, 0, "<b")
 
     def _check_eds(self) -> None:
         """The EDS must describe every object the start-up and the PDOs use (PDO-mappable
@@ -273,10 +285,10 @@ class CanStartup(CanParts):
         EDS leaves out (ZeroErr's eDriver has no serial) are not asked for."""
         fields = ("vendor_id", "product_code", "revision", "serial")
         ident = od.get(0x1018) if len(od) else None
-        return {name: self._read(0x1018, i, "<I", node) for i, name in enumerate(fields, 1)
+        return {name: self.sdo_upload(0x1018, i, "<I", node) for i, name in enumerate(fields, 1)
                 if ident is None or i == 1 or i in ident}
 
-    def _error_history(self) -> list[int] | None:
+    def read_error_history(self) -> list[int] | None:
         """0x1003, the drive's error history, newest first (None: the drive has no 0x1003,
         which CiA 301 leaves optional)."""
         if len(self.od) and 0x1003 not in self.od:
@@ -286,7 +298,7 @@ class CanStartup(CanParts):
                 n = struct.unpack("<B", self.node.sdo.upload(0x1003, 0)[:1])[0]
             except SdoError:
                 return None
-            return [self._read(0x1003, i, "<I") for i in range(1, n + 1)]
+            return [self.sdo_upload(0x1003, i, "<I") for i in range(1, n + 1)]
 
     @contextlib.contextmanager
     def receiving_sdo(self):
@@ -309,14 +321,17 @@ class CanStartup(CanParts):
         return f"drive {self.cfg.node_id}" if node is None or node is self.node else (
             f"sensor node {node.id}")
 
-    def _write(self, index: int, sub: int, fmt: str, value: int, node=None) -> None:
+    def sdo_download(self, index: int, sub: int, fmt: str, value: int, node=None) -> None:
+        """Write an object of the drive (or of ``node``) by SDO: CanSetupError, worded, if
+        it refuses."""
         node = node or self.node
         try:
             node.sdo.download(index, sub, struct.pack(fmt, value))
         except SdoError as e:
             raise CanSetupError(self._sdo_failed("writing", index, sub, e, node)) from e
 
-    def _read(self, index: int, sub: int, fmt: str, node=None) -> int:
+    def sdo_upload(self, index: int, sub: int, fmt: str, node=None) -> int:
+        """Read an object of the drive (or of ``node``) by SDO, unpacked with ``fmt``."""
         node = node or self.node
         try:
             raw = node.sdo.upload(index, sub)

@@ -19,7 +19,8 @@ from dataclasses import asdict, replace
 
 import numpy as np
 
-from .messages import ARGUMENT, Command, Event
+from . import messages as msg_
+from .messages import ARGUMENT, Command, Event, Message
 from .ring import SampleRing
 from .start import start_early, worker_context
 from .trial import CHANNELS, TrialSpec
@@ -60,21 +61,23 @@ class DeviceClient:
         self._alive = True
         #: between trials: the newest idle status, and a callback for it and for idle faults
         self.idle_status: dict = {}
-        self.on_idle: Callable[[str, dict], None] | None = None
+        self.on_idle: Callable[[Message], None] | None = None
         self._inbox: queue.Queue = queue.Queue()
         self._closed = ""
         self._reader = threading.Thread(target=self._read, daemon=True, name="exotrial-events")
         self._reader.start()
         self._hb = threading.Thread(target=self._heartbeat, daemon=True)
         try:
-            what, info = self.wait_for(Event.READY, timeout=60)
+            ready = self.wait_for(Event.READY, timeout=60)
         except (WorkerDied, RigUnreachable):
             self._alive = False
             self.proc.join(timeout=1)
             self.ring.close()
             raise
-        self.policy = info["policy"]
-        self.ready_info = info  # the rig as it came up: drive identity, bus load
+        assert isinstance(ready, msg_.Ready)
+        self.policy = ready.policy
+        #: the rig as it came up (drive identity, bus load ...), as the session records it
+        self.ready_info = ready.payload()
         self._hb.start()
 
     def _heartbeat(self) -> None:
@@ -98,24 +101,26 @@ class DeviceClient:
 
     def _read(self) -> None:
         """Drain the worker's pipe all the time, so the worker never blocks on a full pipe
-        (it streams idle status between trials, when nobody else reads)."""
+        (it streams idle status between trials, when nobody else reads); each event is
+        decoded into its dataclass here."""
         while True:
             try:
-                what, info = self.conn.recv()
+                msg = msg_.decode(*self.conn.recv())
             except (EOFError, OSError) as e:
                 self._closed = str(e) or type(e).__name__
-                self._inbox.put((Event.CLOSED, {}))
+                self._inbox.put(msg_.Closed(reason=self._closed))
                 return
-            if what == Event.IDLE:
-                self.idle_status = info
-            between_trials = what == Event.IDLE or (what == Event.FAULT and info.get("idle"))
+            if isinstance(msg, msg_.Idle):
+                self.idle_status = msg.extra
+            between_trials = isinstance(msg, msg_.Idle) or (isinstance(msg, msg_.Fault)
+                                                            and msg.idle)
             callback = self.on_idle
             if between_trials and callback is not None:
-                callback(what, info)
-            elif what not in (Event.IDLE, Event.HEARTBEAT):
-                self._inbox.put((what, info))
+                callback(msg)
+            elif not isinstance(msg, msg_.Idle | msg_.Heartbeat):
+                self._inbox.put(msg)
 
-    def poll_events(self, timeout: float = 0.0) -> list[tuple[str, dict]]:
+    def poll_events(self, timeout: float = 0.0) -> list[Message]:
         out = []
         try:
             out.append(self._inbox.get(timeout=timeout) if timeout > 0
@@ -132,65 +137,69 @@ class DeviceClient:
             raise WorkerDied(f"device worker exited (code {self.proc.exitcode})")
         return out
 
-    def wait_for(self, what: Event, timeout: float) -> tuple[str, dict]:
+    def wait_for(self, what: Event, timeout: float) -> Message:
+        """The next event ``what`` (the others are kept in :attr:`events`)."""
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
-            for ev in self.poll_events(0.05):
-                if ev[0] == what:
-                    return ev
-                if ev[0] == Event.FAILED:  # the worker could not bring the rig up
-                    raise RigUnreachable(ev[1]["reason"])
-                self.events.append(ev)
+            for msg in self.poll_events(0.05):
+                if msg.event == what:
+                    return msg
+                if isinstance(msg, msg_.Failed):  # the worker could not bring the rig up
+                    raise RigUnreachable(msg.reason)
+                self.events.append(msg)
         raise WorkerDied(f"device worker did not answer '{what}' within {timeout} s")
 
-    def run_trial(self, spec: TrialSpec, on_samples=None, on_event=None,
-                  calibrating: bool = False) -> tuple[np.ndarray, dict]:
-        """Run one trial; stream samples to ``on_samples``; return (all samples, end info)."""
+    def run_trial(self, spec: TrialSpec, on_samples=None,
+                  on_event: Callable[[Message], None] | None = None,
+                  calibrating: bool = False) -> tuple[np.ndarray, msg_.TrialEnded]:
+        """Run one trial; stream samples to ``on_samples`` and events to ``on_event``; return
+        (all samples, how it ended)."""
         if calibrating:
             self.send(Command.CALIBRATING, True)
         self.send(Command.START_TRIAL, asdict(spec))
-        chunks, missed, warned = [], 0, False
+        chunks: list[np.ndarray] = []
+        missed, warned = 0, False
         last_heard = time.monotonic()
         while True:
-            rows, m = self.ring.take()
-            missed += m
-            if len(rows):
-                chunks.append(rows)
+            had = len(chunks)
+            missed += self._take(chunks, on_samples)
+            if len(chunks) > had:
                 last_heard = time.monotonic()
-                if on_samples:
-                    on_samples(rows)
-            for what, info in self.poll_events(self.poll_s):
+            for msg in self.poll_events(self.poll_s):
                 last_heard, warned = time.monotonic(), False
                 if on_event:
-                    on_event(what, info)
-                if what == Event.REFUSED:
-                    raise TrialRefused(info["reason"])
-                if what == Event.TRIAL_ENDED:
-                    rows, m = self.ring.take()
-                    missed += m
-                    if len(rows):
-                        chunks.append(rows)
-                        if on_samples:
-                            on_samples(rows)
-                    info["missed_samples"] = missed
+                    on_event(msg)
+                if isinstance(msg, msg_.Refused):
+                    raise TrialRefused(msg.reason)
+                if isinstance(msg, msg_.TrialEnded):
+                    missed += self._take(chunks, on_samples)
                     data = np.concatenate(chunks) if chunks else np.empty((0, len(CHANNELS)))
-                    return data, info
+                    return data, replace(msg, missed_samples=missed)
             silent = time.monotonic() - last_heard
             if silent > CLIENT_TIMEOUT_S and on_event and not warned:
                 warned = True
-                on_event(Event.WORKER_SILENT, {"silent_s": silent})
+                on_event(msg_.WorkerSilent(silent_s=silent))
             if silent > DEAD_AFTER_S:
                 raise WorkerDied(f"device worker silent for {silent:.1f} s mid-trial")
+
+    def _take(self, chunks: list[np.ndarray], on_samples) -> int:
+        """The ring's new rows into ``chunks`` (and to ``on_samples``); the rows it lost."""
+        rows, missed = self.ring.take()
+        if len(rows):
+            chunks.append(rows)
+            if on_samples:
+                on_samples(rows)
+        return missed
 
     def host_loss(self) -> dict:
         """Commissioning: the drive's reaction to a lost host, measured by the worker."""
         self.send(Command.HOST_LOSS)
-        return self.wait_for(Event.HOST_LOSS, timeout=10)[1]
+        return self.wait_for(Event.HOST_LOSS, timeout=10).payload()
 
     def host_probe(self, seconds: float) -> dict:
         """Commissioning: ``seconds`` of the platform's 1 kHz timing, measured by the worker."""
         self.send(Command.HOST_PROBE, seconds)
-        return self.wait_for(Event.HOST_PROBE, timeout=seconds + 30)[1]
+        return self.wait_for(Event.HOST_PROBE, timeout=seconds + 30).payload()
 
     def close(self) -> None:
         self._alive = False

@@ -30,9 +30,15 @@ from __future__ import annotations
 
 import struct
 import time
+from contextlib import AbstractContextManager
+from typing import TYPE_CHECKING, Protocol
 
-from ..bus.can_settings import OBJECT_NAMES, CanSetupError
+from ..bus.can_settings import OBJECT_NAMES, CanSettings, CanSetupError
 from ..bus.cia402 import cia402_state
+
+if TYPE_CHECKING:
+    import canopen
+    from canopen.objectdictionary import ObjectDictionary
 
 #: the watchdog paths (the record keeps which one a drive is on)
 ABORT_OPTION, FAULT_REACTION = "0x6007", "fault reaction"
@@ -40,6 +46,58 @@ ABORT_OPTION, FAULT_REACTION = "0x6007", "fault reaction"
 HEARTBEAT, LIFE_GUARDING = "heartbeat consumer", "life guarding"
 EMCY_HEARTBEAT = 0x8130  # CiA 301: life guard or heartbeat error
 NMT_STATES = {0: "boot-up", 4: "stopped", 5: "operational", 127: "pre-operational"}
+
+
+class SdoLink(Protocol):
+    """What configuring the watchdog needs of the CAN rig: its settings, the drive's
+    dictionary, SDO writes and reads."""
+
+    cfg: CanSettings
+    od: ObjectDictionary
+
+    def sdo_download(self, index: int, sub: int, fmt: str, value: int) -> None: ...
+
+    def sdo_upload(self, index: int, sub: int, fmt: str) -> int: ...
+
+
+class DriveLink(SdoLink, Protocol):
+    """What the host-loss check and the recovery after it need of the CAN rig
+    (:class:`~.can_rig.CanRig`) beyond SDO: reading the bus, the drive's guard request, its
+    state and fault."""
+
+    dt: float
+    watchdog: dict
+    fault: str | None
+    enabled: bool
+    tau: float
+    emcy_log: list[tuple[float, int]]
+    drive_nmt: int | None
+    guard_s: float
+    node: canopen.RemoteNode
+
+    @property
+    def drive_heard_at(self) -> float:
+        """The monotonic time of the drive's newest heartbeat (or guard answer)."""
+
+    def receive(self, timeout: float) -> bool:
+        """Read the bus for up to ``timeout`` s; True if a frame came."""
+
+    def send_guard_request(self) -> None:
+        """A guarded drive: one guard request (its answer carries its NMT state)."""
+
+    def receiving_sdo(self) -> AbstractContextManager: ...
+
+    def set_fault(self, text: str) -> None: ...
+
+    def reset_fault(self) -> None: ...
+
+    def start_trial(self, coupled: bool, sprint: bool) -> None: ...
+
+    def write(self, tau: float) -> None: ...
+
+    def advance(self) -> None: ...
+
+    def disable(self) -> None: ...
 
 
 class WatchdogRefused(RuntimeError):  # noqa: N818 (reads as the event it is)
@@ -62,10 +120,10 @@ def answers_lost_after_ms(watchdog: dict) -> float:
     return max(3 * watchdog["configured"]["0x100C:00"], watchdog["timeout_ms"])
 
 
-def configure(rig) -> dict:
+def configure(rig: SdoLink) -> dict:
     """Write the watchdog's objects by SDO (pre-operational, before the PDOs), read every one
     back, and return what is configured: ``{"path", "detection", "timeout_ms", "configured":
-    {"0x1016:01": value, ...}, "needs_commissioning"}``. CanSetupError (rig._write/_read) or
+    {"0x1016:01": value, ...}, "needs_commissioning"}``. CanSetupError (the SDO access) or
     WatchdogRefused otherwise."""
     c, od = rig.cfg, rig.od
     has = (lambda index: index in od) if len(od) else (lambda index: True)
@@ -92,10 +150,10 @@ def configure(rig) -> dict:
     if has(0x1029):
         writes.append((0x1029, 1, "<B", c.comm_error_behaviour))
     for index, sub, fmt, value in writes:
-        rig._write(index, sub, fmt, value)
+        rig.sdo_download(index, sub, fmt, value)
     configured = {}
     for index, sub, fmt, value in writes:
-        got = rig._read(index, sub, fmt)
+        got = rig.sdo_upload(index, sub, fmt)
         if got != value:
 
             raise CanSetupError(f"drive {c.node_id}: {OBJECT_NAMES.get(index, 'object')} "
@@ -126,7 +184,7 @@ def describe(watchdog: dict) -> str:
             "commissioning")
 
 
-def host_loss(rig, settle_s: float = 0.05) -> dict:
+def host_loss(rig: DriveLink, settle_s: float = 0.05) -> dict:
     """Withhold the host (no heartbeat, RPDO or SYNC) from a drive enabled in CST at zero
     torque, and watch its frames: it must leave operation enabled and send its EMCY within
     the consumer time + the margin. Then bring it back (NMT start, fault reset). Nobody may
@@ -148,12 +206,13 @@ def host_loss(rig, settle_s: float = 0.05) -> dict:
     t0 = time.monotonic()
     watch_until = t0 + 2 * limit_ms / 1000.0  # twice the limit: a late reaction is measured
     while time.monotonic() < watch_until and len(rig.emcy_log) == seen:
-        rig._receive(min(0.005, max(watch_until - time.monotonic(), 0.0)))
+        rig.receive(min(0.005, max(watch_until - time.monotonic(), 0.0)))
     if len(rig.emcy_log) > seen:
         at, code = rig.emcy_log[seen]
         out["reaction_ms"], out["emcy"] = (at - t0) * 1000.0, code
     _next_heartbeat(rig, (c.drive_heartbeat_ms * 1.5 + 20) / 1000.0)  # its NMT state now
-    out["nmt"] = NMT_STATES.get(rig.drive_nmt, str(rig.drive_nmt))
+    nmt = rig.drive_nmt
+    out["nmt"] = NMT_STATES.get(nmt, str(nmt)) if nmt is not None else "None"
     sw = _statusword_by_sdo(rig)
     if sw is not None:
 
@@ -169,16 +228,16 @@ def host_loss(rig, settle_s: float = 0.05) -> dict:
     return out
 
 
-def _next_heartbeat(rig, timeout: float) -> None:
+def _next_heartbeat(rig: DriveLink, timeout: float) -> None:
     """Read the bus until the drive's next heartbeat (its NMT state after the reaction)."""
-    before, end = rig._drive_hb, time.monotonic() + timeout
+    before, end = rig.drive_heard_at, time.monotonic() + timeout
     if rig.guard_s:  # a guarded drive answers a guard request instead
-        rig.bus.send(rig._guard_msg)
-    while rig._drive_hb == before and time.monotonic() < end:
-        rig._receive(min(0.005, max(end - time.monotonic(), 0.0)))
+        rig.send_guard_request()
+    while rig.drive_heard_at == before and time.monotonic() < end:
+        rig.receive(min(0.005, max(end - time.monotonic(), 0.0)))
 
 
-def _statusword_by_sdo(rig) -> int | None:
+def _statusword_by_sdo(rig: DriveLink) -> int | None:
     """0x6041 by SDO (no SYNC: no TPDO); a drive in NMT stopped answers no SDO, so it is
     asked to enter pre-operational first."""
     from canopen.sdo.exceptions import SdoError
@@ -193,14 +252,14 @@ def _statusword_by_sdo(rig) -> int | None:
             return None
 
 
-def recover(rig) -> None:
+def recover(rig: DriveLink) -> None:
     """After a host loss: the drive back in NMT operational and its fault reset."""
     rig.enabled, rig.tau = False, 0.0
     if rig.drive_nmt != 5:
         rig.node.nmt.send_command(0x01)
         rig.drive_nmt = None  # unknown until its next heartbeat
     if rig.fault is None:
-        rig._set_fault("host loss check")  # the reset below runs the CiA 402 fault reset
+        rig.set_fault("host loss check")  # the reset below runs the CiA 402 fault reset
     rig.reset_fault()
 
 

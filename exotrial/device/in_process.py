@@ -25,17 +25,15 @@ from ..sim import population
 from ..sim.truth import PlantTruth
 from . import messages as msg_
 from . import safety as sf
+from . import trial_clock as tc
 from .backend import open_backend
 from .client import TrialRefused
 from .fast_trial import FastTrial, warm
-from .messages import Command, Event
+from .messages import Command, Event, Message
 from .safety import Safety
 from .trial import CHANNELS, TrialLoop, TrialSpec
-from .worker import COMPILED_CHUNK, TrialTiming, WorkerConfig, trial_ended
-
-#: where the subject's report of difficulty is looked for while calibrating (as the worker)
-DIFFICULTY_EVERY = 50
-
+from .trial_timing import TrialTiming
+from .worker import WorkerConfig, trial_ended
 
 _WARMED: list[float] = []  # this process's kernels, loaded once (a planner's worker: hundreds)
 
@@ -79,8 +77,8 @@ class InProcessDevice:
         self.warm_s = _warm_once(cfg.design)
         self.ctl = Controller(cfg.drive, cfg.controller, cfg.limits.torque_limit, cfg.design)
         truth = cfg.truth or PlantTruth.from_model(cfg.drive)
-        self.rig, _ = open_backend("sim", truth, population.draw(cfg.seed, cfg.spread),
-                                   cfg.controller, cfg.seed, imu_rate_hz=cfg.drive.imu_rate_hz)
+        self.rig = open_backend("sim", truth, population.draw(cfg.seed, cfg.spread),
+                                cfg.controller, cfg.seed, imu_rate_hz=cfg.drive.imu_rate_hz).rig
         self.safety = Safety(cfg.limits, self.dt)
         #: no wall clock paces the trials: the timing a trial reports is the nominal period's
         self._timing = TrialTiming().stats([], self.dt)
@@ -89,12 +87,12 @@ class InProcessDevice:
                                  "bus_load": {}, "error_history": None, "heartbeat": {},
                                  "commissioning_refusal": "", **self.rig.came_up()}
         self.poll_s = 0.0
-        self.on_idle: Callable[[str, dict], None] | None = None
+        self.on_idle: Callable[[Message], None] | None = None
         self.idle_status: dict = {}
         self._calibrating = False
         self._abort = threading.Event()  # Abort or Stop from another thread: the next chunk
         self._stop = threading.Event()
-        self._answers: dict[str, dict] = {}
+        self._answers: dict[str, Message] = {}
 
     def send(self, cmd: Command, arg=None) -> None:
         """A command, handled as the worker handles it between or during trials."""
@@ -113,17 +111,17 @@ class InProcessDevice:
             self._stop.clear()
             self.safety.reset()
             self.ctl.reset(0.0)
-            self._answers[Event.RESET_DONE] = msg_.ResetDone(fault=self.rig.fault or "").payload()
+            self._answers[Event.RESET_DONE] = msg_.ResetDone(fault=self.rig.fault or "")
 
-    def wait_for(self, what: Event, timeout: float) -> tuple[str, dict]:
+    def wait_for(self, what: Event, timeout: float) -> Message:
         """The answer to the last command that has one (Reset)."""
         if what not in self._answers:
             raise RuntimeError(f"in process: nothing answers {what!r}")
-        return what, self._answers.pop(what)
+        return self._answers.pop(what)
 
     def run_trial(self, spec: TrialSpec, on_samples=None, on_event=None,
-                  calibrating: bool = False) -> tuple[np.ndarray, dict]:
-        """One trial in compiled chunks; (its sample rows, the worker's TrialEnded payload)."""
+                  calibrating: bool = False) -> tuple[np.ndarray, msg_.TrialEnded]:
+        """One trial in compiled chunks; (its sample rows, the worker's TrialEnded)."""
         if self.latched is not None:
             raise TrialRefused(f"latched fault: {self.latched}; reset first")
         self._calibrating = self._calibrating or calibrating
@@ -132,42 +130,57 @@ class InProcessDevice:
         loop = TrialLoop(spec, self.rig, self.ctl, self.safety, self.dt)
         fast = FastTrial.attach(loop)
         assert fast is not None, "the simulated rig runs the compiled loop"
-        chunks, stop_reason, difficulty = self._ticks(loop, fast, on_samples)
-        if self._stop.is_set() and not fast.tripped:
-            loop.safety.trip(sf.OPERATOR, loop.t)
-        if fast.k < loop.n:  # stopped early: one more tick commands (and records) zero
-            loop.safety.hold_zero = True
-            chunks.append(fast.run(fast.k + 1))
+        rows = _Rows(on_samples)
+        stop_reason, difficulty = self._ticks(loop, tc.Compiled(
+            rows, self.dt, fast, calibrating=self._calibrating))
         self.rig.disable()
-        data = np.concatenate(chunks) if chunks else np.empty((0, len(CHANNELS)))
+        data = np.concatenate(rows.chunks) if rows.chunks else np.empty((0, len(CHANNELS)))
         ended = trial_ended(loop, self.rig, self._timing, stop_reason, difficulty)
         trip = loop.safety.tripped
         if trip is not None and trip.code != sf.OPERATOR:
             self.latched = trip
         self._calibrating = False
-        return data, {**ended.payload(), "missed_samples": 0}
+        return data, ended
 
-    def _ticks(self, loop: TrialLoop, fast: FastTrial, on_samples) -> tuple[list, str, bool]:
-        """The trial's ticks in chunks of COMPILED_CHUNK, as the worker runs them: between
-        chunks an abort or a stop is seen, and while calibrating the subject's report of
-        difficulty stops the run at the tick the worker's would."""
-        chunks: list[np.ndarray] = []
+    def _ticks(self, loop: TrialLoop, clk: tc.Compiled) -> tuple[str, bool]:
+        """The trial's ticks on the worker's compiled clock: between chunks an abort or a
+        stop is seen, and while calibrating the subject's report of difficulty stops the run
+        at the tick the worker's would; an early stop ends with a tick at zero torque."""
         stop_reason, difficulty = "", False
-        every = DIFFICULTY_EVERY if self._calibrating else 0
-        while fast.k < loop.n:
-            rows = fast.run(min(loop.n, fast.k + COMPILED_CHUNK), stop_every=every)
-            chunks.append(rows)
-            if on_samples is not None:
-                on_samples(rows)
-            if fast.tripped:
+        while not loop.done:
+            clk.advance(loop)
+            if clk.fast.tripped:
                 break
-            if self._calibrating and fast.difficulty:
+            if self._calibrating and clk.fast.difficulty:
                 difficulty = True
             if self._abort.is_set():
                 stop_reason = "aborted by the operator"
             if difficulty or stop_reason or self._stop.is_set():
                 break
-        return chunks, stop_reason, difficulty
+        if self._stop.is_set() and not clk.fast.tripped:
+            loop.safety.trip(sf.OPERATOR, loop.t)
+        if not loop.done:
+            clk.finish(loop)
+        return stop_reason, difficulty
 
     def close(self) -> None:
         self.rig.disable()
+
+
+class _Rows:
+    """Where the in-process clock's rows go (the worker's ring, here a list), each chunk
+    also handed to ``on_samples``."""
+
+    def __init__(self, on_samples):
+        self.chunks: list[np.ndarray] = []
+        self.on_samples = on_samples
+
+    def put(self, row: np.ndarray) -> None:
+        self.put_many([row])
+
+    def put_many(self, rows) -> bool:
+        rows = np.asarray(rows)
+        self.chunks.append(rows)
+        if self.on_samples is not None:
+            self.on_samples(rows)
+        return True

@@ -1,10 +1,11 @@
 """What crosses the pipe between the session side and the device worker, declared once.
 
 A message is ``(name, payload)``: a :class:`Command` and one argument from the session side
-(:class:`~.client.DeviceClient`), an :class:`Event` and a dict from the worker
-(:mod:`.worker`). The names are ``StrEnum`` members, so they compare equal to their strings and
-the session log keeps its words. Each command's argument type is declared in :data:`ARGUMENT`
-(the client refuses another). The worker sends each event as its dataclass below (one per
+(:class:`~.client.DeviceClient`), an :class:`Event` and a dict from the worker (:mod:`.worker`),
+decoded on receipt into the event's dataclass (:func:`decode`): the session side reads fields,
+never keys. The names are ``StrEnum`` members, so they compare equal to their strings and the
+session log keeps its words. Each command's argument type is declared in :data:`ARGUMENT` (the
+client refuses another). The worker sends each event as its dataclass below (one per
 :class:`Event`, its fields the payload's keys; a record a backend or a probe makes, whose keys
 are its own, travels in ``extra`` and is merged in flat), so a misspelt or missing field is an
 error where it is sent, and a type checker holds every ``send`` to these declarations (``mypy``
@@ -15,7 +16,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, fields
 from enum import StrEnum
-from typing import Any, ClassVar
+from typing import Any, ClassVar, NamedTuple
 
 
 class Command(StrEnum):
@@ -26,7 +27,6 @@ class Command(StrEnum):
     CALIBRATING = "calibrating"  # bool: the next trial ends at the subject's difficulty report
     RESET = "reset"  # None: clear a latched fault (the backend's too, if its cause is gone)
     OPERATOR_STOP = "operator_stop"  # None: torque off now, latched
-    SET_IC = "set_ic"  # float, kg·m²: I_c from now on (mid-trial)
     ABORT = "abort"  # None: end the trial without a fault
     DIFFICULTY = "difficulty"  # None: the subject reported difficulty (the operator's button)
     HOST_LOSS = "host_loss"  # None: commissioning, the drive's reaction to a lost host
@@ -38,7 +38,7 @@ class Command(StrEnum):
 ARGUMENT: dict[Command, type | tuple[type, ...]] = {
     Command.HEARTBEAT: type(None), Command.START_TRIAL: dict, Command.CALIBRATING: bool,
     Command.RESET: type(None), Command.OPERATOR_STOP: type(None),
-    Command.SET_IC: (float, int), Command.ABORT: type(None), Command.DIFFICULTY: type(None),
+    Command.ABORT: type(None), Command.DIFFICULTY: type(None),
     Command.HOST_LOSS: type(None), Command.HOST_PROBE: (float, int),
     Command.SHUTDOWN: type(None)}
 
@@ -148,9 +148,17 @@ class TrialStarted(Message):
     n: int  # the trial's ticks
 
 
+class TrialEvent(NamedTuple):
+    """Something that happened at a sample of a trial (an I_c switch, an operator's I_c)."""
+
+    sample: int
+    what: str
+    value: float
+
+
 @dataclass(frozen=True)
 class TrialEnded(Message):
-    """``extra``: the trial's timing statistics (TrialTiming.stats)."""
+    """How a trial ended; ``timing``: its statistics (TrialTiming.stats)."""
 
     event = Event.TRIAL_ENDED
     n: int
@@ -159,11 +167,12 @@ class TrialEnded(Message):
     difficulty: bool
     t_end: float
     fault: str
-    fault_code: int
-    events: list
+    fault_code: int  # trips.py (0: none)
+    events: list[TrialEvent]
     fresh: dict
     sensors: dict
-    extra: dict = field(default_factory=dict)
+    timing: dict
+    missed_samples: int = 0  # the session side's count: rows the ring lost (real time)
 
 
 @dataclass(frozen=True)
@@ -180,3 +189,42 @@ class HostProbe(Message):
 
     event = Event.HOST_PROBE
     extra: dict = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class WorkerSilent(Message):
+    """Made by the session side's client: nothing heard mid-trial for ``silent_s``."""
+
+    event = Event.WORKER_SILENT
+    silent_s: float
+
+
+@dataclass(frozen=True)
+class Closed(Message):
+    """Made by the session side's client: the pipe closed."""
+
+    event = Event.CLOSED
+    reason: str = ""
+
+
+#: each event's dataclass
+MESSAGES: dict[Event, type[Message]] = {
+    cls.event: cls for cls in (Ready, Failed, Heartbeat, Idle, Fault, Refused, ResetDone, Status,
+                               TrialStarted, TrialEnded, HostLoss, HostProbe, WorkerSilent,
+                               Closed)}
+
+
+def decode(what: str, payload: dict[str, Any]) -> Message:
+    """A ``(name, payload)`` from the pipe as its event's dataclass: the declared fields by
+    name, the rest in ``extra`` (an event without one refuses a key it does not declare)."""
+    cls = MESSAGES[Event(what)]
+    names = {f.name for f in fields(cls)}
+    known = {k: v for k, v in payload.items() if k in names}
+    rest = {k: v for k, v in payload.items() if k not in names}
+    if rest and "extra" not in names:
+        raise ValueError(f"event {what}: undeclared fields {sorted(rest)}")
+    if rest:
+        known["extra"] = rest
+    if cls is TrialEnded:
+        known["events"] = [TrialEvent(*e) for e in known.get("events", ())]
+    return cls(**known)

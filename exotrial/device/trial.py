@@ -18,6 +18,7 @@ from ..kernel.state import Age, Sensed, Trial, TrialArrays, new_io
 from ..kernel.tick import control_tick
 from ..taskmath import SprintTask
 from .backend import RigBackend
+from .messages import TrialEvent
 from .plausibility import Plausibility
 from .safety import RIG, Safety
 
@@ -68,7 +69,7 @@ class TrialLoop:
                        imu_bias=spec.imu_bias, I_c=spec.ic_profile[0][1])
         #: the bundle the compiled tick takes
         self.arrays = TrialArrays(self._state, self.switches, self.switched_at, self.excitation)
-        self.events: list[tuple[int, str, float]] = []  # (sample index, what, value)
+        self.events: list[TrialEvent] = []  # the I_c switches done, at their samples
         self.io = new_io()  # the rig's reading each tick, and its ages
         rig.start_trial(spec.coupled, spec.sprint)
         if spec.rest:
@@ -131,7 +132,8 @@ class TrialLoop:
         """Write the scheduled I_c switches done since the last call to :attr:`events`."""
         done = int(self.L[Trial.switches])
         for j in range(self._noted, done):
-            self.events.append((int(self.switched_at[j]), "I_c", float(self.switches[j, 1])))
+            self.events.append(TrialEvent(sample=int(self.switched_at[j]), what="I_c",
+                                          value=float(self.switches[j, 1])))
         self._noted = done
 
     @property

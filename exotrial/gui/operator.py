@@ -40,6 +40,8 @@ from ..device.clock import LATE_FACTOR
 from ..device.trial import CH
 from ..session.events import RunnerEvent
 from ..session.runner import State
+from ..session.states import Action
+from ..trips import Outcome
 from .bridge import RunnerBridge
 from .overview import SessionOverview
 from .subject_view import GLSubjectView, SubjectView
@@ -57,8 +59,9 @@ PLOTS_PER_FRAME = 1
 CONTROLS = (("start_next", "&Start next"), ("pause", "&Pause"), ("resume", "Res&ume"),
             ("abort", "&Abort trial"), ("repeat", "Re&peat trial"), ("skip", "S&kip"),
             ("reset", "&Reset after fault"), ("mark_difficulty", "Subject reports &difficulty"))
-STATE_COLORS = {"pending": "#888", "running": "#1f77b4", "complete": "#2ca02c",
-                "aborted": "#d62728", "incomplete": "#ff7f0e", "skipped": "#aaa"}
+STATE_COLORS = {"pending": "#888", "running": "#1f77b4", Outcome.COMPLETE: "#2ca02c",
+                Outcome.ABORTED: "#d62728", Outcome.INCOMPLETE: "#ff7f0e",
+                Outcome.SKIPPED: "#aaa"}
 #: the whole window in pyqtgraph's dark palette, so lists and labels match the plots
 THEME = ("QWidget{background:#101010;color:#dddddd}QListWidget{background:#181818;"
          "border:1px solid #333}QLineEdit{background:#181818;border:1px solid #444}"
@@ -237,7 +240,7 @@ class OperatorWindow(QMainWindow):
         if action == "start_next":
             self.bridge.start_next()
         else:
-            getattr(self.runner, action)()
+            self.runner.do(Action(action))
         self.update_controls()
 
     def add_note(self) -> None:
@@ -298,7 +301,7 @@ class OperatorWindow(QMainWindow):
                 self.overview.trial_ended(res, data)
             self.subject.show_message("Stopped" if r.state is State.FAULT else "Rest")
         elif what == RunnerEvent.SKIPPED:
-            self.trial_state[info["seq"]] = "skipped"
+            self.trial_state[info["seq"]] = Outcome.SKIPPED
         elif what in (RunnerEvent.FAULT, RunnerEvent.ERROR):
             self.banner.setText(f"FAULT: {info.get('reason')} — torque is off; data recorded so "
                                 "far is saved. Press 'Reset after fault' to continue.")
@@ -353,7 +356,7 @@ class OperatorWindow(QMainWindow):
             if self.runner.Omega_ref and self.runner.Omega_ref != self.ref_line.value():
                 self.ref_line.setValue(self.runner.Omega_ref)
             if self.runner.state is State.RUNNING and self.bridge.busy:
-                plan = self.runner._running
+                plan = self.runner.running_plan
                 if plan is not None and plan.task == "sprint":
                     self.subject.show_cursors(last[CH["x_ref"]], last[CH["x_h"]])
                 elif plan is not None:
@@ -402,18 +405,18 @@ class OperatorWindow(QMainWindow):
                                                else "") + f"; bus {idle.get('bus', '?')}<br>")
 
     def _frames_line(self) -> str:
-        f = self.subject.frame_clock._intervals
+        f = self.subject.frame_clock.intervals
         if len(f) < 2:
             return ""
         period = 1.0 / self.subject.refresh_hz()
-        dropped = sum(1 for x in f if x > 1.5 * period)
+        dropped = sum(1 for x in f if x > LATE_FACTOR * period)
         return (f"<br><b>Frames ({self.subject.timing_source}):</b> median "
                 f"{np.median(f) * 1e3:.1f} ms, max {max(f) * 1e3:.0f} ms, dropped {dropped}")
 
 
 def not_caught(res) -> bool:
     """A sprint trial that ran to its end without the cursors ever meeting (no t_c)."""
-    return res.plan.task == "sprint" and res.outcome == "complete" and res.t_c is None
+    return res.plan.task == "sprint" and res.outcome == Outcome.COMPLETE and res.t_c is None
 
 
 def trial_summary(res, data: np.ndarray) -> str:

@@ -14,11 +14,13 @@ from PySide6.QtWidgets import QHBoxLayout, QLabel, QVBoxLayout, QWidget
 
 from ..device.trial import CH
 from ..session.runner import SessionRunner
+from ..trips import Outcome
 
 #: one colour per condition (the live plots' palette)
 CONDITION_COLORS = {"PREFERRED": "#9467bd", "UNCOUPLED": "#7f7f7f", "BASELINE": "#1f77b4",
                     "CALIBRATION": "#e8b04a", "ASSIST": "#2ca02c"}
-DROPPED = ("aborted", "incomplete", "failed", "refused", "skipped")
+DROPPED = (Outcome.ABORTED, Outcome.INCOMPLETE, Outcome.FAILED, Outcome.REFUSED,
+           Outcome.SKIPPED)
 
 
 class SessionOverview(QWidget):
@@ -72,11 +74,11 @@ class SessionOverview(QWidget):
                             "condition": plan.condition.value, "catch": plan.catch is not None,
                             "dropped": result.outcome in DROPPED, "outcome": result.outcome,
                             "not_caught": (plan.task == "sprint" and result.t_c is None
-                                           and result.outcome == "complete")})
+                                           and result.outcome == Outcome.COMPLETE)})
         self._replot()
         if plan.condition.value == "CALIBRATION" and len(data):
             self.cal_curve.setData(data[:, CH["t"]], data[:, CH["I_c"]])
-            if result.outcome == "complete":  # it ends at the report: mark where
+            if result.outcome == Outcome.COMPLETE:  # it ends at the report: mark where
                 self.cal_mark.setData([data[-1, CH["t"]]], [data[-1, CH["I_c"]]])
         self.render_values()
 

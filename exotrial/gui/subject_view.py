@@ -40,7 +40,7 @@ class FrameClock:
     def __init__(self) -> None:
         self._recording = False
         self._last = 0.0
-        self._intervals: list[float] = []
+        self.intervals: list[float] = []
         self._all: list[float] = []  # every interval recorded, for benches
 
     @property
@@ -60,7 +60,7 @@ class FrameClock:
         now = time.perf_counter()
         if self.recording:
             if self._last:
-                self._intervals.append(now - self._last)
+                self.intervals.append(now - self._last)
                 self._all.append(now - self._last)
             self._last = now
         else:
@@ -69,9 +69,9 @@ class FrameClock:
     def stats(self, refresh_hz: float, source: str) -> dict:
         """This trial's frame timing (always every attribute: ``frames`` 0 when none was
         drawn), and a fresh count for the next trial."""
-        f = np.array(self._intervals)
+        f = np.array(self.intervals)
         frames = len(f) + 1 if len(f) else 0
-        self._intervals, self._last = [], 0.0
+        self.intervals, self._last = [], 0.0
         period = 1.0 / refresh_hz
         pick = (lambda fn: float(fn(f))) if len(f) else (lambda fn: float("nan"))
         return {"frames": frames, "frame_interval_median_s": pick(np.median),

@@ -31,7 +31,7 @@ def njit(fn=None, *, inline: bool = False, refcount: bool | None = None):
     prev = config.CACHE_DIR  # type: ignore[attr-defined]
     config.CACHE_DIR = str(cache_dir())  # type: ignore[attr-defined]
     try:
-        return numba.njit(cache=True, error_model="numpy", _nrt=nrt,
+        return numba.njit(cache=True, error_model="numpy", _nrt=nrt,  # type: ignore[call-overload]
                           inline="always" if inline else "never")(fn)
     finally:
         config.CACHE_DIR = prev  # type: ignore[attr-defined]

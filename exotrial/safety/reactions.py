@@ -30,7 +30,7 @@ from ..control.params import ControllerParams
 from ..device.client import DeviceClient
 from ..device.config import safety_limits, worker_config
 from ..device.faults import FaultInjection
-from ..device.messages import Command, Event
+from ..device.messages import Command, Event, TrialEnded
 from ..device.rigfile import RigFile
 from ..device.trial import TrialSpec
 from ..protocol.models import ControllerSettings
@@ -107,8 +107,8 @@ def _after_stop(dev: DeviceClient, out: Reaction) -> None:
     dev.wait_for(Event.RESET_DONE, 5)
 
 
-def _trip_name(info: dict) -> str:
-    return trips.TRIP_NAMES.get(int(info.get("fault_code") or 0), "none")
+def _trip_name(ended: TrialEnded) -> str:
+    return trips.TRIP_NAMES.get(ended.fault_code, "none")
 
 
 def stop_reaction(rig: RigFile, rig_file: str, repeats: int) -> Reaction:
@@ -150,10 +150,10 @@ def fault_reaction(rig: RigFile, rig_file: str, name: str, repeats: int) -> Reac
         for _ in range(repeats):
             data, info = dev.run_trial(_spec())
             out.trips.append(_trip_name(info))
-            end = float(info.get("t_end", TRIAL_S))
+            end = info.t_end
             onset = _last_new_value(data, channel, end) if channel else FAULT_AT_S
             t_zero = None if onset is None else _first_zero(data, onset)
-            if t_zero is not None and onset is not None and not info["done"]:
+            if t_zero is not None and onset is not None and not info.done:
                 out.ms.append((t_zero - onset) * 1e3)
             _after_stop(dev, out)
     finally:

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..device.clock import LATE_FACTOR
 from ..protocol import TrialPlan
 
 
@@ -17,7 +18,7 @@ def loop_timing(period: np.ndarray, dt: float) -> dict:
     return {"period_median_s": float(np.median(period)),
             "period_p99_s": float(np.percentile(period, 99)),
             "period_max_s": float(period.max()),
-            "missed_deadlines": int(np.count_nonzero(period > 1.5 * dt))}
+            "missed_deadlines": int(np.count_nonzero(period > LATE_FACTOR * dt))}
 
 
 def plan_attrs(plan: TrialPlan) -> dict:

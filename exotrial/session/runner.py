@@ -7,98 +7,55 @@ Events go to subscribers (the CLI's progress line, the GUI, tests).
 
 from __future__ import annotations
 
-import contextlib
 import datetime as _dt
 import threading
 from collections.abc import Callable
-from dataclasses import dataclass, field, replace
-from enum import StrEnum
-from pathlib import Path
+from dataclasses import replace
 
 import numpy as np
 
 from ..control.params import ControllerParams
+from ..device import messages as msg_
 from ..device.client import DeviceClient, TrialRefused, WorkerDied
 from ..device.config import safety_limits, worker_config
 from ..device.in_process import InProcessDevice, in_process_device
-from ..device.messages import Command, Event
-from ..device.rigfile import RigFile
+from ..device.messages import Message
 from ..device.trial import CH, CHANNELS, TrialSpec
 from ..jit.cache import first_run_notice
 from ..kernel.schedule import ic_at
-from ..protocol import Condition, Protocol, TrialPlan, expand
-from ..storage import SessionStore, StorageError
+from ..protocol import Condition, TrialPlan
+from ..storage import StorageError
 from ..storage.store import TrialKept
 from ..taskmath import time_to_zero_error
+from ..trips import Outcome
+from .actions import REQUIRED, OperatorActions  # noqa: F401 - REQUIRED re-exported
 from .events import RunnerEvent
 from .log import QUIET, SessionLog
-from .provenance import loop_timing, plan_attrs
-
-
-class State(StrEnum):
-    READY = "READY"  # between trials, waiting for "start next"
-    RUNNING = "RUNNING"
-    PAUSED = "PAUSED"
-    FAULT = "FAULT"
-    DONE = "DONE"
-
-
-ALLOWED: dict[State, set[State]] = {
-    State.READY: {State.RUNNING, State.PAUSED, State.FAULT, State.DONE},
-    State.RUNNING: {State.READY, State.FAULT, State.DONE},
-    State.PAUSED: {State.READY, State.FAULT},
-    State.FAULT: {State.READY},
-    State.DONE: set(),
-}
-
-#: operator action -> states where it is allowed
-ACTIONS: dict[str, set[State]] = {
-    "start_next": {State.READY}, "pause": {State.READY, State.RUNNING},
-    "resume": {State.PAUSED}, "skip": {State.READY}, "repeat": {State.READY},
-    "stop": {State.READY, State.RUNNING, State.PAUSED}, "reset": {State.FAULT},
-    "abort": {State.RUNNING},
-    "mark_difficulty": {State.RUNNING}, "note": set(State),
-}
-
+from .model import Session, TrialResult
+from .provenance import plan_attrs
+from .restore import restore_values
+from .states import (  # noqa: F401 - re-exported: the runner's states and actions
+    ACTIONS,
+    ALLOWED,
+    Action,
+    ActionRefused,
+    State,
+)
+from .tare import TARE_S, take_tare
+from .trial_record import (
+    CAME_UP,
+    outcome_of,
+    rig_status,
+    target_warning,
+    trial_attrs,
+    trial_spec,
+    worker_lost,
+)
 
 MAX_TRIES = 3  # headless: consecutive faults of one trial before the session stops
-#: the sensors' tare before the first coupled trial: 0.3 s for the drive's enable transient,
-#: then 1.2 s averaged (torque noise 0.03 N·m RMS -> its mean to ~1e-3; ours, not the paper's)
-TARE_S, TARE_SETTLE_S = 1.5, 0.3
-#: trials that later ones depend on: one that did not complete is next again (never skipped)
-REQUIRED = {Condition.PREFERRED: "Omega_ref", Condition.CALIBRATION: "the calibrated I_c"}
 
 
-class ActionRefused(RuntimeError):  # noqa: N818 (reads as the event it is)
-    """An operator action that is not allowed now; ``str()`` says why."""
-
-
-@dataclass
-class TrialResult:
-    plan: TrialPlan
-    #: complete | aborted | incomplete | failed (not recorded) | refused (never ran) | kept (ran,
-    #: not yet written: the disk was full; written at Reset or on resume)
-    outcome: str
-    t_c: float | None
-    path: Path | None
-    fault: str = ""
-
-
-@dataclass
-class Session:
-    protocol: Protocol
-    protocol_text: str
-    rig: RigFile
-    store: SessionStore
-    seed: int = 1
-    spread: float = 1.0  # the simulated population's (sim/population.draw)
-    plans: tuple[TrialPlan, ...] = field(init=False)
-
-    def __post_init__(self) -> None:
-        self.plans = expand(self.protocol)
-
-
-class SessionRunner:
+class SessionRunner(OperatorActions):
     """Runs a session's schedule through the device worker process, headless or under a GUI.
 
     ``clock`` is the worker's: "fast" (simulated time, as fast as possible; countdown and rest
@@ -159,7 +116,11 @@ class SessionRunner:
         #: measurements of the trial, e.g. the GUI's frame timing)
         self.trial_extras: list[Callable[[], dict]] = []
         session.store.write_spilled()  # resumed: a trial a full disk kept out goes in first
-        self._restore_values()
+        self.restore()
+
+    def restore(self) -> None:
+        """Resume: the values and the next trial from the session's manifest."""
+        restore_values(self)
 
     def open_device(self) -> DeviceClient | InProcessDevice:
         """Start the worker process (once); its fault, if any, is the session's. Serialised:
@@ -190,9 +151,7 @@ class SessionRunner:
         0x6007, the commissioning record that measured it; the loop's computer) goes into
         the manifest: which drive ran this session's trials, and why it was safe to."""
         store = self.s.store
-        came_up = {k: info[k] for k in ("drive_identity", "eds", "bus_load", "watchdog",
-                                        "commissioning", "host", "sensors", "sensor_nodes",
-                                        "bus") if info.get(k)}
+        came_up = {k: info[k] for k in CAME_UP if info.get(k)}
         if came_up and store.manifest.get("rig_came_up") != came_up:
             store.manifest["rig_came_up"] = came_up
             store.save_manifest()
@@ -218,146 +177,7 @@ class SessionRunner:
         old, self.state = self.state, new
         self.emit(RunnerEvent.STATE, old=old.value, new=new.value)
 
-    def check(self, action: str) -> str | None:
-        """None if the action is allowed now, else the reason it is not."""
-        if self.state not in ACTIONS[action]:
-            return f"'{action}' is not allowed while {self.state.value}"
-        if action == "mark_difficulty" and self._current_condition() is not Condition.CALIBRATION:
-            return "'mark_difficulty' is only for calibration trials"
-        if action in ("start_next", "skip") and self.next_index >= len(self.s.plans):
-            return "the schedule is complete"
-        if action == "start_next":
-            return self._why_it_cannot_run(self.s.plans[self.next_index])
-        plan = self.s.plans[self.next_index] if self.next_index < len(self.s.plans) else None
-        if action == "skip" and plan is not None and self._still_required(plan.condition):
-            return (f"{plan.label} cannot be skipped: later trials need the value it sets "
-                    f"({REQUIRED[plan.condition]}), which is not set yet")
-        if action == "repeat" and not self.results:
-            return "no trial to repeat yet"
-        return None
-
-    def _still_required(self, condition: Condition) -> bool:
-        """Whether trials of ``condition`` set a value later ones need that is not set yet."""
-        return ((condition is Condition.PREFERRED and self.Omega_ref is None)
-                or (condition is Condition.CALIBRATION and self.I_c_calibrated is None))
-
-    def _why_it_cannot_run(self, plan: TrialPlan) -> str | None:
-        """Why ``plan`` cannot run yet: a value an earlier, required trial sets is missing."""
-        if plan.task == "sprint" and self.Omega_ref is None:
-            return (f"{plan.label} needs Omega_ref, which the preferred-velocity trial sets: "
-                    "it has not completed")
-        if plan.needs_calibrated_ic and self.I_c_calibrated is None:
-            return f"{plan.label} needs the calibrated I_c: the calibration has not completed"
-        return None
-
-    def _require(self, action: str) -> None:
-        """Every operator action passes here: logged with who pressed it, refused with why."""
-        self.emit(RunnerEvent.COMMAND, action=action)
-        reason = self.check(action)
-        if reason:
-            self.log_refused(action, reason)
-            raise ActionRefused(reason)
-
-    def log_refused(self, action: str, reason: str) -> None:
-        """An action refused (here, or by a view that asked ``check`` first): logged."""
-        self.emit(RunnerEvent.REFUSED, action=action, reason=reason)
-
-    # ---- operator actions ---------------------------------------------------------------
-    def pause(self) -> None:
-        """Takes effect between trials (the safe default with a subject on the rig)."""
-        self._require("pause")
-        if self.state is State.RUNNING:
-            self._pause_requested = True
-        else:
-            self._set_state(State.PAUSED)
-
-    def resume(self) -> None:
-        self._require("resume")
-        self._set_state(State.READY)
-
-    def skip(self) -> None:
-        self._require("skip")
-        plan = self.s.plans[self.next_index]
-        self.next_index += 1
-        self.emit(RunnerEvent.SKIPPED, plan=plan.label, seq=plan.seq)
-
-    def repeat(self) -> None:
-        self._require("repeat")
-        self.next_index = self.results[-1].plan.seq
-
-    def mark_difficulty(self) -> None:
-        """The subject reports difficulty reversing the leg: calibration ends now."""
-        self._require("mark_difficulty")
-        self._marked = True
-        self.open_device().send(Command.DIFFICULTY)
-
-    def abort(self) -> None:
-        """Abort the running trial: it is recorded as aborted; torque goes to zero."""
-        self._require("abort")
-        self.open_device().send(Command.ABORT)
-
-    def note(self, text: str) -> None:
-        """An operator's note: into the log and the manifest with its time and trial, and
-        into the next trial file written."""
-        at = _dt.datetime.now().astimezone().isoformat(timespec="seconds")
-        self.emit(RunnerEvent.NOTE, text=text)
-        self.notes.append(text)
-        self._trial_notes.append(text)
-        plan = self._running or (self.s.plans[self.next_index]
-                                 if self.next_index < len(self.s.plans) else None)
-        self.s.store.manifest.setdefault("notes", []).append(
-            {"text": text, "at": at, "trial": plan.seq if plan else None})
-        self.s.store.save_manifest()
-
-    def stop(self) -> None:
-        """Operator stop: torque to zero in the worker's next tick, latched until reset."""
-        self._require("stop")
-        self.open_device().send(Command.OPERATOR_STOP)
-        self._stopped = True
-        if self.state is not State.RUNNING:  # a running trial ends and reports the fault
-            self._set_state(State.FAULT)
-            self.emit(RunnerEvent.FAULT, reason="operator stop")
-
-    def cancel(self, reason: str = "interrupted") -> None:
-        """Headless (Ctrl-C, a study stopping): finish now and keep what is recorded. A running
-        trial is aborted (its samples so far are written, as after Abort); ``run_all`` then
-        stops before the next trial, the session resumable."""
-        self._cancelled = reason
-        if self.state is State.RUNNING and self.device is not None:
-            with contextlib.suppress(WorkerDied):
-                self.device.send(Command.ABORT)
-
-    def reset(self) -> None:
-        """Clear a latched fault in the worker (filters and reference restart from rest);
-        first, a trial a full disk kept out of the folder is written (or the fault stays)."""
-        self._require("reset")
-        if self._kept is not None:
-            try:
-                path = self.s.store.write_kept(self._kept)
-            except StorageError as e:
-                self.emit(RunnerEvent.FAULT,
-                          reason=f"reset: the kept trial still cannot be written: {e}")
-                return
-            self._kept = None
-            self._restore_values()  # the values it sets, and the next trial, from the folder
-            self.state = State.FAULT  # (_restore_values marks a finished schedule DONE)
-            self.emit(RunnerEvent.NOTICE, message=f"the kept trial is written: {path.name}")
-        dev = self.open_device()
-        dev.send(Command.RESET)
-        _, info = dev.wait_for(Event.RESET_DONE, timeout=5)
-        if info.get("fault"):  # the rig's own fault would not clear: stay in FAULT, say why
-            self.emit(RunnerEvent.FAULT, reason=f"reset failed: {info['fault']}")
-            return
-        self._idle_fault = ""
-        self._stopped = False
-        self._set_state(State.READY)
-        if self.next_index >= len(self.s.plans):  # the kept trial was the last one
-            self._set_state(State.DONE)
-
     # ---- running trials -----------------------------------------------------------------
-    def _current_condition(self) -> Condition | None:
-        return self._running.condition if self._running else None
-
     def start_next(self) -> TrialResult:
         """Run the next planned trial to its end through the worker, and record it."""
         with self._state_lock:  # an idle fault from the worker's thread cannot slip in between
@@ -366,7 +186,7 @@ class SessionRunner:
             plan = self.s.plans[self.next_index]
             self._running = plan
             self._set_state(State.RUNNING)
-        self.emit(RunnerEvent.RIG, at="trial start", **_rig_status(self.idle_status))
+        self.emit(RunnerEvent.RIG, at="trial start", **rig_status(self.idle_status))
         self.emit(RunnerEvent.TRIAL_STARTED, plan=plan.label, seq=plan.seq)
         result = self._run(plan)
         self._running = None
@@ -387,26 +207,14 @@ class SessionRunner:
         return result
 
     def _check_target_reached(self, plan: TrialPlan) -> None:
-        """At the end of the first sprint block: if the subject caught the target in fewer
-        than half of its complete trials, the Ω_ref factor may be too high for this person
-        (the paper's six caught it in every trial). Said once, as a warning in the log and
-        the operator window."""
-        sprints = [p for p in self.s.plans if p.task == "sprint"]
-        if self._warned_target or not sprints or plan.block != sprints[0].block:
+        """At the end of the first sprint block, said once: the target was mostly missed."""
+        if self._warned_target:
             return
-        nxt = self.s.plans[self.next_index] if self.next_index < len(self.s.plans) else None
-        if nxt is not None and nxt.block == plan.block:
-            return  # the block is not over yet
-        done = [r for r in self.results if r.plan.block == plan.block
-                and r.outcome == "complete" and r.plan.task == "sprint"]
-        caught = sum(r.t_c is not None for r in done)
-        if done and caught < len(done) / 2:
+        warning = target_warning(self.s.plans, self.results, plan, self.next_index,
+                                 self.Omega_ref, self.s.protocol.task.target_speed_factor)
+        if warning:
             self._warned_target = True
-            factor = self.s.protocol.task.target_speed_factor
-            self.emit(RunnerEvent.WARNING, message=(
-                f"the target was caught in {caught} of {len(done)} sprint trials of the first "
-                f"block: Omega_ref ({self.Omega_ref:.2f} rad/s, {factor} x the preferred "
-                "speed) may be too high for this subject"))
+            self.emit(RunnerEvent.WARNING, message=warning)
 
     def run_all(self) -> list[TrialResult]:
         """Headless: start every trial in turn (resetting after a fault), until done. A trial
@@ -432,14 +240,8 @@ class SessionRunner:
         return self.results
 
     def _spec(self, plan: TrialPlan) -> TrialSpec:
-        task = self.s.protocol.task
-        Omega_ref = 0.0
-        if plan.task == "sprint":
-            if self.Omega_ref is None:
-                raise RuntimeError("Omega_ref is not set: the preferred-velocity step must run")
-            Omega_ref = self.Omega_ref
-        return TrialSpec(plan.duration_s, plan.coupled, plan.task == "sprint",
-                         plan.ic_profile(self.I_c_calibrated), Omega_ref, task.rms_window_s)
+        return trial_spec(plan, self.s.protocol.task.rms_window_s, self.Omega_ref,
+                          self.I_c_calibrated)
 
     def _run(self, plan: TrialPlan) -> TrialResult:
         spec = self._spec(plan)
@@ -448,7 +250,7 @@ class SessionRunner:
             why = self._tare(dev, plan)
             if why:
                 self.emit(RunnerEvent.FAULT, reason=why)
-                return TrialResult(plan, "refused", None, None, why)
+                return TrialResult(plan, Outcome.REFUSED, None, None, why)
         if self.sensor_zero is not None:
             spec = replace(spec, tau_offset=self.sensor_zero[0], imu_bias=self.sensor_zero[1])
         calib = plan.condition is Condition.CALIBRATION
@@ -463,68 +265,68 @@ class SessionRunner:
 
         started_at = _dt.datetime.now().astimezone().isoformat(timespec="milliseconds")
         try:
-            data, info = dev.run_trial(spec, tap, self._device_event, calibrating=calib)
+            data, ended = dev.run_trial(spec, tap, self._device_event, calibrating=calib)
         except TrialRefused as e:  # nothing ran (a fault latched, e.g. between trials)
-            self.emit(RunnerEvent.REFUSED, action="start_next", reason=str(e))
+            self.emit(RunnerEvent.REFUSED, action=Action.START_NEXT, reason=str(e))
             self.emit(RunnerEvent.FAULT, reason=str(e))
-            return TrialResult(plan, "refused", None, None, str(e))
+            return TrialResult(plan, Outcome.REFUSED, None, None, str(e))
         except WorkerDied as e:  # keep what arrived, say what happened
             data = np.concatenate(received) if received else np.empty((0, len(CHANNELS)))
-            info = {"done": False, "difficulty": False, "fault": str(e), "events": [],
-                    "stop_reason": "", "missed_samples": 0}
+            t_end = float(data[-1, CH["t"]]) if len(data) else 0.0
+            ended = worker_lost(len(data), t_end, str(e))
             self.device = None
-        self.emit(RunnerEvent.RIG, at="trial end", **_rig_status({
-            "samples": len(data), "done": info.get("done"), "stop_reason":
-            info.get("stop_reason", ""), "fault": info.get("fault", ""),
-            **({"theta": float(data[-1, CH["theta"]]), "tau_s": float(data[-1, CH["tau_s"]])}
-               if len(data) else {})}))
-        difficulty = calib and bool(info.get("difficulty"))
-        outcome = ("complete" if info["done"] or difficulty
-                   else "incomplete" if "worker" in info["fault"] else "aborted")
-        fault = info["fault"] or ("operator stop" if self._stopped else "")
+        return self._record(plan, spec, data, ended, started_at)
+
+    def _record(self, plan: TrialPlan, spec: TrialSpec, data: np.ndarray,
+                ended: msg_.TrialEnded, started_at: str) -> TrialResult:
+        """Write the trial that ran, set the values it sets, say how it ended."""
+        last = ({"theta": float(data[-1, CH["theta"]]), "tau_s": float(data[-1, CH["tau_s"]])}
+                if len(data) else {})
+        self.emit(RunnerEvent.RIG, at="trial end", **rig_status({
+            "samples": len(data), "done": ended.done, "stop_reason": ended.stop_reason,
+            "fault": ended.fault, **last}))
+        difficulty = plan.condition is Condition.CALIBRATION and ended.difficulty
+        result = outcome_of(ended, difficulty)
+        fault = ended.fault or ("operator stop" if self._stopped else "")
         t_c = (time_to_zero_error(data[:, CH["t"]], data[:, CH["e_x"]])
                if plan.task == "sprint" and len(data) > 1 else None)
-        attrs = {"outcome": outcome, "started_at": started_at,
-                 "planned_duration_s": plan.duration_s,
-                 "actual_duration_s": len(data) * self.ctl_params.dt,
-                 "Omega_ref": spec.Omega_ref, "I_c_profile": np.array(spec.ic_profile),
-                 "fault": fault, "stop_reason": info.get("stop_reason", ""),
-                 "t_c": np.nan if t_c is None else t_c,
-                 "rms_window_s": spec.rms_window_s, "dt": self.ctl_params.dt,
-                 **loop_timing(data[:, CH["period"]], self.ctl_params.dt),
-                 "missed_samples": int(info.get("missed_samples", 0)),
-                 "compute_median_s": float(info.get("compute_median_s", np.nan)),
-                 "compute_max_s": float(info.get("compute_max_s", np.nan)),
-                 "clock": self.clock, "policy": getattr(dev, "policy", ""),
-                 "difficulty_reported": bool(difficulty),
-                 "tau_offset_applied": spec.tau_offset, "imu_bias_applied": spec.imu_bias,
+        attrs = {**trial_attrs(plan, spec, data, ended, result=result, fault=fault, t_c=t_c,
+                               dt=self.ctl_params.dt, difficulty=difficulty),
+                 "started_at": started_at, "clock": self.clock,
+                 "policy": getattr(self.device, "policy", ""),
                  "operator_notes": "\n".join(self._trial_notes)}
         self._trial_notes = []
         for extra in self.trial_extras:  # e.g. the GUI's frame timing of this trial
             attrs.update(extra())
         try:
             path = self.s.store.write_trial(plan_attrs(plan), CHANNELS, data, attrs,
-                                            info.get("events", []))
+                                            ended.events)
         except TrialKept as e:  # ran, not written: kept (memory, spill file) until it can be
             self._kept = e
             self.emit(RunnerEvent.FAULT, reason=str(e))
-            return TrialResult(plan, "kept", t_c, e.spilled, str(e))
+            return TrialResult(plan, Outcome.KEPT, t_c, e.spilled, str(e))
         except StorageError as e:  # the trial failed to record: say so, stop, keep the rest
             self.emit(RunnerEvent.FAULT, reason=str(e))
-            return TrialResult(plan, "failed", t_c, None, str(e))
-        if plan.condition is Condition.PREFERRED and outcome == "complete":
-            self._set_omega_ref(plan, data)
-        if difficulty:
-            t = data[-1, CH["t"]]
-            who = ("operator: subject reports difficulty" if self._marked
-                   else "simulated subject reported difficulty")
-            self._set_ic(ic_at(spec.ic_profile, t), plan, t, who)
-        self._marked = False
+            return TrialResult(plan, Outcome.FAILED, t_c, None, str(e))
+        self._values_from(plan, spec, data, result, difficulty)
         if fault:
             self.emit(RunnerEvent.FAULT, reason=fault)
         if self.clock == "realtime" and not fault:
             self._wait(RunnerEvent.REST, self.s.protocol.task.rest_s, plan)
-        return TrialResult(plan, outcome, t_c, path, fault)
+        return TrialResult(plan, result, t_c, path, fault)
+
+    def _values_from(self, plan: TrialPlan, spec: TrialSpec, data: np.ndarray,
+                     result: Outcome, difficulty: bool) -> None:
+        """The values a recorded trial sets: Ω_ref from the preferred-velocity trial, the
+        calibrated I_c from the report of difficulty."""
+        if plan.condition is Condition.PREFERRED and result is Outcome.COMPLETE:
+            self.set_omega_ref(plan, data)
+        if difficulty:
+            t = data[-1, CH["t"]]
+            who = ("operator: subject reports difficulty" if self._marked
+                   else "simulated subject reported difficulty")
+            self.set_ic(ic_at(spec.ic_profile, t), plan, t, who)
+        self._marked = False
 
     @property
     def idle_status(self) -> dict:
@@ -532,20 +334,20 @@ class SessionRunner:
         come; a view polls it at its own rate (``{}`` before the worker has started)."""
         return self.device.idle_status if self.device is not None else {}
 
-    def _idle_event(self, what: str, info: dict) -> None:
+    def _idle_event(self, msg: Message) -> None:
         """From the worker between trials (its event thread): a fault found while idle stops
         the session at once. The ~20 Hz status is kept by the client, not broadcast."""
-        if what != Event.FAULT:
+        if not isinstance(msg, msg_.Fault):
             return
         with self._state_lock:
-            self._idle_fault = info["reason"]
+            self._idle_fault = msg.reason
             if self.state in (State.READY, State.PAUSED):
                 self._set_state(State.FAULT)
-        self.emit(RunnerEvent.FAULT, **info)
+        self.emit(RunnerEvent.FAULT, **msg.payload())
 
-    def _device_event(self, what: str, info: dict) -> None:
-        if what in (Event.STATUS, Event.WORKER_SILENT, Event.FAULT):
-            self.emit(RunnerEvent(what), **info)  # passed on under the same name
+    def _device_event(self, msg: Message) -> None:
+        if isinstance(msg, msg_.Status | msg_.WorkerSilent | msg_.Fault):
+            self.emit(RunnerEvent(msg.event), **msg.payload())  # passed on under its name
 
     def _wait(self, what: RunnerEvent, seconds: float, plan: TrialPlan) -> None:
         """Countdown before / rest after a trial (real time only), announced each second."""
@@ -559,8 +361,8 @@ class SessionRunner:
     def _after(self, plan: TrialPlan, result: TrialResult) -> int:
         """Index of the next trial: calibration ends at the first report of difficulty; a
         trial the worker refused to start never ran, so it is next again."""
-        if result.outcome == "refused" or (result.outcome != "complete"
-                                           and self._still_required(plan.condition)):
+        if result.outcome is Outcome.REFUSED or (result.outcome is not Outcome.COMPLETE
+                                                 and self.still_required(plan.condition)):
             return plan.seq  # never ran, or later trials need its value: it runs again
         nxt = plan.seq + 1
         if plan.condition is Condition.CALIBRATION:
@@ -569,44 +371,23 @@ class SessionRunner:
                 nxt += len(rest)
             elif not rest:  # ramp ended without a report: its limit is the value
                 last = plan.ic_profile(None)[-1][1]
-                self._set_ic(last, plan, plan.duration_s, "ramp limit reached, no report")
+                self.set_ic(last, plan, plan.duration_s, "ramp limit reached, no report")
         return nxt
 
     def _tare(self, dev: DeviceClient | InProcessDevice, plan: TrialPlan) -> str:
-        """The sensors' zero at rest, before the first coupled trial: the drive enabled at zero
-        torque, the subject keeping still, 1.5 s; the means of the last 1.2 s are subtracted
-        from every later reading. Returns why it failed ("" when done)."""
-        dt = self.ctl_params.dt
-        n = round(TARE_S / dt)
+        """The sensors' zero at rest before the first coupled trial (session/tare.py);
+        returns why it failed ("" when done)."""
         self.emit(RunnerEvent.TARE, plan=plan.label, duration_s=TARE_S,
                   message="sensor zero: the subject keeps the leg still")
-        spec = TrialSpec(TARE_S, True, False, ((0.0, 0.0),), 0.0, 1.0, excitation=(0.0,) * n,
-                         rest=True)
-        try:
-            data, info = dev.run_trial(spec)
-        except (TrialRefused, WorkerDied) as e:
-            return f"sensor zero before {plan.label} failed: {e}"
-        if not info["done"] or len(data) < n // 2:
-            return (f"sensor zero before {plan.label} did not complete: "
-                    f"{info.get('fault') or info.get('stop_reason') or 'stopped'}")
-        rest = data[round(TARE_SETTLE_S / dt):]
-        tau, acc = rest[:, CH["tau_s"]], rest[:, CH["acc"]]
-        self.sensor_zero = (float(np.mean(tau)), float(np.mean(acc)))
-        how = {"before_trial": plan.seq, "at": _dt.datetime.now().astimezone().isoformat(
-            timespec="seconds"), "how": f"mean over {TARE_S - TARE_SETTLE_S:.1f} s at rest, "
-            "drive enabled at zero torque, before the first coupled trial; subtracted from "
-            "every later reading"}
-        imu_samples = max(1.0, (TARE_S - TARE_SETTLE_S) * self.s.rig.drive.imu_rate_hz)
-        self.s.store.set_value("tau_offset", self.sensor_zero[0], {
-            **how, "noise_rms": float(np.std(tau)), "unit": "N m",
-            "standard_error": float(np.std(tau) / np.sqrt(len(tau)))})
-        self.s.store.set_value("imu_bias", self.sensor_zero[1], {
-            **how, "noise_rms": float(np.std(acc)), "unit": "rad/s^2",
-            "standard_error": float(np.std(acc) / np.sqrt(imu_samples))})
-        self.emit(RunnerEvent.TARED, tau_offset=self.sensor_zero[0], imu_bias=self.sensor_zero[1])
+        tare = take_tare(dev, plan, self.ctl_params.dt, self.s.rig.drive.imu_rate_hz,
+                         self.s.store)
+        if tare.zero is None:
+            return tare.why
+        self.sensor_zero = tare.zero
+        self.emit(RunnerEvent.TARED, tau_offset=tare.zero[0], imu_bias=tare.zero[1])
         return ""
 
-    def _set_omega_ref(self, plan: TrialPlan, data: np.ndarray) -> None:
+    def set_omega_ref(self, plan: TrialPlan, data: np.ndarray) -> None:
         pv, task = self.s.protocol.preferred_velocity, self.s.protocol.task
         t, Om = data[:, CH["t"]], data[:, CH["Omega_h"]]
         tail = Om[t >= pv.discard_initial_s]
@@ -616,56 +397,8 @@ class SessionRunner:
         self.s.store.set_value("Omega_ref", self.Omega_ref,
                                {"trial": plan.seq, "factor": task.target_speed_factor})
 
-    def _set_ic(self, value: float, plan: TrialPlan, t: float, why: str) -> None:
+    def set_ic(self, value: float, plan: TrialPlan, t: float, why: str) -> None:
         self.I_c_calibrated = float(value)
         self.s.store.set_value("I_c_calibrated", self.I_c_calibrated,
                                {"trial": plan.seq, "t_s": float(t), "set_by": why})
         self.emit(RunnerEvent.CALIBRATED, I_c=self.I_c_calibrated, why=why)
-
-    def _restore_values(self) -> None:
-        """Resume: values and position from the manifest of an interrupted session."""
-        m = self.s.store.manifest
-        v = m.get("values", {})
-        self.Omega_ref = v.get("Omega_ref", {}).get("value")
-        self.I_c_calibrated = v.get("I_c_calibrated", {}).get("value")
-        if "tau_offset" in v and "imu_bias" in v:
-            self.sensor_zero = (v["tau_offset"]["value"], v["imu_bias"]["value"])
-        done = [t["seq"] for t in m.get("trials", [])]
-        self._recover_values(m)
-        if done:
-            last = self.s.plans[max(done)]
-            self.next_index = max(done) + 1
-            if last.condition is Condition.CALIBRATION and self.I_c_calibrated is not None:
-                self.next_index = next((p.seq for p in self.s.plans[self.next_index:]
-                                        if p.condition is not Condition.CALIBRATION),
-                                       len(self.s.plans))
-        complete = {t["seq"] for t in m.get("trials", []) if t.get("outcome") == "complete"}
-        needed = [p.seq for p in self.s.plans
-                  if self._still_required(p.condition) and p.seq not in complete]
-        if needed and needed[0] < self.next_index:  # a required trial never completed
-            self.next_index = needed[0]
-        if self.next_index >= len(self.s.plans):
-            self.state = State.DONE
-
-    def _recover_values(self, m: dict) -> None:
-        """A crash right after a trial was written may have lost the value it set: redo it."""
-        from ..storage import read_trial
-
-        for t in m.get("trials", []):
-            plan = self.s.plans[int(t["seq"])]
-            if t.get("outcome") != "complete":
-                continue
-            if plan.condition is Condition.PREFERRED and self.Omega_ref is None:
-                ch = read_trial(self.s.store.folder / t["file"]).arrays
-                self._set_omega_ref(plan, np.column_stack([ch[n] for n, _ in CHANNELS]))
-            if plan.condition is Condition.CALIBRATION and self.I_c_calibrated is None:
-                rec = read_trial(self.s.store.folder / t["file"])
-                attrs, ch = rec.attrs, rec.arrays
-                if attrs.get("difficulty_reported"):
-                    self._set_ic(float(ch["I_c"][-1]), plan, float(ch["t"][-1]),
-                                 "subject reported difficulty (recovered on resume)")
-
-
-def _rig_status(status: dict) -> dict:
-    """The rig's state for the log: rounded numbers, the drive's state as it says it."""
-    return {k: (round(v, 4) if isinstance(v, float) else v) for k, v in status.items()}

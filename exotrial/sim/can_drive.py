@@ -31,6 +31,7 @@ import canopen
 from canopen.objectdictionary import import_od
 from canopen.sdo.exceptions import SdoAbortedError
 
+from ..bus.can_settings import RPDO1, TPDO1
 from ..bus.cia402 import MODE_BITS, STATUSWORD, SW_FAULT, transition
 from .can_link import DeviceEnd
 from .canopen_slave import (  # noqa: F401 - device_values, DriveValues re-exported
@@ -350,8 +351,7 @@ class SimulatedDrive(PdoRules, can.Listener):
         known = self._mapped_at.get(comm)
         if known is not None and known[0] == self.od.version:
             return known[1]
-        entries = {0x1400: (0x60400010, 0x60710010),
-                   0x1800: (0x60410010, 0x60640020, 0x60770010)}[comm]
+        entries = {RPDO1[0]: RPDO1[3], TPDO1[0]: TPDO1[3]}[comm]  # the layout it packs
         mapping = comm + 0x200
         ok = (not self._u(comm, 1) & 0x80000000 and self._u(mapping, 0, "<B") == len(entries)
               and all(self._u(mapping, i) == e for i, e in enumerate(entries, 1)))

@@ -95,12 +95,12 @@ class SensorOutputs:
             values[s.name] = min(max(v, s.lo), s.hi)
         message = m.message
         if m.counter is not None:
-            sig = message.get_signal_by_name(m.counter[2])
-            values[sig.name] = (n % m.counter[1]) * sig.scale + sig.offset
+            sig = message.get_signal_by_name(m.counter.name)
+            values[sig.name] = (n % m.counter.modulus) * sig.scale + sig.offset
         if kind == "invalid":
             if m.status:
-                sig = message.get_signal_by_name(m.status[0][2])
-                bad = next(v for v in range(1 << sig.length) if v not in m.status[0][1])
+                sig = message.get_signal_by_name(m.status[0].name)
+                bad = next(v for v in range(1 << sig.length) if v not in m.status[0].valid)
                 values[sig.name] = bad * sig.scale + sig.offset
             else:
                 for s in m.signals:

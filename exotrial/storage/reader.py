@@ -20,6 +20,7 @@ from typing import TYPE_CHECKING
 import h5py
 import numpy as np
 
+from ..trips import Outcome
 from .errors import StorageError
 
 if TYPE_CHECKING:  # pandas is imported where a table is made: the session side and the
@@ -29,7 +30,7 @@ FORMAT = "exotrial-trial/1"
 SESSION_FORMAT = "exotrial-session/1"
 
 #: The status of a trial in a session, from its outcome or from why it could not be read.
-COMPLETE, ABORTED, INCOMPLETE = "complete", "aborted", "incomplete"
+COMPLETE, ABORTED, INCOMPLETE = Outcome.COMPLETE, Outcome.ABORTED, Outcome.INCOMPLETE
 UNREADABLE, MISSING, UNLISTED = "unreadable", "missing", "not in manifest"
 
 

@@ -1,13 +1,13 @@
-"""DBC files through cantools: loaded once, each signal the loop needs compiled to a decoder.
+"""DBC files through cantools: loaded once, each signal the loop needs resolved to its bits.
 
 cantools reads the file (every layout it supports: 11/29-bit ids, little/big endian, signed,
 unsigned, float, factor/offset, multiplexed). Its per-frame ``decode`` builds a dict of every
 signal of the message (3-6 µs a frame here, bench/worker.py --sensors); the loop needs one or
 two signals of a frame plus its raw counter and status values, so each signal's bit position,
-as cantools parsed it, is turned once into a shift and a mask on an integer
-(:func:`compile_signal`, ~0.5 µs a signal) and the raw values come without scaling.
-tests/test_sensors.py checks these decoders against cantools' own decode on random frames of
-every DBC in cantools' test suite.
+as cantools parsed it, is turned once into a shift on the payload read as one integer
+(:func:`bit_field`), which the compiled sensor step (device/sensors/step.py) reads.
+tests/test_sensors.py checks the step against cantools' own decode on random frames of every
+DBC in cantools' test suite and opendbc's.
 """
 
 from __future__ import annotations
@@ -15,10 +15,7 @@ from __future__ import annotations
 import difflib
 import hashlib
 import re
-import struct
-from collections.abc import Callable
 from pathlib import Path
-from typing import Literal
 
 import cantools
 from cantools.database import Database, Message, Signal
@@ -104,55 +101,6 @@ def bit_field(sig: Signal, length_bytes: int) -> tuple[bool, int]:
         return True, sig.start
     msb = 8 * (sig.start // 8) + 7 - sig.start % 8
     return False, 8 * length_bytes - 1 - (msb + sig.length - 1)
-
-
-def compile_raw(sig: Signal, length_bytes: int) -> Callable[[bytes], int]:
-    """The signal's raw integer from a payload of ``length_bytes``."""
-    little, shift = bit_field(sig, length_bytes)
-    mask, n = (1 << sig.length) - 1, sig.length
-    order: Literal["little", "big"] = "little" if little else "big"
-    signed = sig.is_signed and not sig.is_float
-    top, span = 1 << (n - 1), 1 << n
-    from_bytes = int.from_bytes
-
-    if signed:
-        def raw(data: bytes) -> int:
-            v = (from_bytes(data, order) >> shift) & mask
-            return v - span if v & top else v
-    else:
-        def raw(data: bytes) -> int:
-            return (from_bytes(data, order) >> shift) & mask
-    return raw
-
-
-def compile_signal(message: Message, sig: Signal) -> Callable[[bytes], float | None]:
-    """The signal's physical value (factor and offset applied, as cantools' decode gives it)
-    from a frame's payload, or None when the frame is not the signal's (a multiplexed
-    message whose multiplexer selects other signals)."""
-    raw = compile_raw(sig, message.length)
-    scale, offset = float(sig.scale), float(sig.offset)
-    if sig.is_float:
-        fmt = {32: ">f", 64: ">d", 16: ">e"}[sig.length]
-        size = sig.length // 8
-
-        def value(data: bytes) -> float | None:
-            return struct.unpack(fmt, raw(data).to_bytes(size, "big"))[0] * scale + offset
-    else:
-        def value(data: bytes) -> float | None:
-            return raw(data) * scale + offset
-    if not sig.multiplexer_ids:
-        return value
-    assert sig.multiplexer_signal is not None  # cantools names the multiplexer of a muxed one
-    parent = message.get_signal_by_name(sig.multiplexer_signal)
-    mux = compile_raw(parent, message.length)
-    ids = frozenset(sig.multiplexer_ids)
-    outer = compile_signal(message, parent) if parent.multiplexer_ids else None
-
-    def multiplexed(data: bytes) -> float | None:
-        if outer is not None and outer(data) is None:
-            return None
-        return value(data) if mux(data) in ids else None
-    return multiplexed
 
 
 def raw_range(sig: Signal) -> tuple[float, float]:

@@ -7,9 +7,9 @@ its own sensor files before the hardware is wired.
 from __future__ import annotations
 
 import struct
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import NamedTuple
 
 from canopen.objectdictionary import ObjectDictionary, ODVariable, import_od
 from cantools.database.can import Message, Signal
@@ -39,13 +39,25 @@ class Channel:
     hi: float = float("inf")
 
 
+class Count(NamedTuple):
+    """A message's counter: a sample spread over frames carries one value in all of them."""
+
+    modulus: int
+    name: str  # the signal's
+
+
+class Status(NamedTuple):
+    """A message's status signal: the raw values that say its values are measurements."""
+
+    valid: frozenset
+    name: str  # the signal's
+
+
 @dataclass
 class SignalPlan:
     quantity: str
     name: str
     message_signal: Signal
-    #: compiled decoder: payload -> DBC value or None (dbc.compile_signal)
-    value: Callable[[bytes], float | None]
     factor: float  # DBC unit -> SI
     scale: float
     offset: float
@@ -63,8 +75,8 @@ class MessagePlan:
     message: Message
     group: str
     signals: list[SignalPlan] = field(default_factory=list)
-    counter: tuple | None = None  # (raw decoder, modulus, signal name)
-    status: list[tuple] = field(default_factory=list)  # (raw decoder, valid raw values, name)
+    counter: Count | None = None
+    status: list[Status] = field(default_factory=list)
     defaults: dict = field(default_factory=dict)  # signal -> value, for the simulated encoder
 
 
@@ -217,9 +229,7 @@ class _Builder:
             raise SensorFileError(f"sensors.{q}: signal {msg.name}.{sig.name} of {path}: {e}",
                                   loc + ("signal",)) from None
         lo, hi = dbcs.value_range(sig)
-        plan.signals.append(SignalPlan(q, sig.name, sig, dbcs.compile_signal(msg, sig), factor,
-                                       src.scale,
-                                       src.offset, lo, hi))
+        plan.signals.append(SignalPlan(q, sig.name, sig, factor, src.scale, src.offset, lo, hi))
         ends = sorted((lo * factor * src.scale + src.offset, hi * factor * src.scale
                        + src.offset))
         fid = f"0x{msg.frame_id:08X}" if msg.is_extended_frame else f"0x{key:03X}"
@@ -231,16 +241,15 @@ class _Builder:
                 self._mark(plan, what, msg, s, src.valid, q, loc)
 
     def _mark(self, plan: MessagePlan, what: str, msg, s, valid, q, loc) -> None:
-        raw = dbcs.compile_raw(s, msg.length)
         if what == "counter":
             modulus = int(s.maximum) + 1 if s.maximum and s.scale == 1 and s.offset == 0 else (
                 1 << s.length)
-            if plan.counter is not None and plan.counter[2] != s.name:
+            if plan.counter is not None and plan.counter.name != s.name:
                 raise SensorFileError(f"sensors.{q}: message {msg.name} has counter "
-                                      f"{plan.counter[2]} already", loc + ("counter",))
-            plan.counter = (raw, min(modulus, 1 << s.length), s.name)
-        elif all(name != s.name for *_, name in plan.status):
-            plan.status.append((raw, frozenset(valid), s.name))
+                                      f"{plan.counter.name} already", loc + ("counter",))
+            plan.counter = Count(min(modulus, 1 << s.length), s.name)
+        elif all(st.name != s.name for st in plan.status):
+            plan.status.append(Status(frozenset(valid), s.name))
             plan.defaults[s.name] = valid[0] * s.scale + s.offset if valid else 0
 
     def _key(self, msg, own: bool) -> int:

@@ -19,7 +19,7 @@ from typing import Protocol
 
 import numpy as np
 
-from ...bus.sensors.plan import MessagePlan, SensorPlan
+from ...bus.sensors.plan import SensorPlan
 from ...bus.sensors.xbus import PacketReader
 from . import step, tables
 from .step import Frame, FrameF, Group, Head, HeadF
@@ -43,40 +43,30 @@ class SensorHub:
     """Every sensor feed's handler, keyed by frame, and the values they commit.
 
     The tick's share is ``begin_cycle`` when a SYNC goes out and one call per frame,
-    ``handlers[key](data, now)``: the compiled step (step.frame) for the usual frames, a
-    general handler in Python for a float or multiplexed signal. ``complete()`` tells when
-    every frame the tick waits for has come. ``pdos``: the drive's TPDO2 and the sensor
-    nodes' TPDO1s, (key, objects, label); ``everything_in_python``: every DBC message takes
-    the general handler (the compiled step's reference, in the tests)."""
+    ``handlers[key](data, now)``: the compiled step (step.frame), the one decoder of every
+    frame. ``complete()`` tells when every frame the tick waits for has come. ``pdos``: the
+    drive's TPDO2 and the sensor nodes' TPDO1s, (key, objects, label)."""
 
-    def __init__(self, plan: SensorPlan, dt: float, pdos: list[tables.Pdo] | tuple = (),
-                 everything_in_python: bool = False):
+    def __init__(self, plan: SensorPlan, dt: float, pdos: list[tables.Pdo] | tuple = ()):
         self.plan, self.dt = plan, dt
-        t = self.tables = tables.build(plan, list(pdos), dt, everything_in_python)
+        t = self.tables = tables.build(plan, list(pdos), dt)
         self.I, self.F = t.I, t.F
+        self.h = step.view(self.I, self.F)  # the sections as named views of I and F
         self.quantities = t.quantities
         self._q = {q: k for k, q in enumerate(t.quantities)}
         self._g = {g: k for k, g in enumerate(t.groups)}
         self.group_of = {q: g for g, qs in plan.groups.items() for q in qs}
         # the tick's reads at plain int indices (numpy's scalars with an IntEnum: ~7 µs a sum)
         g0, v0 = int(self.I[Head.GROUPS]), int(self.I[Head.VALUES])
-        self._group_at = {g: g0 + k * step.GROUP + int(Group.AT) for g, k in self._g.items()}
+        self._group_at = {g: g0 + k * len(Group) + int(Group.AT) for g, k in self._g.items()}
         self._values = slice(v0, v0 + len(self.quantities))
         #: ``begin(now)``: a SYNC goes out (begin_cycle), as the tick calls it
         self.begin = partial(step.begin, self.I, self.F)
-        self._rejected: Counter = Counter()  # what Python rejected (serial, general handlers)
+        self._rejected: Counter = Counter()  # what Python rejected (serial packets)
         #: a serial feed's [packets, latency-to-SYNC sum, max] (the check)
         self.stats: dict[str, list] = {}
-        self.handlers: dict[int, Callable[[bytes, float], None]] = {}
-        self._last_counter: dict[int, int] = {}
-        self._pending: dict[str, list] = {}  # the general handlers' samples being assembled
-        self.counted = {g: sum(1 for m in plan.messages.values() if m.group == g and m.counter)
-                        for g in plan.groups}
-        for key, i in t.index.items():
-            if key in t.general:
-                self.handlers[key] = self._message_general(i, t.general[key])
-            else:
-                self.handlers[key] = partial(step.frame, self.I, self.F, i)
+        self.handlers: dict[int, Callable[[bytes, float], None]] = {
+            key: partial(step.frame, self.I, self.F, i) for key, i in t.index.items()}
         self.serial: list[SerialFeedLike] = []  # serial_feed.SerialFeed: each commits here
         self._since = 0
         self._warm()
@@ -86,11 +76,8 @@ class SensorHub:
         the first time on a machine) now, not on a trial's first frame."""
         I, F = self.I.copy(), self.F.copy()  # noqa: E741
         step.begin(I, F, 0.0)
-        if self.tables.labels:
-            step.arrive(I, F, 0, 0.0)
-        for key, i in self.tables.index.items():
-            if key not in self.tables.general:
-                step.frame(I, F, i, bytes(8), 0.0)
+        for i in self.tables.index.values():
+            step.frame(I, F, i, bytes(8), 0.0)
         step.commit(I, F, np.zeros(0, np.int64), np.zeros(0), np.zeros(0, np.int64))
         self.F[HeadF.SYNC_T] = time.perf_counter()  # latencies of frames before a first SYNC
 
@@ -138,9 +125,7 @@ class SensorHub:
     @property
     def value(self) -> dict[str, float]:
         """Each quantity's newest good value."""
-        v0 = int(self.I[Head.VALUES])
-        return dict(zip(self.quantities, self.F[v0:v0 + len(self.quantities)].tolist(),
-                        strict=True))
+        return dict(zip(self.quantities, self.h.values.tolist(), strict=True))
 
     def values(self) -> list[float]:
         """The newest good values, in the order of ``quantities`` (the tick's read)."""
@@ -149,25 +134,18 @@ class SensorHub:
     @property
     def at(self) -> dict[str, int]:
         """The SYNC count of each quantity's newest good value."""
-        a0 = int(self.I[Head.AT])
-        return dict(zip(self.quantities, self.I[a0:a0 + len(self.quantities)].tolist(),
-                        strict=True))
+        return dict(zip(self.quantities, self.h.at.tolist(), strict=True))
 
     @property
     def samples(self) -> dict[str, int]:
         """Complete new samples so far, per group (presence before enabling)."""
-        g0 = int(self.I[Head.GROUPS])
-        return {g: int(self.I[g0 + k * step.GROUP + Group.SAMPLES])
-                for g, k in self._g.items()}
+        return {g: int(self.h.groups[k, Group.SAMPLES]) for g, k in self._g.items()}
 
     @property
     def rejected(self) -> Counter:
         """Why values were not taken, and how often (the check, the enable's refusal)."""
-        I, t = self.I, self.tables  # noqa: E741
-        r0 = int(I[Head.REASONS])
         out: Counter = Counter()
-        for k, text in enumerate(t.reasons):
-            n = int(I[r0 + k])
+        for text, n in zip(self.tables.reasons, self.h.reasons.tolist(), strict=True):
             if n:
                 out[self._reason_text(text)] += n
         out.update(self._rejected)
@@ -180,16 +158,15 @@ class SensorHub:
             return text
         name = text[:-len(": length")]
         i = next(i for i, (m, _) in enumerate(self.tables.lengths) if m == name)
-        bad = int(self.I[self.I[Head.FRAMES] + i * step.FRAME + Frame.BAD_LENGTH])
+        bad = int(self.h.frames[i, Frame.BAD_LENGTH])
         return f"{text} {bad}, not {self.tables.lengths[i][1]}"
 
     def reject(self, why: str, samples: int = 1) -> None:
-        """``samples`` values Python did not take (a serial packet, a general handler's
-        frame, samples that never completed)."""
+        """``samples`` values Python did not take (a serial packet)."""
         if samples:
             self._rejected[why] += samples
 
-    # ---- Python's share: serial packets, general handlers ----------------------------------
+    # ---- Python's share: serial packets ----------------------------------------------------
     def serial_stats(self, label: str) -> list:
         """A serial feed's [packets, latency-to-SYNC sum, max], kept in place."""
         return self.stats.setdefault(label, [0, 0.0, 0.0])
@@ -204,83 +181,22 @@ class SensorHub:
 
     def commit(self, items: list[tuple[str, float]]) -> None:
         """These (quantity, value) are this cycle's (a serial packet's, from its reader
-        thread; a general handler's)."""
+        thread)."""
         if items:
             step.commit(self.I, self.F, np.array([self._q[q] for q, _ in items], np.int64),
                         np.array([v for _, v in items], np.float64),
                         np.array(sorted({self._g[self.group_of[q]] for q, _ in items}),
                                  np.int64))
 
-    def _message_general(self, i: int, m: MessagePlan):
-        """The handler as a loop over the compiled decoders: for float and multiplexed
-        signals, and the compiled step's reference (tests hold the two equal)."""
-        signals, status, counter, length = m.signals, m.status, m.counter, m.length
-        label, I, F = m.name, self.I, self.F  # noqa: E741
-
-        def take(data: bytes, now: float) -> None:
-            step.arrive(I, F, i, now)
-            if len(data) != length:
-                self.reject(f"{label}: length {len(data)}, not {length}")
-                return
-            for raw, valid, name in status:
-                if raw(data) not in valid:
-                    self.reject(f"{label}: {name} invalid")
-                    return
-            values = []
-            for s in signals:
-                v = s.value(data)
-                if v is None:  # multiplexed: not this frame's signal
-                    continue
-                if not (s.lo < v < s.hi):  # NaN too
-                    self.reject(f"{s.quantity}: at its range's end")
-                    return
-                values.append((s.quantity, v * s.factor * s.scale + s.offset))
-            if counter is not None:
-                self._assemble(m, counter[0](data), counter[1], values)
-            elif values:
-                self.commit(values)
-        return take
-
-    def _assemble(self, m: MessagePlan, c: int, modulus: int, values: list) -> None:
-        """Frames of one sample (one counter value) are committed together, once all have
-        come, their counters agreeing, the counter one on from the last sample's (the
-        reference of step._counted)."""
-        if self._last_counter.get(m.key) == c:
-            self.reject(f"{m.name}: counter repeated (frozen)")
-            return
-        self._last_counter[m.key] = c
-        # counter, parts, last sample's counter, frames taken since the last one decided
-        pending = self._pending.setdefault(m.group, [None, {}, None, 0])
-        if pending[0] != c:
-            pending[0] = c
-            pending[1].clear()
-        parts = pending[1]
-        parts[m.key] = values
-        pending[3] += 1
-        counted = self.counted[m.group]
-        if len(parts) < counted:
-            return
-        previous, pending[2] = pending[2], c
-        got = [item for part in parts.values() for item in part]
-        parts.clear()
-        self.reject(step.INCOMPLETE.format(name=m.name), (pending[3] - 1) // counted)
-        pending[3] = 0
-        if previous is not None and c != (previous + 1) % modulus:
-            self.reject(f"{m.name}: counter skipped")
-            return
-        self.commit(got)
-
     # ---- the check -------------------------------------------------------------------------
     def reset_stats(self) -> None:
         """Count afresh (a trial, the commissioning run)."""
-        I, F = self.I, self.F  # noqa: E741
-        for i in range(int(I[Head.N_FRAMES])):
-            I[I[Head.FRAMES] + i * step.FRAME + Frame.N] = 0
-            ff = I[Head.FRAMES_F] + i * step.FRAME_F
-            F[ff + FrameF.LAT_SUM] = F[ff + FrameF.LAT_MAX] = 0.0
+        h = self.h
+        h.frames[:, Frame.N] = 0
+        h.frames_f[:, FrameF.LAT_SUM] = h.frames_f[:, FrameF.LAT_MAX] = 0.0
         for s in self.stats.values():
             s[0], s[1], s[2] = 0, 0.0, 0.0
-        I[I[Head.REASONS]:I[Head.REASONS] + len(self.tables.reasons)] = 0
+        h.reasons[:] = 0
         self._rejected.clear()
         for feed in self.serial:
             feed.rejected.clear()
@@ -288,12 +204,11 @@ class SensorHub:
 
     def feed_stats(self) -> dict[str, tuple[int, float, float]]:
         """Per feed (a frame, a PDO, a port): frames, latency to the SYNC summed, its max."""
-        I, F = self.I, self.F  # noqa: E741
+        h = self.h
         out = {}
         for i, label in enumerate(self.tables.labels):
-            ff = I[Head.FRAMES_F] + i * step.FRAME_F
-            out[label] = (int(I[I[Head.FRAMES] + i * step.FRAME + Frame.N]),
-                          float(F[ff + FrameF.LAT_SUM]), float(F[ff + FrameF.LAT_MAX]))
+            out[label] = (int(h.frames[i, Frame.N]), float(h.frames_f[i, FrameF.LAT_SUM]),
+                          float(h.frames_f[i, FrameF.LAT_MAX]))
         out.update({k: (s[0], s[1], s[2]) for k, s in self.stats.items()})
         return out
 
