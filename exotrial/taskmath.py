@@ -198,9 +198,10 @@ def time_to_zero_error(t: np.ndarray, e_x: np.ndarray) -> float | None:
     pos = np.flatnonzero(e_x > 0)
     if pos.size == 0:
         return None
-    after = np.flatnonzero(e_x[pos[0]:] <= 0)
+    start = int(pos.min())  # the first positive sample
+    after = np.flatnonzero(e_x[start:] <= 0)
     if after.size == 0:
         return None
-    k = pos[0] + after[0]
+    k = start + int(after.min())  # the first zero or negative one after it
     e1, e0 = e_x[k], e_x[k - 1]
     return float(t[k] - (t[k] - t[k - 1]) * e1 / (e1 - e0))

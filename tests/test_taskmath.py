@@ -45,3 +45,31 @@ def test_streaming_equals_vectorised():
     np.testing.assert_allclose(stream[:, 2], e_x, atol=1e-9)
     assert task.t_c is not None
     assert task.t_c == pytest.approx(time_to_zero_error(tt, e_x), abs=1e-9)
+
+
+def test_the_loops_cursors_and_t_c_equal_the_analysis_on_recorded_trials():
+    """Ω_h and the cursors exist twice: streamed by the 1 kHz tick (the recorded channels,
+    the file's t_c found on them) and recomputed from the recorded velocity by the analysis
+    (omega_h, cursors, time_to_zero_error). On every sprint trial a session recorded, they
+    agree."""
+    from exotrial.protocol import resolve
+    from exotrial.session.setup import memory_session
+
+    runner = memory_session(resolve("protocols", "demo").read_text(),
+                            resolve("rigs", "sim").read_text(), "sim3", seed=3)
+    runner.run_all()
+    sprints = [r for r in runner.s.store.recorded if r.attrs.get("Omega_ref", 0) > 0]
+    assert len(sprints) >= 5
+    for rec in sprints:
+        ch, a = rec.arrays, rec.attrs
+        dt, window = float(a["dt"]), float(a["rms_window_s"])
+        Om = omega_h(ch["omega"], dt, window)
+        t, x_ref, x_h, e_x = cursors(Om, float(a["Omega_ref"]), dt)
+        np.testing.assert_allclose(ch["Omega_h"], Om, atol=1e-9)
+        np.testing.assert_allclose(ch["x_h"], x_h, atol=1e-9)
+        np.testing.assert_allclose(ch["e_x"], e_x, atol=1e-9)
+        np.testing.assert_allclose(ch["t"], t, atol=1e-12)
+        t_c = time_to_zero_error(t, e_x)
+        assert (t_c is None) == np.isnan(a["t_c"])
+        if t_c is not None:
+            assert a["t_c"] == pytest.approx(t_c, abs=1e-9)

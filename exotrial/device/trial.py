@@ -14,7 +14,8 @@ import numpy as np
 from ..channels import CH, CHANNELS  # noqa: F401 - read as trial.CHANNELS by the session
 from ..control.controller import Controller
 from ..jit.layout import array, field
-from ..kernel.state import Age, Sensed, Trial, TrialArrays, new_io
+from ..kernel.schedule import ic_at
+from ..kernel.state import Age, Sensed, Switch, Trial, TrialArrays, new_io
 from ..kernel.tick import control_tick
 from ..taskmath import SprintTask
 from .backend import RigBackend
@@ -59,14 +60,16 @@ class TrialLoop:
         self.spec, self.rig, self.ctl, self.safety, self.dt = spec, rig, controller, safety, dt
         self.n = round(spec.duration_s / dt)
         self.task = SprintTask(spec.Omega_ref, spec.rms_window_s, dt)
-        switches = spec.ic_profile[1:]  # pending I_c switches: (t_s, I_c), and the tick done
-        self.switches = np.array(switches, dtype=float).reshape(-1, 2)
+        switches = spec.ic_profile[1:]  # pending I_c switches, and the tick each was done at
+        self.switches = np.zeros((len(switches), len(Switch)))
+        for row, (t_s, I_c) in zip(self.switches, switches, strict=True):
+            row[Switch.t_s], row[Switch.I_c] = t_s, I_c
         self.switched_at = np.full(len(switches), -1, dtype=np.int64)
         self._noted = 0  # switches written to events
         self.excitation = np.array(spec.excitation or (), dtype=float)
         self._state = array(Trial, dt=dt, coupled=spec.coupled,
                        excited=spec.excitation is not None, tau_offset=spec.tau_offset,
-                       imu_bias=spec.imu_bias, I_c=spec.ic_profile[0][1])
+                       imu_bias=spec.imu_bias, I_c=ic_at(spec.ic_profile, 0.0))
         #: the bundle the compiled tick takes
         self.arrays = TrialArrays(self._state, self.switches, self.switched_at, self.excitation)
         self.events: list[TrialEvent] = []  # the I_c switches done, at their samples
@@ -133,7 +136,7 @@ class TrialLoop:
         done = int(self.L[Trial.switches])
         for j in range(self._noted, done):
             self.events.append(TrialEvent(sample=int(self.switched_at[j]), what="I_c",
-                                          value=float(self.switches[j, 1])))
+                                          value=float(self.switches[j, Switch.I_c])))
         self._noted = done
 
     @property

@@ -22,9 +22,9 @@ def switch_due(t, t_start):
 def ic_at(profile: tuple[tuple[float, float], ...], t: float) -> float:
     """The value of a resolved piecewise-constant I_c profile ((t_start_s, I_c), ...) at
     time ``t``."""
-    value = profile[0][1]
-    for t_start, v in profile:
-        if not switch_due(float(t), float(t_start)):
+    value = 0.0
+    for k, (t_start, v) in enumerate(profile):  # the first segment holds from the start
+        if k and not switch_due(float(t), float(t_start)):
             break
         value = v
     return value

@@ -140,11 +140,18 @@ class Trial(Layout):
     switches = auto()  # I_c switches done
 
 
+class Switch(Layout):
+    """A row of the trial's pending I_c switches."""
+
+    t_s = auto()  # when, s into the trial
+    I_c = auto()  # to what, kg·m²
+
+
 class TrialArrays(NamedTuple):
     """The trial's own arrays (:class:`~exotrial.device.trial.TrialLoop`)."""
 
     state: np.ndarray  #: :class:`Trial`
-    switches: np.ndarray  #: the pending I_c switches, rows of (t_s, I_c)
+    switches: np.ndarray  #: the pending I_c switches, rows of :class:`Switch`
     switched_at: np.ndarray  #: the tick each switch was done at (-1: not yet)
     excitation: np.ndarray  #: commissioning: the torque per tick, N·m (empty otherwise)
 

@@ -17,7 +17,7 @@ from ..jit.compiler import njit
 from ..taskmath import Task, task_step
 from .checks import cross_check, freshness, safety_check, sensor_stale
 from .schedule import switch_due
-from .state import Age, Saf, Sensed, Trial
+from .state import Age, Saf, Sensed, Switch, Trial
 
 UNCOUPLED_LEAK_S = 20.0  # the gyro-integrated UNCOUPLED angle leaks toward 0 with this, s
 
@@ -27,8 +27,8 @@ def scheduled_ic(trial, k, t):
     """A scheduled I_c switch due at time ``t`` (tick ``k``) takes effect."""
     L, sw = trial.state, trial.switches
     j = int(L[Trial.switches])
-    if j < sw.shape[0] and switch_due(t, sw[j, 0]):
-        L[Trial.I_c] = sw[j, 1]
+    if j < sw.shape[0] and switch_due(t, sw[j, Switch.t_s]):
+        L[Trial.I_c] = sw[j, Switch.I_c]
         trial.switched_at[j] = k
         L[Trial.switches] = j + 1
 

@@ -8,19 +8,28 @@ runs it.
 
 from __future__ import annotations
 
+from enum import auto
+
 import numpy as np
 
 from ..jit.compiler import njit
+from ..jit.layout import Layout
 
 BLOCK = 4096
+
+
+class Draw(Layout):
+    """The block's index array (:meth:`Gauss.block`): one element."""
+
+    next = auto()  # the next undrawn value
 
 
 @njit(inline=True)
 def gauss(buf, gi, mu, sigma):
     """One draw of N(mu, sigma²) from a pre-drawn block (:meth:`Gauss.block`; the caller
-    makes sure it is long enough); ``gi`` is the one-element index array."""
-    i = gi[0]
-    gi[0] = i + 1
+    makes sure it is long enough); ``gi`` is the index array (:class:`Draw`)."""
+    i = gi[Draw.next]
+    gi[Draw.next] = i + 1
     return mu + sigma * buf[i]
 
 
@@ -56,7 +65,7 @@ class Gauss:
 
     def consumed(self, index: np.ndarray) -> None:
         """The compiled loop drew up to ``index`` (from :meth:`block`)."""
-        self._i = int(index[0])
+        self._i = int(index[Draw.next])
 
     def _set(self, arr: np.ndarray) -> None:
         """A new block; its list for :meth:`__call__` is made when a draw first needs it (the

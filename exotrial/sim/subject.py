@@ -57,6 +57,13 @@ _PARAMS = ("a_max", "a_brake", "v_max", "w", "Omega_comfort", "K_e", "K_p", "K_i
            "learn_s", "tau_c", "lead_share", "load_gain", "slack")
 
 
+class Seen(Layout):
+    """A row of the subject's visual delay line: what the screen showed."""
+
+    e_x = auto()  # the cursors' distance, rad
+    speed = auto()  # its own cursor's speed, rad/s
+
+
 class Subj(Layout):
     """The subject's state: the person's parameters for this trial, then the model's."""
 
@@ -121,7 +128,7 @@ _PER_TRIAL = np.array([m for m in Subj if m not in _KEPT], dtype=np.int64)
 def see(s, vis, e_x, cursor_speed, target_speed):
     """What is on the screen now (the subject acts on it after the visual delay)."""
     vi = int(s[Subj.vi])
-    vis[vi, 0], vis[vi, 1] = e_x, cursor_speed
+    vis[vi, Seen.e_x], vis[vi, Seen.speed] = e_x, cursor_speed
     s[Subj.vi] = (vi + 1) % vis.shape[0]
     s[Subj.Omega_ref_seen] = target_speed
 
@@ -152,9 +159,9 @@ def speed_error(s, vis, speed):
     if s[Subj.sprint] == 0.0:
         return s[Subj.Omega_comfort] - speed
     vi = int(s[Subj.vi])
-    e_seen = vis[vi, 0]  # oldest sample = delayed view
+    e_seen = vis[vi, Seen.e_x]  # oldest sample = delayed view
     if s[Subj.sprinting] != 0.0:
-        end_sprint_near_contact(s, e_seen, vis[vi, 1] - s[Subj.Omega_ref_seen])
+        end_sprint_near_contact(s, e_seen, vis[vi, Seen.speed] - s[Subj.Omega_ref_seen])
     gap = e_seen if e_seen > 0.0 else s[Subj.lead_share] * e_seen
     if s[Subj.caught] == 0.0:  # an interception: aimed past the target, not at it
         if e_seen > 0.0:
@@ -296,7 +303,7 @@ class Subject:
         # same draw for draw whatever the trials vary
         self.trial_rng = random.Random(seed * 7919 + 1)
         self._state = array(Subj, dt=dt)
-        self.vis = np.zeros((max(1, round(params.visual_delay_s / dt)), 2))
+        self.vis = np.zeros((max(1, round(params.visual_delay_s / dt)), len(Seen)))
         self.p = params
         self.I_hat, self.b_hat = params.leg.I_h, params.leg.b_h  # it knows its own leg
         self.start_trial(sprint=False)
@@ -333,7 +340,8 @@ class Subject:
     @property
     def seen(self) -> tuple[float, float]:
         """What it acts on now, the screen a visual delay ago: (e_x, own-cursor speed)."""
-        e, v = self.vis[int(self._state[Subj.vi])].tolist()
+        row = self.vis[int(self._state[Subj.vi])]
+        e, v = float(row[Seen.e_x]), float(row[Seen.speed])
         return e, v
 
     @property
