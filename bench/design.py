@@ -56,11 +56,11 @@ def per_core(out: Path) -> float:
 
 def kernel_share() -> tuple[float, float]:
     """One session of the paper's protocol in this process: its wall time and the compiled
-    trials' (kernel.loop.run) share of it."""
+    trials' (sim.loop.run) share of it."""
     from exotrial.design.effects import DEFAULT, parse
     from exotrial.design.session_task import simulate_session
-    from exotrial.kernel import loop
     from exotrial.protocol import resolve
+    from exotrial.sim import loop
 
     proto = resolve("protocols", "sprint-inertia-compensation").read_text()
     rig = resolve("rigs", "sim").read_text()

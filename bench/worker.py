@@ -90,10 +90,11 @@ def can_sim(spec: TrialSpec, lim: dict) -> None:
     describe("worker over can_sim", data[1:, CH["period"]])
     for key, what in (("compute", "compute per tick"),
                       ("host_compute", "  less the simulated drive's")):
-        print(f"{'':<28} {what:<28} median {info[key + '_median_s'] * 1e6:4.0f} us  p99 "
-              f"{info[key + '_p99_s'] * 1e6:4.0f} us  max {info[key + '_max_s'] * 1e6:5.0f} us")
+        timing = info.timing
+        print(f"{'':<28} {what:<28} median {timing[key + '_median_s'] * 1e6:4.0f} us  p99 "
+              f"{timing[key + '_p99_s'] * 1e6:4.0f} us  max {timing[key + '_max_s'] * 1e6:5.0f} us")
     print(f"{'':<28} (target: compute p99 <= 300 us); policy: {c.policy}; fault: "
-          f"{info['fault'] or 'none'}; bus load estimate {load['share']:.0%} "
+          f"{info.fault or 'none'}; bus load estimate {load['share']:.0%} "
           f"({load['frames_per_s']:.0f} frames/s)")
 
 
@@ -357,7 +358,7 @@ def main(seconds: float) -> None:
     w99 = describe("worker (Python, 1 kHz)", data[1:, CH["period"]])
     lat = np.array(lat) - np.min(lat)  # offset of the alignment sample removed
     print(f"stream latency (relative)    median {np.median(lat) * 1e3:.2f} ms  p99 "
-          f"{np.percentile(lat, 99) * 1e3:.2f} ms  (missed samples: {info['missed_samples']})")
+          f"{np.percentile(lat, 99) * 1e3:.2f} ms  (missed samples: {info.missed_samples})")
     stops = []
     for _ in range(10):
         c.send("reset")

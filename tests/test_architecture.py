@@ -102,3 +102,12 @@ def test_the_real_tick_imports_no_simulation():
         for node in ast.walk(ast.parse(path.read_text("utf-8"))):
             if isinstance(node, ast.ImportFrom) and node.level == 2 and node.module:
                 assert node.module.split(".")[0] in allowed, (path.name, node.module)
+
+
+def test_the_gui_reads_only_the_runners_public_state():
+    """A view over the runner (docs/architecture.md): no private member of it, no action
+    called by name."""
+    for path in (PKG / "gui").glob("*.py"):
+        text = path.read_text("utf-8")
+        assert not re.findall(r"\b(?:runner|r)\._[a-z]\w*", text), path.name
+        assert not re.findall(r"getattr\(\s*self\.runner", text), path.name

@@ -23,7 +23,7 @@ from exotrial.device.safety import Safety, SafetyLimits
 from exotrial.device.trial import CH, TrialLoop, TrialSpec
 from exotrial.device.worker import WorkerConfig
 from exotrial.kernel import checks as kl
-from exotrial.kernel import tick as ktick
+from exotrial.kernel import from_python
 from exotrial.sim import loop as sim_loop
 from exotrial.sim import population
 from exotrial.sim.rig import SimRig
@@ -267,7 +267,7 @@ def test_warm_leaves_nothing_to_compile():
     warm()
     from exotrial.sim import rig as sim_rig
 
-    dispatchers = (sim_loop.run, ktick.control_tick, taskmath.fsum, kc.step_alone, kc.correct,
+    dispatchers = (sim_loop.run, from_python.tick_from_python, taskmath.fsum, kc.step_alone, kc.correct,
                    kc.predict, kc.resync, sim_rig.read, sim_rig.ages, sim_rig.write, sim_rig.show,
                    sim_rig.advance)
     before = [len(d.signatures) for d in dispatchers]

@@ -14,14 +14,21 @@ import numpy as np
 from ..channels import CH, CHANNELS  # noqa: F401 - read as trial.CHANNELS by the session
 from ..control.controller import Controller
 from ..jit.layout import array, field
+from ..kernel.from_python import flatten, tick_from_python
 from ..kernel.schedule import ic_at
 from ..kernel.state import Age, Sensed, Switch, Trial, TrialArrays, new_io
-from ..kernel.tick import control_tick
 from ..taskmath import SprintTask
 from .backend import RigBackend
 from .messages import TrialEvent
 from .plausibility import Plausibility
 from .safety import RIG, Safety
+
+#: the reading's and the ages' members as plain ints: numpy indexed by an IntEnum member
+#: from Python costs ~0.3 µs (its __index__), seven of them a tick
+_THETA, _TAU_S, _ACC, _GYRO = (int(Sensed.theta), int(Sensed.tau_s), int(Sensed.acc),
+                               int(Sensed.gyro))
+_AGE_TAU, _AGE_IMU, _AGE_POS = int(Age.tau), int(Age.imu), int(Age.pos)
+_OMEGA_H, _TAU_DRIVE = CH["Omega_h"], CH["tau_drive"]
 
 
 @dataclass(frozen=True)
@@ -83,6 +90,9 @@ class TrialLoop:
         controller.I_c = self.I_c if spec.coupled else 0.0
         d = controller.d
         self.plausibility = Plausibility(d.J_d, d.b_m, dt, th, d.check_sos)
+        #: every bundle of the tick, passed from Python each tick (the real rig's path)
+        self.tick_state = flatten(self.arrays, controller.arrays, safety.arrays,
+                                  self.plausibility.arrays, self.task.arrays, self.io)
 
     @property
     def L(self) -> np.ndarray:
@@ -112,21 +122,19 @@ class TrialLoop:
         dt = self.dt if period is None else period
         rig = self.rig
         sensed, ages = self.io
-        sensed[Sensed.theta], sensed[Sensed.tau_s], sensed[Sensed.acc], sensed[Sensed.gyro] = (
-            rig.read())
+        sensed[_THETA], sensed[_TAU_S], sensed[_ACC], sensed[_GYRO] = rig.read()
         fault = rig.fault  # a backend's own fault (CAN: heartbeat, EMCY ...)
         if fault and self.safety.tripped is None:
             self.safety.trip(RIG, self.k * self.dt)
             if (trip := self.safety.tripped) is not None:
                 trip.detail = fault
-        ages[Age.tau], ages[Age.imu], ages[Age.pos] = rig.sensor_ages()
+        ages[_AGE_TAU], ages[_AGE_IMU], ages[_AGE_POS] = rig.sensor_ages()
         row = np.empty(len(CHANNELS))
-        tau = control_tick(self.arrays, self.ctl.arrays, self.safety.arrays,
-                           self.plausibility.arrays, self.task.arrays, self.io, float(dt), row)
+        tau = tick_from_python(self.tick_state, float(dt), row)
         rig.write(tau)
-        rig.show(self.task.e_x, row[CH["Omega_h"]], self.spec.Omega_ref)
+        rig.show(self.task.e_x, row[_OMEGA_H], self.spec.Omega_ref)
         rig.advance()
-        row[CH["tau_drive"]] = rig.drive_torque(tau)  # CAN: 0x6077 of the latest SYNC
+        row[_TAU_DRIVE] = rig.drive_torque(tau)  # CAN: 0x6077 of the latest SYNC
         if self.L[Trial.switches] > self._noted:
             self.note_switches()
         return row

@@ -202,7 +202,7 @@ class AppWiring:
         # last trials, in a shorter session)
         enough = len(r.results) >= min(3, len(r.s.plans) - 1)
         if (self.args.screenshot and not self.shots_taken and r.state is State.RUNNING
-                and r._running is not None and r._running.task == "sprint" and enough
+                and r.running_plan is not None and r.running_plan.task == "sprint" and enough
                 and len(self.bridge.samples) > 2500):
             self.screenshots(Path(self.args.screenshot))
 

@@ -92,3 +92,4 @@ def control_tick(trial, control, guard, check, task, io, dt, row):
         Adm.theta]
     row[Ch.safety], row[Ch.period] = f[Saf.FLAGS], dt
     return sent
+
