@@ -98,6 +98,18 @@ def _first_zero(data: np.ndarray, after_s: float) -> float | None:
     return float(t[hit[0]]) if len(hit) else None
 
 
+#: the rows heard in this much wall time before a STOP map its moment onto the trial's clock
+RECENT_S = 0.05
+
+
+def _trial_time_at(heard: list[tuple[float, float]], wall: float) -> float | None:
+    """The trial time at wall-clock moment ``wall``, from the rows heard shortly before it:
+    the least delayed of them (a stall earlier in the trial skipped periods, so the trial's
+    clock and the wall clock part by then; only the recent rows say where the trial is)."""
+    recent = [now - t for now, t in heard if wall - RECENT_S <= now <= wall]
+    return wall - min(recent) if recent else None
+
+
 def _after_stop(dev: DeviceClient, out: Reaction) -> None:
     """The drive's state a few idle cycles after the stop, then the latched stop reset for
     the next run."""
@@ -118,10 +130,11 @@ def stop_reaction(rig: RigFile, rig_file: str, repeats: int) -> Reaction:
     dev = _client(rig, rig_file)
     try:
         for _ in range(repeats):
-            start, sent = [np.inf], []  # type: list[float], list[float]
+            heard: list[tuple[float, float]] = []  # (wall clock, the newest row's trial time)
+            sent: list[float] = []
 
-            def on_samples(rows, start=start):
-                start[0] = min(start[0], time.perf_counter() - float(rows[-1, CH["t"]]))
+            def on_samples(rows, heard=heard):
+                heard.append((time.perf_counter(), float(rows[-1, CH["t"]])))
 
             def stop(sent=sent):
                 sent.append(time.perf_counter())
@@ -132,9 +145,10 @@ def stop_reaction(rig: RigFile, rig_file: str, repeats: int) -> Reaction:
             data, info = dev.run_trial(_spec(), on_samples=on_samples)
             timer.join()
             out.trips.append(_trip_name(info))
-            t_zero = _first_zero(data, sent[0] - start[0] - 0.002) if sent else None
-            if t_zero is not None:
-                out.ms.append(max(0.0, (start[0] + t_zero - sent[0]) * 1e3))
+            at = _trial_time_at(heard, sent[0]) if sent else None
+            t_zero = _first_zero(data, at - 0.002) if at is not None else None
+            if t_zero is not None and at is not None:
+                out.ms.append(max(0.0, (t_zero - at) * 1e3))
             _after_stop(dev, out)
     finally:
         dev.close()
