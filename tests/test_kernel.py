@@ -267,7 +267,7 @@ def test_warm_leaves_nothing_to_compile():
     warm()
     from exotrial.sim import rig as sim_rig
 
-    dispatchers = (sim_loop.run, from_python.tick_from_python, taskmath.fsum, kc.step_alone,
+    dispatchers = (sim_loop.run, from_python.tick_from_python, taskmath.fsum, kc.step_from_python,
                    kc.correct, kc.predict, kc.resync, sim_rig.read, sim_rig.ages,
                    sim_rig.write, sim_rig.show, sim_rig.advance)
     before = [len(d.signatures) for d in dispatchers]

@@ -191,6 +191,15 @@ def step_alone(control, theta_meas, has_theta, tau_s, acc):
     return tau
 
 
+@njit(refcount=False)
+def step_from_python(ctl, adm, lowpass, theta_meas, has_theta, tau_s, acc):
+    """:func:`step_alone` called from Python (:meth:`Controller.step`): the bundle's arrays
+    passed one by one, which numba types in C (a NamedTuple argument costs ~0.4 µs a call
+    to type in Python), and bundled here by name."""
+    return step_alone(ControlArrays(ctl=ctl, adm=adm, lowpass=lowpass), theta_meas, has_theta,
+                      tau_s, acc)
+
+
 class Controller:
     """Admittance controller with emulated inertia compensation (paper §2.2, Figure 3): a
     named view over its state ``c`` (:class:`Ctl`), its admittance model's ``adm.a`` and its
@@ -252,8 +261,10 @@ class Controller:
         then predicts only. Fed the previous angle instead, it would see the arm stop for a
         tick and the LQ loop answer that phantom with a full-scale torque spike."""
         has = theta_meas is not None
-        return step_alone(self.arrays, 0.0 if theta_meas is None else float(theta_meas), has,
-                          float(tau_s), float(acc))
+        c = self.arrays
+        return step_from_python(c.ctl, c.adm, c.lowpass,
+                                0.0 if theta_meas is None else float(theta_meas), has,
+                                float(tau_s), float(acc))
 
     def correct(self, theta_meas: float | None) -> tuple[float, float]:
         """The Kalman observer's correction by this tick's angle (none without one)."""
