@@ -20,9 +20,9 @@ from ..device.faults import FaultInjection
 from ..device.messages import TrialEnded
 from ..device.rigfile import RigFile, load_rig
 from ..device.trial import CHANNELS, TrialSpec
+from ..device.trial_timing import loop_timing
 from ..protocol.bundled import resolve
 from ..provenance import software
-from ..session.provenance import loop_timing
 from ..storage import SessionStore
 from ..trips import outcome
 

@@ -38,6 +38,13 @@ BLOCK = 250  # simulated time: rows per block to the ring
 RING_FULL = "sample ring full for 5 s: session side not reading"
 
 
+def _put(clk, rows) -> None:
+    """Rows to the clock's sink with back-pressure; a reader that takes none for 5 s is the
+    clock's stop reason."""
+    if not clk.ring.put_many(rows):
+        clk.stop_reason = RING_FULL
+
+
 class RowSink(Protocol):
     """Where a clock's sample rows go: the worker's :class:`~.ring.SampleRing` (or the
     in-process device's list)."""
@@ -124,8 +131,8 @@ class Simulated:
             self.flush()
 
     def flush(self) -> None:
-        if self.pending and not self.ring.put_many(self.pending):
-            self.stop_reason = RING_FULL
+        if self.pending:
+            _put(self, self.pending)
         self.pending = []
 
     def look_now(self, loop: TrialLoop) -> bool:
@@ -161,18 +168,14 @@ class Compiled:
                              stop_every=LOOK_EVERY if self.calibrating else 0)
         if self.pace:
             clock.pace(self._start, self.fast.k * self.dt, self.pace)
-        self._put(rows)
-
-    def _put(self, rows: np.ndarray) -> None:
-        if not self.ring.put_many(rows):
-            self.stop_reason = RING_FULL
+        _put(self, rows)
 
     def look_now(self, loop: TrialLoop) -> bool:
         return True
 
     def finish(self, loop: TrialLoop) -> None:
         loop.safety.hold_zero = True  # the same state the compiled run reads
-        self._put(self.fast.run(self.fast.k + 1))
+        _put(self, self.fast.run(self.fast.k + 1))
 
 
 TickClock = RealTime | Simulated | Compiled

@@ -10,6 +10,18 @@ import numpy as np
 from .clock import LATE_FACTOR
 
 
+def loop_timing(period: np.ndarray, dt: float) -> dict:
+    """Loop timing statistics from a trial's periods: the worker's own (TrialTiming.stats) and
+    the session's, from the recorded ``period`` channel (NaN when there is none)."""
+    if period.size == 0:
+        return {"period_median_s": np.nan, "period_p99_s": np.nan, "period_max_s": np.nan,
+                "missed_deadlines": 0}
+    return {"period_median_s": float(np.median(period)),
+            "period_p99_s": float(np.percentile(period, 99)),
+            "period_max_s": float(period.max()),
+            "missed_deadlines": int(np.count_nonzero(period > LATE_FACTOR * dt))}
+
+
 @dataclass
 class TrialTiming:
     periods: deque = field(default_factory=lambda: deque(maxlen=1000))
@@ -22,11 +34,8 @@ class TrialTiming:
     host: list = field(default_factory=list)
 
     def stats(self, all_periods: list[float], dt: float) -> dict:
-        p = np.array(all_periods) if all_periods else np.array([dt])
-        out = {"period_median_s": float(np.median(p)), "period_p99_s": float(np.percentile(p, 99)),
-               "period_max_s": float(p.max()),
-               "missed_deadlines": int(np.count_nonzero(p > LATE_FACTOR * dt)),
-               "skipped_periods": self.skipped}
+        p = np.array(all_periods) if all_periods else np.array([dt])  # none timed: nominal
+        out = {**loop_timing(p, dt), "skipped_periods": self.skipped}
         for name, values in (("compute", self.compute), ("host_compute", self.host)):
             c = np.array(values) if values else np.array([0.0])
             out.update({f"{name}_median_s": float(np.median(c)),

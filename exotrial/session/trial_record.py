@@ -8,9 +8,9 @@ import numpy as np
 from ..channels import Ch
 from ..device.messages import TrialEnded
 from ..device.trial import TrialSpec
+from ..device.trial_timing import loop_timing
 from ..protocol import TrialPlan
 from ..trips import WORKER_LOST, Outcome, outcome
-from .provenance import loop_timing
 
 
 def worker_lost(n: int, t_end: float, reason: str) -> TrialEnded:

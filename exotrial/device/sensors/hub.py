@@ -57,9 +57,8 @@ class SensorHub:
         self._g = {g: k for k, g in enumerate(t.groups)}
         self.group_of = {q: g for g, qs in plan.groups.items() for q in qs}
         # the tick's reads at plain int indices (numpy's scalars with an IntEnum: ~7 µs a sum)
-        g0, v0 = int(self.I[Head.GROUPS]), int(self.I[Head.VALUES])
+        g0 = int(self.I[Head.GROUPS])
         self._group_at = {g: g0 + k * len(Group) + int(Group.AT) for g, k in self._g.items()}
-        self._values = slice(v0, v0 + len(self.quantities))
         #: ``begin(now)``: a SYNC goes out (begin_cycle), as the tick calls it
         self.begin = partial(step.begin, self.I, self.F)
         self._rejected: Counter = Counter()  # what Python rejected (serial packets)
@@ -129,7 +128,7 @@ class SensorHub:
 
     def values(self) -> list[float]:
         """The newest good values, in the order of ``quantities`` (the tick's read)."""
-        return self.F[self._values].tolist()
+        return self.h.values.tolist()
 
     @property
     def at(self) -> dict[str, int]:
