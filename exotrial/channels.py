@@ -33,13 +33,21 @@ class Ch(Layout):
     safety = auto()
     period = auto()
     tau_drive = auto()
+    #: simulation truth, NaN on a real rig: the simulated subject's muscle torque and its
+    #: flexors' and extensors' activation (what the analysis's inverse dynamics and the
+    #: simulated EMG are checked against)
+    tau_mus = auto()
+    a_flex = auto()
+    a_ext = auto()
 
 
 UNITS = {Ch.t: "s", Ch.theta: "rad", Ch.omega: "rad/s", Ch.acc: "rad/s^2", Ch.tau_s: "N m",
          Ch.tau_cmd: "N m", Ch.tau_ic: "N m", Ch.I_c: "kg m^2", Ch.Omega_h: "rad/s",
          Ch.x_ref: "rad", Ch.x_h: "rad", Ch.e_x: "rad", Ch.theta_ref: "rad", Ch.safety: "flags",
-         Ch.period: "s", Ch.tau_drive: "N m"}
+         Ch.period: "s", Ch.tau_drive: "N m", Ch.tau_mus: "N m", Ch.a_flex: "1", Ch.a_ext: "1"}
 
 #: (name, unit) of every sampled channel, in row order.
 CHANNELS: tuple[tuple[str, str], ...] = tuple((c.name, UNITS[c]) for c in Ch)
 CH = {c.name: int(c) for c in Ch}
+#: the simulation-truth channels' values on a rig with a person (nothing to know them from)
+NO_MUSCLES = (float("nan"), float("nan"), float("nan"))

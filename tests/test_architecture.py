@@ -88,7 +88,8 @@ def test_the_sample_rows_order_is_pinned():
 
     assert [c.name for c in Ch] == [
         "t", "theta", "omega", "acc", "tau_s", "tau_cmd", "tau_ic", "I_c", "Omega_h", "x_ref",
-        "x_h", "e_x", "theta_ref", "safety", "period", "tau_drive"]
+        "x_h", "e_x", "theta_ref", "safety", "period", "tau_drive",
+        "tau_mus", "a_flex", "a_ext"]
     assert [n for n, _ in CHANNELS] == [c.name for c in Ch]
 
 

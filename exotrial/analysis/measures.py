@@ -18,12 +18,13 @@ from ..taskmath import cursors, omega_h, time_to_zero_error
 from ..trips import Outcome
 from .errorfit import fit_error_response
 from .hilbert import swing_mode
+from .work import WORK_COLUMNS, Body, trial_work
 
 NAN = math.nan
 COLUMNS = ("subject", "session", "seq", "condition", "trial", "catch", "dropped", "outcome",
            "I_c", "Omega_ref", "t_c", "Omega_h_tr", "f_c_tr", "A_c_tr", "rms_e_x_ss", "K_E",
            "zeta_E", "omega_nE", "alpha_E", "sigma_E", "Omega_h_ss", "Omega_h_ss_tc", "Omega_h_ic0",
-           "Omega_h_max", "Omega_h_max_all", "missing")
+           "Omega_h_max", "Omega_h_max_all", *WORK_COLUMNS, "missing")
 
 
 @dataclass
@@ -36,6 +37,8 @@ class Trial:
     ch: dict[str, np.ndarray]
     path: Path
     row: dict = field(default_factory=dict)
+    #: the arm's and the leg's models (the session's manifest): None, no muscle torque
+    body: Body | None = None
 
 
 def load(path: Path, subject: str, session: str) -> Trial:
@@ -93,6 +96,9 @@ def measure(tr: Trial, needs: frozenset[str] | None = None) -> dict:
         if math.isfinite(row["t_c"]) and row["t_c"] < 15.0:  # the steady state from t_c on
             row["Omega_h_ss_tc"] = window_mean(t, Om, row["t_c"], 15.0)
         row["Omega_h_ic0"] = window_mean(t, Om, 15.0, 22.5)
+    if needs is None or needs & WORK_COLUMNS.keys():
+        t_c = row["t_c"] if math.isfinite(row["t_c"]) else None
+        row.update(trial_work(ch, dt, tr.body, t_c, bool(a.get("coupled", True))))
     row["missing"] = "; ".join(missing)
     return row
 

@@ -19,6 +19,7 @@ from ..trips import Outcome
 from .hilbert import swing_mode
 from .measures import COLUMNS, Trial, measure
 from .stats import anova, catch_ratios, mean_sem, paired_differences, percentage_variations
+from .work import Body
 
 SERIES_RATE_HZ = 20.0  # time histories for Figures 9 and 11, averaged on a common grid
 MEASURES = ("t_c", "Omega_h_tr", "f_c_tr", "A_c_tr", "rms_e_x_ss", "sigma_E", "alpha_E")
@@ -74,6 +75,7 @@ def measure_session(folder: Path, on_row=None,
         return SessionPart(None, [], {}, None, [{"file": str(folder),
                                                  "problem": "no trials recorded"}])
     subject, sid = rs.subject, rs.folder.name
+    body = Body.from_manifest(rs.manifest)
     log = rs.log
     incidents = log[log.event.isin(INCIDENTS)]
     part = SessionPart({"subject": subject, "session": sid, "folder": str(rs.folder),
@@ -88,7 +90,7 @@ def measure_session(folder: Path, on_row=None,
             if on_row:
                 on_row(None)
             continue
-        tr = _trial(subject, sid, st.trial)
+        tr = _trial(subject, sid, st.trial, body)
         row = measure(tr, needs)
         part.rows.append(row)
         if needs is None:  # the figures' time histories and example
@@ -102,14 +104,16 @@ def measure_session(folder: Path, on_row=None,
 
 
 def measure_recorded(subject: str, session: str, trials: Iterable[RecordedTrial],
-                     needs: frozenset[str] | None = None) -> list[dict]:
+                     needs: frozenset[str] | None = None,
+                     manifest: dict | None = None) -> list[dict]:
     """The rows of trials already read (a session kept in memory, storage/memory.py), as
     :func:`measure_session` measures a folder's."""
-    return [measure(_trial(subject, session, rec), needs) for rec in trials]
+    body = Body.from_manifest(manifest or {})
+    return [measure(_trial(subject, session, rec, body), needs) for rec in trials]
 
 
-def _trial(subject: str, session: str, rec: RecordedTrial) -> Trial:
-    return Trial(subject, session, rec.attrs, rec.arrays, rec.path)
+def _trial(subject: str, session: str, rec: RecordedTrial, body: Body | None) -> Trial:
+    return Trial(subject, session, rec.attrs, rec.arrays, rec.path, body=body)
 
 
 def analyse(paths: list[str | Path], progress=None, jobs: int = 1) -> Study:

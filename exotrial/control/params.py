@@ -75,6 +75,13 @@ class ControllerParams(BaseModel):
     kf_acc_noise: float = Field(300.0, gt=0, description="Process noise, rad/s² RMS.")
 
 
+#: the knee's anatomical range about the hanging posture, rad, and the passive stiffness beyond
+#: it, N·m/rad: ours (full extension ~83 deg above hanging, the chair behind at ~69 deg of
+#: flexion; a stiff end stop as ligaments and the seat give). The simulated leg has them
+#: (sim/plant.py) and the inverse dynamics takes them out (analysis/work.py).
+KNEE_EXTENSION_LIMIT, KNEE_FLEXION_LIMIT, K_LIMIT = 1.45, -1.2, 60.0
+
+
 @dataclass(frozen=True)
 class LegParams:
     """A lower leg and foot about the knee as a passive pendulum: what the stability and

@@ -93,6 +93,11 @@ class RigBackend(Protocol):
         """The torque the drive reports applying this tick, N·m (CiA 402 0x6077); a rig whose
         drive reports none returns ``commanded``."""
 
+    def muscles(self) -> tuple[float, float, float]:
+        """The simulated subject's muscle torque (N·m) and its flexors' and extensors'
+        activation (0-1) this tick: simulation truth, recorded so that the analysis's inverse
+        dynamics and the simulated EMG can be checked; (NaN, NaN, NaN) on a rig with a person."""
+
     def came_up(self) -> dict:
         """What start-up configured and read back, for the manifest and the commissioning
         check: ``drive_identity``, ``eds``, ``watchdog``, ``sensors``, ``sensor_nodes``,
@@ -168,6 +173,9 @@ class RigWrapper:
 
     def drive_torque(self, commanded: float) -> float:
         return self.inner.drive_torque(commanded)
+
+    def muscles(self) -> tuple[float, float, float]:
+        return self.inner.muscles()
 
     def came_up(self) -> dict:
         return self.inner.came_up()

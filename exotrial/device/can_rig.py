@@ -61,6 +61,7 @@ from ..bus.cia402 import (  # noqa: F401 - cia402_state re-exported
 )
 from ..bus.sensors.plan import build_plan
 from ..bus.sensors.spec import SensorSource
+from ..channels import NO_MUSCLES
 from . import drive_watchdog
 from .can_enable import CanEnable
 from .can_receive import CanReceive, emcy_text  # noqa: F401 - emcy_text re-exported
@@ -215,6 +216,10 @@ class CanRig(CanStartup, CanEnable, CanReceive, can.Listener):
     def drive_torque(self, commanded: float) -> float:
         """The drive's torque actual value (0x6077 in TPDO1, of the latest SYNC)."""
         return self.torque_actual
+
+    def muscles(self) -> tuple[float, float, float]:
+        """A person's muscles are not seen through the bus (EMG comes over LSL)."""
+        return NO_MUSCLES
 
     def came_up(self) -> dict:
         return {"drive_identity": self.identity, "eds": self.eds_info,

@@ -29,6 +29,7 @@ _THETA, _TAU_S, _ACC, _GYRO = (int(Sensed.theta), int(Sensed.tau_s), int(Sensed.
                                int(Sensed.gyro))
 _AGE_TAU, _AGE_IMU, _AGE_POS = int(Age.tau), int(Age.imu), int(Age.pos)
 _OMEGA_H, _TAU_DRIVE = CH["Omega_h"], CH["tau_drive"]
+_TAU_MUS, _A_FLEX, _A_EXT = CH["tau_mus"], CH["a_flex"], CH["a_ext"]
 
 
 @dataclass(frozen=True)
@@ -135,6 +136,7 @@ class TrialLoop:
         rig.show(self.task.e_x, row[_OMEGA_H], self.spec.Omega_ref)
         rig.advance()
         row[_TAU_DRIVE] = rig.drive_torque(tau)  # CAN: 0x6077 of the latest SYNC
+        row[_TAU_MUS], row[_A_FLEX], row[_A_EXT] = rig.muscles()  # simulation truth, or NaN
         if self.L[Trial.switches] > self._noted:
             self.note_switches()
         return row

@@ -190,6 +190,50 @@ class ControllerSettings(_Model):
     )
 
 
+class LegModel(_Model):
+    """The subject's lower leg and foot about the knee, for the muscles' torque by inverse
+    dynamics (``exotrial-analyze``). A lab measures it, or takes it from the subject's mass and
+    height with Winter's table (Winter 2009, Table 4.1: shank and foot 0.061 of the mass, their
+    centre of mass 0.606 and radius of gyration 0.735 of their length from the knee)."""
+
+    I_h_kgm2: float = Field(gt=0, le=2, description="Leg inertia about the knee, kg·m².")
+    b_h_Nms: float = Field(0.25, ge=0, description="Passive knee damping, N·m·s/rad.")
+    k_h_Nm: float = Field(0.5, ge=0, description="Passive knee stiffness, N·m/rad.")
+    k_grav_Nm: float = Field(gt=0, description="Leg gravity m·g·l, N·m/rad.")
+    brace_k_Nm: float | None = Field(
+        None, gt=0, description="The ankle brace's stiffness between leg and arm, N·m/rad "
+        "(strap and soft tissue; measured, e.g., from the leg-brace mode's frequency). None: "
+        "the brace is taken as rigid, which puts the 6-10 Hz leg-brace mode into the muscles' "
+        "torque (docs/data.md, \"Work and torque\").")
+    brace_b_Nms: float = Field(3.0, ge=0, description="The brace's damping, N·m·s/rad.")
+
+
+class EmgSettings(_Model):
+    """How ``exotrial-analyze`` makes the EMG's envelope and normalises it."""
+
+    band_hz: tuple[float, float] = Field(
+        (20.0, 450.0), description="Band-pass of the raw EMG, Hz (4th-order Butterworth, zero "
+        "phase; SENIAM's recommended 20-450 Hz).")
+    lowpass_hz: float = Field(6.0, gt=0, description="Low-pass of the rectified EMG, Hz "
+                              "(4th-order Butterworth, zero phase).")
+    normalise_to: Literal["UNCOUPLED", "BASELINE", "ASSIST", "none"] = Field(
+        "BASELINE", description="Each muscle's envelope is divided by its reference: the "
+        "subject's mean over this condition's complete trials of the statistic below; 'none' "
+        "keeps the amplifier's units.")
+    statistic: Literal["peak", "mean"] = Field(
+        "peak", description="The reference's statistic of each reference trial's envelope.")
+
+
+class AnalysisSettings(_Model):
+    """What the analysis needs beyond the recorded signals."""
+
+    leg: LegModel | None = Field(
+        None, description="The subject's leg model; without it the simulated subject's own "
+        "(simulated rig), else one from Winter's table for the paper's subjects' mean build "
+        "(76.5 kg, 1.78 m); the manifest and the report say which.")
+    emg: EmgSettings = Field(default_factory=EmgSettings)
+
+
 class Protocol(_Model):
     """A whole session: metadata, task, preferred-velocity step, blocks in order, controller."""
 
@@ -200,6 +244,7 @@ class Protocol(_Model):
     preferred_velocity: PreferredVelocity = Field(default_factory=PreferredVelocity)
     blocks: list[Block] = Field(min_length=1, description="Blocks, run in this order.")
     controller: ControllerSettings = Field(default_factory=ControllerSettings)
+    analysis: AnalysisSettings = Field(default_factory=AnalysisSettings)
 
     @model_validator(mode="after")
     def _semantics(self, info: ValidationInfo) -> Protocol:

@@ -13,6 +13,7 @@ from ..protocol.bundled import resolve
 from ..provenance import software
 from ..storage import SessionStore, open_session
 from ..storage.memory import MemoryStore
+from .leg import LEG_KEY, leg_model
 from .runner import Session, SessionRunner
 
 
@@ -75,7 +76,7 @@ def _meta(p: Protocol, text: str, protocol_file: str, r: RigFile, rig_file: str,
     return {"operator": operator, "protocol_file": protocol_file,
             "protocol_text": text, "protocol_sha256": hashlib.sha256(text.encode()).hexdigest(),
             "rig_file": rig_file, "rig": r.model_dump(), "seed": seed,
-            "population_spread": spread,
+            "population_spread": spread, LEG_KEY: leg_model(p, r, seed, spread),
             "software_commit": software()["commit"],
             "software": software(), "protocol": p.model_dump(mode="json"),
             # a person's trials are compressed (the write hides in the rest between trials); a

@@ -77,6 +77,9 @@ def tick(sim, row):
                        sim.trial.state[Trial.dt], row)
     act(sim.world, sim.noise, tau, sim.task, row[Ch.Omega_h])
     row[Ch.tau_drive] = sim.world.rig[Rig.tau_cmd]  # the simulated drive delivers what it is told
+    row[Ch.tau_mus] = sim.world.rig[Rig.tau_mus]  # the truth the analysis is checked against
+    row[Ch.a_flex] = sim.world.subject[Subj.a_flex]
+    row[Ch.a_ext] = sim.world.subject[Subj.a_ext]
 
 
 @njit(refcount=False)

@@ -23,12 +23,11 @@ from enum import auto
 
 import numpy as np
 
-from ..control.params import LegParams
+from ..control.params import K_LIMIT, KNEE_EXTENSION_LIMIT, KNEE_FLEXION_LIMIT, LegParams
 from ..jit.compiler import njit
 from ..jit.layout import Layout, array, field
 from .truth import PlantTruth
 
-KNEE_EXTENSION_LIMIT, KNEE_FLEXION_LIMIT, K_LIMIT = 1.45, -1.2, 60.0  # rad, rad, N·m/rad
 
 
 class Mech(Layout):

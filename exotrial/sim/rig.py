@@ -12,7 +12,7 @@ from ..jit.layout import Layout, array, field
 from ..kernel.state import Age, Sensed
 from .noise import Gauss, gauss
 from .plant import Mech, Mechanics, mech_step
-from .subject import Subject, SubjectParams
+from .subject import Subj, Subject, SubjectParams
 from .subject import see as subject_see
 from .subject import step as subject_step
 from .truth import PlantTruth
@@ -297,6 +297,11 @@ class SimRig:
     def drive_torque(self, commanded: float) -> float:
         """A simulated drive delivers what it is told."""
         return commanded
+
+    def muscles(self) -> tuple[float, float, float]:
+        """The simulated subject's muscle torque and activations (the truth)."""
+        s = self.subject.s
+        return float(self._state[Rig.tau_mus]), float(s[Subj.a_flex]), float(s[Subj.a_ext])
 
     def came_up(self) -> dict:
         """Nothing is configured at start-up: no drive, no dictionary, no bus."""

@@ -50,6 +50,10 @@ CC_SHARE_BEHIND = 1.1
 #: back throughout, weak persons did not catch the target in 3-5 of 7 BASELINE sprints: seeds
 #: 300101, 300114)
 HOLD_BACK_S = 8.0
+#: each muscle group's activation at full learnt co-contraction, as a share of its largest:
+#: ours, chosen so that co-contraction shows in the simulated EMG as in people's (co-activation
+#: of 10-30 % of maximum in unpractised fast knee tasks; docs/simulation.md, "Simulated EMG")
+CC_ACTIVATION = 0.25
 
 #: the person's parameters the step reads (copied in at each trial: a sprint varies them)
 _PARAMS = ("a_max", "a_brake", "v_max", "w", "Omega_comfort", "K_e", "K_p", "K_i", "noise",
@@ -115,6 +119,8 @@ class Subj(Layout):
     sprinting = auto()
     behind = auto()  # it has seen its cursor behind the target's this trial
     caught = auto()  # ... and then reach it
+    a_flex = auto()  # the flexors' (hamstrings') activation, 0-1: what simulated EMG shows
+    a_ext = auto()  # the extensors' (quadriceps') activation, 0-1
 
 
 #: what a trial starts afresh: every member but the person's parameters, the step and what is
@@ -235,6 +241,7 @@ def step(s, vis, g_buf, g_i, theta, omega):
     s[Subj.tau] += (dt / ACTIVATION_S) * (cmd - s[Subj.tau])  # activation dynamics
     c = s[Subj.cocontraction] * min(1.0, max(0.0, a) / (CC_DRIVE_FULL * s[Subj.a_max]))
     total = s[Subj.tau] - c * (s[Subj.B_cc] * omega + s[Subj.K_cc] * theta)
+    activations(s, c)
     learn(s, theta, omega, w2)
     s[Subj.omega_prev], s[Subj.total_prev] = omega, total
     s[Subj.tick] += 1.0
@@ -242,6 +249,17 @@ def step(s, vis, g_buf, g_i, theta, omega):
         s[Subj.tick] = 0.0
         perceive_difficulty(s, omega, total, PERCEIVE_EVERY * dt)
     return total
+
+
+@njit(inline=True)
+def activations(s, c):
+    """The flexors' and extensors' activation (0-1) behind the net torque: the drive's share
+    of its largest (``a_max``) on the side it pulls, plus the co-contraction's share on both
+    (:data:`CC_ACTIVATION`). Positive torque extends the knee (θ > 0 is extension)."""
+    drive_share = s[Subj.tau] / max(s[Subj.a_max], 1e-6)
+    co = CC_ACTIVATION * c
+    s[Subj.a_ext] = min(1.0, max(0.0, drive_share) + co)
+    s[Subj.a_flex] = min(1.0, max(0.0, -drive_share) + co)
 
 
 @njit(inline=True)
