@@ -138,4 +138,9 @@ def all_figures(study: Study, summary: dict, out: Path) -> list[str]:
     files += histories(study, ["e_x"], out, "fig11_e_x", "Figure 11: position error e_x(t)")
     files += figure12(summary, out)
     files += bars(summary, ["rms_e_x_ss"], out, "fig13_rms_e_x", "Figure 13: steady-state RMS e_x")
+    from .energetics import figure as activation_figure
+    from .energetics import work_figure
+
+    files += work_figure(summary["work"], out, save)
+    files += activation_figure(summary["activation_vs_work"], out, save)
     return files + figure14(summary, out)

@@ -18,13 +18,15 @@ from ..taskmath import cursors, omega_h, time_to_zero_error
 from ..trips import Outcome
 from .errorfit import fit_error_response
 from .hilbert import swing_mode
+from .emg import EMG_COLUMNS, Envelopes, Pair, raw_columns, trial_envelopes
 from .work import WORK_COLUMNS, Body, trial_work
 
 NAN = math.nan
 COLUMNS = ("subject", "session", "seq", "condition", "trial", "catch", "dropped", "outcome",
            "I_c", "Omega_ref", "t_c", "Omega_h_tr", "f_c_tr", "A_c_tr", "rms_e_x_ss", "K_E",
            "zeta_E", "omega_nE", "alpha_E", "sigma_E", "Omega_h_ss", "Omega_h_ss_tc", "Omega_h_ic0",
-           "Omega_h_max", "Omega_h_max_all", *WORK_COLUMNS, "missing")
+           "Omega_h_max", "Omega_h_max_all", *WORK_COLUMNS, *EMG_COLUMNS,
+           "missing")
 
 
 @dataclass
@@ -39,6 +41,13 @@ class Trial:
     row: dict = field(default_factory=dict)
     #: the arm's and the leg's models (the session's manifest): None, no muscle torque
     body: Body | None = None
+    #: the other instruments' streams recorded with the trial (storage/streams.py)
+    streams: dict = field(default_factory=dict)
+    #: the rig file's flexor/extensor pair, and the protocol's EMG settings
+    pair: Pair | None = None
+    emg: dict = field(default_factory=dict)
+    #: the pair's envelopes, once measured (analysis/emg.py normalises them per session)
+    envelopes: Envelopes | None = None
 
 
 def load(path: Path, subject: str, session: str) -> Trial:
@@ -99,6 +108,9 @@ def measure(tr: Trial, needs: frozenset[str] | None = None) -> dict:
     if needs is None or needs & WORK_COLUMNS.keys():
         t_c = row["t_c"] if math.isfinite(row["t_c"]) else None
         row.update(trial_work(ch, dt, tr.body, t_c, bool(a.get("coupled", True))))
+    if needs is None or needs & EMG_COLUMNS.keys():
+        tr.envelopes = trial_envelopes(tr.streams, tr.pair, tr.emg)
+        row.update(raw_columns(tr.envelopes))
     row["missing"] = "; ".join(missing)
     return row
 

@@ -7,6 +7,7 @@ import html
 import math
 from pathlib import Path
 
+from .energetics import report_line
 from .figures import PAIR_LABELS
 
 
@@ -79,6 +80,21 @@ def _incidents(summary: dict) -> str:
     return "".join(parts) or "<p>no session logs</p>"
 
 
+def _work_table(summary: dict) -> str:
+    """Per condition, each work and torque: mean ± s.e.m. over subjects."""
+    by = summary.get("work", {})
+    conds = ["BASELINE", "CALIBRATION", "ASSIST"]
+    rows = "".join(
+        f"<tr><th>{html.escape(col)} ({html.escape(v['unit'])})</th>" + "".join(
+            f"<td>{_f(v.get(c, {}).get('mean'), '{:+.2f}')} ± "
+            f"{_f(v.get(c, {}).get('sem'), '{:.2f}')}</td>" for c in conds) + "</tr>"
+        for col, v in by.items())
+    return (f"<table><tr><th></th>{''.join(f'<th>{c}</th>' for c in conds)}</tr>{rows}"
+            "</table><p class=p>W_exo: the exoskeleton's work on the leg at the torque sensor; "
+            "W_exo_P at the brace; W_ic, W_nd: the compensator's and its negative damping's; "
+            "W_mus: the muscles' by inverse dynamics (docs/data.md, \"Work and torque\").</p>")
+
+
 def write_report(summary: dict, figures: list[str], out: Path) -> Path:
     c = summary["catch"]
     ic = summary["I_c_calibrated"]
@@ -103,6 +119,8 @@ Grey columns: the paper's published values where it gives them.</p>
 <h2>Catch trials (Table 1)</h2>{_catch_table(c)}
 <h2>Calibrated I_c</h2><p>{_f(ic['mean'], '{:.4f}')} ± {_f(ic['sem'], '{:.4f}')} kg·m²
 (s.e.m., n={ic['n']}); paper: −0.1417 ± 0.0133 (s.d.), range −0.12 to −0.15.</p>
+<h2>Work and muscle activation (§4.2, §4.4)</h2>{_work_table(summary)}
+<p>{html.escape(report_line(summary["activation_vs_work"]))}</p>
 <h2>Missing values</h2><ul>{missing}</ul>
 <h2>Left out (damaged or unreadable files)</h2><ul>{skipped}</ul>
 <h2>Faults and refusals, per session (session.log.jsonl)</h2>{_incidents(summary)}

@@ -19,6 +19,7 @@ from ..trips import Outcome
 from .hilbert import swing_mode
 from .measures import COLUMNS, Trial, measure
 from .stats import anova, catch_ratios, mean_sem, paired_differences, percentage_variations
+from .emg import Pair, add_activation
 from .work import Body
 
 SERIES_RATE_HZ = 20.0  # time histories for Figures 9 and 11, averaged on a common grid
@@ -75,7 +76,7 @@ def measure_session(folder: Path, on_row=None,
         return SessionPart(None, [], {}, None, [{"file": str(folder),
                                                  "problem": "no trials recorded"}])
     subject, sid = rs.subject, rs.folder.name
-    body = Body.from_manifest(rs.manifest)
+    models = SessionModels.from_manifest(rs.manifest)
     log = rs.log
     incidents = log[log.event.isin(INCIDENTS)]
     part = SessionPart({"subject": subject, "session": sid, "folder": str(rs.folder),
@@ -84,15 +85,17 @@ def measure_session(folder: Path, on_row=None,
                                        "operator": e.operator, "message": e.message}
                                       for e in incidents.itertuples(index=False)]},
                        [], {}, None, [])
+    envs: list = []
     for st in rs.iter_trials():
         if st.trial is None:
             part.skipped.append({"file": str(rs.folder / st.file), "problem": st.problem})
             if on_row:
                 on_row(None)
             continue
-        tr = _trial(subject, sid, st.trial, body)
+        tr = _trial(subject, sid, st.trial, models)
         row = measure(tr, needs)
         part.rows.append(row)
+        envs.append(tr.envelopes)
         if needs is None:  # the figures' time histories and example
             _collect_series(part.series, tr, row)
             if part.example is None and row["condition"] == "ASSIST" and row["catch"] == \
@@ -100,6 +103,7 @@ def measure_session(folder: Path, on_row=None,
                 part.example = _example(tr)
         if on_row:
             on_row(row)
+    add_activation(part.rows, envs, models.emg)  # normalised per subject: after all trials
     return part
 
 
@@ -108,12 +112,31 @@ def measure_recorded(subject: str, session: str, trials: Iterable[RecordedTrial]
                      manifest: dict | None = None) -> list[dict]:
     """The rows of trials already read (a session kept in memory, storage/memory.py), as
     :func:`measure_session` measures a folder's."""
-    body = Body.from_manifest(manifest or {})
-    return [measure(_trial(subject, session, rec, body), needs) for rec in trials]
+    models = SessionModels.from_manifest(manifest or {})
+    done = [_trial(subject, session, rec, models) for rec in trials]
+    rows = [measure(tr, needs) for tr in done]
+    add_activation(rows, [tr.envelopes for tr in done], models.emg)
+    return rows
 
 
-def _trial(subject: str, session: str, rec: RecordedTrial, body: Body | None) -> Trial:
-    return Trial(subject, session, rec.attrs, rec.arrays, rec.path, body=body)
+@dataclass(frozen=True)
+class SessionModels:
+    """What a session's manifest gives the measures beyond the trials: the body's model, the
+    EMG pair and the protocol's EMG settings."""
+
+    body: Body | None
+    pair: Pair | None
+    emg: dict
+
+    @classmethod
+    def from_manifest(cls, manifest: dict) -> SessionModels:
+        emg = ((manifest.get("protocol") or {}).get("analysis") or {}).get("emg") or {}
+        return cls(Body.from_manifest(manifest), Pair.from_manifest(manifest), emg)
+
+
+def _trial(subject: str, session: str, rec: RecordedTrial, models: SessionModels) -> Trial:
+    return Trial(subject, session, rec.attrs, rec.arrays, rec.path, body=models.body,
+                 streams=rec.streams, pair=models.pair, emg=models.emg)
 
 
 def analyse(paths: list[str | Path], progress=None, jobs: int = 1) -> Study:
@@ -247,6 +270,10 @@ def summary(study: Study) -> dict:
     grades = grade(out)
     out["grading"] = {"score": score(grades, out["n_subjects"]),
                       "rows": [g.as_dict() for g in grades]}
+    from .energetics import activation_vs_work, work_by_condition
+
+    out["work"] = work_by_condition(study.trials)
+    out["activation_vs_work"] = activation_vs_work(study.trials)
     out["left_out"] = left_out(study.trials, MEASURES)
     out["skipped"] = list(study.skipped)
     out["incidents"] = {f"{s['subject']}/{s['session']}": s.get("incidents", [])

@@ -146,6 +146,9 @@ class Status(Message):
 class TrialStarted(Message):
     event = Event.TRIAL_STARTED
     n: int  # the trial's ticks
+    #: the worker's perf_counter as the trial's clock started (CLOCK_MONOTONIC on Linux, as
+    #: LSL's local_clock): row k ran at this plus the sum of the rows' periods up to k
+    clock_at_start: float = 0.0
 
 
 class TrialEvent(NamedTuple):

@@ -12,6 +12,7 @@ from ..bus.can_settings import CanSettings
 from ..bus.sensors.dbc import SensorFileError
 from ..bus.sensors.spec import CanopenNode, SensorSource
 from ..control.params import DriveModel
+from ..lsl.settings import LslSettings
 from ..protocol.bundled import resolve
 from ..protocol.loader import model_vocabulary, read_text, validate_text
 from ..sim.truth import PlantTruth
@@ -141,11 +142,19 @@ class RigFile(BaseModel):
     can: CanSettings | None = Field(None, description="CAN settings (backend can, can_sim).")
     realtime: RealtimeSettings = Field(default_factory=RealtimeSettings,
                                        description="The loop's computer: CPU pinning.")
+    lsl: LslSettings = Field(default_factory=LslSettings, description="Lab Streaming Layer: "
+                             "exotrial's streams out, the lab's EMG or motion capture in.")
 
     @model_validator(mode="after")
     def _can_needs_settings(self) -> RigFile:
         if self.backend == "can" and self.can is None:
             raise ValueError("backend 'can' needs a 'can:' section (interface, channel, node_id)")
+        return self
+
+    @model_validator(mode="after")
+    def _simulated_emg_on_a_simulated_rig(self) -> RigFile:
+        if self.lsl.simulated_emg is not None and self.backend == "can":
+            raise ValueError("lsl.simulated_emg is for simulated rigs (backend sim, can_sim)")
         return self
 
     def plant_truth(self) -> PlantTruth:

@@ -76,6 +76,9 @@ class RealTime:
     def __post_init__(self) -> None:
         self._prev = time.perf_counter()
         self._deadline = self._prev + self.dt
+        #: perf_counter when the trial's clock started: tick k runs at this plus the sum of
+        #: the periods up to k (each row's ``period``)
+        self.started_at = self._prev
 
     def advance(self, loop: TrialLoop) -> None:
         clock.wait_until(self._deadline, self.spin_s)

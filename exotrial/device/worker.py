@@ -230,8 +230,9 @@ class Worker:
         self.safety.reset()
         self.rig.reset_sensor_stats()  # a CAN rig's sensors: counted for this trial
         loop = TrialLoop(spec, self.rig, self.ctl, self.safety, self.params.dt)
-        self.send(msg_.TrialStarted(n=loop.n))
         clk = self._clock(loop)
+        started = clk.started_at if isinstance(clk, tc.RealTime) else time.perf_counter()
+        self.send(msg_.TrialStarted(n=loop.n, clock_at_start=started))
         stop = self._ticks(loop, clk)
         self._end_trial(loop, clk, stop)
 

@@ -31,6 +31,7 @@ from ..trips import Outcome
 from .actions import REQUIRED, OperatorActions  # noqa: F401 - REQUIRED re-exported
 from .events import RunnerEvent
 from .log import QUIET, SessionLog
+from .lsl_link import open_lsl
 from .model import Session, TrialResult
 from .provenance import plan_attrs
 from .restore import restore_values
@@ -117,6 +118,8 @@ class SessionRunner(OperatorActions):
         self.trial_extras: list[Callable[[], dict]] = []
         session.store.write_spilled()  # resumed: a trial a full disk kept out goes in first
         self.restore()
+        #: Lab Streaming Layer (lsl/session.py): only when the rig file asks for it
+        self.lsl = open_lsl(self)
 
     def restore(self) -> None:
         """Resume: the values and the next trial from the session's manifest."""
@@ -157,6 +160,9 @@ class SessionRunner(OperatorActions):
             store.save_manifest()
 
     def close(self) -> None:
+        if self.lsl is not None:
+            self.lsl.close()
+            self.lsl = None
         if self.device is not None:
             self.device.close()
             self.device = None
@@ -246,6 +252,11 @@ class SessionRunner(OperatorActions):
     def _run(self, plan: TrialPlan) -> TrialResult:
         spec = self._spec(plan)
         dev = self.open_device()
+        why = self.lsl.check() if self.lsl is not None else ""
+        if why:  # a stream the rig file records is not there, or not as it says
+            self.emit(RunnerEvent.REFUSED, action=Action.START_NEXT, reason=why)
+            self.emit(RunnerEvent.FAULT, reason=why)
+            return TrialResult(plan, Outcome.REFUSED, None, None, why)
         if plan.coupled and self.sensor_zero is None:
             why = self._tare(dev, plan)
             if why:
@@ -262,6 +273,11 @@ class SessionRunner(OperatorActions):
             received.append(rows)
             for fn in self.live:
                 fn(rows)
+            if self.lsl is not None:
+                self.lsl.rows(rows)
+
+        if self.lsl is not None:
+            self.lsl.trial_begins(plan.label, plan.seq, plan.catch or "")
 
         started_at = _dt.datetime.now().astimezone().isoformat(timespec="milliseconds")
         try:
@@ -298,9 +314,11 @@ class SessionRunner(OperatorActions):
         self._trial_notes = []
         for extra in self.trial_extras:  # e.g. the GUI's frame timing of this trial
             attrs.update(extra())
+        streams = (self.lsl.trial_done(plan.label, str(result), data)
+                   if self.lsl is not None else [])
         try:
             path = self.s.store.write_trial(plan_attrs(plan), CHANNELS, data, attrs,
-                                            ended.events)
+                                            ended.events, streams=streams)
         except TrialKept as e:  # ran, not written: kept (memory, spill file) until it can be
             self._kept = e
             self.emit(RunnerEvent.FAULT, reason=str(e))
@@ -346,6 +364,9 @@ class SessionRunner(OperatorActions):
         self.emit(RunnerEvent.FAULT, **msg.payload())
 
     def _device_event(self, msg: Message) -> None:
+        if isinstance(msg, msg_.TrialStarted) and self.lsl is not None:
+            # row k ran one period after the clock's start plus the periods before it
+            self.lsl.started(msg.clock_at_start + self.ctl_params.dt)
         if isinstance(msg, msg_.Status | msg_.WorkerSilent | msg_.Fault):
             self.emit(RunnerEvent(msg.event), **msg.payload())  # passed on under its name
 

@@ -16,6 +16,7 @@ import numpy as np
 
 from .reader import FORMAT, RecordedTrial
 from .store import SessionStore, events_array
+from .streams import StreamRecord
 
 
 class MemoryStore(SessionStore):
@@ -43,7 +44,7 @@ class MemoryStore(SessionStore):
         return []
 
     def write_trial(self, plan_attrs: dict, channels: tuple, data: np.ndarray,
-                    attrs: dict, events: list) -> Path:
+                    attrs: dict, events: list, streams: list[StreamRecord] | None = None) -> Path:
         """Keep one trial as its file would read back: attributes (None as ""), every channel
         as its own array, units, events."""
         name, plan_attrs = self.next_name(plan_attrs)
@@ -53,6 +54,7 @@ class MemoryStore(SessionStore):
         units = {ch: unit for ch, unit in channels}
         kept = {"format": FORMAT, **{k: "" if v is None else v
                                       for k, v in {**plan_attrs, **attrs}.items()}}
-        self.recorded.append(RecordedTrial(path, kept, arrays, units, events_array(events)))
+        self.recorded.append(RecordedTrial(path, kept, arrays, units, events_array(events),
+                                           {s.name: s for s in streams or []}))
         self._listed(name, plan_attrs, attrs)
         return path

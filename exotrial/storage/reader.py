@@ -22,6 +22,7 @@ import numpy as np
 
 from ..trips import Outcome
 from .errors import StorageError
+from .streams import StreamRecord, read_streams
 
 if TYPE_CHECKING:  # pandas is imported where a table is made: the session side and the
     import pandas as pd  # workers' forkserver import this module, and pandas costs ~0.3 s
@@ -45,6 +46,8 @@ class RecordedTrial:
     units: dict[str, str]
     #: the file's ``events`` table as stored (sample, what, value): :attr:`events` reads it
     event_rows: np.ndarray
+    #: the other instruments' streams recorded with the trial, by name (storage/streams.py)
+    streams: dict[str, StreamRecord] = field(default_factory=dict)
 
     @cached_property
     def events(self) -> pd.DataFrame:
@@ -86,13 +89,14 @@ def read_trial(path: str | Path) -> RecordedTrial:
             arrays = {k: g[k][()] for k in names}
             units = {k: str(_attr(g[k].attrs.get("unit", ""))) for k in names}
             ev = f["events"][()] if "events" in f else np.empty(0)
+            streams = read_streams(f)
     except OSError as e:
         raise StorageError(f"{path}: cannot be read as HDF5 ({e}); it may be truncated") from e
     except KeyError as e:
         raise StorageError(f"{path}: an exotrial trial file without {e}; it is damaged") from e
     if "t" not in arrays:
         raise StorageError(f"{path}: an exotrial trial file without its time channel 't'")
-    return RecordedTrial(path, attrs, arrays, units, ev)
+    return RecordedTrial(path, attrs, arrays, units, ev, streams)
 
 
 def events_table(ev: np.ndarray, attrs: dict) -> pd.DataFrame:

@@ -19,6 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .streams import StreamRecord
+
 
 def spill_root() -> Path:
     base = os.environ.get("EXOTRIAL_SPILL_DIR")
@@ -35,7 +37,7 @@ def spill_dir(session_folder: Path) -> Path:
 
 
 def keep(session_folder: Path, name: str, plan_attrs: dict, channels: tuple, data: np.ndarray,
-         attrs: dict, events: list) -> Path:
+         attrs: dict, events: list, streams: list[StreamRecord] | None = None) -> Path:
     """Write one trial's record into the spill folder; return its path (OSError if even that
     fails: the caller still holds it in memory)."""
     folder = spill_dir(session_folder)
@@ -44,10 +46,13 @@ def keep(session_folder: Path, name: str, plan_attrs: dict, channels: tuple, dat
             "attrs": {k: (v.tolist() if isinstance(v, np.ndarray) else v)
                       for k, v in attrs.items()},
             "events": [[int(k), str(w), float(v)] for k, w, v in events],
-            "session": str(Path(session_folder).resolve())}
+            "session": str(Path(session_folder).resolve()),
+            "streams": [s.meta() for s in streams or []]}
+    arrays = {f"stream{i}_{k}": getattr(s, k) for i, s in enumerate(streams or [])
+              for k in ("t", "data")}
     buf = io.BytesIO()
     np.savez(buf, data=data, meta=np.frombuffer(json.dumps(meta, default=str).encode(),
-                                                dtype=np.uint8))
+                                                dtype=np.uint8), **arrays)
     path = folder / (Path(name).stem + ".npz")
     tmp = path.with_name(path.name + ".tmp")
     with open(tmp, "wb") as f:
@@ -64,15 +69,17 @@ def waiting(session_folder: Path) -> list[Path]:
     return sorted(folder.glob("*.npz")) if folder.is_dir() else []
 
 
-def load(path: Path) -> tuple[dict, tuple, np.ndarray, dict, list]:
-    """(plan attrs, channels, samples, attrs, events) of a kept trial, as they were given."""
+def load(path: Path) -> tuple[dict, tuple, np.ndarray, dict, list, list[StreamRecord]]:
+    """(plan attrs, channels, samples, attrs, events, streams) of a kept trial, as given."""
     with np.load(path) as z:
         data = z["data"]
         meta = json.loads(z["meta"].tobytes().decode())
+        streams = [StreamRecord.from_meta(m, z[f"stream{i}_t"], z[f"stream{i}_data"])
+                   for i, m in enumerate(meta.get("streams", []))]
     attrs = {k: (np.array(v) if isinstance(v, list) else v) for k, v in meta["attrs"].items()}
     channels = tuple(tuple(c) for c in meta["channels"])
     events = [tuple(e) for e in meta["events"]]
-    return meta["plan"], channels, data, attrs, events
+    return meta["plan"], channels, data, attrs, events, streams
 
 
 def done(path: Path) -> None:

@@ -26,6 +26,7 @@ from .errors import StorageError
 from .ids import InvalidId, check_id, inside
 from .reader import FORMAT, SESSION_FORMAT, read_manifest, read_trial
 from .sessionlog import LOG_FILE
+from .streams import StreamRecord, write_streams
 
 MIN_FREE_BYTES = 200 * 1024 * 1024  # a trial is ~2 MB; refuse to start with < 200 MB free
 
@@ -50,7 +51,7 @@ def _atomic_write_bytes(path: Path, data: bytes) -> None:
 
 
 def _h5_image(plan_attrs: dict, channels: tuple, data: np.ndarray, attrs: dict, events: list,
-              compression: str) -> bytes:
+              compression: str, streams: list[StreamRecord]) -> bytes:
     """One trial as the bytes of an HDF5 file. ``compression`` "gzip" (level 1, shuffled:
     ~40 % smaller, ~35 ms per 15 s trial) or "none" (~5 ms); HDF5 records the filter, so every
     reader reads both."""
@@ -66,6 +67,7 @@ def _h5_image(plan_attrs: dict, channels: tuple, data: np.ndarray, attrs: dict, 
             ds = g.create_dataset(ch, data=np.ascontiguousarray(data[:, i]), **opts)
             ds.attrs["unit"] = unit
         f.create_dataset("events", data=events_array(events))
+        write_streams(f, streams, opts)
     return buf.getvalue()
 
 
@@ -153,14 +155,15 @@ class SessionStore:
                                "space before the next trial")
 
     def write_trial(self, plan_attrs: dict, channels: tuple, data: np.ndarray,
-                    attrs: dict, events: list) -> Path:
+                    attrs: dict, events: list, streams: list[StreamRecord] | None = None) -> Path:
         """Write one trial durably; return its path. Refuses to overwrite.
 
         A trial run again (Repeat, or a required trial after a fault) is a new file with its
         attempt number, ``trial-0000-PREFERRED-1-a2.h5``: every run is kept. The free-space
         rule is for starting a trial (``check_free``); a trial that has run is written if it
         fits, and one that cannot be (disk full, I/O error) raises TrialKept with its record."""
-        record = (plan_attrs, channels, data, attrs, events)
+        streams = list(streams or [])
+        record = (plan_attrs, channels, data, attrs, events, streams)
         name, plan_attrs = self.next_name(plan_attrs)
         path = self.folder / name
         if path.exists():
@@ -168,7 +171,7 @@ class SessionStore:
         tmp = path.with_name(name + ".tmp")
         try:
             self._write_h5(tmp, plan_attrs, channels, data, attrs, events,
-                           self.manifest.get("compression", "gzip"))
+                           self.manifest.get("compression", "gzip"), streams)
         except OSError as e:  # disk full, I/O error: kept elsewhere, earlier ones intact
             with contextlib.suppress(OSError):
                 tmp.unlink(missing_ok=True)
@@ -226,13 +229,13 @@ class SessionStore:
 
     @staticmethod
     def _write_h5(tmp: Path, plan_attrs: dict, channels: tuple, data: np.ndarray, attrs: dict,
-                  events: list, compression: str) -> None:
+                  events: list, compression: str, streams: list[StreamRecord]) -> None:
         """The trial's HDF5 file, built in memory, then written, flushed and fsynced by plain
         file I/O, so a full disk or an I/O error is an OSError here. (HDF5 writing to the disk
         itself crashed the process with a segmentation fault when a 40 MB volume filled during
         ``flush``: h5py 3.16.)"""
         tmp.write_bytes(b"")  # fails at once where the folder takes no new file
-        image = _h5_image(plan_attrs, channels, data, attrs, events, compression)
+        image = _h5_image(plan_attrs, channels, data, attrs, events, compression, streams)
         with open(tmp, "wb") as f:
             f.write(image)
             f.flush()
