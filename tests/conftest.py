@@ -6,6 +6,10 @@ import pytest
 os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
 
 ROOT = Path(__file__).resolve().parents[1]
+#: every LSL packet of the tests stays on 127.0.0.1 (tests/lsl_api.cfg; test_lsl.py checks it):
+#: set before anything loads liblsl, and inherited by every process a test starts
+LSL_CONFIG = ROOT / "tests" / "lsl_api.cfg"
+os.environ["LSLAPICFG"] = str(LSL_CONFIG)
 PROTOCOLS = ROOT / "protocols"
 PAPER_PROTOCOL = PROTOCOLS / "sprint-inertia-compensation.yaml"
 DEMO_PROTOCOL = PROTOCOLS / "demo.yaml"

@@ -4,7 +4,7 @@ simulated subject's own muscle torque, which the simulated rig records as its tr
 import numpy as np
 import pytest
 
-from exotrial.analysis import work as W
+from exotrial.analysis import work as W  # noqa: N812 (the module as the equations name it)
 from exotrial.storage import read_session
 
 
@@ -26,7 +26,7 @@ def test_a_pure_inertia_does_no_negative_damping_work_and_a_lagging_one_does():
     w_ic, w_nd = W.negative_damping_work({**exact, "tau_ic": -ic * late})
     # a(t - lag) ≈ a + lag·w²·ω on a sine: the extra power -I_c·lag·w²·ω² pushes the leg
     w2 = (2 * np.pi) ** 2
-    expected = -(-0.1) * lag * w2 * np.trapezoid(om * om, t)
+    expected = 0.1 * lag * w2 * np.trapezoid(om * om, t)  # -I_c = 0.1
     assert w_nd == pytest.approx(expected, rel=0.05) and w_nd > 0
 
 

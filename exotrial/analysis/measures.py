@@ -16,9 +16,9 @@ import numpy as np
 from ..storage import read_trial
 from ..taskmath import cursors, omega_h, time_to_zero_error
 from ..trips import Outcome
+from .emg import EMG_COLUMNS, Envelopes, Pair, raw_columns, trial_envelopes
 from .errorfit import fit_error_response
 from .hilbert import swing_mode
-from .emg import EMG_COLUMNS, Envelopes, Pair, raw_columns, trial_envelopes
 from .work import WORK_COLUMNS, Body, trial_work
 
 NAN = math.nan

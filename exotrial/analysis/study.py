@@ -16,10 +16,10 @@ import pandas as pd
 from ..storage import RecordedTrial, StorageError, find_sessions, read_session
 from ..taskmath import cursors, omega_h
 from ..trips import Outcome
+from .emg import Pair, add_activation
 from .hilbert import swing_mode
 from .measures import COLUMNS, Trial, measure
 from .stats import anova, catch_ratios, mean_sem, paired_differences, percentage_variations
-from .emg import Pair, add_activation
 from .work import Body
 
 SERIES_RATE_HZ = 20.0  # time histories for Figures 9 and 11, averaged on a common grid

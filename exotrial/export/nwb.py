@@ -22,6 +22,7 @@ from pynwb.file import Subject
 
 from .. import __version__
 from ..storage import RecordedSession
+from .nwb_streams import add_streams
 from .timeline import TRIAL_COLUMNS, PlacedTrial, place, session_start, trial_events, trial_row
 
 SIMULATED_BACKENDS = ("sim", "can_sim")
@@ -72,6 +73,7 @@ def build(rs: RecordedSession, placed: list[PlacedTrial], meta: Metadata | None 
     )
     nwb.create_device(name=str(rig.get("name") or "exoskeleton"), description=_device(m))
     _add_channels(nwb, placed)
+    add_streams(nwb, m, placed)
     _add_trials(nwb, rs, placed)
     _add_events(nwb, placed)
     _add_log(nwb, rs, session_start(m))
@@ -195,7 +197,7 @@ def _add_log(nwb: NWBFile, rs: RecordedSession, start) -> None:
                        "or next (-1: none)"), ("operator", "the operator id of the setup"),
                       ("source", "operator window or headless"),
                       ("message", "the line a person reads"), ("details", "the event's fields, "
-                       "'name=value; ...'"), ("wall_time", "ISO 8601 with the zone")):
+                       "'name=value; ...'"), ("logged_at", "its wall-clock moment, ISO 8601 with the zone (a string: not a _time column, which NWB reads as seconds)")):
         table.add_column(name=col, description=desc)
     for e in log.itertuples(index=False):
         t = max(0.0, (_dt.datetime.fromisoformat(e.time) - start).total_seconds())
@@ -204,7 +206,7 @@ def _add_log(nwb: NWBFile, rs: RecordedSession, start) -> None:
                       level=e.level, trial=trial,
                       operator=e.operator or "", source=e.source or "", message=e.message,
                       details="; ".join(f"{k}={v}" for k, v in (e.data or {}).items()),
-                      wall_time=e.time)
+                      logged_at=e.time)
     nwb.add_time_intervals(table)
 
 

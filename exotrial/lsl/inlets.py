@@ -15,7 +15,12 @@ from ..storage.streams import StreamRecord
 from .settings import StreamEntry
 
 
-class StreamProblem(Exception):
+#: s: after one stream is found, how long the check looks for a second that matches too (liblsl
+#: answers a resolve in waves ~0.5 s apart; once per stream and session)
+AMBIGUITY_S = 1.2
+
+
+class StreamProblem(Exception):  # noqa: N818 (reads as what it is)
     """A stream missing, ambiguous or not what the rig file says (one line)."""
 
 
@@ -44,7 +49,7 @@ def find(entry: StreamEntry, timeout: float) -> pylsl.StreamInlet:
         raise StreamProblem(f"LSL {entry.label}: not found on the network within "
                             f"{timeout:g} s (is its app streaming?)")
     if len(found) == 1:  # a second of the same may answer a moment later: look once more
-        found = pylsl.resolve_bypred(_predicate(entry), minimum=2, timeout=min(timeout, 0.3))
+        found = pylsl.resolve_bypred(_predicate(entry), minimum=2, timeout=AMBIGUITY_S)
     if len(found) > 1:
         where = ", ".join(f"{i.source_id() or '?'}@{i.hostname()}" for i in found)
         raise StreamProblem(f"LSL {entry.label}: {len(found)} streams match ({where}); give "

@@ -29,7 +29,6 @@ from ..jit.layout import Layout, array, field
 from .truth import PlantTruth
 
 
-
 class Mech(Layout):
     """The mechanics' state: the bodies' parameters (set per trial), then their motion."""
 

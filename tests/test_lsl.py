@@ -1,0 +1,245 @@
+"""Lab Streaming Layer (exotrial/lsl): the loopback configuration in force, exotrial's outlets
+recorded LabRecorder-style into XDF, the simulated amplifier recorded into every trial, the
+NWB export of it, and each bad stream named in one line before the trial."""
+
+import os
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pylsl
+import pytest
+
+from exotrial.lsl.inlets import StreamInlet, StreamProblem, TrialRecording, find
+from exotrial.lsl.settings import StreamEntry
+from exotrial.session.setup import new_session
+from exotrial.storage import read_session
+from tests.conftest import DEMO_PROTOCOL, LSL_CONFIG, ROOT
+
+
+def _own_sockets() -> list[tuple[str, str, str]]:
+    """(kind, local address, remote address) of every socket this process holds (/proc)."""
+    inodes = set()
+    for fd in os.listdir("/proc/self/fd"):
+        try:
+            link = os.readlink(f"/proc/self/fd/{fd}")
+        except OSError:
+            continue
+        if link.startswith("socket:["):
+            inodes.add(link[8:-1])
+    out = []
+    for kind in ("tcp", "udp", "tcp6", "udp6"):
+        for line in Path(f"/proc/self/net/{kind}").read_text().splitlines()[1:]:
+            f = line.split()
+            if f[9] in inodes:
+                out.append((kind, f[1], f[2]))
+    return out
+
+
+def _address(hex_addr: str) -> str:
+    ip, _, port = hex_addr.partition(":")
+    return f"{socket.inet_ntoa(bytes.fromhex(ip)[::-1])}:{int(port, 16)}"
+
+
+def test_the_loopback_config_is_in_force():
+    """The tests' lsl_api.cfg is what liblsl loaded: no IPv6 socket (liblsl's default opens
+    them), and every socket that talks to a peer talks to 127.0.0.1. (liblsl binds its
+    outlets' data ports on every IPv4 interface whatever the config: they only answer.)"""
+    assert os.environ.get("LSLAPICFG") == str(LSL_CONFIG) and LSL_CONFIG.is_file()
+    text = LSL_CONFIG.read_text()
+    for line in ("IPv6 = disable", "ResolveScope = machine", "MachineAddresses = {127.0.0.1}",
+                 "ListenAddress = 127.0.0.1", "KnownPeers = {127.0.0.1}"):
+        assert line in text
+    before = set(_own_sockets())
+    info = pylsl.StreamInfo("cfg-probe", "Probe", 1, 10.0, pylsl.cf_float32, "cfg-probe-1")
+    outlet = pylsl.StreamOutlet(info)
+    assert pylsl.resolve_byprop("source_id", "cfg-probe-1", timeout=5.0)
+    new = set(_own_sockets()) - before
+    assert new, "the outlet opened no socket this test can see"
+    assert not [s for s in new if s[0].endswith("6")], f"IPv6 sockets: {new}"
+    peers = [_address(r) for _, _, r in new if not _address(r).startswith("0.0.0.0:")]
+    wrong = [p for p in peers if not p.startswith("127.0.0.1:")]
+    assert not wrong, f"LSL sockets talking off this machine: {wrong}"
+    bound = [_address(a) for _, a, _ in new]
+    assert all(a.startswith(("127.0.0.1:", "0.0.0.0:")) for a in bound), bound
+    del outlet
+
+
+@pytest.fixture(scope="module")
+def emg_session(tmp_path_factory):
+    """A demo session on the bundled EMG rig, with a LabRecorder-style recorder beside it."""
+    from tests.xdf_writer import XdfRecorder
+
+    out = tmp_path_factory.mktemp("emg")
+    runner = new_session(DEMO_PROTOCOL, "sim-emg", "e1", out / "data", seed=3)
+    prefix = f"exotrial-e1-{runner.s.store.folder.name}"
+    recorder = XdfRecorder(prefix, expect=3)  # channels, markers, the simulated truth
+    warnings = []
+    runner.listeners.append(lambda what, info: warnings.append(info) if what == "warning"
+                            else None)
+    try:
+        results = runner.run_all()
+    finally:
+        runner.close()
+    recorder.stop(out / "beside.xdf")
+    return {"folder": runner.s.store.folder, "results": results, "xdf": out / "beside.xdf",
+            "out": out}
+
+
+def test_a_demo_session_on_the_emg_rig_records_emg_into_every_trial(emg_session):
+    assert [r.outcome for r in emg_session["results"]] == ["complete"] * 7
+    rs = read_session(emg_session["folder"])
+    for st in rs.trials:
+        emg = st.trial.streams["exotrial-sim-emg"]
+        t_end = st.trial.arrays["t"][-1]
+        assert emg.labels == ["BF", "VL"] and emg.rate_hz == 2000.0 and emg.type == "EMG"
+        assert emg.data.shape == (len(emg.t), 2) and not emg.stopped
+        assert emg.t[0] <= 0.001 and emg.t[-1] >= t_end - 0.001  # the whole trial
+        assert np.all(np.diff(emg.t) > 0)
+        assert abs(np.median(np.diff(emg.t)) - 0.0005) < 1e-6
+        # the offset to the trial clock is known within 1 ms on one machine
+        assert abs(emg.attrs["clock_offset_s"]) < 1e-3
+        assert emg.attrs["clock_offset_uncertainty_s"] < 1e-3
+        # the EMG follows the simulated subject's activation (its envelope, not noise)
+        from exotrial.analysis.emg import envelope
+        env = envelope(emg.channel("VL"), 2000.0)
+        a_ext = np.interp(emg.t, st.trial.arrays["t"], st.trial.arrays["a_ext"])
+        assert np.corrcoef(env, a_ext)[0, 1] > 0.5
+
+
+def test_the_xdf_recorded_beside_the_session_holds_exotrials_streams_and_markers(emg_session):
+    import pyxdf
+
+    streams, header = pyxdf.load_xdf(str(emg_session["xdf"]), synchronize_clocks=False,
+                                     dejitter_timestamps=False)
+    by_type = {s["info"]["type"][0]: s for s in streams}
+    assert set(by_type) == {"exotrial", "Markers", "exotrial-simtruth"}
+    ch = by_type["exotrial"]
+    assert int(ch["info"]["channel_count"][0]) == 8 and ch["time_series"].shape[1] == 8
+    assert "e1" in ch["info"]["name"][0] and "e1" in ch["info"]["source_id"][0]
+    assert len(ch["time_series"]) > 7 * 7000  # every trial's samples (~60 000)
+    markers = [m[0] for m in by_type["Markers"]["time_series"]]
+    assert sum(m.startswith("trial_start") for m in markers) == 7
+    assert sum(m.startswith("trial_end") for m in markers) == 7
+    assert any("ASSIST #2" in m for m in markers)
+    assert any(m.startswith("calibrated") for m in markers)
+
+
+def test_the_nwb_export_holds_the_emg_with_its_electrodes(emg_session, tmp_path):
+    from nwbinspector import Importance, inspect_nwbfile
+    from pynwb import NWBHDF5IO
+
+    from exotrial.export import export_session
+
+    path = export_session(read_session(emg_session["folder"]), "nwb", tmp_path)
+    with NWBHDF5IO(str(path), "r") as io:
+        f = io.read()
+        es = f.acquisition["exotrial-sim-emg"]
+        assert type(es).__name__ == "ElectricalSeries" and es.data.shape[1] == 2
+        assert len(es.timestamps) == es.data.shape[0]
+        table = es.electrodes.table.to_dataframe()
+        assert list(table["label"]) == ["BF", "VL"]
+        assert "vastus lateralis" in table["location"].iloc[1]
+    bad = [m for m in inspect_nwbfile(nwbfile_path=str(path))
+           if m.importance in (Importance.CRITICAL, Importance.BEST_PRACTICE_VIOLATION,
+                               Importance.ERROR)]
+    assert not bad, [f"{m.check_function_name}: {m.message}" for m in bad]
+
+
+def test_the_analysis_reports_work_and_activation_against_negative_damping_work(emg_session):
+    import json
+
+    from exotrial.cli.analyze import main as analyze
+
+    out = emg_session["out"] / "ana"
+    assert analyze([str(emg_session["folder"]), "--out", str(out)]) == 0
+    s = json.loads((out / "summary.json").read_text())
+    assert s["work"]["W_nd"]["ASSIST"]["mean"] > 0 == s["work"]["W_nd"]["BASELINE"]["mean"]
+    assert s["work"]["W_mus"]["ASSIST"]["n"] == 1 and "W_exo" in s["work"]
+    avw = s["activation_vs_work"]["per_subject"]["e1"]
+    assert avw["n"] >= 3 and np.isfinite(avw["slope"])
+    html = (out / "report.html").read_text()
+    assert "Muscle activation against negative-damping work: slope" in html
+    assert (out / "fig15_activation_work.png").stat().st_size > 5000
+    import pandas as pd
+    trials = pd.read_csv(out / "trials.csv")
+    coupled = trials[trials["condition"].isin(["BASELINE", "ASSIST"])]
+    assert coupled["cci"].between(0, 100).all() and coupled["act"].gt(0).all()
+
+
+# ---- bad streams: one line each, before the trial --------------------------------------------
+def _outlet(name, kind="EMG", channels=2, rate=2000.0, source="src", labels=("BF", "VL")):
+    info = pylsl.StreamInfo(name, kind, channels, rate, pylsl.cf_float32, source)
+    chans = info.desc().append_child("channels")
+    for label in labels:
+        chans.append_child("channel").append_child_value("label", label)
+    return pylsl.StreamOutlet(info)
+
+
+def _one_line(e: StreamProblem) -> str:
+    text = str(e)
+    assert "\n" not in text and "Traceback" not in text
+    return text
+
+
+def test_a_stream_that_is_not_there_is_named():
+    with pytest.raises(StreamProblem) as e:
+        find(StreamEntry(type="EMG", name="Trigno-absent"), timeout=0.5)
+    assert "EMG 'Trigno-absent': not found" in _one_line(e.value)
+
+
+def test_a_stream_with_another_count_or_rate_is_named():
+    keep = _outlet("amp-wrong", channels=3, rate=1000.0, labels=("a", "b", "c"))
+    with pytest.raises(StreamProblem) as e:
+        find(StreamEntry(type="EMG", name="amp-wrong", channels=2, rate_hz=2000.0), 5.0)
+    line = _one_line(e.value)
+    assert "3 channels, expected 2" in line and "1000 Hz, expected 2000 Hz" in line
+    del keep
+
+
+def test_two_streams_matching_one_entry_are_named():
+    keep = [_outlet("amp-twice", source="one"), _outlet("amp-twice", source="two")]
+    time.sleep(0.3)
+    with pytest.raises(StreamProblem) as e:
+        find(StreamEntry(type="EMG", name="amp-twice"), 5.0)
+    line = _one_line(e.value)
+    assert "2 streams match" in line and "one@" in line and "two@" in line
+    assert isinstance(find(StreamEntry(type="EMG", name="amp-twice", source_id="two"), 5.0)
+                      .info().source_id(), str)
+    del keep
+
+
+def test_a_session_refuses_the_trial_when_a_recorded_stream_is_missing(tmp_path):
+    from exotrial.cli.run import main as run
+
+    rig = tmp_path / "rig.yaml"
+    rig.write_text((ROOT / "rigs" / "sim.yaml").read_text() +
+                   "lsl:\n  record: [{type: EMG, name: NotStreaming}]\n  resolve_timeout_s: 0.3\n")
+    proc = subprocess.run([sys.executable, "-m", "exotrial.cli.run", "--protocol", "demo",
+                           "--rig", str(rig), "--out", str(tmp_path / "d")],
+                          capture_output=True, text=True, timeout=240, cwd=tmp_path)
+    assert proc.returncode != 0 and "Traceback" not in proc.stderr + proc.stdout
+    assert "LSL EMG 'NotStreaming': not found on the network" in proc.stdout + proc.stderr
+    assert run is not None
+
+
+def test_a_stream_that_stops_mid_trial_is_marked_and_the_operator_told():
+    outlet = _outlet("amp-dies", source="dies")
+    inlet = StreamInlet(StreamEntry(type="EMG", name="amp-dies"),
+                        find(StreamEntry(type="EMG", name="amp-dies"), 5.0))
+    told = []
+    rec = TrialRecording([inlet], stall_s=0.2, stopped=lambda e, s: told.append((e.label, s)))
+    rec.start()
+    clock0 = pylsl.local_clock()
+    for _ in range(20):  # 0.2 s of samples, then the amplifier's app dies
+        outlet.push_chunk(np.zeros((20, 2), np.float32))
+        time.sleep(0.01)
+    del outlet
+    time.sleep(0.6)
+    (record,) = rec.finish(clock0, t_end=pylsl.local_clock() - clock0)
+    assert told and told[0][0] == "EMG 'amp-dies'"
+    assert record.stopped and 0.1 < record.attrs["stopped_at_s"] < 0.5
+    assert len(record.t) > 300  # what it sent before it stopped is kept
