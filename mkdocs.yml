@@ -18,6 +18,7 @@ nav:
   - Protocol files: protocols.md
   - Rigs, sensors and commissioning: rigs.md
   - Data and analysis: data.md
+  - EMG and motion capture (LSL): lsl.md
   - Simulation notes: simulation.md
   - Safety case: safety.md
   - Architecture and contributing: architecture.md

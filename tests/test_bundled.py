@@ -17,7 +17,8 @@ def test_bundled_files_are_package_data_and_the_repo_links_show_them():
     assert bundled_names("protocols") == ["demo", "sprint-inertia-compensation"]
     assert bundled_names("rigs") == ["can-example", "can-sim", "can-sim-canopen-amplifier",
                                      "can-sim-dbc-imu", "can-sim-drive-analog",
-                                     "can-sim-fault-reaction", "can-sim-serial-mti", "sim"]
+                                     "can-sim-fault-reaction", "can-sim-serial-mti", "sim",
+                                     "sim-emg"]
     assert (ROOT / "protocols").resolve() == bundled_dir("protocols").resolve()
 
 

@@ -13,8 +13,8 @@ import numpy as np
 import pylsl
 import pytest
 
+from exotrial.device.lsl_settings import StreamEntry
 from exotrial.lsl.inlets import StreamInlet, StreamProblem, TrialRecording, find
-from exotrial.lsl.settings import StreamEntry
 from exotrial.session.setup import new_session
 from exotrial.storage import read_session
 from tests.conftest import DEMO_PROTOCOL, LSL_CONFIG, ROOT

@@ -12,10 +12,10 @@ from ..bus.can_settings import CanSettings
 from ..bus.sensors.dbc import SensorFileError
 from ..bus.sensors.spec import CanopenNode, SensorSource
 from ..control.params import DriveModel
-from ..lsl.settings import LslSettings
 from ..protocol.bundled import resolve
 from ..protocol.loader import model_vocabulary, read_text, validate_text
 from ..sim.truth import PlantTruth
+from .lsl_settings import LslSettings
 
 
 class SimSection(BaseModel):

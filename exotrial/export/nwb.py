@@ -197,7 +197,9 @@ def _add_log(nwb: NWBFile, rs: RecordedSession, start) -> None:
                        "or next (-1: none)"), ("operator", "the operator id of the setup"),
                       ("source", "operator window or headless"),
                       ("message", "the line a person reads"), ("details", "the event's fields, "
-                       "'name=value; ...'"), ("logged_at", "its wall-clock moment, ISO 8601 with the zone (a string: not a _time column, which NWB reads as seconds)")):
+                       "'name=value; ...'"),
+                      ("logged_at", "its wall-clock moment, ISO 8601 with the zone (not a "
+                       "_time column: NWB reads those as seconds)")):
         table.add_column(name=col, description=desc)
     for e in log.itertuples(index=False):
         t = max(0.0, (_dt.datetime.fromisoformat(e.time) - start).total_seconds())

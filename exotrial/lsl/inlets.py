@@ -11,9 +11,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import pylsl
 
+from ..device.lsl_settings import StreamEntry
 from ..storage.streams import StreamRecord
-from .settings import StreamEntry
-
 
 #: s: after one stream is found, how long the check looks for a second that matches too (liblsl
 #: answers a resolve in waves ~0.5 s apart; once per stream and session)

@@ -12,11 +12,11 @@ from collections.abc import Callable
 import numpy as np
 
 from ..channels import CH
+from ..device.lsl_settings import StreamEntry
 from ..device.rigfile import RigFile
 from ..storage.streams import StreamRecord
 from .inlets import StreamInlet, StreamProblem, TrialRecording, find
 from .outlets import SessionOutlets
-from .settings import StreamEntry
 
 #: s: how long the simulated amplifier may take to start and be found
 AMPLIFIER_START_S = 20.0

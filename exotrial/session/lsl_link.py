@@ -10,11 +10,11 @@ from .states import Action
 
 if TYPE_CHECKING:
     from ..lsl.session import SessionLsl
-    from .runner import SessionRunner
 
 
-def open_lsl(runner: SessionRunner) -> SessionLsl | None:
-    """The runner's SessionLsl, its markers listening to the runner's events; None if unasked."""
+def open_lsl(runner) -> SessionLsl | None:
+    """The runner's (session/runner.py) SessionLsl, its markers listening to the runner's
+    events; None if unasked."""
     from ..lsl.session import wanted
 
     s = runner.s
