@@ -30,7 +30,7 @@ os.environ.setdefault("LSLAPICFG", str(ROOT / "tests" / "lsl_api.cfg"))
 def _protocol(folder: Path, seconds: float) -> Path:
     """The demo protocol, its first trial (the preferred-velocity one) ``seconds`` long."""
     p = yaml.safe_load((ROOT / "protocols" / "demo.yaml").read_text())
-    p["preferred_velocity"]["duration_s"] = seconds
+    p["preferred_velocity"].update(duration_s=seconds, discard_initial_s=1.0)
     p["task"]["countdown_s"] = p["task"]["rest_s"] = 0.0
     out = folder / "bench.yaml"
     out.write_text(yaml.safe_dump(p))

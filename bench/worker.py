@@ -14,7 +14,11 @@ files' sensor forms: the host's share of one tick for its sensors (the SYNC's bo
 the compiled step of the torque frame or PDO of every SYNC and of the IMU's frames when due;
 a serial IMU's reader thread commits by itself: what it takes from the tick is in the figure),
 in the loop at the worker's 1 kHz clock, p99 <= 20 us, beside cantools' own per-frame decode.
-Run: python bench/worker.py [seconds, default 30]  |  python bench/worker.py --sensors
+(issue 43) With LSL outlets pushing the rows and the simulated EMG amplifier's stream recorded
+by an inlet (the session side's work, and a third process on the two cores), the same period
+error and compute figures as without.
+Run: python bench/worker.py [seconds, default 30]  |  python bench/worker.py --sensors  |
+python bench/worker.py --lsl [seconds] (LSL only; LSLAPICFG=tests/lsl_api.cfg is set if unset)
 """
 
 from __future__ import annotations
@@ -129,6 +133,59 @@ def startup_and_plain(seconds: float, lim: dict) -> None:
         finally:
             c.close()
         describe(f"worker, real time, run {run}", data[1:, CH["period"]])
+
+
+def with_lsl(seconds: float, lim: dict) -> None:
+    """Issue 43: a real-time trial while the session side pushes its rows to LSL outlets and
+    records the simulated amplifier's EMG through an inlet, beside the same trial without."""
+    import subprocess as sp
+
+    os.environ.setdefault("LSLAPICFG", str(Path(__file__).resolve().parents[1] / "tests" /
+                                           "lsl_api.cfg"))
+    from exotrial.device.lsl_settings import StreamEntry
+    from exotrial.lsl.inlets import StreamInlet, TrialRecording, find
+    from exotrial.lsl.outlets import SessionOutlets
+
+    spec = TrialSpec(seconds, True, True, ((0.0, -0.12),), 2.2, 1.0)
+    outlets = SessionOutlets("bench", "bench", channels=True, truth=True)
+    amp = sp.Popen([sys.executable, "-m", "exotrial.lsl.sim_emg", "--truth",
+                    outlets.ids["truth"], "--parent", str(os.getpid())])
+    entry = StreamEntry(type="EMG", name="exotrial-sim-emg", channels=2)
+    inlet = StreamInlet(entry, find(entry, 20.0))
+    for label, lsl in (("worker, real time, no LSL", False), ("worker, LSL out + EMG in", True)):
+        c = DeviceClient(WorkerConfig(DriveModel().model_dump(), ControllerParams().model_dump(),
+                                      lim, 1, "realtime"))
+        rec = TrialRecording([inlet], stall_s=2.0) if lsl else None
+        started: list[float] = []
+
+        def on_event(msg, started=started, lsl=lsl):
+            if getattr(msg, "clock_at_start", None) is not None and lsl:
+                started.append(msg.clock_at_start + 1e-3)
+                outlets.trial_started(started[0])
+
+        try:
+            if rec is not None:
+                rec.start()
+            cpu0 = time.process_time()
+            data, info = c.run_trial(spec, on_samples=outlets.push if lsl else None,
+                                     on_event=on_event)
+            cpu = time.process_time() - cpu0
+        finally:
+            c.close()
+        describe(label, data[1:, CH["period"]])
+        t = info.timing
+        print(f"{'':<28} compute per tick median {t['compute_median_s'] * 1e6:4.0f} us  p99 "
+              f"{t['compute_p99_s'] * 1e6:4.0f} us  max {t['compute_max_s'] * 1e6:5.0f} us;  "
+              f"session-side CPU {100 * cpu / seconds:.1f} % of a core")
+        if rec is not None:
+            (r,) = rec.finish(started[0] if started else 0.0, float(data[-1, CH["t"]]))
+            outlets.trial_ended()
+            print(f"{'':<28} EMG recorded: {len(r.t)} samples over {r.t[-1] - r.t[0]:.2f} s "
+                  f"of the trial's {data[-1, CH['t']]:.2f} s; clock offset "
+                  f"{r.attrs['clock_offset_s'] * 1e6:.1f} us ± "
+                  f"{r.attrs['clock_offset_uncertainty_s'] * 1e6:.1f} us")
+    amp.terminate()
+    amp.wait(5)
 
 
 SENSOR_RIGS = ("can-sim", "can-sim-dbc-imu", "can-sim-drive-analog",
@@ -373,6 +430,7 @@ def main(seconds: float) -> None:
           f"{stop_ms.max():.1f} ms (ticks after the command)")
     c.close()
     can_sim(spec, lim)
+    with_lsl(seconds, lim)
     sensor_step()
     p99 = describe("platform (C clock_nanosleep)", platform(seconds))
     print(f"worker p99.9 / platform p99.9 = {w99 / max(p99, 1e-9):.2f} (target <= 2)")
@@ -381,5 +439,8 @@ def main(seconds: float) -> None:
 if __name__ == "__main__":
     if sys.argv[1:] == ["--sensors"]:
         sensor_step()
+    elif sys.argv[1:2] == ["--lsl"]:
+        with_lsl(float(sys.argv[2]) if len(sys.argv) > 2 else 30.0,
+                 asdict(SafetyLimits(energy_budget_J=1e9)))
     else:
         main(float(sys.argv[1]) if len(sys.argv) > 1 else 30.0)

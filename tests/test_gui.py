@@ -22,8 +22,8 @@ blocks:
 """
 
 
-def make(qtbot, tmp_path, protocol, clock):
-    runner = new_session(protocol, ROOT / "rigs/sim.yaml", "gui01", tmp_path, 2, "op", clock)
+def make(qtbot, tmp_path, protocol, clock, rig=ROOT / "rigs/sim.yaml"):
+    runner = new_session(protocol, rig, "gui01", tmp_path, 2, "op", clock)
     runner.worker_config.max_period_s = 0.5  # not a deadline test: tolerate rare VM stalls
     runner.worker_config.max_late_per_1000 = 1000  # ... and a loaded 2-core VM's late periods
     bridge = RunnerBridge(runner)
@@ -126,6 +126,31 @@ def test_screenshots_mid_trial_show_the_cursors(qtbot, tmp_path):
         assert subj.pixelColor(int(x_h), int(h * 0.65)).name() == "#4ad2e8"
         qtbot.waitUntil(lambda: not bridge.busy, timeout=20000)
     finally:
+        runner.close()
+
+
+def test_the_emg_rig_in_the_operator_window_records_emg_in_real_time(qtbot, tmp_path):
+    """The GUI on the EMG rig: liblsl in the Qt process, the trial thread recording the
+    amplifier. (Cyclic garbage collection in the trial thread freed Qt objects there and Qt
+    crashed: gui/gui_gc.py runs it in the GUI thread.)"""
+    from exotrial.storage import read_trial
+
+    p = tmp_path / "short.yaml"
+    p.write_text(SHORT)
+    runner, bridge, win, subject = make(qtbot, tmp_path, p, "realtime", ROOT / "rigs/sim-emg.yaml")
+    try:
+        for n in (1, 2):
+            qtbot.waitUntil(lambda: win.buttons["start_next"].isEnabled(), timeout=30000)
+            win.buttons["start_next"].click()
+            qtbot.waitUntil(lambda n=n: len(runner.results) == n and not bridge.busy,
+                            timeout=40000)
+        for r in runner.results:
+            assert r.outcome == "complete", r.fault
+            tr = read_trial(r.path)
+            emg = tr.streams["exotrial-sim-emg"]
+            assert emg.t[-1] >= tr.arrays["t"][-1] - 0.002 and not emg.stopped
+    finally:
+        win.timer.stop()
         runner.close()
 
 

@@ -243,3 +243,94 @@ def test_a_stream_that_stops_mid_trial_is_marked_and_the_operator_told():
     assert told and told[0][0] == "EMG 'amp-dies'"
     assert record.stopped and 0.1 < record.attrs["stopped_at_s"] < 0.5
     assert len(record.t) > 300  # what it sent before it stopped is kept
+
+
+# ---- in real time ----------------------------------------------------------------------------
+def _short_protocol(folder: Path, seconds: float = 3.0) -> Path:
+    """The demo protocol, its first trial (preferred velocity) ``seconds`` long, no countdown."""
+    import yaml
+
+    p = yaml.safe_load(DEMO_PROTOCOL.read_text())
+    p["preferred_velocity"].update(duration_s=seconds, discard_initial_s=1.0)
+    p["task"]["countdown_s"] = p["task"]["rest_s"] = 0.0
+    out = folder / "short.yaml"
+    out.write_text(yaml.safe_dump(p))
+    return out
+
+
+def _completed_or_safely_stopped(result, tr) -> bool:
+    """A real-time trial on a loaded machine: complete, or stopped by the deadline trip at
+    zero torque with what ran kept (conftest.assert_completed_or_safely_stopped's rule)."""
+    if result.outcome == "complete":
+        return True
+    assert "deadline" in str(tr.attrs.get("fault", "")).lower(), tr.attrs.get("fault")
+    assert tr.arrays["tau_cmd"][-1] == 0.0
+    return False
+
+
+def test_in_real_time_the_emg_is_recorded_on_the_trial_clock(tmp_path):
+    from exotrial.storage import read_trial
+
+    runner = new_session(_short_protocol(tmp_path), "sim-emg", "rt1", tmp_path / "d", seed=3,
+                         clock="realtime")
+    try:
+        result = runner.start_next()
+    finally:
+        runner.close()
+    tr = read_trial(result.path)
+    _completed_or_safely_stopped(result, tr)
+    emg, t_end = tr.streams["exotrial-sim-emg"], tr.arrays["t"][-1]
+    assert not emg.stopped and emg.t[0] <= 0.001 and emg.t[-1] >= t_end - 0.002
+    assert emg.attrs["clock_offset_uncertainty_s"] < 1e-3
+    assert abs(emg.attrs["clock_offset_s"]) < 1e-3
+    assert len(emg.t) == pytest.approx(2 * len(tr.arrays["t"]), rel=0.01)
+
+
+def test_a_stream_that_dies_mid_trial_is_marked_the_trial_kept_and_the_operator_told(tmp_path):
+    import threading
+
+    from exotrial.channels import CH
+    from exotrial.storage import read_trial
+
+    rig = tmp_path / "rig.yaml"
+    rig.write_text((ROOT / "rigs" / "sim.yaml").read_text() + "lsl:\n  record: [{type: EMG, "
+                   "name: amp-mortal, channels: 2}]\n  stall_s: 0.3\n")
+    alive, outlets = threading.Event(), [_outlet("amp-mortal", source="mortal")]
+    alive.set()
+
+    def amplifier() -> None:  # the lab's app: streams until it dies
+        while alive.is_set():
+            outlets[0].push_chunk(np.ones((20, 2), np.float32))
+            time.sleep(0.01)
+        outlets.clear()  # gone from the network
+
+    threading.Thread(target=amplifier, daemon=True).start()
+    runner = new_session(_short_protocol(tmp_path), rig, "die1", tmp_path / "d", seed=3,
+                         clock="realtime")
+    warnings: list[str] = []
+
+    def listen(what, info):
+        if what == "warning":
+            warnings.append(info["message"])
+
+    def one_second_in(rows):  # the trial's own clock: the app dies 1 s into the trial
+        if rows[-1, CH["t"]] > 1.0:
+            alive.clear()
+
+    runner.listeners.append(listen)
+    runner.live.append(one_second_in)
+    try:
+        result = runner.start_next()
+        assert result.path is not None, result.fault
+        tr = read_trial(result.path)
+        if _completed_or_safely_stopped(result, tr):
+            assert tr.arrays["t"][-1] > 2.9  # the loop went on to the trial's end
+        record = tr.streams["amp-mortal"]
+        assert record.stopped and 0.5 < record.attrs["stopped_at_s"] < 1.8
+        told = [w for w in warnings if "amp-mortal" in w]
+        assert told and "stopped mid-trial" in told[0] and "\n" not in told[0]
+        time.sleep(1.0)
+        line = runner.lsl.check()  # before the next trial: missing, in one line
+        assert "EMG 'amp-mortal': not found" in line and "\n" not in line
+    finally:
+        runner.close()

@@ -67,6 +67,11 @@ class LslSettings(_Model):
     stall_s: float = Field(0.5, gt=0, description="A recorded stream silent this long mid-trial "
                            "has stopped: marked in the file and the operator told.")
 
+    @property
+    def wanted(self) -> bool:
+        """Whether anything of LSL is asked for (else pylsl is never loaded)."""
+        return self.outlets or bool(self.record) or self.simulated_emg is not None
+
     @model_validator(mode="after")
     def _pair_is_recorded(self) -> LslSettings:
         if self.cocontraction is not None:

@@ -16,6 +16,7 @@ import logging
 import queue
 import threading
 import time
+import weakref
 
 import numpy as np
 from PySide6.QtCore import QObject, QTimer, Signal
@@ -23,6 +24,7 @@ from PySide6.QtCore import QObject, QTimer, Signal
 from ..device.trial import CHANNELS
 from ..session.events import RunnerEvent
 from ..session.runner import SessionRunner
+from .gui_gc import GuiThreadCollector, release
 
 
 class RunnerBridge(QObject):
@@ -50,6 +52,9 @@ class RunnerBridge(QObject):
         self._pump = QTimer(self)
         self._pump.timeout.connect(self.pump)
         self._pump.start(10)
+        #: cyclic garbage collection in the GUI thread only while this bridge lives (gui_gc.py)
+        self._collector = GuiThreadCollector(self)
+        weakref.finalize(self, release)
 
     def _on_event(self, what: str, info: dict) -> None:
         """From the runner, on whichever thread: the GUI thread's own actions (STOP, Reset,

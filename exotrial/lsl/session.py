@@ -22,12 +22,6 @@ from .outlets import SessionOutlets
 AMPLIFIER_START_S = 20.0
 
 
-def wanted(rig: RigFile) -> bool:
-    """Whether the rig file asks for any LSL at all (else pylsl is never imported)."""
-    s = rig.lsl
-    return s.outlets or bool(s.record) or s.simulated_emg is not None
-
-
 class SessionLsl:
     """What the runner calls: ``trial_begins``/``started``/``rows``/``trial_done`` around each
     trial, ``check`` before it, ``marker`` for events, ``close`` at the end."""

@@ -15,10 +15,8 @@ if TYPE_CHECKING:
 def open_lsl(runner) -> SessionLsl | None:
     """The runner's (session/runner.py) SessionLsl, its markers listening to the runner's
     events; None if unasked."""
-    from ..lsl.session import wanted
-
     s = runner.s
-    if not wanted(s.rig):
+    if not s.rig.lsl.wanted:  # pylsl (liblsl) is loaded only for a rig that asks for it
         return None
     from ..lsl.session import SessionLsl
 
