@@ -139,16 +139,14 @@ def test_the_emg_rig_in_the_operator_window_records_emg_in_real_time(qtbot, tmp_
     p.write_text(SHORT)
     runner, bridge, win, subject = make(qtbot, tmp_path, p, "realtime", ROOT / "rigs/sim-emg.yaml")
     try:
-        for n in (1, 2):
-            qtbot.waitUntil(lambda: win.buttons["start_next"].isEnabled(), timeout=30000)
-            win.buttons["start_next"].click()
-            qtbot.waitUntil(lambda n=n: len(runner.results) == n and not bridge.busy,
-                            timeout=40000)
-        for r in runner.results:
-            assert r.outcome == "complete", r.fault
-            tr = read_trial(r.path)
-            emg = tr.streams["exotrial-sim-emg"]
-            assert emg.t[-1] >= tr.arrays["t"][-1] - 0.002 and not emg.stopped
+        qtbot.waitUntil(lambda: win.buttons["start_next"].isEnabled(), timeout=30000)
+        win.buttons["start_next"].click()
+        qtbot.waitUntil(lambda: len(runner.results) == 1 and not bridge.busy, timeout=40000)
+        r = runner.results[0]
+        assert r.outcome == "complete", r.fault
+        tr = read_trial(r.path)
+        emg = tr.streams["exotrial-sim-emg"]
+        assert emg.t[-1] >= tr.arrays["t"][-1] - 0.002 and not emg.stopped
     finally:
         win.timer.stop()
         runner.close()

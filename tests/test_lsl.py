@@ -187,7 +187,7 @@ def _one_line(e: StreamProblem) -> str:
 
 def test_a_stream_that_is_not_there_is_named():
     with pytest.raises(StreamProblem) as e:
-        find(StreamEntry(type="EMG", name="Trigno-absent"), timeout=0.5)
+        find(StreamEntry(type="EMG", name="Trigno-absent"), timeout=0.4)
     assert "EMG 'Trigno-absent': not found" in _one_line(e.value)
 
 
@@ -294,7 +294,7 @@ def test_a_stream_that_dies_mid_trial_is_marked_the_trial_kept_and_the_operator_
 
     rig = tmp_path / "rig.yaml"
     rig.write_text((ROOT / "rigs" / "sim.yaml").read_text() + "lsl:\n  record: [{type: EMG, "
-                   "name: amp-mortal, channels: 2}]\n  stall_s: 0.3\n")
+                   "name: amp-mortal, channels: 2}]\n  stall_s: 0.3\n  resolve_timeout_s: 0.3\n")
     alive, outlets = threading.Event(), [_outlet("amp-mortal", source="mortal")]
     alive.set()
 

@@ -24,7 +24,7 @@ from PySide6.QtCore import QObject, QTimer, Signal
 from ..device.trial import CHANNELS
 from ..session.events import RunnerEvent
 from ..session.runner import SessionRunner
-from .gui_gc import GuiThreadCollector, release
+from .gui_gc import GuiThreadCollector
 
 
 class RunnerBridge(QObject):
@@ -52,9 +52,10 @@ class RunnerBridge(QObject):
         self._pump = QTimer(self)
         self._pump.timeout.connect(self.pump)
         self._pump.start(10)
-        #: cyclic garbage collection in the GUI thread only while this bridge lives (gui_gc.py)
+        #: cyclic garbage collection in the GUI thread only until the session closes (gui_gc.py)
         self._collector = GuiThreadCollector(self)
-        weakref.finalize(self, release)
+        runner.closing.append(self._collector.release)
+        weakref.finalize(self, self._collector.release)  # a runner never closed: when it goes
 
     def _on_event(self, what: str, info: dict) -> None:
         """From the runner, on whichever thread: the GUI thread's own actions (STOP, Reset,

@@ -3,7 +3,8 @@ lives: a collection that starts in the trial thread can free Qt objects there, a
 crashes in the GUI thread (seen here: an intermittent segfault of tests/test_gui.py in Qt's
 event loop while the trial thread wrote HDF5, once more Python modules, pylsl's, were loaded).
 The same remedy as pyqtgraph's ``GarbageCollector``, with automatic collection given back when
-the last bridge goes."""
+the last session using it closes (a session's runner calls :meth:`GuiThreadCollector.release`
+as it closes), so that what runs after a window, in the same process, collects as usual."""
 
 from __future__ import annotations
 
@@ -27,12 +28,15 @@ class GuiThreadCollector(QObject):
             _holders += 1
             gc.disable()
         self.threshold = gc.get_threshold()
+        self._released = False
         self._timer = QTimer(self)
         self._timer.timeout.connect(self.check)
         self._timer.start(interval_ms)
 
     def check(self) -> None:
         """What automatic collection would have done by now."""
+        if self._released:
+            return
         l0, l1, l2 = gc.get_count()
         if l2 > self.threshold[2]:
             gc.collect(2)
@@ -42,10 +46,14 @@ class GuiThreadCollector(QObject):
             gc.collect(0)
 
 
-def release() -> None:
-    """A bridge went: the last one gives automatic collection back (safe from any thread)."""
-    global _holders
-    with _lock:
-        _holders = max(0, _holders - 1)
-        if _holders == 0:
-            gc.enable()
+    def release(self) -> None:
+        """Its session closed: the last collector released gives automatic collection back
+        (once per collector; safe from any thread: no Qt call)."""
+        global _holders
+        with _lock:
+            if self._released:
+                return
+            self._released = True
+            _holders = max(0, _holders - 1)
+            if _holders == 0:
+                gc.enable()

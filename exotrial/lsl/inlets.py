@@ -4,6 +4,7 @@ thread of their own during it, so that nothing of theirs can stop or delay the 1
 
 from __future__ import annotations
 
+import contextlib
 import math
 import threading
 from dataclasses import dataclass, field
@@ -94,13 +95,20 @@ class StreamInlet:
         self.heard = _Heard()
 
     def correction(self) -> tuple[float, float]:
-        """LSL's time_correction to this machine's clock, s, and its uncertainty, s."""
-        offset, _, uncertainty = self.inlet.time_correction_ex(timeout=2.0)
+        """LSL's time_correction to this machine's clock, s, and its uncertainty, s (NaN, NaN
+        when the stream cannot answer: gone since the check, which the recording then marks)."""
+        try:
+            offset, _, uncertainty = self.inlet.time_correction_ex(timeout=2.0)
+        except Exception:  # liblsl's TimeoutError, LostError: the stall watch says the rest
+            return math.nan, math.nan
         return float(offset), float(uncertainty)
 
     def pull(self) -> int:
-        """What has arrived; returns its sample count."""
-        data, stamps = self.inlet.pull_chunk(timeout=0.0, max_samples=8192)
+        """What has arrived; returns its sample count (0 from a stream that is gone)."""
+        try:
+            data, stamps = self.inlet.pull_chunk(timeout=0.0, max_samples=8192)
+        except Exception:  # liblsl's LostError: silent from now on, which the watch marks
+            return 0
         if not stamps:
             return 0
         self.heard.stamps.append(np.asarray(stamps, dtype=float))
@@ -111,7 +119,8 @@ class StreamInlet:
 
     def discard(self) -> None:
         """Between trials: what arrived is not this trial's."""
-        self.inlet.flush()
+        with contextlib.suppress(Exception):  # a stream gone: nothing to drop
+            self.inlet.flush()
         self.heard = _Heard()
 
 
@@ -162,6 +171,7 @@ class TrialRecording:
         if self._end_stamp is None:
             return False
         offset = self.offsets.get(inlet.entry.name or inlet.entry.type, (0.0, 0.0))[0]
+        offset = offset if math.isfinite(offset) else 0.0
         return inlet.heard.last_stamp + offset >= self._end_stamp - 1.5 / max(
             inlet.info.nominal_srate(), 1.0)
 
@@ -181,6 +191,7 @@ class TrialRecording:
     def _record(self, inlet: StreamInlet, clock0: float, t_end: float) -> StreamRecord:
         name = inlet.entry.name or inlet.entry.type
         offset, uncertainty = self.offsets[name]
+        offset = offset if math.isfinite(offset) else 0.0  # none measured: the same clock
         n_ch = inlet.info.channel_count()
         h = inlet.heard
         stamps = np.concatenate(h.stamps) if h.stamps else np.empty(0)

@@ -20,6 +20,9 @@ from .outlets import SessionOutlets
 
 #: s: how long the simulated amplifier may take to start and be found
 AMPLIFIER_START_S = 20.0
+#: s: how long the check before a trial looks for a stream already open (it answers at once
+#: when there; not 0.5 s: liblsl 1.18's resolve given exactly 0.5 s took 5.5 s here)
+LOST_S = 0.6
 
 
 class SessionLsl:
@@ -81,7 +84,7 @@ class SessionLsl:
         import pylsl
 
         found = pylsl.resolve_bypred(f"source_id='{inlet.info.source_id()}' and "
-                                     f"name='{inlet.info.name()}'", minimum=1, timeout=0.5)
+                                     f"name='{inlet.info.name()}'", minimum=1, timeout=LOST_S)
         return not found
 
     # ---- around a trial ------------------------------------------------------------------
