@@ -334,3 +334,58 @@ def test_a_stream_that_dies_mid_trial_is_marked_the_trial_kept_and_the_operator_
         assert "EMG 'amp-mortal': not found" in line and "\n" not in line
     finally:
         runner.close()
+
+
+# ---- the recorded streams in the file, a spill file and the NWB export -----------------------
+def _mocap(n=50):
+    from exotrial.storage.streams import StreamRecord
+
+    return StreamRecord(name="Qualisys", type="Mocap", source_id="qtm-1", rate_hz=100.0,
+                        labels=["knee_x", "knee_y", "knee_z"], unit="m",
+                        t=np.arange(n) / 100.0, data=np.random.default_rng(1).normal(
+                            size=(n, 3)).astype(np.float32),
+                        attrs={"clock_offset_s": 1e-4, "clock_offset_uncertainty_s": 2e-5,
+                               "stopped_at_s": float("nan")})
+
+
+def test_a_stream_survives_a_spill_file_as_it_went_in(tmp_path, monkeypatch):
+    from exotrial.storage import spill
+
+    monkeypatch.setenv("EXOTRIAL_SPILL_DIR", str(tmp_path / "spill"))
+    s = _mocap()
+    path = spill.keep(tmp_path / "sess", "trial-0001-X-1.h5", {"seq": 1}, (("t", "s"),),
+                      np.zeros((3, 1)), {"dt": 1e-3}, [], [s])
+    *_, streams = spill.load(path)
+    (back,) = streams
+    assert back.meta() == s.meta() and np.array_equal(back.data, s.data)
+    assert np.array_equal(back.t, s.t) and not back.stopped
+
+
+def test_a_motion_capture_stream_is_a_timeseries_in_the_nwb_export(emg_session, tmp_path):
+    import shutil
+
+    import h5py
+    from pynwb import NWBHDF5IO
+
+    from exotrial.export import export_session
+    from exotrial.storage.streams import write_streams
+
+    folder = tmp_path / emg_session["folder"].name
+    shutil.copytree(emg_session["folder"], folder)
+    first = sorted(folder.glob("trial-*.h5"))[0]
+    with h5py.File(first, "a") as f:  # as a rig file that also records motion capture makes it
+        streams = f["streams"]
+        g = streams.create_group("Qualisys")
+        tmp = h5py.File(tmp_path / "x.h5", "w")
+        write_streams(tmp, [_mocap()], {})
+        for k in ("t", "data"):
+            g.create_dataset(k, data=tmp["streams/Qualisys"][k][()])
+        g.attrs["meta"] = tmp["streams/Qualisys"].attrs["meta"]
+        tmp.close()
+    rs = read_session(folder)
+    assert rs.trials[0].trial.streams["Qualisys"].channel("knee_y").shape == (50,)
+    path = export_session(rs, "nwb", tmp_path / "nwb")
+    with NWBHDF5IO(str(path), "r") as io:
+        ts = io.read().acquisition["Qualisys"]
+        assert type(ts).__name__ == "TimeSeries" and ts.unit == "m"
+        assert ts.data.shape == (50, 3) and "knee_x" in ts.comments

@@ -94,13 +94,23 @@ def run(loop: TrialLoop, paced: bool) -> None:
 
 @pytest.fixture(params=list(FORMS))
 def form(request):
-    r = Rig(FORMS[request.param])
-    yield request.param, r
-    r.close()
+    """The form's name, and a maker of its rig: made in the test, so that nothing between the
+    fixture and the test (pytest-qt's event processing, a garbage collection there) leaves
+    the enabled drive without its host's heartbeat for longer than its 50 ms consumer time."""
+    made = []
+
+    def make():
+        made.append(Rig(FORMS[request.param]))
+        return made[-1]
+
+    yield request.param, make
+    for r in made:
+        r.close()
 
 
 def test_each_form_runs_a_trial_in_simulated_time(form):
-    name, r = form
+    name, make = form
+    r = make()
     loop = r.trial(1.0)
     assert loop.safety.tripped is None and loop.k == 1000, loop.safety.tripped
     summary = r.rig.hub.summary()
@@ -131,7 +141,8 @@ def _fault(r: Rig, group: str, kind: str, at: float = 0.3):
 @pytest.mark.parametrize("kind", ["stop", "freeze", "counter", "invalid"])
 @pytest.mark.hazard("stale-sensor")
 def test_each_source_fault_trips_sensor_stale(form, kind):
-    name, r = form
+    name, make = form
+    r = make()
     if kind == "counter" and name in ("drive", "canopen"):
         kind = "stop"  # a PDO carries no counter: its loss is the stop, tested as such
     loop, after = _fault(r, GROUP[name], kind)
@@ -214,7 +225,8 @@ def test_in_real_time_the_cycles_before_a_trial_are_paced_at_the_period(form):
     """A sensor on its own clock (an MTi, a CAN IMU) sends by the wall clock: the presence
     check before enabling counts its samples over ``presence_ms`` of real time, not over as
     many SYNCs answered back to back (which left an MTi at 6 of its 20 samples)."""
-    name, r = form
+    name, make = form
+    r = make()
     r.rig.simulated_time = False
     start, syncs = time.perf_counter(), r.rig._cycle
     r.rig.start_trial(coupled=True, sprint=False)

@@ -16,7 +16,6 @@ import logging
 import queue
 import threading
 import time
-import weakref
 
 import numpy as np
 from PySide6.QtCore import QObject, QTimer, Signal
@@ -24,7 +23,7 @@ from PySide6.QtCore import QObject, QTimer, Signal
 from ..device.trial import CHANNELS
 from ..session.events import RunnerEvent
 from ..session.runner import SessionRunner
-from .gui_gc import GuiThreadCollector
+from .gui_gc import collect_in_gui_thread
 
 
 class RunnerBridge(QObject):
@@ -52,10 +51,7 @@ class RunnerBridge(QObject):
         self._pump = QTimer(self)
         self._pump.timeout.connect(self.pump)
         self._pump.start(10)
-        #: cyclic garbage collection in the GUI thread only until the session closes (gui_gc.py)
-        self._collector = GuiThreadCollector(self)
-        runner.closing.append(self._collector.release)
-        weakref.finalize(self, self._collector.release)  # a runner never closed: when it goes
+        collect_in_gui_thread()  # cyclic garbage collection in the GUI thread only (gui_gc.py)
 
     def _on_event(self, what: str, info: dict) -> None:
         """From the runner, on whichever thread: the GUI thread's own actions (STOP, Reset,

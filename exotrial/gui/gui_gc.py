@@ -1,42 +1,36 @@
-"""Python's cyclic garbage collection run in the GUI thread only, while a session's bridge
-lives: a collection that starts in the trial thread can free Qt objects there, and Qt then
-crashes in the GUI thread (seen here: an intermittent segfault of tests/test_gui.py in Qt's
-event loop while the trial thread wrote HDF5, once more Python modules, pylsl's, were loaded).
-The same remedy as pyqtgraph's ``GarbageCollector``, with automatic collection given back when
-the last session using it closes (a session's runner calls :meth:`GuiThreadCollector.release`
-as it closes), so that what runs after a window, in the same process, collects as usual."""
+"""Python's cyclic garbage collection in the GUI thread only, from the first session window on
+(the remedy pyqtgraph's ``GarbageCollector`` gives): a collection that starts in another thread
+(the trial thread, the device client's, a library's) can free Qt objects there, and Qt then
+crashes in the GUI thread. Seen here: an intermittent segfault in Qt's event loop while the
+trial thread wrote HDF5, once pylsl's modules were loaded too (more objects, other collection
+moments); then, with collection given back when a session closed, a window's Qt objects freed
+by another thread in the whole suite. So once a process has shown a session's window, its
+collections are the GUI thread's for good, generation by generation as the interpreter's."""
 
 from __future__ import annotations
 
 import gc
 import threading
 
-from PySide6.QtCore import QObject, QTimer
+from PySide6.QtCore import QCoreApplication, QObject, QTimer
 
 _lock = threading.Lock()
-_holders = 0
+_collector: GuiThreadCollector | None = None
 
 
 class GuiThreadCollector(QObject):
-    """Collects on a timer in the thread that made it (the GUI's), generation by generation
-    as the interpreter would; automatic collection is off while any collector lives."""
+    """Collects on a timer in the GUI thread; automatic collection is off from then on."""
 
     def __init__(self, parent: QObject, interval_ms: int = 500):
         super().__init__(parent)
-        global _holders
-        with _lock:
-            _holders += 1
-            gc.disable()
         self.threshold = gc.get_threshold()
-        self._released = False
+        gc.disable()
         self._timer = QTimer(self)
         self._timer.timeout.connect(self.check)
         self._timer.start(interval_ms)
 
     def check(self) -> None:
         """What automatic collection would have done by now."""
-        if self._released:
-            return
         l0, l1, l2 = gc.get_count()
         if l2 > self.threshold[2]:
             gc.collect(2)
@@ -46,14 +40,12 @@ class GuiThreadCollector(QObject):
             gc.collect(0)
 
 
-    def release(self) -> None:
-        """Its session closed: the last collector released gives automatic collection back
-        (once per collector; safe from any thread: no Qt call)."""
-        global _holders
-        with _lock:
-            if self._released:
-                return
-            self._released = True
-            _holders = max(0, _holders - 1)
-            if _holders == 0:
-                gc.enable()
+def collect_in_gui_thread() -> GuiThreadCollector:
+    """The process's one collector, made in (and owned by the application of) the GUI thread."""
+    global _collector
+    with _lock:
+        if _collector is None:
+            app = QCoreApplication.instance()
+            assert app is not None, "a QApplication first"
+            _collector = GuiThreadCollector(app)
+        return _collector

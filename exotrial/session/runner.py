@@ -113,8 +113,6 @@ class SessionRunner(OperatorActions):
         self.device: DeviceClient | InProcessDevice | None = None
         self.poll_s = 0.0005  # session-side read interval (a GUI sets a few ms: fewer wake-ups)
         self.live: list[Callable[[np.ndarray], None]] = []  # sample taps (the GUI's plots)
-        #: called as the session closes (the GUI gives back automatic garbage collection)
-        self.closing: list[Callable[[], None]] = []
         #: more attributes for each trial's file, asked for as it is written (a view's own
         #: measurements of the trial, e.g. the GUI's frame timing)
         self.trial_extras: list[Callable[[], dict]] = []
@@ -162,8 +160,6 @@ class SessionRunner(OperatorActions):
             store.save_manifest()
 
     def close(self) -> None:
-        for fn in self.closing:
-            fn()
         if self.lsl is not None:
             self.lsl.close()
             self.lsl = None
