@@ -145,8 +145,11 @@ def test_the_emg_rig_in_the_operator_window_records_emg_in_real_time(qtbot, tmp_
         r = runner.results[0]
         assert r.outcome == "complete", r.fault
         tr = read_trial(r.path)
-        emg = tr.streams["exotrial-sim-emg"]
-        assert emg.t[-1] >= tr.arrays["t"][-1] - 0.002 and not emg.stopped
+        emg = tr.streams["exotrial-sim-emg"]  # in real time, on the trial clock
+        assert emg.t[0] <= 0.001 and emg.t[-1] >= tr.arrays["t"][-1] - 0.002
+        assert not emg.stopped and len(emg.t) == pytest.approx(2 * len(tr.arrays["t"]), rel=0.01)
+        assert abs(emg.attrs["clock_offset_s"]) < 1e-3  # known within 1 ms on one machine
+        assert emg.attrs["clock_offset_uncertainty_s"] < 1e-3
     finally:
         win.timer.stop()
         runner.close()

@@ -4,8 +4,6 @@ NWB export of it, and each bad stream named in one line before the trial."""
 
 import os
 import socket
-import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -212,18 +210,16 @@ def test_two_streams_matching_one_entry_are_named():
     del keep
 
 
-def test_a_session_refuses_the_trial_when_a_recorded_stream_is_missing(tmp_path):
+def test_a_session_refuses_the_trial_when_a_recorded_stream_is_missing(tmp_path, capsys):
     from exotrial.cli.run import main as run
 
     rig = tmp_path / "rig.yaml"
     rig.write_text((ROOT / "rigs" / "sim.yaml").read_text() +
                    "lsl:\n  record: [{type: EMG, name: NotStreaming}]\n  resolve_timeout_s: 0.3\n")
-    proc = subprocess.run([sys.executable, "-m", "exotrial.cli.run", "--protocol", "demo",
-                           "--rig", str(rig), "--out", str(tmp_path / "d")],
-                          capture_output=True, text=True, timeout=240, cwd=tmp_path)
-    assert proc.returncode != 0 and "Traceback" not in proc.stderr + proc.stdout
-    assert "LSL EMG 'NotStreaming': not found on the network" in proc.stdout + proc.stderr
-    assert run is not None
+    code = run(["--protocol", "demo", "--rig", str(rig), "--out", str(tmp_path / "d")])
+    out = capsys.readouterr()
+    assert code != 0 and "Traceback" not in out.err + out.out
+    assert "LSL EMG 'NotStreaming': not found on the network" in out.out + out.err
 
 
 def test_a_stream_that_stops_mid_trial_is_marked_and_the_operator_told():
@@ -266,24 +262,6 @@ def _completed_or_safely_stopped(result, tr) -> bool:
     assert "deadline" in str(tr.attrs.get("fault", "")).lower(), tr.attrs.get("fault")
     assert tr.arrays["tau_cmd"][-1] == 0.0
     return False
-
-
-def test_in_real_time_the_emg_is_recorded_on_the_trial_clock(tmp_path):
-    from exotrial.storage import read_trial
-
-    runner = new_session(_short_protocol(tmp_path), "sim-emg", "rt1", tmp_path / "d", seed=3,
-                         clock="realtime")
-    try:
-        result = runner.start_next()
-    finally:
-        runner.close()
-    tr = read_trial(result.path)
-    _completed_or_safely_stopped(result, tr)
-    emg, t_end = tr.streams["exotrial-sim-emg"], tr.arrays["t"][-1]
-    assert not emg.stopped and emg.t[0] <= 0.001 and emg.t[-1] >= t_end - 0.002
-    assert emg.attrs["clock_offset_uncertainty_s"] < 1e-3
-    assert abs(emg.attrs["clock_offset_s"]) < 1e-3
-    assert len(emg.t) == pytest.approx(2 * len(tr.arrays["t"]), rel=0.01)
 
 
 def test_a_stream_that_dies_mid_trial_is_marked_the_trial_kept_and_the_operator_told(tmp_path):
@@ -357,7 +335,10 @@ def test_a_stream_survives_a_spill_file_as_it_went_in(tmp_path, monkeypatch):
                       np.zeros((3, 1)), {"dt": 1e-3}, [], [s])
     *_, streams = spill.load(path)
     (back,) = streams
-    assert back.meta() == s.meta() and np.array_equal(back.data, s.data)
+    meta, meta_in = back.meta(), s.meta()
+    assert np.isnan(meta["attrs"].pop("stopped_at_s")) and np.isnan(meta_in["attrs"].pop(
+        "stopped_at_s"))  # NaN: it never stopped
+    assert meta == meta_in and np.array_equal(back.data, s.data)
     assert np.array_equal(back.t, s.t) and not back.stopped
 
 
