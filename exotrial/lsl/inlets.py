@@ -16,8 +16,9 @@ from ..device.lsl_settings import StreamEntry
 from ..storage.streams import StreamRecord
 
 #: s: after one stream is found, how long the check looks for a second that matches too (liblsl
-#: answers a resolve in waves ~0.5 s apart; once per stream and session)
-AMBIGUITY_S = 1.2
+#: answers a resolve in waves: two streams that match were both found at 0.5 s here; once per
+#: stream and session)
+AMBIGUITY_S = 0.8
 
 
 class StreamProblem(Exception):  # noqa: N818 (reads as what it is)
