@@ -5,17 +5,25 @@ crashes in the GUI thread. Seen here: an intermittent segfault in Qt's event loo
 trial thread wrote HDF5, once pylsl's modules were loaded too (more objects, other collection
 moments); then, with collection given back when a session closed, a window's Qt objects freed
 by another thread in the whole suite. So once a process has shown a session's window, its
-collections are the GUI thread's for good, generation by generation as the interpreter's."""
+collections are the GUI thread's for good, generation by generation as the interpreter's, a
+full one at most every :data:`FULL_EVERY_S` (the interpreter's own heuristic, a full collection
+only when a quarter of the old objects are new, is not reachable from Python: without a bound,
+the test suite's later tests each paid one)."""
 
 from __future__ import annotations
 
 import gc
 import threading
+import time
 
 from PySide6.QtCore import QCoreApplication, QObject, QTimer
 
 _lock = threading.Lock()
 _collector: GuiThreadCollector | None = None
+
+
+#: s: the least time between two full (generation 2) collections
+FULL_EVERY_S = 30.0
 
 
 class GuiThreadCollector(QObject):
@@ -24,6 +32,7 @@ class GuiThreadCollector(QObject):
     def __init__(self, parent: QObject, interval_ms: int = 500):
         super().__init__(parent)
         self.threshold = gc.get_threshold()
+        self._last_full = time.monotonic()
         gc.disable()
         self._timer = QTimer(self)
         self._timer.timeout.connect(self.check)
@@ -32,8 +41,9 @@ class GuiThreadCollector(QObject):
     def check(self) -> None:
         """What automatic collection would have done by now."""
         l0, l1, l2 = gc.get_count()
-        if l2 > self.threshold[2]:
+        if l2 > self.threshold[2] and time.monotonic() - self._last_full > FULL_EVERY_S:
             gc.collect(2)
+            self._last_full = time.monotonic()
         elif l1 > self.threshold[1]:
             gc.collect(1)
         elif l0 > self.threshold[0]:
