@@ -203,12 +203,12 @@ def trial_work(ch: dict, dt: float, body: Body | None, t_c: float | None,
     t = ch["t"]
     if not coupled or len(t) < 3:
         return row
-    om = ch["omega"]
-    p_exo = -lowpass(ch["tau_s"], dt) * om
+    tau_s = lowpass(ch["tau_s"], dt)
+    p_exo = -tau_s * ch["omega"]
     tr = t <= t_c if t_c is not None and math.isfinite(t_c) else None
     row.update(W_exo=work(p_exo, t), W_exo_pos=work(np.maximum(p_exo, 0.0), t),
                W_exo_neg=work(np.minimum(p_exo, 0.0), t),
-               tau_exo_rms=float(np.sqrt(np.mean(lowpass(ch["tau_s"], dt) ** 2))))
+               tau_exo_rms=float(np.sqrt(np.mean(tau_s ** 2))))
     row["W_ic"], row["W_nd"] = negative_damping_work(ch)
     if tr is not None:
         row.update(W_exo_tr=work(p_exo, t, tr), W_exo_ss=work(p_exo, t, ~tr))

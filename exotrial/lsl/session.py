@@ -40,7 +40,8 @@ class SessionLsl:
             self.amplifier = self._start_amplifier(session_id, seed)
         self.inlets: dict[str, StreamInlet] = {}
         self.recording: TrialRecording | None = None
-        self._catch_ic: float | None = None
+        self._pending_start = ""  # the next trial's start marker, sent at its t = 0
+        self._catch = False  # the running trial is a catch trial: its I_c steps are marked
         self._last_ic: float | None = None
 
     def _start_amplifier(self, session_id: str, seed: int) -> subprocess.Popen:
