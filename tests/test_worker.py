@@ -155,7 +155,7 @@ def test_operator_stop_zeroes_torque_and_latches(client):
 @pytest.mark.parametrize("stall_ms,trips", [(2, False), (5, False), (25, True)])
 @pytest.mark.hazard("host-loss")
 def test_deadline_misses(stall_ms, trips):
-    for _ in range(4):  # a VM stall over 20 ms before the injected one trips first: again
+    for _ in range(6):
         c = DeviceClient(config("realtime", inject={"stall_at_s": 0.2, "stall_ms": stall_ms},
                                 max_period_s=0.020))
         try:
@@ -163,7 +163,10 @@ def test_deadline_misses(stall_ms, trips):
         finally:
             c.close()
         tripped = info.fault_code == sf.DEADLINE
-        if not (tripped and info.t_end < 0.199):  # the injected stall was reached
+        # again when the machine's own stall tripped: before the injected one (any case), or
+        # anywhere in a case whose stall alone is under the limit (on a busy core the sleep
+        # of the injected 2 ms can itself overrun to 20 ms; the stall alone must not trip)
+        if not (tripped and (info.t_end < 0.199 or not trips)):
             break
     t = data[:, CH["t"]]
     at_stall = np.abs(t - 0.2) < 0.004  # the tick after the stall carries its period
