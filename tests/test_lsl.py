@@ -285,6 +285,9 @@ def test_a_stream_that_dies_mid_trial_is_marked_the_trial_kept_and_the_operator_
     threading.Thread(target=amplifier, daemon=True).start()
     runner = new_session(_short_protocol(tmp_path), rig, "die1", tmp_path / "d", seed=3,
                          clock="realtime")
+    # not a deadline test: a loaded machine's late periods must not stop the trial before
+    # the app dies (the deadline trip's own tests are test_worker's)
+    runner.worker_config.max_period_s, runner.worker_config.max_late_per_1000 = 0.5, 1000
     warnings: list[str] = []
 
     def listen(what, info):
