@@ -27,6 +27,17 @@ def test_check_usage_errors(capsys, tmp_path):
     assert main([]) == 2
 
 
+def test_the_help_names_every_bundled_protocol_and_rig(capsys):
+    from exotrial.protocol.bundled import bundled_names
+
+    with pytest.raises(SystemExit):
+        main(["--help"])
+    text = " ".join(capsys.readouterr().out.split())  # argparse's folding undone
+    for name in bundled_names("protocols") + bundled_names("rigs"):
+        assert name in text.replace("- ", "-"), name
+    assert "sim-emg" in bundled_names("rigs")
+
+
 def test_schema_is_committed_and_in_sync(capsys):
     assert main(["--schema"]) == 0
     printed = json.loads(capsys.readouterr().out)

@@ -13,7 +13,7 @@ from concurrent.futures import ThreadPoolExecutor, wait
 from pathlib import Path
 
 from ..protocol import ProtocolError, expand, expected_duration_s, load_protocol, protocol_schema
-from ..protocol.bundled import resolve
+from ..protocol.bundled import bundled_names, resolve
 from ..provenance import add_version
 from ..storage import StorageError
 from ..storage.ids import InvalidId
@@ -28,11 +28,12 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--check", nargs="+", metavar="FILE", help="validate protocol and rig "
                     "files (told apart by their content)")
     ap.add_argument("--protocol", help="protocol YAML to run, or a bundled protocol's name "
-                    "(demo, sprint-inertia-compensation)")
+                    f"({', '.join(bundled_names('protocols'))})")
     ap.add_argument("--subject", default="sim01", help="subject id (default sim01)")
     ap.add_argument("--operator", default="", help="operator name")
     ap.add_argument("--rig", help="rig file, or a bundled rig's name (default: sim; on "
-                    "--resume: the rig the session recorded)")
+                    "--resume: the rig the session recorded; bundled: "
+                    f"{', '.join(bundled_names('rigs'))})")
     ap.add_argument("--seed", type=int, default=1, help="simulated subject seed")
     ap.add_argument("--out", default="data", help="data folder (default data/)")
     ap.add_argument("--subjects", type=int, default=0,
