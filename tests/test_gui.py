@@ -129,6 +129,13 @@ def test_screenshots_mid_trial_show_the_cursors(qtbot, tmp_path):
         runner.close()
 
 
+def _status_shown(win) -> str:
+    """The status panel's text as the operator reads it (its HTML tags taken out)."""
+    import re
+
+    return re.sub(r"<[^>]+>", "", win.status_label.text())
+
+
 def test_the_emg_rig_in_the_operator_window_records_emg_in_real_time(qtbot, tmp_path):
     """The GUI on the EMG rig: liblsl in the Qt process, the trial thread recording the
     amplifier. (Cyclic garbage collection in the trial thread freed Qt objects there and Qt
@@ -140,10 +147,16 @@ def test_the_emg_rig_in_the_operator_window_records_emg_in_real_time(qtbot, tmp_
     runner, bridge, win, subject = make(qtbot, tmp_path, p, "realtime", ROOT / "rigs/sim-emg.yaml")
     try:
         qtbot.waitUntil(lambda: win.buttons["start_next"].isEnabled(), timeout=30000)
+        lsl_line = "LSL: outlets on; EMG 'exotrial-sim-emg': "
+        assert lsl_line + "not found yet" in _status_shown(win)
         win.buttons["start_next"].click()
+        qtbot.waitUntil(lambda: lsl_line + "recording (2 ch, 2000 Hz)"
+                        in _status_shown(win), timeout=30000)
         qtbot.waitUntil(lambda: len(runner.results) == 1 and not bridge.busy, timeout=40000)
         r = runner.results[0]
         assert r.outcome == "complete", r.fault
+        qtbot.waitUntil(lambda: lsl_line + "found (2 ch, 2000 Hz)" in _status_shown(win),
+                        timeout=5000)
         tr = read_trial(r.path)
         emg = tr.streams["exotrial-sim-emg"]  # in real time, on the trial clock
         assert emg.t[0] <= 0.001 and emg.t[-1] >= tr.arrays["t"][-1] - 0.002

@@ -310,9 +310,12 @@ def test_a_stream_that_dies_mid_trial_is_marked_the_trial_kept_and_the_operator_
         assert record.stopped and 0.5 < record.attrs["stopped_at_s"] < 1.8
         told = [w for w in warnings if "amp-mortal" in w]
         assert told and "stopped mid-trial" in told[0] and "\n" not in told[0]
+        assert runner.lsl.summary() == "outlets off; EMG 'amp-mortal': stopped in the last trial"
         time.sleep(1.0)
         line = runner.lsl.check()  # before the next trial: missing, in one line
         assert "EMG 'amp-mortal': not found" in line and "\n" not in line
+        assert runner.lsl.summary().endswith("EMG 'amp-mortal': not found yet (looked for "
+                                             "before each trial)")
     finally:
         runner.close()
 

@@ -16,6 +16,7 @@ refresh periods, ``refresh_hz``, ``frame_timing``), written for every trial.
 
 from __future__ import annotations
 
+import html
 from typing import Any
 
 import numpy as np
@@ -387,9 +388,15 @@ class OperatorWindow(QMainWindow):
             f"({', '.join(x for x in (s.get('clock'), s.get('policy')) if x)})<br>"
             f"<b>Loop:</b> {rate:.0f} Hz, jitter "
             f"{s.get('jitter_us', 0):.0f} µs, late periods (last 1 s) {s.get('late', 0)}<br>"
-            f"<b>Safety flags:</b> {s.get('flags', 0)}<br><b>Ω_ref:</b> {oref} rad/s &nbsp; "
+            f"<b>Safety flags:</b> {s.get('flags', 0)}<br>{self._lsl_line()}"
+            f"<b>Ω_ref:</b> {oref} rad/s &nbsp; "
             f"<b>I_c calibrated:</b> {ic} kg·m²<br><b>Progress:</b> {r.next_index}/"
             f"{len(r.s.plans)}{self._frames_line()}")
+
+    def _lsl_line(self) -> str:
+        """The rig file's Lab Streaming Layer (docs/lsl.md), when it has one."""
+        lsl = self.runner.lsl
+        return "" if lsl is None else f"<b>LSL:</b> {html.escape(lsl.summary(), quote=False)}<br>"
 
     def _rig_line(self) -> str:
         """Between trials: the rig as the worker's idle loop sees it (is it alive?)."""

@@ -43,6 +43,7 @@ class SessionLsl:
         self._pending_start = ""  # the next trial's start marker, sent at its t = 0
         self._catch = False  # the running trial is a catch trial: its I_c steps are marked
         self._last_ic: float | None = None
+        self._stopped_last: set[str] = set()  # the streams that stopped in the last trial
 
     def _start_amplifier(self, session_id: str, seed: int) -> subprocess.Popen:
         amp = self.settings.simulated_emg
@@ -126,7 +127,30 @@ class SessionLsl:
         rec, self.recording = self.recording, None
         if rec is None:
             return []
-        return rec.finish(clock0 if clock0 is not None else 0.0, t_end)
+        records = rec.finish(clock0 if clock0 is not None else 0.0, t_end)
+        self._stopped_last = {r.name for r in records if r.stopped}
+        return records
+
+    def summary(self) -> str:
+        """One line for the operator: the outlets, and each recorded stream as the last check
+        and the running (or last) trial left it. No network call: cheap enough for every
+        refresh of the operator window."""
+        parts = [f"outlets {'on' if self.settings.outlets else 'off'}"]
+        rec = self.recording
+        for entry in self.settings.record:
+            key = entry.name or entry.type
+            inlet = self.inlets.get(key)
+            if inlet is None:
+                state = "not found yet (looked for before each trial)"
+            elif rec is not None and key in rec.stopped_at:
+                state = "stopped mid-trial"
+            elif rec is None and key in self._stopped_last:
+                state = "stopped in the last trial"
+            else:
+                shape = f"{inlet.info.channel_count()} ch, {inlet.info.nominal_srate():g} Hz"
+                state = f"{'recording' if rec is not None else 'found'} ({shape})"
+            parts.append(f"{entry.label}: {state}")
+        return "; ".join(parts)
 
     def _stopped(self, entry: StreamEntry, silent_s: float) -> None:
         self.warn(f"LSL {entry.label} stopped mid-trial (silent {silent_s:.1f} s): the trial "
