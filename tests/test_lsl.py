@@ -66,25 +66,44 @@ def test_the_loopback_config_is_in_force():
     del outlet
 
 
+def _recorder_beside(prefix: str, path: Path):
+    """Record the session's streams into ``path`` as a lab would, beside it: with LabRecorder
+    itself (LSL's recorder, its ``labrecorder`` wheel: the C++ recording class behind
+    LabRecorderCLI) where that wheel installs (CPython 3.11-3.12; CI requires it), else with
+    tests/xdf_writer.py's LabRecorder-style writer. Returns (which, stop)."""
+    try:
+        import labrecorder
+    except ImportError:
+        if os.environ.get("CI_LABRECORDER_REQUIRED"):
+            raise
+        from tests.xdf_writer import XdfRecorder
+
+        writer = XdfRecorder(prefix, expect=3)
+        return "xdf_writer", lambda: writer.stop(path)
+    found = pylsl.resolve_bypred(f"starts-with(source_id, '{prefix}')", minimum=3,
+                                 timeout=20.0)  # channels, markers, the simulated truth
+    return "LabRecorder", labrecorder.Recording(str(path), found).stop
+
+
 @pytest.fixture(scope="module")
 def emg_session(tmp_path_factory):
-    """A demo session on the bundled EMG rig, with a LabRecorder-style recorder beside it."""
-    from tests.xdf_writer import XdfRecorder
-
+    """A demo session on the bundled EMG rig, with LabRecorder recording beside it."""
     out = tmp_path_factory.mktemp("emg")
     runner = new_session(DEMO_PROTOCOL, "sim-emg", "e1", out / "data", seed=3)
-    prefix = f"exotrial-e1-{runner.s.store.folder.name}"
-    recorder = XdfRecorder(prefix, expect=3)  # channels, markers, the simulated truth
+    recorder, stop = _recorder_beside(f"exotrial-e1-{runner.s.store.folder.name}",
+                                      out / "beside.xdf")
     warnings = []
     runner.listeners.append(lambda what, info: warnings.append(info) if what == "warning"
                             else None)
     try:
         results = runner.run_all()
+        time.sleep(1.0)  # the recorder pulls the last chunks before the outlets go
+        sockets = _own_sockets()  # LabRecorder's own liblsl's too, while it records
     finally:
+        stop()
         runner.close()
-    recorder.stop(out / "beside.xdf")
     return {"folder": runner.s.store.folder, "results": results, "xdf": out / "beside.xdf",
-            "out": out}
+            "out": out, "recorder": recorder, "sockets": sockets}
 
 
 def test_a_demo_session_on_the_emg_rig_records_emg_into_every_trial(emg_session):
@@ -119,6 +138,16 @@ def test_the_xdf_recorded_beside_the_session_holds_exotrials_streams_and_markers
     assert int(ch["info"]["channel_count"][0]) == 8 and ch["time_series"].shape[1] == 8
     assert "e1" in ch["info"]["name"][0] and "e1" in ch["info"]["source_id"][0]
     assert len(ch["time_series"]) > 7 * 7000  # every trial's samples (~60 000)
+    if emg_session["recorder"] == "LabRecorder" or os.environ.get("CI_LABRECORDER_REQUIRED"):
+        assert emg_session["recorder"] == "LabRecorder"
+        assert header["info"]["version"] == ["1.0"]
+    # the recorder's liblsl (LabRecorder's wheel has its own) kept to the loopback config too:
+    # without it liblsl opens IPv6 sockets (test_the_loopback_config_is_in_force)
+    sockets = emg_session["sockets"]
+    assert sockets and not [x for x in sockets if x[0].endswith("6")], sockets
+    assert {_address(r).split(":")[0] for _, _, r in sockets} <= {"0.0.0.0", "127.0.0.1"}
+    for stream in streams:  # the clock offsets a recorder measures for every stream
+        assert len(stream["clock_times"]) >= 1 and abs(stream["clock_values"][0]) < 1e-3
     markers = [m[0] for m in by_type["Markers"]["time_series"]]
     assert sum(m.startswith("trial_start") for m in markers) == 7
     assert sum(m.startswith("trial_end") for m in markers) == 7

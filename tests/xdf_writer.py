@@ -1,7 +1,8 @@
 """A LabRecorder-style XDF recorder for the tests: it resolves streams, pulls them and writes
 an XDF 1.0 file (the format LabRecorder writes: FileHeader, StreamHeader, Samples, ClockOffset
 and StreamFooter chunks; https://github.com/sccn/xdf/wiki/Specifications), so that pyxdf can
-check what a lab's recording beside a session holds."""
+check what a lab's recording beside a session holds. The tests use it only where LabRecorder's
+own ``labrecorder`` wheel does not install (tests/test_lsl.py's ``_recorder_beside``)."""
 
 from __future__ import annotations
 
