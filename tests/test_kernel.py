@@ -7,6 +7,7 @@ arithmetic in the same order, so any difference is a bug in one of the two.
 from __future__ import annotations
 
 import math
+import sys
 from dataclasses import asdict
 from pathlib import Path
 
@@ -267,7 +268,9 @@ def test_warm_leaves_nothing_to_compile():
     warm()
     from exotrial.sim import rig as sim_rig
 
-    dispatchers = (sim_loop.run, from_python.tick_from_python, taskmath.fsum, kc.step_from_python,
+    # (not taskmath.fsum: called only inside compiled code, it has no signature of its own
+    # when its callers were loaded from the cache, and the test failed when run alone)
+    dispatchers = (sim_loop.run, from_python.tick_from_python, kc.step_from_python,
                    kc.correct, kc.predict, kc.resync, sim_rig.read, sim_rig.ages,
                    sim_rig.write, sim_rig.show, sim_rig.advance)
     before = [len(d.signatures) for d in dispatchers]
@@ -446,3 +449,72 @@ def test_the_real_rigs_checks_are_the_compiled_functions_and_equal_them_interpre
     assert "velocity limit" in trips[1] and trips[0] == "None"
     assert run.stdout.strip() == "|".join(trips)
     assert np.array_equal(np.load(out), rows, equal_nan=True)
+
+
+# ---- the first compile split over two processes (device.compile_ahead) ---------------------
+@pytest.fixture
+def first_compile(monkeypatch):
+    """warm() as on a machine that never compiled the kernels, with two cores: the helpers it
+    starts recorded (the kernels themselves load from this machine's cache)."""
+    from exotrial.device import compile_ahead
+
+    monkeypatch.setattr(compile_ahead, "compiled_already", lambda: False)
+    monkeypatch.setattr(compile_ahead, "_cores", lambda: 2)
+    started = []
+    real_start = compile_ahead.start
+
+    def start():
+        helper = real_start()
+        started.append(helper)
+        return helper
+    monkeypatch.setattr(compile_ahead, "start", start)
+    return compile_ahead, started
+
+
+def test_a_first_compile_starts_a_helper_and_no_process_outlives_the_warm_up(first_compile):
+    compile_ahead, started = first_compile
+    assert warm() >= 0
+    (helper,) = started
+    assert helper is not None and helper.args == compile_ahead.COMMAND
+    assert helper.returncode is not None  # reaped: done, or stopped once the worker was
+
+
+def test_the_helper_runs_the_real_rigs_path_from_an_installed_package(tmp_path):
+    """From another folder, as the worker starts it: it imports the package and exits 0."""
+    import subprocess
+
+    from exotrial.device import compile_ahead
+
+    done = subprocess.run(compile_ahead.COMMAND, cwd=tmp_path, capture_output=True, text=True,
+                          timeout=600)
+    assert done.returncode == 0, done.stderr
+
+
+@pytest.mark.parametrize("command", [("/nonexistent/python",),
+                                     (sys.executable, "-c", "raise SystemExit(3)"),
+                                     (sys.executable, "-c", "import time; time.sleep(60)")],
+                         ids=["cannot start", "fails", "hangs"])
+def test_a_helper_that_cannot_help_costs_the_warm_up_nothing(first_compile, monkeypatch,
+                                                             command):
+    """The helper is a head start only: whatever it does, the worker warms up whole (every
+    kernel it runs compiled or loaded by itself) and leaves no process behind."""
+    from exotrial.jit import cache
+
+    compile_ahead, started = first_compile
+    monkeypatch.setattr(compile_ahead, "COMMAND", command)
+    monkeypatch.setattr(compile_ahead, "FINISH_WAIT_S", 0.2)
+    assert warm() >= 0 and cache.compiled_already()
+    (helper,) = started
+    if command[0] == "/nonexistent/python":
+        assert helper is None
+    else:
+        assert helper.returncode is not None
+        assert helper.returncode == (3 if "SystemExit" in command[-1] else -9)
+
+
+def test_one_core_starts_no_helper(monkeypatch):
+    from exotrial.device import compile_ahead
+
+    monkeypatch.setattr(compile_ahead, "compiled_already", lambda: False)
+    monkeypatch.setattr(compile_ahead, "_cores", lambda: 1)
+    assert compile_ahead.start() is None

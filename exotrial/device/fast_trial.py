@@ -21,7 +21,7 @@ from ..kernel.state import new_io
 from ..sim import loop as sim_loop
 from ..sim import rig as sim_rig
 from ..sim.subject import Subj
-from .trial import TrialLoop
+from .trial import TrialLoop, TrialSpec
 
 
 def eligible(loop: TrialLoop) -> bool:
@@ -81,16 +81,13 @@ class FastTrial:
         return self.out[k0:self.k]
 
 
-def warm_up(d: Design | None = None) -> None:
-    """Run every compiled entry point once on a throwaway simulated trial (loads them from
-    the disk cache, or compiles them the first time); ``d``: the controller design to use
-    (without one, a placeholder: no design libraries are imported)."""
+def _throwaway(d: Design | None) -> tuple[Controller, sim_rig.SimRig, list[TrialSpec]]:
+    """A controller, a simulated rig and a coupled and an uncoupled trial's spec to warm the
+    kernels on; ``d``: the controller design to use (without one, a placeholder: no design
+    libraries are imported, and only the types reach the compiled code)."""
     from ..control.params import ControllerParams, DriveModel
     from ..sim import population
     from ..sim.truth import PlantTruth
-    from ..trips import OPERATOR
-    from .safety import Safety, SafetyLimits
-    from .trial import TrialSpec
 
     if d is None:  # any numbers will do: only the types reach the compiled code
         one = ((1.0, 0.0, 0.0, 1.0, 0.0, 0.0),)
@@ -98,11 +95,30 @@ def warm_up(d: Design | None = None) -> None:
                    J_d=1.0, b_m=0.0, closed_loop_poles_hz=(), check_sos=one)
     ctl = Controller(DriveModel(), ControllerParams(), d=d)
     rig = sim_rig.SimRig(PlantTruth(), population.draw(0), 1e-3, 0)
-    for coupled in (True, False):
-        spec = TrialSpec(0.02, coupled, True, ((0.0, -0.1), (0.01, 0.0)), 2.0, 1.0)
+    specs = [TrialSpec(0.02, coupled, True, ((0.0, -0.1), (0.01, 0.0)), 2.0, 1.0)
+             for coupled in (True, False)]
+    return ctl, rig, specs
+
+
+def warm_compiled_loop(d: Design | None = None) -> None:
+    """Run the simulated rig's compiled loop (:func:`exotrial.sim.loop.run`) once on a
+    throwaway trial of each kind: loads it from the disk cache, or compiles it."""
+    from .safety import Safety, SafetyLimits
+
+    ctl, rig, specs = _throwaway(d)
+    for spec in specs:
         loop = TrialLoop(spec, rig, ctl, Safety(SafetyLimits(), 1e-3), 1e-3)
         FastTrial(loop).run(loop.n)
-        # the real rig's path: the same compiled checks, called from Python each tick
+
+
+def warm_python_tick(d: Design | None = None) -> None:
+    """Run the real rig's path once (a Python tick calling the same compiled checks and
+    steps), a trip, and the controller's own entry points: loads or compiles them."""
+    from ..trips import OPERATOR
+    from .safety import Safety, SafetyLimits
+
+    ctl, rig, specs = _throwaway(d)
+    for spec in specs:
         plain = TrialLoop(spec, rig, ctl, Safety(SafetyLimits(), 1e-3), 1e-3)
         plain.tick()
         plain.safety.trip(OPERATOR, plain.t)
@@ -112,13 +128,32 @@ def warm_up(d: Design | None = None) -> None:
     ctl.resync()
 
 
+def warm_up(d: Design | None = None) -> None:
+    """Run every compiled entry point once on throwaway trials (loads them from the disk
+    cache, or compiles them the first time): the compiled loop first, since the second
+    process :func:`warm` starts compiles the real rig's path meanwhile."""
+    warm_compiled_loop(d)
+    warm_python_tick(d)
+
+
 def warm(d: Design | None = None) -> float:
     """Load (or, the first time, compile) every kernel by running each once on a throwaway
     trial; returns the seconds it took. Called when a worker starts, before it says ready.
-    ``d``: a controller design to use (without one, a placeholder)."""
+    ``d``: a controller design to use (without one, a placeholder). A first compile is split
+    over two processes where there are two cores (:mod:`.compile_ahead`)."""
     import time
 
+    from . import compile_ahead
+
     t0 = time.perf_counter()
-    warm_up(d)
+    ahead = compile_ahead.start()
+    try:
+        warm_up(d)
+    finally:
+        compile_ahead.finish(ahead)
     mark_compiled()  # every kernel ran once: compiled (or loaded) whole
     return time.perf_counter() - t0
+
+
+if __name__ == "__main__":  # the first compile's helper process (compile_ahead.COMMAND)
+    warm_python_tick()

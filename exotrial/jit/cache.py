@@ -23,9 +23,10 @@ def kernel_modules() -> list[Path]:
     """The package's modules that hold compiled functions (they import :func:`njit`)."""
     mark = re.compile(r"^from [.\w]*jit\.compiler import .*njit", re.M)
     return sorted(p for p in _PACKAGE.rglob("*.py") if mark.search(p.read_text("utf-8")))
-#: what compiling them takes, the first time on a machine (2-core VMs here, 2026-12: 45-71 s
-#: alone, ~60 s under the test suite's first test)
-FIRST_COMPILE_S = 60
+#: what compiling them takes, the first time on a machine (2-core VMs here, 2026-12-25,
+#: bench/compile.py: 45-57 s in one process, ~35 s split over two by
+#: exotrial.device.compile_ahead; more under the test suite's first test, beside other work)
+FIRST_COMPILE_S = 40
 #: written into the cache folder once every kernel is compiled: numba writes each function's
 #: index as it compiles it, so files in the folder do not mean the compile is over (the
 #: forkserver's compile had written its first ones ~3 s in, and the GUI, asking then, said
