@@ -78,6 +78,20 @@ def test_every_command_in_the_docs_takes_the_options_shown(cmd, sub):
     assert not missing, f"{cmd} {sub} does not take {missing}"
 
 
+
+#: what exotrial-run needs one of to do anything (its usage error names them)
+RUN_MODES = ("--protocol", "--resume", "--check", "--schema", "--help", "--version")
+
+
+def test_every_exotrial_run_command_in_the_docs_says_what_to_run():
+    """A command a reader copies runs: `exotrial-run --rig sim-emg`, shown as the EMG demo,
+    was refused for want of --protocol. Fragments (`exotrial-run --realtime ...`) excepted."""
+    spans = {span for text in TEXTS.values()
+             for span in re.findall(r"`(exotrial-run [^`]*)`", text) if " ..." not in span}
+    assert spans, "no exotrial-run command found in the docs"
+    lacking = sorted(s for s in spans if not any(m in s.split() for m in RUN_MODES))
+    assert not lacking, f"documented without what to run: {lacking}"
+
 def test_the_field_tables_are_the_models():
     """docs/protocols.md's and docs/rigs.md's field tables are what the models generate (a
     field added, renamed or given another default fails here until the page is rewritten

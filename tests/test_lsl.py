@@ -405,3 +405,48 @@ def test_a_motion_capture_stream_is_a_timeseries_in_the_nwb_export(emg_session, 
         ts = io.read().acquisition["Qualisys"]
         assert type(ts).__name__ == "TimeSeries" and ts.unit == "m"
         assert ts.data.shape == (50, 3) and "knee_x" in ts.comments
+
+
+# ---- which liblsl configuration a session runs with ------------------------------------------
+@pytest.mark.parametrize("lab_has", ["nothing", "LSLAPICFG", "a file in the working folder",
+                                     "a file in its home"])
+def test_the_labs_lsl_configuration_is_kept_and_without_one_liblsl_logs_only_warnings(
+        tmp_path, monkeypatch, lab_has):
+    """liblsl's own order of search decides; only where it would find nothing does exotrial
+    point it at its quiet defaults (liblsl's INFO lines had cluttered exotrial-run's output).
+    No stream is made here: the lab's (default, multicast) network is not touched."""
+    import configparser
+
+    from exotrial.lsl import config
+
+    monkeypatch.delenv("LSLAPICFG", raising=False)
+    home, work = tmp_path / "home", tmp_path / "work"
+    work.mkdir()
+    (home / "lsl_api").mkdir(parents=True)
+    monkeypatch.setenv("HOME", str(home))
+    monkeypatch.chdir(work)
+    monkeypatch.setattr(config, "Path", _no_etc(config.Path))
+    expected = config.QUIET
+    if lab_has == "LSLAPICFG":
+        expected = tmp_path / "lab.cfg"
+        monkeypatch.setenv("LSLAPICFG", str(expected))
+    elif lab_has == "a file in the working folder":
+        expected = work / "lsl_api.cfg"
+    elif lab_has == "a file in its home":
+        expected = home / "lsl_api" / "lsl_api.cfg"
+    if expected != config.QUIET:
+        expected.write_text("[lab]\nSessionID = kneelab\n")
+    assert config.use_lab_config_or_quiet_defaults() == expected
+    assert (os.environ.get("LSLAPICFG") == str(expected)) == (lab_has in ("nothing", "LSLAPICFG"))
+    quiet = configparser.ConfigParser(inline_comment_prefixes=(";",))
+    quiet.read(config.QUIET)
+    assert quiet.sections() == ["log"] and quiet["log"]["level"] == "-1"  # WARNING
+
+
+def _no_etc(path_type):
+    """``Path`` as the config module sees it, with no /etc/lsl_api/lsl_api.cfg on this machine
+    whatever is there."""
+    class P(type(path_type())):
+        def is_file(self):
+            return not str(self).startswith("/etc/lsl_api") and super().is_file()
+    return P
