@@ -1,6 +1,8 @@
 """Work and torque (analysis/work.py): known answers, and the inverse dynamics against the
 simulated subject's own muscle torque, which the simulated rig records as its truth."""
 
+import math
+
 import numpy as np
 import pytest
 
@@ -84,3 +86,33 @@ def test_a_rigid_brace_misses_the_leg_brace_mode(simulated_session):
                          for b in (body, rigid)])
     e = np.array(errs)
     assert np.median(e[:, 1] / e[:, 0]) > 2
+
+
+# ---- the report's line of activation against negative-damping work (analysis/energetics.py) --
+def _coupled_trials(subjects: dict[str, list[tuple[float, float]]]):
+    """Complete BASELINE/ASSIST trials: per subject its (W_nd, act) pairs."""
+    import pandas as pd
+
+    rows = [{"subject": s, "condition": "ASSIST" if w > 0 else "BASELINE", "dropped": False,
+             "outcome": "complete", "catch": None, "W_nd": w, "act": act}
+            for s, pairs in subjects.items() for w, act in pairs]
+    return pd.DataFrame(rows)
+
+
+@pytest.mark.parametrize("subjects, says", [
+    ({"a": [(0, .30), (20, .25), (22, .24)], "b": [(0, .28), (18, .26), (21, .22)]},
+     ["over 2 subjects (t-test of the slopes against 0: p = ", "± ", "(s.e.m.)", "r = -"]),
+    ({"a": [(0, .26), (21, .243), (22, .249)]},
+     ["over 1 subject (no t-test: it needs 2 or more subjects", "r = -"]),
+    ({"a": [(0, .26), (21, .24)]}, ["no subject has the 3 coupled trials"]),
+    ({"a": [(0, math.nan), (21, math.nan), (22, math.nan)]}, ["no EMG was recorded"]),
+], ids=["two subjects", "one subject", "too few trials", "no EMG"])
+def test_the_report_line_says_what_it_can_and_never_nan(subjects, says):
+    from exotrial.analysis.energetics import activation_vs_work, report_line
+
+    line = report_line(activation_vs_work(_coupled_trials(subjects)))
+    assert "nan" not in line.lower() and "\n" not in line, line
+    for words in says:
+        assert words in line, line
+    if "over 1 subject" in line:
+        assert "±" not in line  # one subject has no s.e.m.

@@ -16,6 +16,8 @@ from .work import WORK_COLUMNS
 CONDITIONS = ("BASELINE", "CALIBRATION", "ASSIST")
 #: the trials whose activation is set against W_nd: every coupled sprint
 COUPLED = ("BASELINE", "ASSIST")
+#: the fewest trials a subject's line of activation on W_nd is fitted to (two always fit)
+MIN_FIT_TRIALS = 3
 
 
 def work_by_condition(trials: pd.DataFrame) -> dict:
@@ -33,7 +35,7 @@ def work_by_condition(trials: pd.DataFrame) -> dict:
 
 
 def _fit(x: np.ndarray, y: np.ndarray) -> dict:
-    if len(x) < 3 or not np.ptp(x) > 0:
+    if len(x) < MIN_FIT_TRIALS or not np.ptp(x) > 0:
         return {"n": int(len(x)), "slope": math.nan, "intercept": math.nan, "r": math.nan}
     slope, intercept = np.polyfit(x, y, 1)
     r = float(np.corrcoef(x, y)[0, 1]) if np.ptp(y) > 0 else math.nan
@@ -58,15 +60,24 @@ def activation_vs_work(trials: pd.DataFrame, y: str = "act") -> dict:
 
 
 def report_line(avw: dict) -> str:
-    """The sentence the report gives (and the one that says why there is none)."""
+    """The sentence the report gives, or the one that says why there is none; a figure that
+    cannot be had (one subject's s.e.m., its t-test) is said so, never printed as nan."""
+    head = "Muscle activation against negative-damping work: "
     s = avw["slope"]
     if not s.get("n"):
-        return ("Muscle activation against negative-damping work: no EMG was recorded (a rig "
-                "file's lsl.record with a cocontraction pair records it; docs/lsl.md).")
-    return (f"Muscle activation against negative-damping work: slope {s['mean']:+.4f} ± "
-            f"{s['sem']:.4f} (s.e.m.) per J of W_nd, over {s['n']} subjects (t-test of the "
-            f"slopes against 0: p = {avw['slope_p']:.3g}); mean within-subject r = "
-            f"{avw['r']['mean']:+.2f}.")
+        if any(v["points"] for v in avw["per_subject"].values()):
+            return head + (f"no subject has the {MIN_FIT_TRIALS} coupled trials of different "
+                           "W_nd a fit needs.")
+        return head + ("no EMG was recorded (a rig file's lsl.record with a cocontraction "
+                       "pair records it; docs/lsl.md).")
+    n, p = s["n"], avw["slope_p"]
+    spread = f" ± {s['sem']:.4f} (s.e.m.)" if math.isfinite(s["sem"]) else ""
+    test = (f"t-test of the slopes against 0: p = {p:.3g}" if math.isfinite(p)
+            else "no t-test: it needs 2 or more subjects whose slopes differ")
+    r = avw["r"]["mean"]
+    within = f"; mean within-subject r = {r:+.2f}" if math.isfinite(r) else ""
+    return (f"{head}slope {s['mean']:+.4f}{spread} per J of W_nd, over {n} "
+            f"subject{'' if n == 1 else 's'} ({test}){within}.")
 
 
 def figure(avw: dict, out, save) -> list[str]:
