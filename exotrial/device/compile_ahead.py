@@ -2,8 +2,8 @@
 compiled loop, a second process compiles the real rig's path (its Python tick's kernels and
 the controller's entry points) into the same disk cache, and the worker then loads those.
 
-The first run on a machine compiles every kernel once (~57 s in one process on the 2-core VMs
-here; ~36 s split, 2026-12-25, ``bench/compile.py``): what the operator waits for before the
+The first run on a machine compiles every kernel once (45-57 s in one process on the 2-core
+VMs here; 33-35 s split, 2026-12-25, ``bench/compile.py``): what the operator waits for before the
 first trial of a new install, and what CI's test suite starts with. numba writes each cache
 entry to a temporary file and renames it into place, so two processes can fill one cache;
 a kernel both need is compiled by both (the work lost is the shared part's). The helper is
